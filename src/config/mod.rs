@@ -1,0 +1,278 @@
+//! Board profiles (`firmware-config/*.toml`) as typed, validated config.
+//!
+//! Each stage owns its section's type and range checks (`InputConfig`,
+//! `WindowConfig`, `CueConfig`); this module parses the file once, rejects
+//! unknown keys and wrong types, and turns every problem into one
+//! `ConfigError` naming the file and the dotted key.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::frame::Camera;
+use crate::frame::validate::InputConfig;
+use crate::guide::CueConfig;
+use crate::window::WindowConfig;
+
+/// A range or consistency problem in one section, `key` relative to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Invalid {
+    pub key: &'static str,
+    pub msg: String,
+}
+
+impl Invalid {
+    pub fn new(key: &'static str, msg: impl Into<String>) -> Self {
+        Invalid {
+            key,
+            msg: msg.into(),
+        }
+    }
+}
+
+/// Checks `lo <= v <= hi` for a config value.
+pub fn in_range<T: PartialOrd + fmt::Display + Copy>(
+    key: &'static str,
+    v: T,
+    lo: T,
+    hi: T,
+) -> Result<(), Invalid> {
+    if v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be between {lo} and {hi}, got {v}"),
+        ))
+    }
+}
+
+/// The whole board profile.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub board: BoardConfig,
+    #[serde(default)]
+    pub camera: Camera,
+    #[serde(default)]
+    pub input: InputConfig,
+    #[serde(default)]
+    pub window: WindowConfig,
+    #[serde(default)]
+    pub model: ModelConfig,
+    #[serde(default)]
+    pub cues: CueConfig,
+    #[serde(default)]
+    pub output: OutputConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoardConfig {
+    pub name: String,
+    /// CPU cores the runtime may use (ingest on the first, predict+cues on the last).
+    pub cores: Vec<usize>,
+    /// Time from a frame's arrival to its cues, per prediction, in ms.
+    pub frame_budget_ms: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    /// Model file, relative to the config file's folder's parent (the project root) when relative.
+    pub path: Option<PathBuf>,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        ModelConfig { path: None }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    pub haptic: Option<HapticConfig>,
+    pub audio: Option<AudioConfig>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HapticLayout {
+    /// Two actuators, left and right (the minimum board).
+    Pair,
+    /// A belt of `motors` evenly spaced motors, motor 0 at the front.
+    Belt,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HapticConfig {
+    pub layout: HapticLayout,
+    pub motors: u32,
+    /// Overall intensity in [0, 1].
+    #[serde(default = "one")]
+    pub intensity: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AudioConfig {
+    pub sample_rate: u32,
+    /// Overall volume in [0, 1].
+    #[serde(default = "one")]
+    pub volume: f32,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+/// A config file that cannot be used: the file, the dotted key, what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub key: String,
+    pub msg: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "{}: {}", self.file.display(), self.msg)
+        } else {
+            write!(
+                f,
+                "{}: key `{}`: {}",
+                self.file.display(),
+                self.key,
+                self.msg
+            )
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl Config {
+    /// Reads, parses and validates a board profile.
+    pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.to_owned(),
+            key: String::new(),
+            msg: format!("cannot read: {e}"),
+        })?;
+        Config::parse(&text, path)
+    }
+
+    /// Parses and validates a profile's text; `file` is only used in errors.
+    pub fn parse(text: &str, file: &Path) -> Result<Config, ConfigError> {
+        let err = |key: String, msg: String| ConfigError {
+            file: file.to_owned(),
+            key,
+            msg,
+        };
+        let de = toml::Deserializer::parse(text)
+            .map_err(|e| err(String::new(), one_line(&e.to_string())))?;
+        let cfg: Config = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            let msg = inner.message().to_string();
+            // For an unknown key serde names it in the message; make it part of the key.
+            let key = match unknown_field(&msg) {
+                Some(name) if path == "." || path.is_empty() => name.to_string(),
+                Some(name) => format!("{path}.{name}"),
+                None => path,
+            };
+            let line = inner.span().map(|s| line_of(text, s.start));
+            let msg = match line {
+                Some(l) => format!("{} (line {l})", one_line(&msg)),
+                None => one_line(&msg),
+            };
+            err(key, msg)
+        })?;
+        cfg.validate()
+            .map_err(|(section, inv)| err(format!("{section}.{}", inv.key), inv.msg))?;
+        Ok(cfg)
+    }
+
+    fn validate(&self) -> Result<(), (&'static str, Invalid)> {
+        let b = &self.board;
+        let board = |r: Result<(), Invalid>| r.map_err(|i| ("board", i));
+        board(in_range("frame_budget_ms", b.frame_budget_ms, 1.0, 1000.0))?;
+        if b.cores.is_empty() || b.cores.len() > 2 {
+            return Err((
+                "board",
+                Invalid::new(
+                    "cores",
+                    format!("must list 1 or 2 cores, got {}", b.cores.len()),
+                ),
+            ));
+        }
+        let c = &self.camera;
+        let cam = |r: Result<(), Invalid>| r.map_err(|i| ("camera", i));
+        cam(in_range("width", c.width, 16, 8192))?;
+        cam(in_range("height", c.height, 16, 8192))?;
+        cam(in_range("fx", c.fx, 1.0, 1e5))?;
+        cam(in_range("fy", c.fy, 1.0, 1e5))?;
+        cam(in_range("cx", c.cx, 0.0, c.width as f32))?;
+        cam(in_range("cy", c.cy, 0.0, c.height as f32))?;
+        self.input.validate().map_err(|i| ("input", i))?;
+        self.window.validate().map_err(|i| ("window", i))?;
+        self.cues.validate().map_err(|i| ("cues", i))?;
+        if let Some(h) = &self.output.haptic {
+            let hap = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic", i));
+            match h.layout {
+                HapticLayout::Pair if h.motors != 2 => {
+                    return Err((
+                        "output.haptic",
+                        Invalid::new(
+                            "motors",
+                            format!("layout \"pair\" has 2 motors, got {}", h.motors),
+                        ),
+                    ));
+                }
+                HapticLayout::Belt => hap(in_range("motors", h.motors, 3, 32))?,
+                _ => {}
+            }
+            hap(in_range("intensity", h.intensity, 0.0, 1.0))?;
+        }
+        if let Some(a) = &self.output.audio {
+            let au = |r: Result<(), Invalid>| r.map_err(|i| ("output.audio", i));
+            au(in_range("sample_rate", a.sample_rate, 8000, 192_000))?;
+            au(in_range("volume", a.volume, 0.0, 1.0))?;
+        }
+        Ok(())
+    }
+
+    /// The model path resolved against the project root (the config folder's parent).
+    pub fn model_path(&self, config_file: &Path) -> Option<PathBuf> {
+        let p = self.model.path.as_ref()?;
+        if p.is_absolute() {
+            return Some(p.clone());
+        }
+        let root = config_file
+            .parent()
+            .and_then(Path::parent)
+            .unwrap_or(Path::new("."));
+        Some(root.join(p))
+    }
+}
+
+fn unknown_field(msg: &str) -> Option<&str> {
+    let rest = msg.strip_prefix("unknown field `")?;
+    rest.split('`').next()
+}
+
+fn line_of(text: &str, byte: usize) -> usize {
+    text.as_bytes()[..byte.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}

@@ -1,0 +1,23 @@
+//! egonav: egocentric trajectory forecasting and guidance cues on a wearable board.
+//!
+//! One frame's way through the runtime, a folder per stage:
+//!
+//! ```text
+//! source ──frames──▶ frame::validate ──▶ window (2 Hz ticks) ──▶ predict ──path──▶ guide ──cues──▶ sink
+//! (recording, socket,  (typed errors,      (fixed history,        (CXA engine,       (state machine,    (JSON lines, ...)
+//!  serial: frame::codec) degraded flags)     model inputs)          CV fallback)       hysteresis, rates)
+//! ```
+//!
+//! `runtime` runs that flow on two threads joined by bounded channels, with the
+//! clock passed in so replays and tests are deterministic. Everything on the
+//! per-frame path is fixed capacity and allocated once at start-up.
+
+pub mod config;
+pub mod frame;
+pub mod geom;
+pub mod guide;
+pub mod predict;
+pub mod runtime;
+pub mod sim;
+pub mod sink;
+pub mod window;
