@@ -1,1 +1,250 @@
-fn main() {}
+//! `egonav`: the runtime. Replays recordings, runs on live frames, inspects files.
+//! Summaries go to stderr; cue events (JSON lines) to stdout or `--cues-out`.
+
+use std::fs::File;
+use std::io::{self, BufWriter, LineWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::{Parser, Subcommand};
+
+use egonav::config::Config;
+use egonav::frame::codec::RecordingReader;
+use egonav::frame::validate::Validator;
+use egonav::frame::{Frame, TrackState, WearerPose};
+use egonav::predict::Predictor;
+use egonav::predict::cv::ConstantVelocity;
+use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
+use egonav::sink::JsonLines;
+
+#[derive(Parser)]
+#[command(
+    name = "egonav",
+    version,
+    about = "Egocentric trajectory forecasting and guidance cues for a wearable board"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Replay a recording through the whole pipeline (recorded clock).
+    Replay {
+        recording: PathBuf,
+        #[arg(long, default_value = "firmware-config/default.toml")]
+        config: PathBuf,
+        /// Pace frames at their recorded rate instead of as fast as possible.
+        #[arg(long)]
+        realtime: bool,
+        /// Write cue events (JSON lines) here instead of stdout.
+        #[arg(long)]
+        cues_out: Option<PathBuf>,
+    },
+    /// Run on live frames: `-` (stdin), a Unix socket path, or a serial device path.
+    Run {
+        #[arg(long)]
+        input: String,
+        #[arg(long, default_value = "firmware-config/default.toml")]
+        config: PathBuf,
+        #[arg(long)]
+        cues_out: Option<PathBuf>,
+    },
+    /// Print a recording's header, frame count, duration, rate and validation problems.
+    Inspect {
+        recording: PathBuf,
+        #[arg(long, default_value = "firmware-config/default.toml")]
+        config: PathBuf,
+    },
+}
+
+/// Exit codes: 2 unusable input or config, 3 recording damaged part-way, 1 output failed.
+fn main() -> ExitCode {
+    match Cli::parse().cmd {
+        Cmd::Replay {
+            recording,
+            config,
+            realtime,
+            cues_out,
+        } => {
+            let mode = if realtime {
+                Mode::RealtimeReplay
+            } else {
+                Mode::Replay
+            };
+            let source = Source::File(recording.clone());
+            go(
+                &config,
+                &source,
+                &recording.display().to_string(),
+                mode,
+                cues_out.as_deref(),
+            )
+        }
+        Cmd::Run {
+            input,
+            config,
+            cues_out,
+        } => match Source::parse(&input) {
+            Ok(source) => go(&config, &source, &input, Mode::Live, cues_out.as_deref()),
+            Err(e) => fail(2, &e),
+        },
+        Cmd::Inspect { recording, config } => inspect(&recording, &config),
+    }
+}
+
+fn fail(code: u8, line: &str) -> ExitCode {
+    eprintln!("egonav: {line}");
+    ExitCode::from(code)
+}
+
+fn go(config: &Path, source: &Source, name: &str, mode: Mode, cues_out: Option<&Path>) -> ExitCode {
+    let cfg = match Config::load(config) {
+        Ok(c) => c,
+        Err(e) => return fail(2, &e.to_string()),
+    };
+    let input = match source.open() {
+        Ok(r) => r,
+        Err(e) => return fail(2, &format!("{name}: cannot open: {e}")),
+    };
+    let reader = match RecordingReader::open(input) {
+        Ok(r) => r,
+        Err(e) => return fail(2, &format!("{name}: {e}")),
+    };
+    let mut notes = Vec::new();
+    if reader.header().camera != cfg.camera {
+        notes.push(format!("{name}: recording camera {:?} differs from the config's [camera]; validating against the config", reader.header().camera));
+    }
+    let (predictor, note) = choose_predictor(&cfg, config);
+    notes.push(note);
+    let sink: Box<dyn Write + Send> = match cues_out {
+        Some(p) => match File::create(p) {
+            Ok(f) if mode == Mode::Live => Box::new(LineWriter::new(f)),
+            Ok(f) => Box::new(BufWriter::new(f)),
+            Err(e) => return fail(2, &format!("{}: cannot create: {e}", p.display())),
+        },
+        None if mode == Mode::Live => Box::new(LineWriter::new(io::stdout())),
+        None => Box::new(BufWriter::new(io::stdout())),
+    };
+    let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
+    let (mut report, _) = runtime::run(
+        reader,
+        source.describe(),
+        &cfg,
+        predictor,
+        JsonLines::new(sink),
+        clock,
+        mode,
+    );
+    report.notes.extend(notes);
+    eprint!("{report}");
+    if report.damage.is_some() {
+        ExitCode::from(3)
+    } else if report.sink_error.is_some() {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// The model named in the config, or constant velocity with the reason.
+fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Send>, String) {
+    let why = match cfg.model_path(config_file) {
+        None => "no model in the config".to_string(),
+        Some(p) if !p.exists() => format!("model {} not found", p.display()),
+        Some(p) => format!("model {}: this build has no CXA engine yet", p.display()),
+    };
+    (
+        Box::new(ConstantVelocity),
+        format!("{why}; predicting with constant velocity"),
+    )
+}
+
+fn inspect(recording: &Path, config: &Path) -> ExitCode {
+    let cfg = match Config::load(config) {
+        Ok(c) => c,
+        Err(e) => return fail(2, &e.to_string()),
+    };
+    let file: Box<dyn Read> = match File::open(recording) {
+        Ok(f) => Box::new(io::BufReader::new(f)),
+        Err(e) => return fail(2, &format!("{}: cannot open: {e}", recording.display())),
+    };
+    let mut reader = match RecordingReader::open(file) {
+        Ok(r) => r,
+        Err(e) => return fail(2, &format!("{}: {e}", recording.display())),
+    };
+    let h = reader.header().clone();
+    let mut validator = Validator::new(&cfg.camera, &cfg.input).with_code_dim(h.code_dim as usize);
+    let mut frame = Frame::bare(
+        0,
+        WearerPose {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            state: TrackState::Lost,
+        },
+    );
+    let (mut n, mut first, mut last, mut rejected, mut degraded) = (0u64, None, 0u64, 0u64, 0u64);
+    let mut problems = Vec::new();
+    let mut damage = None;
+    loop {
+        match reader.next_frame(&mut frame) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => {
+                damage = Some(e);
+                break;
+            }
+        }
+        first.get_or_insert(frame.t_us);
+        last = frame.t_us;
+        match validator.check(n, &mut frame) {
+            Ok(q) if !q.is_good() => {
+                degraded += 1;
+                if problems.len() < 10 {
+                    problems.push(format!("frame {n}: degraded ({})", q));
+                }
+            }
+            Ok(_) => {}
+            Err(e) => {
+                rejected += 1;
+                if problems.len() < 10 {
+                    problems.push(e.to_string());
+                }
+            }
+        }
+        n += 1;
+    }
+    let dur = first.map_or(0.0, |f| (last - f) as f64 / 1e6);
+    let mut out = io::stdout().lock();
+    let _ = writeln!(out, "recording: {}", recording.display());
+    let _ = writeln!(out, "format version: {}", h.version);
+    let _ = writeln!(out, "source: {}", h.source);
+    let c = h.camera;
+    let _ = writeln!(
+        out,
+        "camera: {}x{} fx {} fy {} cx {} cy {}",
+        c.width, c.height, c.fx, c.fy, c.cx, c.cy
+    );
+    let _ = writeln!(
+        out,
+        "features: {} keypoints, up to {} people, scene code dim {}",
+        h.keypoints, h.max_people, h.code_dim
+    );
+    let rate = if dur > 0.0 {
+        (n.saturating_sub(1)) as f64 / dur
+    } else {
+        0.0
+    };
+    let _ = writeln!(out, "frames: {n}, duration {dur:.3} s, rate {rate:.2} Hz");
+    let _ = writeln!(out, "validation: {rejected} rejected, {degraded} degraded");
+    for p in &problems {
+        let _ = writeln!(out, "  {p}");
+    }
+    if let Some(e) = damage {
+        let _ = writeln!(out, "damaged: {e}");
+        return ExitCode::from(3);
+    }
+    ExitCode::SUCCESS
+}

@@ -179,11 +179,10 @@ impl Config {
             let path = e.path().to_string();
             let inner = e.into_inner();
             let msg = inner.message().to_string();
-            // For an unknown key serde names it in the message; make it part of the key.
+            // serde_path_to_error's path already ends in an unknown key's name.
             let key = match unknown_field(&msg) {
                 Some(name) if path == "." || path.is_empty() => name.to_string(),
-                Some(name) => format!("{path}.{name}"),
-                None => path,
+                _ => path,
             };
             let line = inner.span().map(|s| line_of(text, s.start));
             let msg = match line {

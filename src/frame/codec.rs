@@ -76,3 +76,10 @@ impl<R: Read> RecordingReader<R> {
         todo!()
     }
 }
+
+// TEMP shim until the codec body lands.
+impl core::fmt::Display for CodecError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "byte {}: {:?}", self.offset, self.kind)
+    }
+}

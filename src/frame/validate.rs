@@ -110,3 +110,42 @@ impl Validator {
         todo!("frame validation")
     }
 }
+
+// TEMP shim until the validation body lands.
+impl Validator {
+    pub fn with_code_dim(self, _k: usize) -> Self {
+        self
+    }
+}
+impl core::fmt::Display for FrameError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "frame {}: {}: {:?}",
+            self.index, self.field.name, self.kind
+        )
+    }
+}
+impl core::fmt::Display for Quality {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        const NAMES: [(u8, &str); 6] = [
+            (Quality::RELOCALISING, "relocalising"),
+            (Quality::LOST, "tracker lost"),
+            (Quality::TIME_JUMP, "time jump"),
+            (Quality::POSE_JUMP, "pose jump"),
+            (Quality::KEYPOINTS_CLIPPED, "keypoints clipped"),
+            (Quality::QUATERNION_RENORMALISED, "quaternion renormalised"),
+        ];
+        if self.is_good() {
+            return write!(f, "good");
+        }
+        let mut first = true;
+        for (flag, name) in NAMES {
+            if self.has(flag) {
+                write!(f, "{}{name}", if first { "" } else { ", " })?;
+                first = false;
+            }
+        }
+        Ok(())
+    }
+}

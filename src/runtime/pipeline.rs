@@ -1,0 +1,138 @@
+//! The per-frame path of the predict+cue thread, in one place:
+//! window → predictor → guide → sink. Owns every buffer it uses, so after
+//! construction a frame costs no allocation.
+
+use std::io;
+use std::time::{Duration, Instant};
+
+use crate::frame::validate::Quality;
+use crate::frame::{Frame, Micros};
+use crate::guide::{Events, Guide};
+use crate::predict::{Path, Predictor};
+use crate::runtime::stats::PredictStats;
+use crate::sink::CueSink;
+use crate::window::Window;
+
+/// Which latency the frame budget applies to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Deadline {
+    /// Arrival at ingest to cues out (live and paced replay).
+    EndToEnd,
+    /// Window + prediction + cues only (fast replay, where frames wait in the queue by design).
+    Stage,
+}
+
+pub struct Pipeline<S: CueSink> {
+    window: Window,
+    predictor: Box<dyn Predictor + Send>,
+    guide: Guide,
+    sink: S,
+    path: Path,
+    events: Events,
+    budget: Duration,
+    deadline: Deadline,
+    stats: PredictStats,
+    sink_error: Option<io::Error>,
+    last_t: Micros,
+}
+
+impl<S: CueSink> Pipeline<S> {
+    pub fn new(
+        window: Window,
+        predictor: Box<dyn Predictor + Send>,
+        guide: Guide,
+        sink: S,
+        budget: Duration,
+        deadline: Deadline,
+    ) -> Self {
+        Pipeline {
+            window,
+            predictor,
+            guide,
+            sink,
+            path: Path::default(),
+            events: Events::new(),
+            budget,
+            deadline,
+            stats: PredictStats::default(),
+            sink_error: None,
+            last_t: 0,
+        }
+    }
+
+    pub fn predictor_name(&self) -> &'static str {
+        self.predictor.name()
+    }
+
+    /// One accepted frame. `arrival` is when ingest received it.
+    pub fn on_frame(&mut self, frame: &Frame, quality: Quality, arrival: Instant) {
+        let start = Instant::now();
+        let now = frame.t_us;
+        self.last_t = now;
+        self.stats.frames += 1;
+        self.guide.on_time(now, &mut self.events);
+        self.guide.on_frame(now, frame, quality, &mut self.events);
+        if self.window.push(frame, quality) {
+            let input = self.window.input();
+            let ok = self.predictor.predict(input, &mut self.path).is_ok();
+            self.stats.predictions += 1;
+            if !ok {
+                self.stats.predict_failures += 1;
+            }
+            let path = if ok { Some(&self.path) } else { None };
+            self.guide.on_prediction(now, input, path, &mut self.events);
+            self.drain();
+            let stage = start.elapsed();
+            let e2e = arrival.elapsed();
+            self.stats.stage.record(stage);
+            self.stats.end_to_end.record(e2e);
+            let measured = if self.deadline == Deadline::Stage {
+                stage
+            } else {
+                e2e
+            };
+            if measured > self.budget {
+                self.stats.deadline_misses += 1;
+            }
+        } else {
+            self.drain();
+        }
+    }
+
+    /// Time passing without frames (`now` on the frame clock).
+    pub fn on_time(&mut self, now: Micros) {
+        if now > self.last_t {
+            self.last_t = now;
+        }
+        self.guide.on_time(now, &mut self.events);
+        self.drain();
+    }
+
+    /// Time of the newest frame or tick seen, on the frame clock.
+    pub fn last_time(&self) -> Micros {
+        self.last_t
+    }
+
+    fn drain(&mut self) {
+        for ev in self.events.iter() {
+            self.stats.cues.on_event(ev.state, ev.t_us);
+            if self.sink_error.is_none() {
+                if let Err(e) = self.sink.emit(ev) {
+                    self.sink_error = Some(e);
+                }
+            }
+        }
+        self.events.clear();
+    }
+
+    /// Flushes the sink and hands back the statistics, the sink and its first error.
+    pub fn finish(mut self) -> (PredictStats, S, Option<io::Error>) {
+        self.stats.cues.close(self.last_t);
+        if self.sink_error.is_none() {
+            if let Err(e) = self.sink.flush() {
+                self.sink_error = Some(e);
+            }
+        }
+        (self.stats, self.sink, self.sink_error)
+    }
+}
