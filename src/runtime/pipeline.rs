@@ -108,6 +108,10 @@ impl<S: CueSink> Pipeline<S> {
         self.drain();
     }
 
+    pub fn stats(&self) -> &PredictStats {
+        &self.stats
+    }
+
     /// Time of the newest frame or tick seen, on the frame clock.
     pub fn last_time(&self) -> Micros {
         self.last_t

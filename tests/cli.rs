@@ -1,0 +1,113 @@
+//! The `egonav` binary as a user meets it: the README's run command, and one
+//! clear line and a non-zero exit for every unusable file.
+
+use std::process::{Command, Output};
+
+fn egonav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_egonav")).args(args).output().expect("run egonav")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn replay_of_a_shipped_recording_prints_cues_and_summaries() {
+    let o = egonav(&["replay", "sim-inputs/corridor.egr"]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("cue timeline"), "{err}");
+    assert!(err.contains("predict+cues per pred"), "{err}");
+    assert!(err.contains("deadline:"), "{err}");
+    assert!(err.contains("constant velocity"), "the fallback must be announced: {err}");
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.lines().count() > 2, "{out}");
+    assert!(out.lines().all(|l| l.starts_with("{\"t\":") && l.ends_with('}')), "{out}");
+}
+
+#[test]
+fn cues_out_writes_the_events_to_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("cues.jsonl");
+    let o = egonav(&["replay", "sim-inputs/turn.egr", "--cues-out", f.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.stdout.is_empty());
+    let text = std::fs::read_to_string(&f).unwrap();
+    assert!(text.lines().count() > 2);
+}
+
+fn one_line_failure(args: &[&str], code: i32, needles: &[&str]) {
+    let o = egonav(args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
+    assert_eq!(err.lines().count(), 1, "one clear line expected: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{n}` missing from: {err}");
+    }
+}
+
+#[test]
+fn missing_recording_is_one_line() {
+    one_line_failure(&["replay", "no/such.egr"], 2, &["no/such.egr"]);
+}
+
+#[test]
+fn a_file_that_is_not_a_recording_is_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("notes.egr");
+    std::fs::write(&f, b"this is not a recording at all").unwrap();
+    one_line_failure(&["replay", f.to_str().unwrap()], 2, &["notes.egr", "magic"]);
+    one_line_failure(&["inspect", f.to_str().unwrap()], 2, &["notes.egr", "magic"]);
+}
+
+#[test]
+fn a_bad_config_is_one_line_naming_file_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dir.path().join("board.toml");
+    let text = std::fs::read_to_string("firmware-config/default.toml").unwrap().replace("t_obs = 3", "t_obs = 99");
+    std::fs::write(&c, text).unwrap();
+    one_line_failure(&["replay", "sim-inputs/corridor.egr", "--config", c.to_str().unwrap()], 2, &["board.toml", "window.t_obs"]);
+}
+
+#[test]
+fn a_truncated_recording_replays_its_prefix_then_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("cut.egr");
+    let bytes = std::fs::read("sim-inputs/corridor.egr").unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    let o = egonav(&["replay", f.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("input damaged: byte"), "{err}");
+    assert!(err.contains("cue timeline"), "{err}");
+}
+
+#[test]
+fn inspect_describes_a_recording() {
+    let o = egonav(&["inspect", "sim-inputs/corridor.egr"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("frames: 300"), "{out}");
+    assert!(out.contains("rate 15.00 Hz"), "{out}");
+    assert!(out.contains("validation: 0 rejected"), "{out}");
+    assert!(out.contains("camera: 480x270"), "{out}");
+}
+
+#[test]
+fn live_run_on_stdin_reads_a_recording_stream() {
+    use std::io::Write;
+    use std::process::Stdio;
+    let bytes = std::fs::read("sim-inputs/turn.egr").unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_egonav"))
+        .args(["run", "--input", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(&bytes).unwrap();
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("frames: 300 read"), "{err}");
+}

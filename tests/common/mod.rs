@@ -1,0 +1,56 @@
+//! Shared fixtures: long synthetic walks and in-memory recordings.
+#![allow(dead_code)]
+
+use std::f32::consts::TAU;
+
+use egonav::frame::codec::{Header, RecordingWriter, VERSION};
+use egonav::frame::{Camera, Frame, KEYPOINTS, MAX_CODE, MAX_PEOPLE, Scene, TrackState};
+use egonav::sim::camera::{Agent, Layout, Wearer, observe_people, render_maps};
+
+pub fn header(source: &str) -> Header {
+    Header {
+        version: VERSION,
+        camera: Camera::default(),
+        keypoints: KEYPOINTS as u16,
+        max_people: MAX_PEOPLE as u16,
+        code_dim: MAX_CODE as u16,
+        source: source.to_string(),
+    }
+}
+
+/// A wearer walking a large loop at 1.2 m/s with two people walking alongside
+/// ahead, and scene maps, for `seconds` at `fps`.
+pub fn long_walk(seconds: f32, fps: u32) -> Vec<Frame> {
+    let cam = Camera::default();
+    let radius = 30.0f32;
+    let n = (seconds * fps as f32) as u64;
+    let layout = Layout { walls: vec![], pillars: vec![[0.0, 0.0, 1.0]] };
+    (0..n)
+        .map(|k| {
+            let t_us = 5_000_000 + k * 1_000_000 / fps as u64;
+            let t = (k as f32) / fps as f32;
+            let ang = 1.2 * t / radius;
+            let at = |a: f32, r: f32| (r * a.cos() - radius, r * a.sin());
+            let (x, z) = at(ang, radius);
+            let heading = -ang;
+            let wearer = Wearer { x, z, heading, bob: 0.01 * (TAU * 1.8 * t).sin() };
+            let mut agents = Vec::new();
+            for (id, lead, r) in [(1u32, 0.1f32, radius - 0.6), (2, 0.2, radius + 0.8)] {
+                let (ax, az) = at(ang + lead, r);
+                agents.push(Agent { id, x: ax, z: az, heading: -(ang + lead), phase: TAU * t, radius: 0.25 });
+            }
+            let pose = wearer.pose(TrackState::Tracking);
+            let people = observe_people(&cam, &pose, &agents);
+            let (sem, depth) = render_maps(&cam, &pose, &layout, &agents);
+            Frame { t_us, pose, people, semantics: Scene::Map(sem), depth: Scene::Map(depth) }
+        })
+        .collect()
+}
+
+pub fn encode(header: &Header, frames: &[Frame]) -> Vec<u8> {
+    let mut w = RecordingWriter::new(Vec::new(), header).expect("header");
+    for f in frames {
+        w.write_frame(f).expect("frame");
+    }
+    w.finish().expect("finish")
+}
