@@ -5,6 +5,7 @@
 //! prediction allocates nothing.
 
 pub mod cv;
+pub mod engine;
 
 use crate::frame::{KEYPOINTS, MAX_CODE, MAX_PEOPLE};
 
