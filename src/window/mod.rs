@@ -1,14 +1,46 @@
 //! The observation window: resamples the pose stream to exact ticks and builds
 //! the model inputs as the paper defines them.
 //!
-//! STUB: interface fixed, body to be written.
+//! The model was trained on poses sampled at 2 Hz, while the camera stack
+//! delivers frames at 10–30 Hz with jitter. The window therefore resamples to
+//! ticks that sit at fixed multiples of the tick period on the frame clock
+//! (tick k at `k × period`), so the same stream gives the same ticks whatever
+//! its frame rate or start time:
+//!
+//! - a tick's **pose** is interpolated between the two frames bracketing it
+//!   (the last frame before the tick and the first at or after it): linear
+//!   for position, slerp for orientation (sign-aligned first, since q and −q
+//!   are the same rotation). A tick exactly on the first frame of a history
+//!   takes that frame's pose.
+//! - a tick's **people and scene** come from whichever bracketing frame is
+//!   nearer in time (ties go to the later frame). They are not interpolated:
+//!   track ids appear and vanish between frames, and blending two boxes of
+//!   different people would make one that nobody wears.
+//! - a tick is **complete** when a frame at or after it has arrived; a frame
+//!   that crosses several ticks (a gap) completes them all, and `push`
+//!   reports only the latest.
+//!
+//! The observation handed to the predictor ([`ModelInput`]) follows Section
+//! III of the paper: poses relative to the first observed tick
+//! (`T0⁻¹ Ti`, quaternion with `w ≥ 0`), nearby people as pixel tracks in five
+//! fixed slots, scene codes per tick. See [`Window::push`] for the details.
+//!
+//! A time jump or an unusable pose restarts the history, because an
+//! observation spanning a jump would show a teleport that no walker makes.
+//!
+//! Everything is allocated in [`Window::new`]; `push` copies into fixed
+//! buffers only.
 
+mod build;
+mod interp;
+
+use nalgebra::Isometry3;
 use serde::Deserialize;
 
 use crate::config::Invalid;
-use crate::frame::Frame;
 use crate::frame::validate::Quality;
-use crate::predict::ModelInput;
+use crate::frame::{Frame, MAX_CODE, MAX_PEOPLE, Person, Scene};
+use crate::predict::{MAX_OBS, MAX_PRED, ModelInput};
 
 /// `[window]` section.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -41,22 +73,277 @@ impl WindowConfig {
     }
 }
 
+/// A scene code as kept per frame and per tick; only `code_dim` floats are
+/// copied, the rest stays zero.
+#[derive(Clone)]
+struct Code {
+    present: bool,
+    v: [f32; MAX_CODE],
+}
+
+impl Code {
+    const NONE: Code = Code {
+        present: false,
+        v: [0.0; MAX_CODE],
+    };
+
+    fn load(&mut self, scene: &Scene, dim: usize) {
+        // A `Scene::Map` needs the scene encoder (not in the runtime yet), and
+        // a code of another width belongs to another model: both count as absent.
+        match scene {
+            Scene::Code(c) if dim > 0 && c.len() == dim => {
+                self.v[..dim].copy_from_slice(c);
+                self.present = true;
+            }
+            _ => self.present = false,
+        }
+    }
+
+    fn copy_from(&mut self, other: &Code, dim: usize) {
+        self.present = other.present;
+        if other.present {
+            self.v[..dim].copy_from_slice(&other.v[..dim]);
+        }
+    }
+}
+
+/// What a tick takes from its nearest frame.
+#[derive(Clone)]
+struct Context {
+    people: heapless::Vec<Person, MAX_PEOPLE>,
+    semantics: Code,
+    depth: Code,
+}
+
+impl Context {
+    const EMPTY: Context = Context {
+        people: heapless::Vec::new(),
+        semantics: Code::NONE,
+        depth: Code::NONE,
+    };
+
+    fn copy_from(&mut self, other: &Context, dim: usize) {
+        self.people.clone_from(&other.people);
+        self.semantics.copy_from(&other.semantics, dim);
+        self.depth.copy_from(&other.depth, dim);
+    }
+}
+
+/// An accepted frame, kept until the next one so ticks between them can be built.
+#[derive(Clone)]
+struct Sample {
+    t_us: u64,
+    pose: Isometry3<f64>,
+    /// The frame's quality was not good (jump flags that only describe the
+    /// link to a forgotten history are masked out).
+    degraded: bool,
+    ctx: Context,
+}
+
+/// A completed tick.
+#[derive(Clone)]
+struct Tick {
+    pose: Isometry3<f64>,
+    degraded: bool,
+    ctx: Context,
+}
+
+/// The resampler's state, boxed so a `Window` stays cheap to move.
+struct History {
+    /// Two slots so the incoming frame is written in place next to the previous one.
+    samples: [Sample; 2],
+    /// Slot of the previous frame of this history, if any.
+    prev: Option<usize>,
+    /// Ring of completed ticks, tick k at `k % MAX_OBS`.
+    ticks: [Tick; MAX_OBS],
+    /// Consecutive completed ticks held (≤ MAX_OBS), ending at `last_k`.
+    filled: usize,
+    last_k: u64,
+    /// First tick not yet completed.
+    next_k: u64,
+}
+
+impl History {
+    fn restart(&mut self) {
+        self.prev = None;
+        self.filled = 0;
+        self.last_k = 0;
+        self.next_k = 0;
+    }
+}
+
+/// The window's resolved (clamped) configuration.
+#[derive(Clone, Copy)]
+struct Shape {
+    period_us: u64,
+    t_obs: usize,
+    t_pred: usize,
+    dt: f32,
+    code_dim: usize,
+}
+
 pub struct Window {
+    shape: Shape,
+    /// Time of the last frame pushed (also across internal restarts), so
+    /// out-of-order frames stay ignored after a jump.
+    last_t_us: Option<u64>,
+    hist: Box<History>,
     input: ModelInput,
 }
 
 impl Window {
     /// `code_dim`: floats per scene code in use (from the recording header / model).
-    pub fn new(cfg: &WindowConfig, _code_dim: usize) -> Self {
+    pub fn new(cfg: &WindowConfig, code_dim: usize) -> Self {
+        // Ranges are checked by `validate`; clamping here only keeps a bad
+        // config from turning into an out-of-bounds index later.
+        let hz = f64::from(cfg.tick_hz);
+        let period_us = if hz.is_finite() && hz > 0.0 {
+            ((1e6 / hz).round() as u64).max(1)
+        } else {
+            500_000
+        };
+        let t_obs = cfg.t_obs.clamp(1, MAX_OBS);
+        let t_pred = cfg.t_pred.min(MAX_PRED);
+        // dt from the rounded period, so it is the spacing the ticks really have.
+        let dt = (period_us as f64 * 1e-6) as f32;
+        let code_dim = code_dim.min(MAX_CODE);
+        let sample = Sample {
+            t_us: 0,
+            pose: Isometry3::identity(),
+            degraded: false,
+            ctx: Context::EMPTY,
+        };
+        let tick = Tick {
+            pose: Isometry3::identity(),
+            degraded: false,
+            ctx: Context::EMPTY,
+        };
+        let hist = Box::new(History {
+            samples: [sample.clone(), sample],
+            prev: None,
+            ticks: core::array::from_fn(|_| tick.clone()),
+            filled: 0,
+            last_k: 0,
+            next_k: 0,
+        });
+        let mut input = ModelInput::zeroed(t_obs, t_pred, dt);
+        input.code_dim = code_dim;
         Window {
-            input: ModelInput::zeroed(cfg.t_obs, cfg.t_pred, 1.0 / cfg.tick_hz),
+            shape: Shape {
+                period_us,
+                t_obs,
+                t_pred,
+                dt,
+                code_dim,
+            },
+            last_t_us: None,
+            hist,
+            input,
         }
     }
 
     /// Adds an accepted frame. Returns true when a new tick completed and
     /// `input()` holds a full observation ending at that tick.
-    pub fn push(&mut self, _frame: &Frame, _quality: Quality) -> bool {
-        todo!()
+    ///
+    /// - Frames not later than the previous one are ignored (false).
+    /// - `TIME_JUMP` restarts the history with this frame as its first; the
+    ///   flag then no longer makes the frame degraded, since the gap it
+    ///   reports is not inside any observation.
+    /// - `LOST` / `POSE_JUMP` (or a non-finite pose) restart the history and
+    ///   the frame is dropped: its pose is not one to build ticks from.
+    /// - Any other non-good quality (e.g. `RELOCALISING`) is used, and makes
+    ///   the ticks it brackets count in `degraded_ticks`.
+    /// - A gap crossing several ticks completes all of them; true is returned
+    ///   once, for the latest.
+    pub fn push(&mut self, frame: &Frame, quality: Quality) -> bool {
+        if self.last_t_us.is_some_and(|t| frame.t_us <= t) {
+            return false;
+        }
+        self.last_t_us = Some(frame.t_us);
+
+        let Some(pose) = interp::finite_pose(&frame.pose) else {
+            self.hist.restart();
+            return false;
+        };
+        if quality.pose_unusable() {
+            self.hist.restart();
+            return false;
+        }
+        if quality.has(Quality::TIME_JUMP) {
+            self.hist.restart();
+        }
+        let starts = self.hist.prev.is_none();
+        let effective = if starts {
+            Quality(quality.0 & !Quality::TIME_JUMP)
+        } else {
+            quality
+        };
+
+        let shape = self.shape;
+        let dim = shape.code_dim;
+        let h = &mut *self.hist;
+        let cur = h.prev.map_or(0, |p| 1 - p);
+        {
+            let s = &mut h.samples[cur];
+            s.t_us = frame.t_us;
+            s.pose = pose;
+            s.degraded = !effective.is_good();
+            s.ctx.people.clone_from(&frame.people);
+            s.ctx.semantics.load(&frame.semantics, dim);
+            s.ctx.depth.load(&frame.depth, dim);
+        }
+
+        let period = shape.period_us;
+        let last_k = frame.t_us / period;
+        let completed = match h.prev {
+            None => {
+                // Only a tick exactly on the first frame can be built from it alone.
+                let on_tick = frame.t_us % period == 0;
+                if on_tick {
+                    let s = &h.samples[cur];
+                    let t = &mut h.ticks[(last_k % MAX_OBS as u64) as usize];
+                    t.pose = s.pose;
+                    t.degraded = s.degraded;
+                    t.ctx.copy_from(&s.ctx, dim);
+                    h.filled = 1;
+                    h.last_k = last_k;
+                }
+                h.next_k = last_k + 1;
+                on_tick
+            }
+            Some(p) if last_k >= h.next_k => {
+                let crossed = last_k - h.next_k + 1;
+                // Ticks older than the observation are never read: skip them.
+                let first = h
+                    .next_k
+                    .max((last_k + 1).saturating_sub(shape.t_obs as u64));
+                let (prev, curs) = (&h.samples[p], &h.samples[cur]);
+                for k in first..=last_k {
+                    let t_k = k * period;
+                    let t = &mut h.ticks[(k % MAX_OBS as u64) as usize];
+                    let before = t_k - prev.t_us;
+                    let after = curs.t_us - t_k;
+                    let alpha = before as f64 / (curs.t_us - prev.t_us) as f64;
+                    t.pose = interp::interpolate(&prev.pose, &curs.pose, alpha);
+                    t.degraded = prev.degraded || curs.degraded;
+                    let nearest = if before < after { prev } else { curs };
+                    t.ctx.copy_from(&nearest.ctx, dim);
+                }
+                h.filled = (h.filled as u64 + crossed).min(MAX_OBS as u64) as usize;
+                h.last_k = last_k;
+                h.next_k = last_k + 1;
+                true
+            }
+            Some(_) => false,
+        };
+        h.prev = Some(cur);
+
+        if completed && h.filled >= shape.t_obs {
+            build::fill(&mut self.input, &h.ticks, h.last_k, &shape);
+            true
+        } else {
+            false
+        }
     }
 
     pub fn input(&self) -> &ModelInput {
@@ -65,6 +352,10 @@ impl Window {
 
     /// Forgets the history (after a time or pose jump).
     pub fn reset(&mut self) {
-        todo!()
+        self.hist.restart();
+        self.last_t_us = None;
+        let s = self.shape;
+        self.input = ModelInput::zeroed(s.t_obs, s.t_pred, s.dt);
+        self.input.code_dim = s.code_dim;
     }
 }
