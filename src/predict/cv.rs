@@ -1,8 +1,25 @@
 //! Constant velocity (and yaw rate): the fallback predictor.
 //!
-//! STUB: interface fixed, body to be written.
+//! Used when the model is unavailable or its output fails its checks, so it
+//! must be simple, total and allocation free. It continues the last observed
+//! step of the walker:
+//!
+//! - velocity `v` in the walking plane (x-z of the first observed pose) from
+//!   the last two ticks; the height (y) is held at the last tick's, because a
+//!   chest camera's vertical motion is gait bob, not a trend to extrapolate;
+//! - yaw rate `ω` from the wrapped yaw difference of the last two ticks;
+//! - step k (k = 1..t_pred) moves by `v·dt` rotated by the accumulated
+//!   heading change `k·ω·dt` about the vertical, so a constant turn is
+//!   continued on its circle and ω = 0 gives a straight line;
+//! - orientation k is the last orientation turned by that same accumulated
+//!   yaw about the vertical of the input frame, quaternion with `w ≥ 0`.
+//!
+//! Output poses are in the input's frame (relative to the first observed pose).
 
-use super::{ModelInput, Path, PredictError, Predictor};
+use nalgebra::Vector3;
+
+use super::{MAX_OBS, MAX_PRED, ModelInput, Path, PredictError, Predictor};
+use crate::geom;
 
 #[derive(Default)]
 pub struct ConstantVelocity;
@@ -11,7 +28,52 @@ impl Predictor for ConstantVelocity {
     fn name(&self) -> &'static str {
         "constant-velocity"
     }
-    fn predict(&mut self, _input: &ModelInput, _out: &mut Path) -> Result<(), PredictError> {
-        todo!()
+
+    /// On error `out.len` is set to 0, so a stale path is never mistaken for
+    /// a fresh one.
+    fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {
+        out.len = 0;
+        let n = input.t_obs;
+        if n < 2 {
+            return Err(PredictError::BadInput(
+                "constant velocity needs 2 observed ticks",
+            ));
+        }
+        if n > MAX_OBS || input.t_pred > MAX_PRED {
+            return Err(PredictError::BadInput("t_obs or t_pred beyond capacity"));
+        }
+        let dt = input.dt;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(PredictError::BadInput("dt must be positive"));
+        }
+        let (a, b) = (&input.y[n - 2], &input.y[n - 1]);
+        if !a.iter().chain(b).all(|v| v.is_finite()) {
+            return Err(PredictError::BadInput("non-finite observed pose"));
+        }
+
+        let pa = geom::iso_of7(a);
+        let pb = geom::iso_of7(b);
+        let d = pb.translation.vector - pa.translation.vector;
+        let v = Vector3::new(d.x / dt, 0.0, d.z / dt);
+        let omega = geom::wrap_pi(geom::yaw_of(&pb.rotation) - geom::yaw_of(&pa.rotation)) / dt;
+
+        let mut p = pb.translation.vector;
+        for k in 0..input.t_pred {
+            let turn = geom::yaw_rotation(omega * dt * (k + 1) as f32);
+            p += turn * (v * dt);
+            let q = (turn * pb.rotation).into_inner();
+            // One sign for all quaternions, as the window gives them.
+            let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+            let pose = [p.x, p.y, p.z, s * q.i, s * q.j, s * q.k, s * q.w];
+            if !pose.iter().all(|v| v.is_finite()) {
+                return Err(PredictError::BadOutput("non-finite predicted pose"));
+            }
+            out.poses[k] = pose;
+        }
+        for pose in &mut out.poses[input.t_pred..] {
+            *pose = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        }
+        out.len = input.t_pred;
+        Ok(())
     }
 }

@@ -1,0 +1,204 @@
+//! The constant-velocity fallback against hand-computed and analytic paths.
+
+use egonav::geom;
+use egonav::predict::cv::ConstantVelocity;
+use egonav::predict::{ModelInput, Path, Pose7, PredictError, Predictor};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+const DT: f32 = 0.5;
+
+fn input_of(poses: &[Pose7], t_pred: usize) -> ModelInput {
+    let mut m = ModelInput::zeroed(poses.len(), t_pred, DT);
+    m.y[..poses.len()].copy_from_slice(poses);
+    m
+}
+
+fn predict(m: &ModelInput) -> Result<Path, PredictError> {
+    let mut out = Path::default();
+    ConstantVelocity.predict(m, &mut out).map(|()| out)
+}
+
+fn pose(p: [f32; 3], yaw: f32) -> Pose7 {
+    let q = geom::yaw_rotation(yaw);
+    [p[0], p[1], p[2], q.i, q.j, q.k, q.w]
+}
+
+fn assert_close(a: f32, b: f32, tol: f32, what: &str) {
+    assert!((a - b).abs() <= tol, "{what}: {a} vs {b} (tol {tol})");
+}
+
+#[test]
+fn straight_walk_extrapolates_linearly() {
+    // 1.2 m/s forward: 0.6 m per 0.5 s tick.
+    let m = input_of(
+        &[
+            pose([0.0, 0.0, 0.0], 0.0),
+            pose([0.0, 0.0, 0.6], 0.0),
+            pose([0.0, 0.0, 1.2], 0.0),
+        ],
+        7,
+    );
+    let out = predict(&m).unwrap();
+    assert_eq!(out.len, 7);
+    let expected_z = [1.8, 2.4, 3.0, 3.6, 4.2, 4.8, 5.4];
+    for (p, z) in out.poses().iter().zip(expected_z) {
+        assert_close(p[0], 0.0, 1e-6, "x");
+        assert_close(p[1], 0.0, 1e-6, "y");
+        assert_close(p[2], z, 1e-5, "z");
+        assert_eq!(&p[3..], &[0.0, 0.0, 0.0, 1.0]);
+    }
+}
+
+#[test]
+fn diagonal_walk_holds_height_and_heading() {
+    // Heading 45° right, 0.3 m along x and z per tick; the height bobs and is
+    // held at the last tick's value (-0.01), not extrapolated.
+    let yaw = core::f32::consts::FRAC_PI_4;
+    let m = input_of(
+        &[pose([0.0, 0.02, 0.0], yaw), pose([0.3, -0.01, 0.3], yaw)],
+        4,
+    );
+    let out = predict(&m).unwrap();
+    assert_eq!(out.len, 4);
+    for (k, p) in out.poses().iter().enumerate() {
+        let s = 0.3 * (k + 2) as f32;
+        assert_close(p[0], s, 1e-5, "x");
+        assert_close(p[1], -0.01, 1e-6, "y");
+        assert_close(p[2], s, 1e-5, "z");
+        let q = geom::iso_of7(p).rotation;
+        assert_close(geom::yaw_of(&q), yaw, 1e-6, "yaw");
+    }
+}
+
+#[test]
+fn standing_still_stays_put() {
+    let still = pose([0.4, -0.1, 0.7], 0.3);
+    let m = input_of(&[still, still, still], 7);
+    let out = predict(&m).unwrap();
+    assert_eq!(out.len, 7);
+    for p in out.poses() {
+        for (a, b) in p.iter().zip(&still) {
+            assert_close(*a, *b, 1e-6, "pose");
+        }
+    }
+}
+
+/// A walker on a circle of radius `r` at speed `v`, starting at the origin
+/// heading +z; positive `v / r` turns right (towards +x, centre at (r, 0, 0)).
+fn on_circle(r: f32, omega: f32, t: f32) -> Isometry3<f32> {
+    let th = omega * t;
+    let p = if omega > 0.0 {
+        Vector3::new(r - r * th.cos(), 0.0, r * th.sin())
+    } else {
+        Vector3::new(-r + r * th.cos(), 0.0, -r * th.sin())
+    };
+    Isometry3::from_parts(Translation3::from(p), geom::yaw_rotation(th))
+}
+
+fn check_circle(r: f32, omega: f32) {
+    let obs: Vec<Pose7> = (0..3)
+        .map(|i| geom::pose7_of(&on_circle(r, omega, i as f32 * DT)))
+        .collect();
+    let out = predict(&input_of(&obs, 7)).unwrap();
+    for (k, p) in out.poses().iter().enumerate() {
+        let truth = on_circle(r, omega, (k + 3) as f32 * DT);
+        let got = geom::iso_of7(p);
+        let err = (got.translation.vector - truth.translation.vector).norm();
+        assert!(err < 1e-3, "step {k}: off the circle by {err} m");
+        let dist_to_centre =
+            (got.translation.vector - Vector3::new(r * omega.signum(), 0.0, 0.0)).norm();
+        assert_close(dist_to_centre, r, 1e-3, "radius");
+        assert!(
+            got.rotation.angle_to(&truth.rotation) < 1e-4,
+            "step {k} orientation"
+        );
+    }
+}
+
+#[test]
+fn constant_right_turn_continues_on_the_circle() {
+    // 1.2 m/s on a 4 m radius: 0.3 rad/s.
+    check_circle(4.0, 0.3);
+}
+
+#[test]
+fn constant_left_turn_continues_on_the_circle() {
+    check_circle(2.5, -0.48);
+}
+
+#[test]
+fn relative_input_from_a_moved_start_works() {
+    // The same turn, walked from a rotated and translated world pose, and
+    // observed late in the turn. The window hands over T0⁻¹ Ti; mapped back
+    // with T0 the prediction must match the world truth.
+    let world = Isometry3::from_parts(
+        Translation3::new(3.0, 0.1, -2.0),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 1.0),
+    );
+    let (r, omega, t_start) = (4.0, 0.3, 2.0);
+    let at = |t: f32| world * on_circle(r, omega, t);
+    let t0 = at(t_start);
+    let obs: Vec<Pose7> = (0..3)
+        .map(|i| geom::pose7_of(&(t0.inverse() * at(t_start + i as f32 * DT))))
+        .collect();
+    assert!(obs[0][..3].iter().all(|v| v.abs() < 1e-6));
+    let out = predict(&input_of(&obs, 7)).unwrap();
+    for (k, p) in out.poses().iter().enumerate() {
+        let got = t0 * geom::iso_of7(p);
+        let truth = at(t_start + (k + 3) as f32 * DT);
+        let err = (got.translation.vector - truth.translation.vector).norm();
+        assert!(err < 1e-3, "step {k}: {err} m");
+        assert!(got.rotation.angle_to(&truth.rotation) < 1e-4);
+        assert!(p[6] >= 0.0, "w >= 0 convention");
+    }
+}
+
+#[test]
+fn yaw_difference_wraps_across_pi() {
+    // Heading from just left of π to just right of −π is a small right turn,
+    // not a spin the other way round.
+    let a = pose([0.0, 0.0, 0.0], 3.1);
+    let b = pose([0.0, 0.0, -0.6], -3.1);
+    let out = predict(&input_of(&[a, b], 1)).unwrap();
+    let q = geom::iso_of7(&out.poses[0]).rotation;
+    let turned = geom::wrap_pi(geom::yaw_of(&q) - geom::yaw_of(&geom::iso_of7(&b).rotation));
+    assert_close(
+        turned,
+        2.0 * (core::f32::consts::PI - 3.1),
+        1e-4,
+        "turn per tick",
+    );
+}
+
+#[test]
+fn errors() {
+    let one = input_of(&[pose([0.0; 3], 0.0)], 7);
+    let mut out = Path::default();
+    out.len = 3;
+    assert!(matches!(
+        ConstantVelocity.predict(&one, &mut out),
+        Err(PredictError::BadInput(_))
+    ));
+    assert_eq!(out.len, 0, "no stale path on error");
+
+    let nan = input_of(&[pose([0.0; 3], 0.0), pose([f32::NAN, 0.0, 0.0], 0.0)], 7);
+    assert!(matches!(predict(&nan), Err(PredictError::BadInput(_))));
+
+    // Finite inputs whose velocity overflows f32.
+    let huge = input_of(
+        &[pose([-3e38, 0.0, 0.0], 0.0), pose([3e38, 0.0, 0.0], 0.0)],
+        7,
+    );
+    assert!(matches!(predict(&huge), Err(PredictError::BadOutput(_))));
+
+    let mut bad_dt = input_of(&[pose([0.0; 3], 0.0), pose([0.0, 0.0, 0.6], 0.0)], 7);
+    bad_dt.dt = 0.0;
+    assert!(matches!(predict(&bad_dt), Err(PredictError::BadInput(_))));
+}
+
+#[test]
+fn name_and_zero_length_path() {
+    assert_eq!(ConstantVelocity.name(), "constant-velocity");
+    let m = input_of(&[pose([0.0; 3], 0.0), pose([0.0, 0.0, 0.6], 0.0)], 0);
+    assert_eq!(predict(&m).unwrap().len, 0);
+}
