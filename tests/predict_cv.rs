@@ -173,8 +173,10 @@ fn yaw_difference_wraps_across_pi() {
 #[test]
 fn errors() {
     let one = input_of(&[pose([0.0; 3], 0.0)], 7);
-    let mut out = Path::default();
-    out.len = 3;
+    let mut out = Path {
+        len: 3,
+        ..Path::default()
+    };
     assert!(matches!(
         ConstantVelocity.predict(&one, &mut out),
         Err(PredictError::BadInput(_))

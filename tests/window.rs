@@ -352,7 +352,7 @@ fn people_keep_their_slot_across_ticks() {
     assert_eq!(m.people, 3);
     let ids = [7.0, 9.0, 3.0];
     let tick_ms = [0.0, 470.0, 1030.0];
-    for i in 0..3 {
+    for (i, &tick_ms) in tick_ms.iter().enumerate() {
         for (s, id) in ids.iter().enumerate() {
             let c = &m.centers[i][2 * s..2 * s + 2];
             let b = &m.boxes[i][4 * s..4 * s + 4];
@@ -362,11 +362,11 @@ fn people_keep_their_slot_across_ticks() {
                 assert!(c.iter().chain(b).chain(k).all(|v| *v == 0.0));
                 continue;
             }
-            assert_eq!(c, &[tick_ms[i], *id], "tick {i} slot {s}");
+            assert_eq!(c, &[tick_ms, *id], "tick {i} slot {s}");
             let h = if *id == 3.0 { 50.0 } else { 100.0 };
             assert_eq!(b, &[10.0, 20.0, 30.0, 20.0 + h]);
             assert_eq!(&k[0..2], &[0.0, 0.0], "conf 0 keypoint");
-            assert_eq!(&k[2..4], &[101.0, tick_ms[i]]);
+            assert_eq!(&k[2..4], &[101.0, tick_ms]);
             assert_eq!(&k[6..8], &[0.0, 0.0]);
         }
         // Unused slots are zero padded.
@@ -416,11 +416,11 @@ fn scene_codes_only_when_every_tick_has_one() {
             None => assert!(spans_gap, "t0 {t0}: codes were on every tick"),
             Some(s) => {
                 assert!(!spans_gap, "t0 {t0}: tick 1.0 had no code");
-                for i in 0..3 {
+                for (i, row) in s[..3].iter().enumerate() {
                     let tick_s = (*t0 as f32 * 1e-6) - 0.5 * (2 - i) as f32;
-                    assert_close(s[i][0], tick_s, 1e-6, "code[0]");
-                    assert_eq!(&s[i][1..4], &[1.0, 2.0, 3.0]);
-                    assert!(s[i][4..].iter().all(|v| *v == 0.0));
+                    assert_close(row[0], tick_s, 1e-6, "code[0]");
+                    assert_eq!(&row[1..4], &[1.0, 2.0, 3.0]);
+                    assert!(row[4..].iter().all(|v| *v == 0.0));
                 }
                 assert!(s[3..MAX_OBS].iter().all(|r| r.iter().all(|v| *v == 0.0)));
             }
@@ -541,7 +541,7 @@ fn never_panics_on_odd_input() {
             0 => t.saturating_sub(rng.next() % 200_000),
             1 => t,
             2 => t.saturating_add(rng.next() % 20_000_000),
-            9 if rng.next() % 20 == 0 => u64::MAX - rng.next() % 3,
+            9 if rng.next().is_multiple_of(20) => u64::MAX - rng.next() % 3,
             _ => t.saturating_add(rng.next() % 120_000),
         };
         let mut f = Frame::bare(
@@ -559,7 +559,7 @@ fn never_panics_on_odd_input() {
         }
         let n = (rng.next() % 5) as usize;
         f.semantics = code(&[rng.f(); 4][..n]);
-        let q = if rng.next() % 5 == 0 {
+        let q = if rng.next().is_multiple_of(5) {
             Quality((rng.next() % 64) as u8)
         } else {
             GOOD
@@ -576,7 +576,7 @@ fn never_panics_on_odd_input() {
             assert!(m.people <= 5 && m.degraded_ticks <= 3);
         }
         // Near the end of the clock nothing later can come: start a new stream.
-        if rng.next() % 500 == 0 || t > u64::MAX / 2 {
+        if rng.next().is_multiple_of(500) || t > u64::MAX / 2 {
             w.reset();
             t = 0;
         }

@@ -17,7 +17,7 @@ pub(super) fn finite_pose(p: &WearerPose) -> Option<Isometry3<f64>> {
         .chain(&p.orientation)
         .all(|v| v.is_finite());
     let n2: f32 = p.orientation.iter().map(|v| v * v).sum();
-    if !finite || !(n2 > 1e-12 && n2.is_finite()) {
+    if !(finite && n2 > 1e-12 && n2.is_finite()) {
         return None;
     }
     let iso = geom::iso_of(p).cast::<f64>();

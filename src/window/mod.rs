@@ -298,7 +298,7 @@ impl Window {
         let completed = match h.prev {
             None => {
                 // Only a tick exactly on the first frame can be built from it alone.
-                let on_tick = frame.t_us % period == 0;
+                let on_tick = frame.t_us.is_multiple_of(period);
                 if on_tick {
                     let s = &h.samples[cur];
                     let t = &mut h.ticks[(last_k % MAX_OBS as u64) as usize];
