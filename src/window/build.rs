@@ -13,7 +13,7 @@ const IDENTITY: Pose7 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
 /// `input`. The caller guarantees those ticks are in the ring.
 pub(super) fn fill(input: &mut ModelInput, ticks: &[Tick; MAX_OBS], last_k: u64, shape: &Shape) {
     let n = shape.t_obs;
-    let first_k = last_k + 1 - n as u64;
+    let first_k = last_k - (n as u64 - 1);
     let at = |i: usize| &ticks[((first_k + i as u64) % MAX_OBS as u64) as usize];
 
     input.t_obs = n;

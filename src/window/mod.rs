@@ -308,15 +308,15 @@ impl Window {
                     h.filled = 1;
                     h.last_k = last_k;
                 }
-                h.next_k = last_k + 1;
+                h.next_k = last_k.saturating_add(1);
                 on_tick
             }
             Some(p) if last_k >= h.next_k => {
-                let crossed = last_k - h.next_k + 1;
+                let crossed = (last_k - h.next_k).saturating_add(1);
                 // Ticks older than the observation are never read: skip them.
                 let first = h
                     .next_k
-                    .max((last_k + 1).saturating_sub(shape.t_obs as u64));
+                    .max(last_k.saturating_add(1).saturating_sub(shape.t_obs as u64));
                 let (prev, curs) = (&h.samples[p], &h.samples[cur]);
                 for k in first..=last_k {
                     let t_k = k * period;
@@ -329,9 +329,11 @@ impl Window {
                     let nearest = if before < after { prev } else { curs };
                     t.ctx.copy_from(&nearest.ctx, dim);
                 }
-                h.filled = (h.filled as u64 + crossed).min(MAX_OBS as u64) as usize;
+                h.filled = (h.filled as u64)
+                    .saturating_add(crossed)
+                    .min(MAX_OBS as u64) as usize;
                 h.last_k = last_k;
-                h.next_k = last_k + 1;
+                h.next_k = last_k.saturating_add(1);
                 true
             }
             Some(_) => false,
@@ -350,7 +352,9 @@ impl Window {
         &self.input
     }
 
-    /// Forgets the history (after a time or pose jump).
+    /// Forgets the history (after a time or pose jump). `push` already
+    /// restarts on the jump flags; this is for a new stream, whose clock may
+    /// start over, so the last frame time is forgotten too.
     pub fn reset(&mut self) {
         self.hist.restart();
         self.last_t_us = None;
