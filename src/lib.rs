@@ -15,6 +15,7 @@
 pub mod config;
 pub mod frame;
 pub mod geom;
+pub mod model;
 pub mod guide;
 pub mod predict;
 pub mod runtime;

@@ -1,0 +1,224 @@
+//! The model file (`.egm`) the trainer exports and the runtime loads: defined
+//! once here, used by both. Versioned, CRC-checked, and validated on load
+//! against the architecture its spec describes, so the engine can trust it.
+//!
+//! Layout: `MAGIC`, u16 LE version, u64 LE payload length, postcard payload
+//! (`ModelFile`), u32 LE CRC32 of the payload. Linear weights are stored
+//! `[out][in]` (PyTorch's layout; burn's `[in][out]` is transposed on export).
+
+pub mod arch;
+pub mod random;
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+pub use arch::{Fusion, Modality, ModelSpec, PosEncoding};
+
+pub const MAGIC: [u8; 8] = *b"EGONAVM\0";
+pub const VERSION: u16 = 1;
+
+/// One named weight tensor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Tensor {
+    /// Row-major f32 of the given shape.
+    F32 { shape: Vec<u32>, data: Vec<f32> },
+    /// A `[rows][cols]` matrix quantised symmetrically per row (output channel):
+    /// `w[r][c] ≈ data[r][c] · scales[r]`, data in [-127, 127].
+    I8 { rows: u32, cols: u32, data: Vec<i8>, scales: Vec<f32> },
+}
+
+impl Tensor {
+    pub fn shape(&self) -> Vec<u32> {
+        match self {
+            Tensor::F32 { shape, .. } => shape.clone(),
+            Tensor::I8 { rows, cols, .. } => vec![*rows, *cols],
+        }
+    }
+    pub fn bytes(&self) -> usize {
+        match self {
+            Tensor::F32 { data, .. } => data.len() * 4,
+            Tensor::I8 { data, scales, .. } => data.len() + scales.len() * 4,
+        }
+    }
+}
+
+/// Feature-wise normalisation of one input, from training-set statistics.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Norm {
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+}
+
+impl Norm {
+    pub fn identity(dim: usize) -> Self {
+        Norm { mean: vec![0.0; dim], std: vec![1.0; dim] }
+    }
+}
+
+/// Everything the runtime needs to run a trained model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelFile {
+    pub spec: ModelSpec,
+    /// Normalisation of the wearer poses Y (7), also used to de-normalise outputs.
+    pub norm_y: Norm,
+    /// Normalisation of each modality in `spec.modalities`, same order.
+    pub norm: Vec<Norm>,
+    pub tensors: BTreeMap<String, Tensor>,
+    /// What the model was trained on and how (free text for `models/README.md`).
+    pub provenance: String,
+}
+
+/// A model file that cannot be used: which file, and what is wrong.
+#[derive(Debug)]
+pub struct ModelError {
+    pub file: String,
+    pub msg: String,
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.file, self.msg)
+    }
+}
+
+impl std::error::Error for ModelError {}
+
+impl ModelFile {
+    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+        let payload = postcard::to_stdvec(self).map_err(|e| e.to_string())?;
+        let mut out = Vec::with_capacity(payload.len() + 22);
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&VERSION.to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(&payload);
+        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        Ok(out)
+    }
+
+    /// Decodes and validates; `name` is used in errors.
+    pub fn from_bytes(bytes: &[u8], name: &str) -> Result<ModelFile, ModelError> {
+        let err = |msg: String| ModelError { file: name.to_string(), msg };
+        if bytes.len() < 18 || bytes[..8] != MAGIC {
+            return Err(err("not an egonav model file (bad magic)".into()));
+        }
+        let version = u16::from_le_bytes([bytes[8], bytes[9]]);
+        if version != VERSION {
+            return Err(err(format!("model format version {version}, this build reads version {VERSION}")));
+        }
+        let len = u64::from_le_bytes(bytes[10..18].try_into().unwrap_or([0; 8]));
+        let body = &bytes[18..];
+        if (body.len() as u64) < len.saturating_add(4) {
+            return Err(err(format!("truncated: payload of {len} bytes announced, {} present", body.len().saturating_sub(4))));
+        }
+        let len = len as usize;
+        let payload = &body[..len];
+        let crc = u32::from_le_bytes(body[len..len + 4].try_into().unwrap_or([0; 4]));
+        if crc32fast::hash(payload) != crc {
+            return Err(err("CRC mismatch (file damaged)".into()));
+        }
+        let m: ModelFile = postcard::from_bytes(payload).map_err(|e| err(format!("cannot decode: {e}")))?;
+        m.validate().map_err(err)?;
+        Ok(m)
+    }
+
+    pub fn load(path: &Path) -> Result<ModelFile, ModelError> {
+        let name = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| ModelError { file: name.clone(), msg: format!("cannot read: {e}") })?;
+        ModelFile::from_bytes(&bytes, &name)
+    }
+
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        let name = path.display().to_string();
+        let bytes = self.to_bytes().map_err(|e| ModelError { file: name.clone(), msg: e })?;
+        std::fs::write(path, bytes).map_err(|e| ModelError { file: name, msg: format!("cannot write: {e}") })
+    }
+
+    /// Every tensor the spec implies is present with its shape, finite, and nothing else is there.
+    pub fn validate(&self) -> Result<(), String> {
+        self.spec.validate()?;
+        if self.norm_y.mean.len() != 7 || self.norm_y.std.len() != 7 {
+            return Err("norm_y: must have 7 means and 7 stds".into());
+        }
+        if self.norm.len() != self.spec.modalities.len() {
+            return Err(format!("norm: {} entries for {} modalities", self.norm.len(), self.spec.modalities.len()));
+        }
+        for (i, (n, m)) in self.norm.iter().zip(&self.spec.modalities).enumerate() {
+            let d = m.dim(self.spec.code_dim as usize);
+            if n.mean.len() != d || n.std.len() != d {
+                return Err(format!("norm[{i}] ({}): must have {d} means and stds", m.name()));
+            }
+        }
+        for n in std::iter::once(&self.norm_y).chain(&self.norm) {
+            if n.mean.iter().chain(&n.std).any(|v| !v.is_finite()) || n.std.iter().any(|&s| s <= 0.0) {
+                return Err("normalisation: non-finite mean/std or std ≤ 0".into());
+            }
+        }
+        let want = self.spec.tensor_shapes();
+        for (name, shape) in &want {
+            let t = self.tensors.get(name).ok_or_else(|| format!("tensor `{name}` missing"))?;
+            if &t.shape() != shape {
+                return Err(format!("tensor `{name}`: shape {:?}, expected {:?}", t.shape(), shape));
+            }
+            match t {
+                Tensor::F32 { shape, data } => {
+                    if data.len() != shape.iter().map(|&d| d as usize).product::<usize>() {
+                        return Err(format!("tensor `{name}`: {} values for shape {shape:?}", data.len()));
+                    }
+                    if data.iter().any(|v| !v.is_finite()) {
+                        return Err(format!("tensor `{name}`: non-finite weight"));
+                    }
+                }
+                Tensor::I8 { rows, cols, data, scales } => {
+                    if data.len() != (*rows as usize) * (*cols as usize) || scales.len() != *rows as usize {
+                        return Err(format!("tensor `{name}`: int8 data or scales of the wrong length"));
+                    }
+                    if data.contains(&i8::MIN) {
+                        return Err(format!("tensor `{name}`: int8 value -128 (must be in [-127, 127])"));
+                    }
+                    if scales.iter().any(|s| !s.is_finite() || *s < 0.0) {
+                        return Err(format!("tensor `{name}`: bad quantisation scale"));
+                    }
+                }
+            }
+        }
+        if let Some(extra) = self.tensors.keys().find(|k| !want.contains_key(*k)) {
+            return Err(format!("tensor `{extra}` is not part of this architecture"));
+        }
+        Ok(())
+    }
+
+    /// Bytes of weights (as stored).
+    pub fn weight_bytes(&self) -> usize {
+        self.tensors.values().map(Tensor::bytes).sum()
+    }
+
+    /// Quantises every linear weight matrix to int8 per output channel; biases,
+    /// LayerNorm parameters and positional tables stay f32.
+    pub fn quantized(&self) -> ModelFile {
+        let mut m = self.clone();
+        for (name, t) in m.tensors.iter_mut() {
+            if !arch::is_matrix(name) {
+                continue;
+            }
+            if let Tensor::F32 { shape, data } = t {
+                let (rows, cols) = (shape[0] as usize, shape[1] as usize);
+                let mut q = vec![0i8; rows * cols];
+                let mut scales = vec![0f32; rows];
+                for r in 0..rows {
+                    let row = &data[r * cols..(r + 1) * cols];
+                    let amax = row.iter().fold(0f32, |a, v| a.max(v.abs()));
+                    let s = if amax > 0.0 { amax / 127.0 } else { 0.0 };
+                    scales[r] = s;
+                    for c in 0..cols {
+                        q[r * cols + c] = if s > 0.0 { (row[c] / s).round().clamp(-127.0, 127.0) as i8 } else { 0 };
+                    }
+                }
+                *t = Tensor::I8 { rows: rows as u32, cols: cols as u32, data: q, scales };
+            }
+        }
+        m
+    }
+}
