@@ -1,11 +1,19 @@
 //! Validation of decoded frames, once, at the boundary.
 //!
-//! STUB: interface fixed, body to be written.
+//! Everything downstream (window, model, cues) trusts a frame that passed
+//! here, so every NaN, broken quaternion or impossible box becomes either a
+//! typed error naming the frame and field, or an accepted frame with a
+//! `Quality` flag saying what was repaired or is doubtful. Nothing panics and
+//! nothing allocates: this runs on every frame.
+
+use std::fmt;
 
 use serde::Deserialize;
 
 use crate::config::Invalid;
-use crate::frame::{Camera, Frame, Micros};
+use crate::frame::{
+    Camera, Frame, KEYPOINTS, MAX_MAP_CELLS, MAX_PEOPLE, Micros, Scene, SemanticClass, TrackState,
+};
 
 /// `[input]` section: what counts as a broken or degraded input stream.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -61,6 +69,9 @@ impl Quality {
     pub fn is_good(self) -> bool {
         self.0 == 0
     }
+    fn set(&mut self, flag: u8) {
+        self.0 |= flag;
+    }
 }
 
 /// A rejected frame: which frame, which field, what is wrong.
@@ -72,6 +83,11 @@ pub struct FrameError {
 }
 
 /// Path to a field of a frame, e.g. `people[2].keypoints[5].x`.
+///
+/// `name` is relative to the person when `person` is set; a `[]` in `name`
+/// is where `item` goes (`"keypoints[].x"` + 5 → `keypoints[5].x`), and an
+/// `item` without a `[]` is appended (`"pose.position"` + 1 → `pose.position[1]`).
+/// Kept `Copy` with a static name so an error costs no allocation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Field {
     pub name: &'static str,
@@ -79,34 +95,423 @@ pub struct Field {
     pub item: Option<u16>,
 }
 
+impl Field {
+    /// A top-level field, e.g. `t_us`.
+    pub const fn frame(name: &'static str) -> Field {
+        Field {
+            name,
+            person: None,
+            item: None,
+        }
+    }
+    /// An element of a top-level field, e.g. `pose.position[1]`.
+    pub const fn item(name: &'static str, item: u16) -> Field {
+        Field {
+            name,
+            person: None,
+            item: Some(item),
+        }
+    }
+    /// A field of person `person`, e.g. `people[1].track_id`.
+    pub const fn person(person: u8, name: &'static str) -> Field {
+        Field {
+            name,
+            person: Some(person),
+            item: None,
+        }
+    }
+    /// An element of a field of a person, e.g. `people[2].keypoints[5].x`.
+    pub const fn person_item(person: u8, name: &'static str, item: u16) -> Field {
+        Field {
+            name,
+            person: Some(person),
+            item: Some(item),
+        }
+    }
+}
+
+impl fmt::Display for Field {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(p) = self.person {
+            write!(f, "people[{p}].")?;
+        }
+        match (self.name.split_once("[]"), self.item) {
+            (Some((head, tail)), Some(i)) => write!(f, "{head}[{i}]{tail}"),
+            (Some((head, tail)), None) => write!(f, "{head}{tail}"),
+            (None, Some(i)) => write!(f, "{}[{i}]", self.name),
+            (None, None) => f.write_str(self.name),
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ErrorKind {
     NotFinite,
     ZeroQuaternion,
-    NonUnitQuaternion { norm: f32 },
-    TimeBackwards { prev_us: Micros },
+    NonUnitQuaternion {
+        norm: f32,
+    },
+    TimeBackwards {
+        prev_us: Micros,
+    },
     TimeRepeated,
-    DuplicateTrackId { id: u32 },
-    TooManyPeople { count: usize },
+    DuplicateTrackId {
+        id: u32,
+    },
+    TooManyPeople {
+        count: usize,
+    },
+    /// A value outside what the field can mean: a keypoint confidence outside
+    /// [0, 1], a centre or box more than an image size outside the image, a
+    /// scene code whose length is not the stream's code dim.
     OutOfRange,
+    /// `bbox` with `x_min > x_max` or `y_min > y_max`.
+    InvertedBox,
+    /// A scene map whose `width × height` is not its cell count (or exceeds `MAX_MAP_CELLS`).
+    MapShape {
+        width: u8,
+        height: u8,
+        cells: u16,
+    },
+    /// A semantic map cell that is not a `SemanticClass`.
+    BadSemanticClass {
+        value: u8,
+    },
 }
+
+impl FrameError {
+    fn new(index: u64, field: Field, kind: ErrorKind) -> Self {
+        FrameError { index, field, kind }
+    }
+}
+
+impl fmt::Display for FrameError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "frame {}: {}: ", self.index, self.field)?;
+        match self.kind {
+            ErrorKind::NotFinite => f.write_str("not finite"),
+            ErrorKind::ZeroQuaternion => f.write_str("zero quaternion"),
+            ErrorKind::NonUnitQuaternion { norm } => {
+                write!(f, "quaternion norm {norm} is too far from 1")
+            }
+            ErrorKind::TimeBackwards { prev_us } => {
+                write!(f, "time went backwards (previous frame at {prev_us} us)")
+            }
+            ErrorKind::TimeRepeated => f.write_str("same timestamp as the previous frame"),
+            ErrorKind::DuplicateTrackId { id } => write!(f, "track id {id} appears twice"),
+            ErrorKind::TooManyPeople { count } => {
+                write!(f, "{count} people, more than {MAX_PEOPLE}")
+            }
+            ErrorKind::OutOfRange => {
+                f.write_str("out of range")?;
+                // The field says which range was meant; spell it out for the log reader.
+                let hint = match self.field.name {
+                    "keypoints[].conf" => " (must be in [0, 1])",
+                    "center[]" | "bbox[]" => " (more than an image size outside the image)",
+                    "semantics.code" | "depth.code" => " (length is not the stream's code dim)",
+                    _ => "",
+                };
+                f.write_str(hint)
+            }
+            ErrorKind::InvertedBox => f.write_str("min corner beyond max corner"),
+            ErrorKind::MapShape {
+                width,
+                height,
+                cells,
+            } => write!(
+                f,
+                "{width} x {height} map with {cells} cells (at most {MAX_MAP_CELLS})"
+            ),
+            ErrorKind::BadSemanticClass { value } => write!(
+                f,
+                "{value} is not a semantic class (0..{})",
+                SemanticClass::COUNT
+            ),
+        }
+    }
+}
+
+impl std::error::Error for FrameError {}
+
+/// Below this |‖q‖ − 1| a quaternion counts as unit and is left alone, so
+/// quaternions rounded to ~6 digits in a text log do not flag every frame.
+const UNIT_EPS: f64 = 1e-5;
 
 /// Stateful checker for one input stream (remembers the previous frame).
 pub struct Validator {
-    _camera: Camera,
-    _cfg: InputConfig,
+    camera: Camera,
+    cfg: InputConfig,
+    code_dim: Option<usize>,
+    /// Time and position of the last accepted frame.
+    prev: Option<(Micros, [f32; 3])>,
 }
 
 impl Validator {
     pub fn new(camera: &Camera, cfg: &InputConfig) -> Self {
         Validator {
-            _camera: *camera,
-            _cfg: cfg.clone(),
+            camera: *camera,
+            cfg: cfg.clone(),
+            code_dim: None,
+            prev: None,
         }
     }
 
+    /// Also require every scene code to have exactly `k` floats (the
+    /// recording header's `code_dim`).
+    pub fn with_code_dim(mut self, k: usize) -> Self {
+        self.code_dim = Some(k);
+        self
+    }
+
+    /// Forgets the previous frame (e.g. when a new stream starts).
+    pub fn reset(&mut self) {
+        self.prev = None;
+    }
+
     /// Checks (and, for repairable problems, repairs) frame number `index`.
-    pub fn check(&mut self, _index: u64, _frame: &mut Frame) -> Result<Quality, FrameError> {
-        todo!("frame validation")
+    ///
+    /// All checks run before any repair, so a rejected frame is left as it
+    /// came and does not become the "previous frame" for the next check.
+    pub fn check(&mut self, index: u64, frame: &mut Frame) -> Result<Quality, FrameError> {
+        let err = |field: Field, kind: ErrorKind| Err(FrameError::new(index, field, kind));
+        let mut q = Quality::GOOD;
+
+        // Time.
+        let t = frame.t_us;
+        if let Some((prev_us, _)) = self.prev {
+            if t < prev_us {
+                return err(Field::frame("t_us"), ErrorKind::TimeBackwards { prev_us });
+            }
+            if t == prev_us {
+                return err(Field::frame("t_us"), ErrorKind::TimeRepeated);
+            }
+            if t - prev_us > u64::from(self.cfg.max_gap_ms) * 1000 {
+                q.set(Quality::TIME_JUMP);
+            }
+        }
+
+        // Pose.
+        let pose = &frame.pose;
+        for (i, v) in pose.position.iter().enumerate() {
+            if !v.is_finite() {
+                return err(Field::item("pose.position", i as u16), ErrorKind::NotFinite);
+            }
+        }
+        for (i, v) in pose.orientation.iter().enumerate() {
+            if !v.is_finite() {
+                return err(
+                    Field::item("pose.orientation", i as u16),
+                    ErrorKind::NotFinite,
+                );
+            }
+        }
+        // f64 so that huge but finite components cannot overflow the norm.
+        let norm = pose
+            .orientation
+            .iter()
+            .map(|&c| f64::from(c) * f64::from(c))
+            .sum::<f64>()
+            .sqrt();
+        if norm == 0.0 {
+            return err(Field::frame("pose.orientation"), ErrorKind::ZeroQuaternion);
+        }
+        let deviation = (norm - 1.0).abs();
+        if deviation > f64::from(self.cfg.quaternion_tolerance) {
+            return err(
+                Field::frame("pose.orientation"),
+                ErrorKind::NonUnitQuaternion { norm: norm as f32 },
+            );
+        }
+        let renormalise = deviation > UNIT_EPS.min(f64::from(self.cfg.quaternion_tolerance));
+
+        // People.
+        let people = &frame.people;
+        if people.len() > MAX_PEOPLE {
+            return err(
+                Field::frame("people"),
+                ErrorKind::TooManyPeople {
+                    count: people.len(),
+                },
+            );
+        }
+        let (w, h) = (self.camera.width as f32, self.camera.height as f32);
+        // "Far outside": more than one image size beyond an edge. A box or
+        // centre that far off is a detector bug, not a person at the edge.
+        let far = |v: f32, size: f32| v < -size || v > 2.0 * size;
+        for (p, person) in people.iter().enumerate() {
+            let pi = p as u8;
+            if let Some(dup) = people[..p].iter().find(|o| o.track_id == person.track_id) {
+                return err(
+                    Field::person(pi, "track_id"),
+                    ErrorKind::DuplicateTrackId { id: dup.track_id },
+                );
+            }
+            for (i, &v) in person.center.iter().enumerate() {
+                let field = Field::person_item(pi, "center[]", i as u16);
+                if !v.is_finite() {
+                    return err(field, ErrorKind::NotFinite);
+                }
+                if far(v, if i == 0 { w } else { h }) {
+                    return err(field, ErrorKind::OutOfRange);
+                }
+            }
+            for (i, &v) in person.bbox.iter().enumerate() {
+                let field = Field::person_item(pi, "bbox[]", i as u16);
+                if !v.is_finite() {
+                    return err(field, ErrorKind::NotFinite);
+                }
+                if far(v, if i % 2 == 0 { w } else { h }) {
+                    return err(field, ErrorKind::OutOfRange);
+                }
+            }
+            let b = person.bbox;
+            if b[0] > b[2] || b[1] > b[3] {
+                return err(Field::person(pi, "bbox"), ErrorKind::InvertedBox);
+            }
+            for (k, kp) in person.keypoints.iter().enumerate() {
+                let k = k as u16;
+                if !kp.x.is_finite() {
+                    return err(
+                        Field::person_item(pi, "keypoints[].x", k),
+                        ErrorKind::NotFinite,
+                    );
+                }
+                if !kp.y.is_finite() {
+                    return err(
+                        Field::person_item(pi, "keypoints[].y", k),
+                        ErrorKind::NotFinite,
+                    );
+                }
+                let conf = Field::person_item(pi, "keypoints[].conf", k);
+                if !kp.conf.is_finite() {
+                    return err(conf, ErrorKind::NotFinite);
+                }
+                if !(0.0..=1.0).contains(&kp.conf) {
+                    return err(conf, ErrorKind::OutOfRange);
+                }
+            }
+        }
+
+        // Scene.
+        check_scene(index, &frame.semantics, Channel::Semantics, self.code_dim)?;
+        check_scene(index, &frame.depth, Channel::Depth, self.code_dim)?;
+
+        // Accepted: from here on only repairs and flags.
+        if renormalise {
+            let inv = 1.0 / norm;
+            for c in frame.pose.orientation.iter_mut() {
+                *c = (f64::from(*c) * inv) as f32;
+            }
+            q.set(Quality::QUATERNION_RENORMALISED);
+        }
+        let inside = |x: f32, y: f32| (0.0..=w).contains(&x) && (0.0..=h).contains(&y);
+        for person in frame.people.iter_mut() {
+            for kp in person.keypoints.iter_mut() {
+                // A keypoint with confidence 0 is "not found"; its position means nothing.
+                if kp.conf > 0.0 && !inside(kp.x, kp.y) {
+                    kp.conf = 0.0;
+                    q.set(Quality::KEYPOINTS_CLIPPED);
+                }
+            }
+        }
+        match frame.pose.state {
+            TrackState::Tracking => {}
+            TrackState::Relocalising => q.set(Quality::RELOCALISING),
+            TrackState::Lost => q.set(Quality::LOST),
+        }
+        let pos = frame.pose.position;
+        if let Some((prev_us, prev_pos)) = self.prev {
+            let dt_s = (t - prev_us) as f64 * 1e-6;
+            let dist = pos
+                .iter()
+                .zip(prev_pos.iter())
+                .map(|(&a, &b)| {
+                    let d = f64::from(a) - f64::from(b);
+                    d * d
+                })
+                .sum::<f64>()
+                .sqrt();
+            if dist > f64::from(self.cfg.max_speed_mps) * dt_s {
+                q.set(Quality::POSE_JUMP);
+            }
+        }
+        self.prev = Some((t, pos));
+        Ok(q)
+    }
+}
+
+// Field indices are u8 (person) and u16 (item).
+const _: () = assert!(
+    MAX_PEOPLE <= u8::MAX as usize
+        && KEYPOINTS <= u16::MAX as usize
+        && crate::frame::MAX_CODE <= u16::MAX as usize
+        && MAX_MAP_CELLS <= u16::MAX as usize
+);
+
+#[derive(Clone, Copy)]
+enum Channel {
+    Semantics,
+    Depth,
+}
+
+impl Channel {
+    /// Field names per channel, static so errors stay `Copy`.
+    fn names(self) -> [&'static str; 4] {
+        match self {
+            Channel::Semantics => [
+                "semantics.code",
+                "semantics.code[]",
+                "semantics.cells",
+                "semantics.cells[]",
+            ],
+            Channel::Depth => ["depth.code", "depth.code[]", "depth.cells", "depth.cells[]"],
+        }
+    }
+}
+
+fn check_scene(
+    index: u64,
+    scene: &Scene,
+    channel: Channel,
+    code_dim: Option<usize>,
+) -> Result<(), FrameError> {
+    let [code, code_item, cells, cells_item] = channel.names();
+    let err = |field: Field, kind: ErrorKind| Err(FrameError::new(index, field, kind));
+    match scene {
+        Scene::Absent => Ok(()),
+        Scene::Code(v) => {
+            for (i, c) in v.iter().enumerate() {
+                if !c.is_finite() {
+                    return err(Field::item(code_item, i as u16), ErrorKind::NotFinite);
+                }
+            }
+            match code_dim {
+                Some(k) if v.len() != k => err(Field::frame(code), ErrorKind::OutOfRange),
+                _ => Ok(()),
+            }
+        }
+        Scene::Map(m) => {
+            let n = usize::from(m.width) * usize::from(m.height);
+            if n != m.cells.len() || n > MAX_MAP_CELLS {
+                return err(
+                    Field::frame(cells),
+                    ErrorKind::MapShape {
+                        width: m.width,
+                        height: m.height,
+                        cells: m.cells.len() as u16,
+                    },
+                );
+            }
+            if let Channel::Semantics = channel {
+                if let Some(i) = m.cells.iter().position(|&c| c >= SemanticClass::COUNT) {
+                    return err(
+                        Field::item(cells_item, i as u16),
+                        ErrorKind::BadSemanticClass { value: m.cells[i] },
+                    );
+                }
+            }
+            // Depth cells: every u8 is meaningful (0.1 m steps, 255 = no return).
+            Ok(())
+        }
     }
 }
