@@ -195,7 +195,9 @@ fn slightly_non_unit_quaternion_is_renormalised() {
 fn unit_quaternion_up_to_rounding_is_not_flagged() {
     let mut v = validator();
     let mut f = frame(1, 0);
-    f.pose.orientation = [0.0, 0.0, 0.707107, 0.707107];
+    // A 90° yaw as a text log rounds it to 6 digits (‖q‖ − 1 ≈ 4e-7).
+    let h = (std::f32::consts::FRAC_1_SQRT_2 * 1e6).round() / 1e6;
+    f.pose.orientation = [0.0, 0.0, h, h];
     assert_eq!(v.check(0, &mut f), Ok(Quality::GOOD));
 }
 

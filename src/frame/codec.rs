@@ -564,10 +564,10 @@ fn decode_record(rec: &mut [u8], out: &mut Frame) -> Result<(), CodecErrorKind> 
     }
     // postcard would only say "custom serde error" for a list longer than the
     // heapless Vec; name the problem instead.
-    if let Some(count) = people_count(body) {
-        if count > MAX_PEOPLE as u64 {
-            return Err(CodecErrorKind::TooManyPeople { count });
-        }
+    if let Some(count) = people_count(body)
+        && count > MAX_PEOPLE as u64
+    {
+        return Err(CodecErrorKind::TooManyPeople { count });
     }
     match postcard::take_from_bytes::<Frame>(body) {
         Ok((frame, [])) => {

@@ -502,13 +502,13 @@ fn check_scene(
                     },
                 );
             }
-            if let Channel::Semantics = channel {
-                if let Some(i) = m.cells.iter().position(|&c| c >= SemanticClass::COUNT) {
-                    return err(
-                        Field::item(cells_item, i as u16),
-                        ErrorKind::BadSemanticClass { value: m.cells[i] },
-                    );
-                }
+            if let Channel::Semantics = channel
+                && let Some(i) = m.cells.iter().position(|&c| c >= SemanticClass::COUNT)
+            {
+                return err(
+                    Field::item(cells_item, i as u16),
+                    ErrorKind::BadSemanticClass { value: m.cells[i] },
+                );
             }
             // Depth cells: every u8 is meaningful (0.1 m steps, 255 = no return).
             Ok(())
