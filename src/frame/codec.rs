@@ -370,6 +370,9 @@ pub struct RecordingReader<R: Read> {
 }
 
 impl<R: Read> RecordingReader<R> {
+    /// Reads and checks the header. `r` needs no `BufReader`: the reader
+    /// buffers itself. Any I/O error here (including a socket read timeout)
+    /// is returned; a live caller reconnects.
     pub fn open(r: R) -> Result<Self, CodecError> {
         let mut input = Input {
             r,
