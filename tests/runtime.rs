@@ -39,6 +39,7 @@ fn replay_on_the_recorded_clock_is_byte_for_byte_deterministic() {
     assert!(r1.predict.predictions >= 30, "{} predictions", r1.predict.predictions);
     assert!(!out1.is_empty());
     assert_eq!(out1, out2, "two replays of the same recording differ");
+    assert_eq!(r1.predict.predictions, r2.predict.predictions);
     assert_eq!(r1.ingest.dropped, 0, "a fast replay never drops frames");
     assert_eq!(r1.ingest.frames_read, 300);
     assert_eq!(r1.predict.frames, r1.ingest.accepted);
