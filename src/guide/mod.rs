@@ -1,32 +1,184 @@
 //! Guidance: from predicted paths and hazards to the cue state machine of
-//! `../shared/notes/cues.md`.
+//! `shared/notes/cues.md` (v1: states and transitions; rendering them as
+//! haptics and audio is a later stage).
 //!
-//! STUB: interface fixed, body to be written.
+//! Why a single state machine fed by three calls: frames arrive at camera rate
+//! and carry hazards and liveness, predictions arrive at 2 Hz and carry the
+//! direction, and timeouts must fire even when nothing arrives. Each call
+//! first runs time forward to `now`, firing every timeout at the exact moment
+//! it expires (so a replay gives identical events whatever the call pattern),
+//! then applies its input, then settles the state by priority:
+//!
+//! FAIL > STOP > UNCERTAIN > WAIT > ON / BEAR / TURN / BACK.
+//!
+//! * FAIL: no frame, or no prediction, for `fail_after_s`; left when both have
+//!   kept arriving for `fail_recover_s`. A prediction counts as input even if
+//!   the predictor failed: FAIL means the pipeline has stalled, while bad
+//!   content is UNCERTAIN. The guide starts in FAIL, so it points nowhere
+//!   before it has input and a prediction.
+//! * STOP: a depth return closer than `stop_free_m` ahead, or a person in the
+//!   path with time to contact below `stop_ttc_s`; held until no frame has
+//!   shown a hazard for `stop_clear_s`.
+//! * UNCERTAIN: `uncertain_after` bad predictions in a row (degraded input
+//!   ticks or frames with an unusable pose, predictor failure, or a path that
+//!   fails sanity: non-finite, or faster than `max_path_speed_mps`); left after
+//!   `certain_after` good ones. Also shown when no direction is known yet.
+//! * WAIT: predicted travel over the horizon below `wait_travel_m`; left when
+//!   it reaches `wait_leave_m` (a small hysteresis band not in the spec, so a
+//!   walker shuffling at the threshold does not flap).
+//! * Directional zones: see `zone` (hysteresis, urgency and pulse boundaries).
+//!
+//! Events are emitted on every state change, and on a side change within a
+//! directional zone; only directional events carry a bearing.
+
+mod bearing;
+mod hazard;
+mod zone;
 
 use serde::Deserialize;
 
-use crate::config::Invalid;
+use crate::config::{Invalid, in_range};
 use crate::frame::validate::Quality;
-use crate::frame::{Frame, Micros};
+use crate::frame::{Camera, Frame, Micros};
+use crate::geom::{iso_of, yaw_of};
 use crate::predict::{ModelInput, Path};
 
-/// `[cues]` section.
+use bearing::{AimParams, Heading, aim};
+use hazard::{LoomParams, Looming, free_path_m};
+use zone::{Change, Thresholds, Zones};
+
+/// `[cues]` section. Defaults are the target spec of `cues.md`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CueConfig {
     /// ON zone half-width on entry, degrees (user setting, 5–20).
     pub on_axis_deg: f32,
+    /// ON is left above this, degrees; also where BEAR starts.
+    pub on_axis_leave_deg: f32,
+    /// TURN starts here, degrees.
+    pub turn_deg: f32,
+    /// BACK is entered above this, degrees.
+    pub back_deg: f32,
+    /// BACK is left below this, degrees.
+    pub back_leave_deg: f32,
+    /// Lowering urgency needs this long in the less urgent zone, seconds.
+    pub lower_hold_s: f32,
+    /// FAIL after this long without a frame or without a prediction, seconds.
+    pub fail_after_s: f32,
+    /// FAIL is left after input has kept arriving this long, seconds.
+    pub fail_recover_s: f32,
+    /// STOP when the free path ahead is shorter, metres.
+    pub stop_free_m: f32,
+    /// STOP when a person in the path would be reached sooner, seconds.
+    pub stop_ttc_s: f32,
+    /// STOP is left after this long without a hazard, seconds.
+    pub stop_clear_s: f32,
+    /// Bad predictions in a row that make the guide UNCERTAIN.
+    pub uncertain_after: u32,
+    /// Good predictions in a row that end UNCERTAIN.
+    pub certain_after: u32,
+    /// A path implying a faster walk is implausible, metres per second.
+    pub max_path_speed_mps: f32,
+    /// WAIT when the predicted travel over the horizon is shorter, metres.
+    pub wait_travel_m: f32,
+    /// WAIT is left when the predicted travel reaches this, metres.
+    pub wait_leave_m: f32,
+    /// Weight of the newest prediction in the circular average of the bearing (1 = none).
+    pub bearing_smoothing: f32,
+    /// Aim at the first waypoint this many seconds of walking ahead...
+    pub lookahead_s: f32,
+    /// ...but at least this far, metres...
+    pub lookahead_min_m: f32,
+    /// ...and at most this far, metres.
+    pub lookahead_max_m: f32,
+    /// Fraction of the image width, centred, where a person counts as in the path.
+    pub path_band: f32,
+    /// Fraction of the depth map width, centred, searched for the free path.
+    pub depth_band: f32,
+    /// History used to fit a track's looming, seconds.
+    pub ttc_window_s: f32,
+    /// Least history needed before a time to contact is trusted, seconds.
+    pub ttc_min_span_s: f32,
 }
 
 impl Default for CueConfig {
     fn default() -> Self {
-        CueConfig { on_axis_deg: 10.0 }
+        CueConfig {
+            on_axis_deg: 10.0,
+            on_axis_leave_deg: 20.0,
+            turn_deg: 45.0,
+            back_deg: 110.0,
+            back_leave_deg: 100.0,
+            lower_hold_s: 1.0,
+            fail_after_s: 1.0,
+            fail_recover_s: 1.0,
+            stop_free_m: 1.5,
+            stop_ttc_s: 2.0,
+            stop_clear_s: 1.0,
+            uncertain_after: 2,
+            certain_after: 2,
+            max_path_speed_mps: 3.0,
+            wait_travel_m: 0.5,
+            wait_leave_m: 0.75,
+            bearing_smoothing: 0.5,
+            lookahead_s: 1.5,
+            lookahead_min_m: 1.0,
+            lookahead_max_m: 3.0,
+            path_band: 0.4,
+            depth_band: 0.2,
+            ttc_window_s: 0.5,
+            ttc_min_span_s: 0.3,
+        }
     }
 }
 
 impl CueConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
-        crate::config::in_range("on_axis_deg", self.on_axis_deg, 5.0, 20.0)
+        in_range("on_axis_deg", self.on_axis_deg, 5.0, 20.0)?;
+        in_range("turn_deg", self.turn_deg, 25.0, 90.0)?;
+        in_range(
+            "on_axis_leave_deg",
+            self.on_axis_leave_deg,
+            self.on_axis_deg,
+            self.turn_deg - 5.0,
+        )?;
+        in_range("back_deg", self.back_deg, self.turn_deg + 10.0, 170.0)?;
+        in_range(
+            "back_leave_deg",
+            self.back_leave_deg,
+            self.turn_deg + 5.0,
+            self.back_deg,
+        )?;
+        in_range("lower_hold_s", self.lower_hold_s, 0.0, 5.0)?;
+        in_range("fail_after_s", self.fail_after_s, 0.1, 10.0)?;
+        in_range("fail_recover_s", self.fail_recover_s, 0.0, 10.0)?;
+        in_range("stop_free_m", self.stop_free_m, 0.3, 5.0)?;
+        in_range("stop_ttc_s", self.stop_ttc_s, 0.5, 10.0)?;
+        in_range("stop_clear_s", self.stop_clear_s, 0.1, 10.0)?;
+        in_range("uncertain_after", self.uncertain_after, 1, 10)?;
+        in_range("certain_after", self.certain_after, 1, 10)?;
+        in_range("max_path_speed_mps", self.max_path_speed_mps, 1.0, 10.0)?;
+        in_range("wait_travel_m", self.wait_travel_m, 0.1, 3.0)?;
+        in_range("wait_leave_m", self.wait_leave_m, self.wait_travel_m, 5.0)?;
+        in_range("bearing_smoothing", self.bearing_smoothing, 0.05, 1.0)?;
+        in_range("lookahead_s", self.lookahead_s, 0.5, 5.0)?;
+        in_range("lookahead_min_m", self.lookahead_min_m, 0.3, 5.0)?;
+        in_range(
+            "lookahead_max_m",
+            self.lookahead_max_m,
+            self.lookahead_min_m,
+            10.0,
+        )?;
+        in_range("path_band", self.path_band, 0.05, 1.0)?;
+        in_range("depth_band", self.depth_band, 0.05, 1.0)?;
+        in_range("ttc_window_s", self.ttc_window_s, 0.2, 2.0)?;
+        in_range(
+            "ttc_min_span_s",
+            self.ttc_min_span_s,
+            0.1,
+            self.ttc_window_s,
+        )?;
+        Ok(())
     }
 }
 
@@ -85,38 +237,371 @@ pub struct CueEvent {
     pub reason: &'static str,
 }
 
-/// Events produced by one call.
+/// Events produced by one call. Should one call ever produce more (a very
+/// late `on_time` after many expiries), the oldest are dropped, so the last
+/// event always tells the state the guide is in.
 pub type Events = heapless::Vec<CueEvent, 8>;
 
+/// Bounds the timeouts fired by one call, so no input can make it spin.
+const MAX_STEPS: usize = 64;
+
+fn micros(s: f32) -> Micros {
+    if s.is_finite() && s > 0.0 {
+        (s as f64 * 1e6).round() as Micros
+    } else {
+        0
+    }
+}
+
+fn push(out: &mut Events, ev: CueEvent) {
+    if out.is_full() {
+        out.remove(0);
+    }
+    let _ = out.push(ev);
+}
+
 pub struct Guide {
+    cfg: CueConfig,
+    th: Thresholds,
+    aim: AimParams,
+    loom: LoomParams,
+    camera: Camera,
+    fail_after_us: Micros,
+    fail_recover_us: Micros,
+    stop_clear_us: Micros,
+
     state: CueState,
+    /// Time of the last call or fired timeout; time never runs backwards.
+    clock: Micros,
+
+    last_frame: Option<Micros>,
+    last_pred: Option<Micros>,
+    failing: bool,
+    fail_reason: &'static str,
+    /// While failing: since when frames and predictions both arrive again.
+    recover_since: Option<Micros>,
+
+    looming: Looming,
+    stop_until: Option<Micros>,
+    stop_reason: &'static str,
+
+    /// A frame with an unusable pose arrived since the last prediction.
+    frame_degraded: bool,
+    bad_run: u32,
+    good_run: u32,
+    uncertain: bool,
+    uncertain_reason: &'static str,
+    waiting: bool,
+
+    heading: Heading,
+    zones: Option<Zones>,
 }
 
 impl Guide {
-    pub fn new(_cfg: &CueConfig) -> Self {
+    /// A guide for the default camera (480 × 270).
+    pub fn new(cfg: &CueConfig) -> Self {
+        Guide::with_camera(cfg, &Camera::default())
+    }
+
+    /// A guide for a given camera (its image size places the path band).
+    pub fn with_camera(cfg: &CueConfig, camera: &Camera) -> Self {
         Guide {
+            th: Thresholds {
+                on_enter: cfg.on_axis_deg,
+                on_leave: cfg.on_axis_leave_deg,
+                turn: cfg.turn_deg,
+                back_enter: cfg.back_deg,
+                back_leave: cfg.back_leave_deg,
+                lower_hold_us: micros(cfg.lower_hold_s),
+            },
+            aim: AimParams {
+                lookahead_s: cfg.lookahead_s,
+                lookahead_min_m: cfg.lookahead_min_m,
+                lookahead_max_m: cfg.lookahead_max_m,
+                max_speed_mps: cfg.max_path_speed_mps,
+            },
+            loom: LoomParams {
+                window_us: micros(cfg.ttc_window_s),
+                min_span_us: micros(cfg.ttc_min_span_s),
+                path_band: cfg.path_band,
+            },
+            camera: *camera,
+            fail_after_us: micros(cfg.fail_after_s),
+            fail_recover_us: micros(cfg.fail_recover_s),
+            stop_clear_us: micros(cfg.stop_clear_s),
+            cfg: cfg.clone(),
             state: CueState::Fail,
+            clock: 0,
+            last_frame: None,
+            last_pred: None,
+            failing: true,
+            fail_reason: "no input yet",
+            recover_since: None,
+            looming: Looming::new(),
+            stop_until: None,
+            stop_reason: "",
+            frame_degraded: false,
+            bad_run: 0,
+            good_run: 0,
+            uncertain: false,
+            uncertain_reason: "",
+            waiting: false,
+            heading: Heading::new(),
+            zones: None,
         }
     }
+
     pub fn state(&self) -> CueState {
         self.state
     }
-    /// Every accepted frame (liveness, hazards from looming people and depth).
-    pub fn on_frame(&mut self, _now: Micros, _frame: &Frame, _quality: Quality, _out: &mut Events) {
-        todo!()
+
+    /// The current target bearing, degrees, positive right; only in directional states.
+    pub fn bearing_deg(&self) -> Option<f32> {
+        if self.state.is_directional() {
+            self.heading.bearing().map(f32::to_degrees)
+        } else {
+            None
+        }
     }
+
+    /// Every accepted frame (liveness, hazards from looming people and depth).
+    pub fn on_frame(&mut self, now: Micros, frame: &Frame, quality: Quality, out: &mut Events) {
+        let now = self.advance(now, out);
+        self.last_frame = Some(now);
+        if quality.pose_unusable() {
+            self.frame_degraded = true;
+        } else {
+            let yaw = yaw_of(&iso_of(&frame.pose).rotation);
+            self.heading.on_pose(frame.t_us, yaw);
+        }
+        let ttc = self
+            .looming
+            .observe(&self.loom, &self.camera, frame.t_us, &frame.people);
+        let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
+        let hazard = if free.is_some_and(|d| d < self.cfg.stop_free_m) {
+            Some("obstacle ahead")
+        } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s) {
+            Some("person approaching")
+        } else {
+            None
+        };
+        if let Some(why) = hazard {
+            self.stop_until = Some(now.saturating_add(self.stop_clear_us));
+            self.stop_reason = why;
+        }
+        self.note_live(now);
+        self.settle(now, out);
+    }
+
     /// Every prediction; `path` is None when the predictor failed.
     pub fn on_prediction(
         &mut self,
-        _now: Micros,
-        _input: &ModelInput,
-        _path: Option<&Path>,
-        _out: &mut Events,
+        now: Micros,
+        input: &ModelInput,
+        path: Option<&Path>,
+        out: &mut Events,
     ) {
-        todo!()
+        let now = self.advance(now, out);
+        self.last_pred = Some(now);
+        let verdict = if input.degraded_ticks > 0 || self.frame_degraded {
+            Err("degraded input")
+        } else {
+            match path {
+                None => Err("prediction failed"),
+                Some(p) => aim(&self.aim, input, p),
+            }
+        };
+        self.frame_degraded = false;
+        match verdict {
+            Ok(a) => {
+                self.good_run = self.good_run.saturating_add(1);
+                self.bad_run = 0;
+                if self.uncertain && self.good_run >= self.cfg.certain_after {
+                    self.uncertain = false;
+                }
+                let limit = if self.waiting {
+                    self.cfg.wait_leave_m
+                } else {
+                    self.cfg.wait_travel_m
+                };
+                self.waiting = a.travel_m < limit;
+                if self.waiting {
+                    // Where the walker was heading before standing still says
+                    // little about where they will go next.
+                    self.heading.forget();
+                } else if a.has_direction() {
+                    self.heading
+                        .on_aim(input.t0_us, a.bearing, self.cfg.bearing_smoothing);
+                }
+            }
+            Err(why) => {
+                self.bad_run = self.bad_run.saturating_add(1);
+                self.good_run = 0;
+                if !self.uncertain && self.bad_run >= self.cfg.uncertain_after {
+                    self.uncertain = true;
+                    self.uncertain_reason = why;
+                }
+            }
+        }
+        self.note_live(now);
+        self.settle(now, out);
     }
+
     /// Time passing, with or without input (timeouts such as FAIL).
-    pub fn on_time(&mut self, _now: Micros, _out: &mut Events) {
-        todo!()
+    pub fn on_time(&mut self, now: Micros, out: &mut Events) {
+        self.advance(now, out);
+    }
+
+    /// Fires every timeout up to `now` at its own time; returns `now`, held
+    /// back to the clock if it ran backwards.
+    fn advance(&mut self, now: Micros, out: &mut Events) -> Micros {
+        let now = now.max(self.clock);
+        for _ in 0..MAX_STEPS {
+            match self.next_deadline() {
+                Some(d) if d <= now => self.fire(d.max(self.clock), out),
+                _ => break,
+            }
+        }
+        self.clock = now;
+        now
+    }
+
+    fn stale(&self, t: Micros) -> bool {
+        match (self.last_frame, self.last_pred) {
+            (Some(f), Some(p)) => t.saturating_sub(f.min(p)) >= self.fail_after_us,
+            _ => true,
+        }
+    }
+
+    fn stale_at(&self) -> Option<Micros> {
+        let (f, p) = (self.last_frame?, self.last_pred?);
+        Some(f.min(p).saturating_add(self.fail_after_us))
+    }
+
+    fn next_deadline(&self) -> Option<Micros> {
+        let mut next: Option<Micros> = None;
+        let mut consider = |t: Option<Micros>| {
+            if let Some(t) = t {
+                next = Some(next.map_or(t, |n| n.min(t)));
+            }
+        };
+        if !self.failing || self.recover_since.is_some() {
+            consider(self.stale_at());
+        }
+        if self.failing {
+            consider(
+                self.recover_since
+                    .map(|s| s.saturating_add(self.fail_recover_us)),
+            );
+        }
+        consider(self.stop_until);
+        if let Some(z) = &self.zones {
+            consider(z.due(&self.th));
+        }
+        next
+    }
+
+    fn fire(&mut self, t: Micros, out: &mut Events) {
+        self.clock = t;
+        if !self.failing {
+            if self.stale(t) {
+                self.failing = true;
+                self.recover_since = None;
+                let frames = self
+                    .last_frame
+                    .is_none_or(|f| t - f.min(t) >= self.fail_after_us);
+                let preds = self
+                    .last_pred
+                    .is_none_or(|p| t - p.min(t) >= self.fail_after_us);
+                self.fail_reason = match (frames, preds) {
+                    (true, true) => "no input",
+                    (true, false) => "no frames",
+                    _ => "no predictions",
+                };
+                self.heading.forget();
+            }
+        } else if let Some(since) = self.recover_since {
+            if self.stale(t) {
+                self.recover_since = None;
+            } else if t >= since.saturating_add(self.fail_recover_us) {
+                self.failing = false;
+                self.recover_since = None;
+            }
+        }
+        if self.stop_until.is_some_and(|u| u <= t) {
+            self.stop_until = None;
+        }
+        self.settle(t, out);
+    }
+
+    fn note_live(&mut self, now: Micros) {
+        if self.failing && self.recover_since.is_none() && !self.stale(now) {
+            self.recover_since = Some(now);
+        }
+    }
+
+    /// Puts the guide in the state its conditions ask for at `t`.
+    fn settle(&mut self, t: Micros, out: &mut Events) {
+        let top = if self.failing {
+            Some((CueState::Fail, self.fail_reason))
+        } else if self.stop_until.is_some_and(|u| t < u) {
+            Some((CueState::Stop, self.stop_reason))
+        } else if self.uncertain {
+            Some((CueState::Uncertain, self.uncertain_reason))
+        } else if self.waiting {
+            Some((CueState::Wait, "standing still"))
+        } else {
+            None
+        };
+        let bearing = self.heading.bearing().map(f32::to_degrees);
+        let (state, b, reason) = match (top, bearing) {
+            (Some((s, why)), _) => {
+                self.zones = None;
+                (s, None, why)
+            }
+            (None, None) => {
+                self.zones = None;
+                (CueState::Uncertain, None, "no direction")
+            }
+            (None, Some(b)) => match &mut self.zones {
+                None => {
+                    let z = Zones::start(&self.th, b, t);
+                    self.zones = Some(z);
+                    (z.shown.zone, Some(b), "direction")
+                }
+                Some(z) => match z.update(&self.th, b, t) {
+                    Some(change) => {
+                        let why = match change {
+                            Change::Zone => "bearing zone changed",
+                            Change::Side => "bearing side changed",
+                        };
+                        self.state = z.shown.zone;
+                        push(
+                            out,
+                            CueEvent {
+                                t_us: t,
+                                state: self.state,
+                                bearing_deg: Some(b),
+                                reason: why,
+                            },
+                        );
+                        return;
+                    }
+                    None => return,
+                },
+            },
+        };
+        if state != self.state {
+            self.state = state;
+            push(
+                out,
+                CueEvent {
+                    t_us: t,
+                    state,
+                    bearing_deg: b,
+                    reason,
+                },
+            );
+        }
     }
 }

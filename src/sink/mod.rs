@@ -1,6 +1,10 @@
 //! Cue outputs behind one trait.
 //!
-//! STUB: interface fixed, body to be written.
+//! `JsonLines` is the log and replay format: one JSON object per cue, written
+//! by hand with `write!` so emitting allocates nothing and the text is
+//! byte-for-byte deterministic (time as exact integer microseconds printed as
+//! seconds, bearing to 0.1°, `null` when there is none), which lets recorded
+//! runs be diffed.
 
 use std::io::{self, Write};
 
@@ -35,10 +39,40 @@ impl<W: Write> JsonLines<W> {
 }
 
 impl<W: Write> CueSink for JsonLines<W> {
-    fn emit(&mut self, _ev: &CueEvent) -> io::Result<()> {
-        todo!()
+    fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
+        let w = &mut self.w;
+        write!(
+            w,
+            "{{\"t\":{}.{:06},\"state\":\"{}\",\"bearing_deg\":",
+            ev.t_us / 1_000_000,
+            ev.t_us % 1_000_000,
+            ev.state.name()
+        )?;
+        match ev.bearing_deg {
+            // JSON has no NaN; a bearing that rounds to zero prints without a sign.
+            Some(b) if b.is_finite() => {
+                let b = if b.abs() < 0.05 { 0.0 } else { b };
+                write!(w, "{b:.1}")?
+            }
+            _ => w.write_all(b"null")?,
+        }
+        w.write_all(b",\"reason\":\"")?;
+        write_escaped(w, ev.reason)?;
+        w.write_all(b"\"}\n")
     }
     fn flush(&mut self) -> io::Result<()> {
         self.w.flush()
     }
+}
+
+fn write_escaped<W: Write>(w: &mut W, s: &str) -> io::Result<()> {
+    for c in s.chars() {
+        match c {
+            '"' => w.write_all(b"\\\"")?,
+            '\\' => w.write_all(b"\\\\")?,
+            c if (c as u32) < 0x20 => write!(w, "\\u{:04x}", c as u32)?,
+            c => write!(w, "{c}")?,
+        }
+    }
+    Ok(())
 }

@@ -1,0 +1,223 @@
+//! Hazards that make the guide STOP: a person on a collision course (time to
+//! contact from looming) and an obstacle close ahead (depth map).
+//!
+//! Separate from the state machine because it runs at camera rate on every
+//! frame and keeps per-track history; everything is fixed capacity so a frame
+//! costs no allocation.
+//!
+//! Time to contact: for a track, the box height h grows as the distance
+//! shrinks, and ttc = h / (dh/dt) = 1 / (d ln h / dt). The slope is a least
+//! squares fit of ln h over the last `ttc_window_s` (needing at least
+//! `ttc_min_span_s` of history), so single-frame jitter of the box does not
+//! fire. When the box touches the top or bottom image edge its height stops
+//! growing, so the fit then uses the box width instead. Only people whose box
+//! centre lies in a central band of the image (`path_band`, default the middle
+//! 40 %) count: a chest camera faces the walking direction, and someone at
+//! the image edge is passing by, not in the way.
+//!
+//! Free path: the nearest depth return in the central `depth_band` columns
+//! (default the middle 20 %, about shoulder width at 1.5 m with the default
+//! 120° lens) of the lower half of the depth map. When a semantic map of the
+//! same size is present, its floor cells are skipped, since a pitched chest
+//! camera sees the floor itself closer than 1.5 m at the bottom rows. No
+//! depth, or no return in that region, means unknown: no STOP from it.
+
+use crate::frame::{
+    Camera, DEPTH_NONE, DEPTH_UNIT_M, MAX_PEOPLE, Micros, Person, Scene, SemanticClass,
+};
+
+/// Tracks remembered: the people of a frame plus a few briefly occluded ones.
+const TRACKS: usize = 2 * MAX_PEOPLE;
+/// Samples per track: 1 s at 30 Hz.
+const SAMPLES: usize = 32;
+/// Pixels from the image edge within which a box counts as clipped.
+const EDGE_PX: f32 = 1.0;
+
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    t_us: Micros,
+    h: f32,
+    w: f32,
+    clipped: bool,
+}
+
+struct Track {
+    id: u32,
+    last_us: Micros,
+    centre_x: f32,
+    samples: heapless::Deque<Sample, SAMPLES>,
+}
+
+/// Looming parameters (from `CueConfig`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LoomParams {
+    pub window_us: Micros,
+    pub min_span_us: Micros,
+    pub path_band: f32,
+}
+
+/// Per-track box history.
+pub(crate) struct Looming {
+    tracks: heapless::Vec<Track, TRACKS>,
+}
+
+impl Looming {
+    pub fn new() -> Self {
+        Looming {
+            tracks: heapless::Vec::new(),
+        }
+    }
+
+    /// Adds a frame's people (frame clock); returns the smallest time to
+    /// contact, seconds, of the people in the path.
+    pub fn observe(
+        &mut self,
+        p: &LoomParams,
+        cam: &Camera,
+        t_us: Micros,
+        people: &[Person],
+    ) -> Option<f32> {
+        let keep_from = t_us.saturating_sub(p.window_us);
+        self.tracks
+            .retain(|tr| tr.last_us >= keep_from && tr.last_us <= t_us);
+        let (img_w, img_h) = (cam.width as f32, cam.height as f32);
+        let mut best: Option<f32> = None;
+        for person in people {
+            let [x0, y0, x1, y1] = person.bbox;
+            let (w, h) = (x1 - x0, y1 - y0);
+            if !(w.is_finite() && h.is_finite() && w > 1.0 && h > 1.0) {
+                continue;
+            }
+            let sample = Sample {
+                t_us,
+                h,
+                w,
+                clipped: y0 <= EDGE_PX || y1 >= img_h - EDGE_PX,
+            };
+            let Some(track) = self.track(person.track_id, t_us) else {
+                continue;
+            };
+            track.last_us = t_us;
+            track.centre_x = 0.5 * (x0 + x1);
+            // A repeated or earlier time cannot be fitted against the history.
+            if track.samples.back().is_some_and(|s| s.t_us >= t_us) {
+                track.samples.clear();
+            }
+            while track.samples.front().is_some_and(|s| s.t_us < keep_from) {
+                track.samples.pop_front();
+            }
+            if track.samples.is_full() {
+                track.samples.pop_front();
+            }
+            let _ = track.samples.push_back(sample);
+            let in_path = (track.centre_x - 0.5 * img_w).abs() <= 0.5 * p.path_band * img_w;
+            if !in_path {
+                continue;
+            }
+            if let Some(ttc) = ttc(&track.samples, p.min_span_us) {
+                best = Some(best.map_or(ttc, |b: f32| b.min(ttc)));
+            }
+        }
+        best
+    }
+
+    /// The track of `id`, made if new (replacing the stalest when full).
+    fn track(&mut self, id: u32, t_us: Micros) -> Option<&mut Track> {
+        if let Some(i) = self.tracks.iter().position(|t| t.id == id) {
+            return self.tracks.get_mut(i);
+        }
+        if self.tracks.is_full() {
+            let stalest = self
+                .tracks
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, t)| t.last_us)
+                .map(|(i, _)| i)?;
+            self.tracks.swap_remove(stalest);
+        }
+        let _ = self.tracks.push(Track {
+            id,
+            last_us: t_us,
+            centre_x: 0.0,
+            samples: heapless::Deque::new(),
+        });
+        self.tracks.last_mut()
+    }
+}
+
+/// Time to contact from the log-scale slope, or None if not approaching or too
+/// little history.
+fn ttc(samples: &heapless::Deque<Sample, SAMPLES>, min_span_us: Micros) -> Option<f32> {
+    let first = samples.front()?;
+    let last = samples.back()?;
+    if samples.len() < 3 || last.t_us - first.t_us < min_span_us {
+        return None;
+    }
+    let use_width = samples.iter().any(|s| s.clipped);
+    let n = samples.len() as f32;
+    let xy = |s: &Sample| {
+        let x = (s.t_us - first.t_us) as f32 * 1e-6;
+        let y = if use_width { s.w } else { s.h }.ln();
+        (x, y)
+    };
+    let (mut sx, mut sy) = (0.0f32, 0.0f32);
+    for s in samples.iter() {
+        let (x, y) = xy(s);
+        sx += x;
+        sy += y;
+    }
+    let (mx, my) = (sx / n, sy / n);
+    let (mut sxy, mut sxx) = (0.0f32, 0.0f32);
+    for s in samples.iter() {
+        let (x, y) = xy(s);
+        sxy += (x - mx) * (y - my);
+        sxx += (x - mx) * (x - mx);
+    }
+    if sxx <= 0.0 {
+        return None;
+    }
+    let slope = sxy / sxx;
+    if slope.is_finite() && slope > 0.0 {
+        Some(1.0 / slope)
+    } else {
+        None
+    }
+}
+
+/// Nearest depth return ahead, metres, or None when unknown.
+pub(crate) fn free_path_m(depth: &Scene, semantics: &Scene, band: f32) -> Option<f32> {
+    let Scene::Map(d) = depth else {
+        return None;
+    };
+    let (w, h) = (d.width as usize, d.height as usize);
+    if w == 0 || h == 0 || d.cells.len() != w * h {
+        return None;
+    }
+    let floor = match semantics {
+        Scene::Map(s) if s.width == d.width && s.height == d.height && s.cells.len() == w * h => {
+            Some(&s.cells)
+        }
+        _ => None,
+    };
+    let half = 0.5 * band.clamp(0.0, 1.0) * w as f32;
+    let centre = 0.5 * w as f32;
+    let mut nearest: Option<u8> = None;
+    for row in h / 2..h {
+        for col in 0..w {
+            // Cell centre within the band.
+            if (col as f32 + 0.5 - centre).abs() > half {
+                continue;
+            }
+            let i = row * w + col;
+            let v = d.cells[i];
+            if v == DEPTH_NONE {
+                continue;
+            }
+            if floor.is_some_and(|f| f[i] == SemanticClass::Floor as u8) {
+                continue;
+            }
+            nearest = Some(nearest.map_or(v, |n| n.min(v)));
+        }
+    }
+    nearest.map(|v| v as f32 * DEPTH_UNIT_M)
+}
