@@ -160,7 +160,7 @@ impl Rig {
         while t < to {
             let f = frame(t);
             self.frame(&f);
-            if t % PRED == 0 {
+            if t.is_multiple_of(PRED) {
                 pred(self, t);
             }
             t += FRAME;
@@ -307,7 +307,7 @@ fn bear_turn_back_zones_and_back_hysteresis() {
 #[test]
 fn raising_urgency_lands_on_the_next_pulse_not_later() {
     let mut r = booted(&cfg());
-    r.walk(S, 3 * S, |_| 30.0); // BEAR from 1.0 s: boundaries on whole seconds
+    r.walk(S, 3 * S, |_| 30.0); // BEAR from 2.0 s: boundaries on whole seconds
     r.walk(3 * S, ms(3500), |_| 30.0);
     r.walk(ms(3500), 6 * S, |_| 60.0);
     let ev = r.after(ms(3500));
@@ -323,15 +323,15 @@ fn raising_urgency_lands_on_the_next_pulse_not_later() {
 #[test]
 fn lowering_urgency_needs_one_second_in_the_new_zone() {
     let mut r = booted(&cfg());
-    r.walk(S, 3 * S, |_| 60.0); // TURN from 1.0 s
+    r.walk(S, 3 * S, |_| 60.0); // TURN from 2.0 s (the first ON pulse ends)
     // A 0.5 s dip into BEAR is ignored.
     r.walk(3 * S, ms(3500), |_| 30.0);
     r.walk(ms(3500), 5 * S, |_| 60.0);
-    assert!(r.after(2 * S).is_empty(), "{:?}", r.after(2 * S));
+    assert!(r.after(2 * S + 1).is_empty(), "{:?}", r.after(2 * S + 1));
     // Sustained BEAR from 5.5 s: not before 6.5 s, then at the boundary 7.0 s.
     r.walk(5 * S, ms(5500), |_| 60.0);
     r.walk(ms(5500), 9 * S, |_| 30.0);
-    let ev = r.after(2 * S);
+    let ev = r.after(2 * S + 1);
     assert_eq!(ev.len(), 1, "{ev:?}");
     assert_eq!(ev[0].state, CueState::Bear);
     assert!(ev[0].t_us >= ms(6500));
@@ -360,7 +360,7 @@ fn no_flapping_when_the_bearing_dithers_around_45() {
         flip = !flip;
         r.pred(t, if flip { 44.0 } else { 46.0 });
     });
-    let ev = r.after(2 * S);
+    let ev = r.after(2 * S + 1);
     assert!(ev.len() <= 1, "flapping: {ev:?}");
 }
 
@@ -442,7 +442,7 @@ fn stop_for_a_person_on_a_collision_course() {
     assert_eq!(ev[0].reason, "person approaching");
     assert_eq!(ev[0].bearing_deg, None);
     assert!(
-        ev[0].t_us >= ms(3700) && ev[0].t_us <= ms(4400),
+        ev[0].t_us >= ms(3800) && ev[0].t_us <= ms(4200),
         "STOP at {}",
         ev[0].t_us
     );
@@ -462,7 +462,7 @@ fn no_stop_for_a_centred_person_who_is_not_approaching() {
     let jitter = move |t: u64| {
         k += 1;
         let mut f = bare(t);
-        let h = 120.0 + if k % 2 == 0 { 3.0 } else { -3.0 };
+        let h = 120.0 + if k.is_multiple_of(2) { 3.0 } else { -3.0 };
         f.people.push(person(3, 240.0, h)).unwrap();
         f
     };
@@ -577,7 +577,7 @@ fn frames_with_an_unusable_pose_make_uncertain() {
     for k in 0..10 {
         let t = 2 * S + k * FRAME;
         r.frame_q(&bare(t), Quality(Quality::LOST));
-        if t % PRED == 0 {
+        if t.is_multiple_of(PRED) {
             r.pred(t, 0.0);
         }
     }
@@ -620,7 +620,7 @@ fn nan_and_absurd_paths_make_uncertain_without_panic() {
     r.script(S, 3 * S, bare, |r, t| {
         let mut i = walk_input(t);
         i.y[2] = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
-        i.t_obs = if t % S == 0 { 3 } else { 0 };
+        i.t_obs = if t.is_multiple_of(S) { 3 } else { 0 };
         r.pred_with(t, &i, Some(&path_toward(0.0, 1.0)));
     });
     assert_eq!(r.g.state(), CueState::Uncertain);
@@ -656,7 +656,7 @@ fn scenario(ticks: bool) -> Vec<CueEvent> {
                 f.depth = depth_map(20..28, 1.0);
             }
             r.frame(&f);
-            if t % PRED == 0 {
+            if t.is_multiple_of(PRED) {
                 let b = ((t / S) as f32 * 37.0) % 300.0 - 150.0;
                 let p = path_toward(
                     b,
@@ -688,6 +688,12 @@ fn events_do_not_depend_on_how_often_time_is_polled() {
     let seen: std::collections::HashSet<_> = a.iter().map(|e| e.state).collect();
     assert!(seen.len() >= 6, "scenario too tame: {a:?}");
     assert_eq!(a, b);
+    // Every shown zone plays at least one full pulse before it changes.
+    for w in a.windows(2) {
+        if w[0].state.is_directional() && w[1].reason.starts_with("bearing") {
+            assert!(w[1].t_us - w[0].t_us >= S, "zone held < 1 s: {w:?}");
+        }
+    }
 }
 
 #[test]

@@ -177,11 +177,14 @@ fn ttc(samples: &heapless::Deque<Sample, SAMPLES>, min_span_us: Micros) -> Optio
         return None;
     }
     let slope = sxy / sxx;
-    if slope.is_finite() && slope > 0.0 {
-        Some(1.0 / slope)
-    } else {
-        None
+    if !(slope.is_finite() && slope > 0.0) {
+        return None;
     }
+    // The fit's rate belongs to the middle of the window; the contact is that
+    // much nearer by now.
+    let (x_last, _) = xy(last);
+    let ttc = 1.0 / slope - (x_last - mx);
+    ttc.is_finite().then_some(ttc.max(0.0))
 }
 
 /// Nearest depth return ahead, metres, or None when unknown.

@@ -181,12 +181,11 @@ impl Zones {
         Some(self.next_boundary(from))
     }
 
+    /// The first pulse boundary at or after `from`, but never the start of
+    /// the pattern itself: every shown zone plays at least one full pulse.
     fn next_boundary(&self, from: Micros) -> Micros {
         let p = period_us(self.shown.zone);
-        if from <= self.phase {
-            return self.phase;
-        }
-        let k = (from - self.phase).div_ceil(p);
+        let k = from.saturating_sub(self.phase).div_ceil(p).max(1);
         self.phase.saturating_add(k.saturating_mul(p))
     }
 }
