@@ -15,8 +15,8 @@
 pub mod config;
 pub mod frame;
 pub mod geom;
-pub mod model;
 pub mod guide;
+pub mod model;
 pub mod predict;
 pub mod runtime;
 pub mod sim;

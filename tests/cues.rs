@@ -448,11 +448,38 @@ fn stop_for_a_person_on_a_collision_course() {
     );
 }
 
+/// A person approaching at 1.5 m/s from 6 m whose path is `lateral_m` to the
+/// side of the wearer's (pinhole at fx 138.6, the default camera).
+fn passing(lateral_m: f32) -> impl FnMut(u64) -> Frame {
+    move |t| {
+        let mut f = bare(t);
+        if t >= 2 * S {
+            let d = (6.0 - 1.5 * (t - 2 * S) as f32 * 1e-6).max(0.5);
+            f.people
+                .push(person(7, 240.0 + 138.6 * lateral_m / d, 200.0 / d))
+                .unwrap();
+        }
+        f
+    }
+}
+
 #[test]
-fn no_stop_for_a_person_at_the_image_edge() {
+fn no_stop_for_a_person_passing_at_one_and_a_half_metres() {
+    for side in [-1.5, 1.5] {
+        let mut r = booted(&cfg());
+        // Until 4.9 s: the person is 0.9 m away, still in view, and about to pass.
+        r.script(S, 4_900_000, passing(side), |r, t| r.pred(t, 0.0));
+        assert!(r.after(2 * S).is_empty(), "{side}: {:?}", r.after(2 * S));
+    }
+}
+
+#[test]
+fn stop_for_a_person_converging_at_a_constant_bearing_off_centre() {
+    // Constant bearing, decreasing range: a collision course even at the image edge.
     let mut r = booted(&cfg());
     r.script(S, 5 * S, approaching(30.0), |r, t| r.pred(t, 0.0));
-    assert!(r.after(2 * S).is_empty(), "{:?}", r.after(2 * S));
+    let ev = r.after(2 * S);
+    assert!(ev.iter().any(|e| e.state == CueState::Stop), "{ev:?}");
 }
 
 #[test]

@@ -10,10 +10,17 @@
 //! squares fit of ln h over the last `ttc_window_s` (needing at least
 //! `ttc_min_span_s` of history), so single-frame jitter of the box does not
 //! fire. When the box touches the top or bottom image edge its height stops
-//! growing, so the fit then uses the box width instead. Only people whose box
-//! centre lies in a central band of the image (`path_band`, default the middle
-//! 40 %) count: a chest camera faces the walking direction, and someone at
-//! the image edge is passing by, not in the way.
+//! growing, so the fit then uses the box width instead.
+//!
+//! In the path: a person counts only if they will be within `path_half_width_m`
+//! of the wearer's walking axis at contact. Their lateral offset is the tangent
+//! of their bearing times their depth, extrapolated to the contact
+//! time with its fitted rate. Bearings are kept world-stable (camera bearing
+//! plus the wearer's yaw) so the wearer's own sway does not look like sideways
+//! motion. Someone on a collision course keeps a constant bearing, so their
+//! offset shrinks with range; someone passing drifts out. Depth comes from
+//! where the feet meet the floor (the chest camera's height is known), or,
+//! when the feet are cut off, from the head top of an adult of 1.7 m.
 //!
 //! Free path: the nearest depth return in the central `depth_band` columns
 //! (default the middle 20 %, about shoulder width at 1.5 m with the default
@@ -33,18 +40,26 @@ const SAMPLES: usize = 32;
 /// Pixels from the image edge within which a box counts as clipped.
 const EDGE_PX: f32 = 1.0;
 
+/// Height of an adult, for depths from the head top or the box height.
+const PERSON_H_M: f32 = 1.7;
+/// Least pixels between a box edge and the horizon for a depth from it.
+const HORIZON_PX: f32 = 3.0;
+
 #[derive(Clone, Copy, Debug)]
 struct Sample {
     t_us: Micros,
     h: f32,
     w: f32,
     clipped: bool,
+    /// Depth (camera z), metres.
+    range: f32,
+    /// Bearing in the world-stable frame (camera bearing + wearer yaw), radians.
+    bearing: f32,
 }
 
 struct Track {
     id: u32,
     last_us: Micros,
-    centre_x: f32,
     samples: heapless::Deque<Sample, SAMPLES>,
 }
 
@@ -53,7 +68,8 @@ struct Track {
 pub(crate) struct LoomParams {
     pub window_us: Micros,
     pub min_span_us: Micros,
-    pub path_band: f32,
+    pub path_half_width_m: f32,
+    pub camera_height_m: f32,
 }
 
 /// Per-track box history.
@@ -75,12 +91,13 @@ impl Looming {
         p: &LoomParams,
         cam: &Camera,
         t_us: Micros,
+        yaw: Option<f32>,
         people: &[Person],
     ) -> Option<f32> {
         let keep_from = t_us.saturating_sub(p.window_us);
         self.tracks
             .retain(|tr| tr.last_us >= keep_from && tr.last_us <= t_us);
-        let (img_w, img_h) = (cam.width as f32, cam.height as f32);
+        let img_h = cam.height as f32;
         let mut best: Option<f32> = None;
         for person in people {
             let [x0, y0, x1, y1] = person.bbox;
@@ -88,17 +105,30 @@ impl Looming {
             if !(w.is_finite() && h.is_finite() && w > 1.0 && h > 1.0) {
                 continue;
             }
+            let clipped = y0 <= EDGE_PX || y1 >= img_h - EDGE_PX;
+            let range = if y1 < img_h - EDGE_PX && y1 - cam.cy > HORIZON_PX {
+                cam.fy * p.camera_height_m / (y1 - cam.cy)
+            } else if y0 > EDGE_PX && cam.cy - y0 > HORIZON_PX && PERSON_H_M > p.camera_height_m {
+                cam.fy * (PERSON_H_M - p.camera_height_m) / (cam.cy - y0)
+            } else {
+                cam.fy * PERSON_H_M / h
+            };
+            // Without a usable pose the bearing cannot be made world-stable: the
+            // camera's own then stands in (sway is not compensated for this frame).
+            let yaw = yaw.unwrap_or(0.0);
+            let bearing = ((0.5 * (x0 + x1) - cam.cx) / cam.fx).atan() + yaw;
             let sample = Sample {
                 t_us,
                 h,
                 w,
-                clipped: y0 <= EDGE_PX || y1 >= img_h - EDGE_PX,
+                clipped,
+                range,
+                bearing,
             };
             let Some(track) = self.track(person.track_id, t_us) else {
                 continue;
             };
             track.last_us = t_us;
-            track.centre_x = 0.5 * (x0 + x1);
             // A repeated or earlier time cannot be fitted against the history.
             if track.samples.back().is_some_and(|s| s.t_us >= t_us) {
                 track.samples.clear();
@@ -110,11 +140,17 @@ impl Looming {
                 track.samples.pop_front();
             }
             let _ = track.samples.push_back(sample);
-            let in_path = (track.centre_x - 0.5 * img_w).abs() <= 0.5 * p.path_band * img_w;
-            if !in_path {
+            // A box cut by the image's side has a biased centre, and belongs to
+            // someone at the edge of a wide lens: passing, not in the way.
+            if x0 <= EDGE_PX || x1 >= cam.width as f32 - EDGE_PX {
                 continue;
             }
-            if let Some(ttc) = ttc(&track.samples, p.min_span_us) {
+            let Some(ttc) = ttc(&track.samples, p.min_span_us) else {
+                continue;
+            };
+            let lateral = |s: &Sample| s.range * (s.bearing - yaw).tan();
+            let miss = lateral(&sample) + lateral_rate(&track.samples, lateral) * ttc;
+            if miss.abs() <= p.path_half_width_m {
                 best = Some(best.map_or(ttc, |b: f32| b.min(ttc)));
             }
         }
@@ -138,11 +174,31 @@ impl Looming {
         let _ = self.tracks.push(Track {
             id,
             last_us: t_us,
-            centre_x: 0.0,
             samples: heapless::Deque::new(),
         });
         self.tracks.last_mut()
     }
+}
+
+/// Least-squares rate of the lateral offset, m/s (0 with too little history).
+fn lateral_rate(
+    samples: &heapless::Deque<Sample, SAMPLES>,
+    lateral: impl Fn(&Sample) -> f32,
+) -> f32 {
+    let Some(first) = samples.front() else {
+        return 0.0;
+    };
+    let n = samples.len() as f32;
+    let t = |s: &Sample| (s.t_us - first.t_us) as f32 * 1e-6;
+    let mt = samples.iter().map(t).sum::<f32>() / n;
+    let ml = samples.iter().map(&lateral).sum::<f32>() / n;
+    let (mut stl, mut stt) = (0.0f32, 0.0f32);
+    for s in samples.iter() {
+        stl += (t(s) - mt) * (lateral(s) - ml);
+        stt += (t(s) - mt) * (t(s) - mt);
+    }
+    let r = if stt > 0.0 { stl / stt } else { 0.0 };
+    if r.is_finite() { r } else { 0.0 }
 }
 
 /// Time to contact from the log-scale slope, or None if not approaching or too

@@ -91,8 +91,10 @@ pub struct CueConfig {
     pub lookahead_min_m: f32,
     /// ...and at most this far, metres.
     pub lookahead_max_m: f32,
-    /// Fraction of the image width, centred, where a person counts as in the path.
-    pub path_band: f32,
+    /// A person whose predicted lateral offset at contact is within this, metres, is in the path.
+    pub path_half_width_m: f32,
+    /// Height of the chest camera above the floor, metres (depth of people from their feet).
+    pub camera_height_m: f32,
     /// Fraction of the depth map width, centred, searched for the free path.
     pub depth_band: f32,
     /// History used to fit a track's looming, seconds.
@@ -124,7 +126,8 @@ impl Default for CueConfig {
             lookahead_s: 1.5,
             lookahead_min_m: 1.0,
             lookahead_max_m: 3.0,
-            path_band: 0.4,
+            path_half_width_m: 0.6,
+            camera_height_m: 1.3,
             depth_band: 0.2,
             ttc_window_s: 0.5,
             ttc_min_span_s: 0.3,
@@ -169,7 +172,8 @@ impl CueConfig {
             self.lookahead_min_m,
             10.0,
         )?;
-        in_range("path_band", self.path_band, 0.05, 1.0)?;
+        in_range("path_half_width_m", self.path_half_width_m, 0.2, 3.0)?;
+        in_range("camera_height_m", self.camera_height_m, 0.3, 2.5)?;
         in_range("depth_band", self.depth_band, 0.05, 1.0)?;
         in_range("ttc_window_s", self.ttc_window_s, 0.2, 2.0)?;
         in_range(
@@ -323,7 +327,8 @@ impl Guide {
             loom: LoomParams {
                 window_us: micros(cfg.ttc_window_s),
                 min_span_us: micros(cfg.ttc_min_span_s),
-                path_band: cfg.path_band,
+                path_half_width_m: cfg.path_half_width_m,
+                camera_height_m: cfg.camera_height_m,
             },
             camera: *camera,
             fail_after_us: micros(cfg.fail_after_s),
@@ -368,15 +373,17 @@ impl Guide {
     pub fn on_frame(&mut self, now: Micros, frame: &Frame, quality: Quality, out: &mut Events) {
         let now = self.advance(now, out);
         self.last_frame = Some(now);
-        if quality.pose_unusable() {
+        let yaw = if quality.pose_unusable() {
             self.frame_degraded = true;
+            None
         } else {
             let yaw = yaw_of(&iso_of(&frame.pose).rotation);
             self.heading.on_pose(frame.t_us, yaw);
-        }
+            Some(yaw)
+        };
         let ttc = self
             .looming
-            .observe(&self.loom, &self.camera, frame.t_us, &frame.people);
+            .observe(&self.loom, &self.camera, frame.t_us, yaw, &frame.people);
         let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
         let hazard = if free.is_some_and(|d| d < self.cfg.stop_free_m) {
             Some("obstacle ahead")

@@ -107,7 +107,13 @@ impl ModelSpec {
 
     pub fn validate(&self) -> Result<(), String> {
         let r = |name: &str, v: u32, lo: u32, hi: u32| {
-            if v < lo || v > hi { Err(format!("spec.{name}: must be between {lo} and {hi}, got {v}")) } else { Ok(()) }
+            if v < lo || v > hi {
+                Err(format!(
+                    "spec.{name}: must be between {lo} and {hi}, got {v}"
+                ))
+            } else {
+                Ok(())
+            }
         };
         r("d_model", self.d_model, 8, 4096)?;
         r("ff", self.ff, 8, 16384)?;
@@ -117,7 +123,10 @@ impl ModelSpec {
         r("t_obs", self.t_obs, 2, MAX_OBS as u32)?;
         r("t_pred", self.t_pred, 1, MAX_PRED as u32)?;
         if self.d_model % self.heads != 0 {
-            return Err(format!("spec: d_model {} is not a multiple of heads {}", self.d_model, self.heads));
+            return Err(format!(
+                "spec: d_model {} is not a multiple of heads {}",
+                self.d_model, self.heads
+            ));
         }
         if self.modalities.len() > 4 {
             return Err("spec.modalities: at most 4 besides Y".into());
@@ -145,13 +154,19 @@ impl ModelSpec {
             t.insert(format!("{name}.g"), vec![d]);
             t.insert(format!("{name}.b"), vec![d]);
         };
-        let attn = |t: &mut BTreeMap<String, Vec<u32>>, lin: &mut dyn FnMut(&mut BTreeMap<String, Vec<u32>>, &str, u32, u32), name: &str| {
+        let attn = |t: &mut BTreeMap<String, Vec<u32>>,
+                    lin: &mut dyn FnMut(&mut BTreeMap<String, Vec<u32>>, &str, u32, u32),
+                    name: &str| {
             for p in ["q", "k", "v", "o"] {
                 lin(t, &format!("{name}.{p}"), d, d);
             }
         };
         let mut streams = vec![("y".to_string(), 7u32)];
-        streams.extend(self.modalities.iter().map(|m| (m.name().to_string(), m.dim(self.code_dim as usize) as u32)));
+        streams.extend(
+            self.modalities
+                .iter()
+                .map(|m| (m.name().to_string(), m.dim(self.code_dim as usize) as u32)),
+        );
         for (s, dim) in &streams {
             lin(&mut t, &format!("{s}.embed"), d, *dim);
             if self.pos == PosEncoding::Learned {
@@ -174,7 +189,12 @@ impl ModelSpec {
                     attn(&mut t, &mut lin, &format!("fuse.{}.attn", m.name()));
                 }
             }
-            Fusion::Linear => lin(&mut t, "fuse.lin", d, d * (1 + self.modalities.len() as u32)),
+            Fusion::Linear => lin(
+                &mut t,
+                "fuse.lin",
+                d,
+                d * (1 + self.modalities.len() as u32),
+            ),
             Fusion::AvgPool | Fusion::MaxPool => {}
         }
         lin(&mut t, "dec.embed", d, 7);
@@ -198,7 +218,10 @@ impl ModelSpec {
 
     /// Parameters of the architecture.
     pub fn parameters(&self) -> usize {
-        self.tensor_shapes().values().map(|s| s.iter().map(|&d| d as usize).product::<usize>()).sum()
+        self.tensor_shapes()
+            .values()
+            .map(|s| s.iter().map(|&d| d as usize).product::<usize>())
+            .sum()
     }
 }
 

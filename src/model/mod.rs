@@ -27,7 +27,12 @@ pub enum Tensor {
     F32 { shape: Vec<u32>, data: Vec<f32> },
     /// A `[rows][cols]` matrix quantised symmetrically per row (output channel):
     /// `w[r][c] ≈ data[r][c] · scales[r]`, data in [-127, 127].
-    I8 { rows: u32, cols: u32, data: Vec<i8>, scales: Vec<f32> },
+    I8 {
+        rows: u32,
+        cols: u32,
+        data: Vec<i8>,
+        scales: Vec<f32>,
+    },
 }
 
 impl Tensor {
@@ -54,7 +59,10 @@ pub struct Norm {
 
 impl Norm {
     pub fn identity(dim: usize) -> Self {
-        Norm { mean: vec![0.0; dim], std: vec![1.0; dim] }
+        Norm {
+            mean: vec![0.0; dim],
+            std: vec![1.0; dim],
+        }
     }
 }
 
@@ -100,18 +108,26 @@ impl ModelFile {
 
     /// Decodes and validates; `name` is used in errors.
     pub fn from_bytes(bytes: &[u8], name: &str) -> Result<ModelFile, ModelError> {
-        let err = |msg: String| ModelError { file: name.to_string(), msg };
+        let err = |msg: String| ModelError {
+            file: name.to_string(),
+            msg,
+        };
         if bytes.len() < 18 || bytes[..8] != MAGIC {
             return Err(err("not an egonav model file (bad magic)".into()));
         }
         let version = u16::from_le_bytes([bytes[8], bytes[9]]);
         if version != VERSION {
-            return Err(err(format!("model format version {version}, this build reads version {VERSION}")));
+            return Err(err(format!(
+                "model format version {version}, this build reads version {VERSION}"
+            )));
         }
         let len = u64::from_le_bytes(bytes[10..18].try_into().unwrap_or([0; 8]));
         let body = &bytes[18..];
         if (body.len() as u64) < len.saturating_add(4) {
-            return Err(err(format!("truncated: payload of {len} bytes announced, {} present", body.len().saturating_sub(4))));
+            return Err(err(format!(
+                "truncated: payload of {len} bytes announced, {} present",
+                body.len().saturating_sub(4)
+            )));
         }
         let len = len as usize;
         let payload = &body[..len];
@@ -119,21 +135,31 @@ impl ModelFile {
         if crc32fast::hash(payload) != crc {
             return Err(err("CRC mismatch (file damaged)".into()));
         }
-        let m: ModelFile = postcard::from_bytes(payload).map_err(|e| err(format!("cannot decode: {e}")))?;
+        let m: ModelFile =
+            postcard::from_bytes(payload).map_err(|e| err(format!("cannot decode: {e}")))?;
         m.validate().map_err(err)?;
         Ok(m)
     }
 
     pub fn load(path: &Path) -> Result<ModelFile, ModelError> {
         let name = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| ModelError { file: name.clone(), msg: format!("cannot read: {e}") })?;
+        let bytes = std::fs::read(path).map_err(|e| ModelError {
+            file: name.clone(),
+            msg: format!("cannot read: {e}"),
+        })?;
         ModelFile::from_bytes(&bytes, &name)
     }
 
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
         let name = path.display().to_string();
-        let bytes = self.to_bytes().map_err(|e| ModelError { file: name.clone(), msg: e })?;
-        std::fs::write(path, bytes).map_err(|e| ModelError { file: name, msg: format!("cannot write: {e}") })
+        let bytes = self.to_bytes().map_err(|e| ModelError {
+            file: name.clone(),
+            msg: e,
+        })?;
+        std::fs::write(path, bytes).map_err(|e| ModelError {
+            file: name,
+            msg: format!("cannot write: {e}"),
+        })
     }
 
     /// Every tensor the spec implies is present with its shape, finite, and nothing else is there.
@@ -143,40 +169,70 @@ impl ModelFile {
             return Err("norm_y: must have 7 means and 7 stds".into());
         }
         if self.norm.len() != self.spec.modalities.len() {
-            return Err(format!("norm: {} entries for {} modalities", self.norm.len(), self.spec.modalities.len()));
+            return Err(format!(
+                "norm: {} entries for {} modalities",
+                self.norm.len(),
+                self.spec.modalities.len()
+            ));
         }
         for (i, (n, m)) in self.norm.iter().zip(&self.spec.modalities).enumerate() {
             let d = m.dim(self.spec.code_dim as usize);
             if n.mean.len() != d || n.std.len() != d {
-                return Err(format!("norm[{i}] ({}): must have {d} means and stds", m.name()));
+                return Err(format!(
+                    "norm[{i}] ({}): must have {d} means and stds",
+                    m.name()
+                ));
             }
         }
         for n in std::iter::once(&self.norm_y).chain(&self.norm) {
-            if n.mean.iter().chain(&n.std).any(|v| !v.is_finite()) || n.std.iter().any(|&s| s <= 0.0) {
+            if n.mean.iter().chain(&n.std).any(|v| !v.is_finite())
+                || n.std.iter().any(|&s| s <= 0.0)
+            {
                 return Err("normalisation: non-finite mean/std or std ≤ 0".into());
             }
         }
         let want = self.spec.tensor_shapes();
         for (name, shape) in &want {
-            let t = self.tensors.get(name).ok_or_else(|| format!("tensor `{name}` missing"))?;
+            let t = self
+                .tensors
+                .get(name)
+                .ok_or_else(|| format!("tensor `{name}` missing"))?;
             if &t.shape() != shape {
-                return Err(format!("tensor `{name}`: shape {:?}, expected {:?}", t.shape(), shape));
+                return Err(format!(
+                    "tensor `{name}`: shape {:?}, expected {:?}",
+                    t.shape(),
+                    shape
+                ));
             }
             match t {
                 Tensor::F32 { shape, data } => {
                     if data.len() != shape.iter().map(|&d| d as usize).product::<usize>() {
-                        return Err(format!("tensor `{name}`: {} values for shape {shape:?}", data.len()));
+                        return Err(format!(
+                            "tensor `{name}`: {} values for shape {shape:?}",
+                            data.len()
+                        ));
                     }
                     if data.iter().any(|v| !v.is_finite()) {
                         return Err(format!("tensor `{name}`: non-finite weight"));
                     }
                 }
-                Tensor::I8 { rows, cols, data, scales } => {
-                    if data.len() != (*rows as usize) * (*cols as usize) || scales.len() != *rows as usize {
-                        return Err(format!("tensor `{name}`: int8 data or scales of the wrong length"));
+                Tensor::I8 {
+                    rows,
+                    cols,
+                    data,
+                    scales,
+                } => {
+                    if data.len() != (*rows as usize) * (*cols as usize)
+                        || scales.len() != *rows as usize
+                    {
+                        return Err(format!(
+                            "tensor `{name}`: int8 data or scales of the wrong length"
+                        ));
                     }
                     if data.contains(&i8::MIN) {
-                        return Err(format!("tensor `{name}`: int8 value -128 (must be in [-127, 127])"));
+                        return Err(format!(
+                            "tensor `{name}`: int8 value -128 (must be in [-127, 127])"
+                        ));
                     }
                     if scales.iter().any(|s| !s.is_finite() || *s < 0.0) {
                         return Err(format!("tensor `{name}`: bad quantisation scale"));
@@ -213,10 +269,19 @@ impl ModelFile {
                     let s = if amax > 0.0 { amax / 127.0 } else { 0.0 };
                     scales[r] = s;
                     for c in 0..cols {
-                        q[r * cols + c] = if s > 0.0 { (row[c] / s).round().clamp(-127.0, 127.0) as i8 } else { 0 };
+                        q[r * cols + c] = if s > 0.0 {
+                            (row[c] / s).round().clamp(-127.0, 127.0) as i8
+                        } else {
+                            0
+                        };
                     }
                 }
-                *t = Tensor::I8 { rows: rows as u32, cols: cols as u32, data: q, scales };
+                *t = Tensor::I8 {
+                    rows: rows as u32,
+                    cols: cols as u32,
+                    data: q,
+                    scales,
+                };
             }
         }
         m

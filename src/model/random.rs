@@ -40,7 +40,11 @@ impl ModelFile {
             };
             tensors.insert(name, Tensor::F32 { shape, data });
         }
-        let norm = spec.modalities.iter().map(|m| Norm::identity(m.dim(spec.code_dim as usize))).collect();
+        let norm = spec
+            .modalities
+            .iter()
+            .map(|m| Norm::identity(m.dim(spec.code_dim as usize)))
+            .collect();
         ModelFile {
             spec: spec.clone(),
             norm_y: Norm::identity(7),

@@ -13,7 +13,7 @@ pub mod stats;
 
 use std::fmt::{self, Write as _};
 use std::io::Read;
-use std::sync::Arc;
+use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
@@ -59,8 +59,28 @@ enum Msg {
         arrival: Instant,
     },
     Rejected,
+    /// Start-up only: exercises the channel's blocking paths (see `warm_up_receiver`).
+    Warm,
     End,
 }
+
+/// crossbeam allocates a thread's wait context and the channel's waiter slot
+/// on the first blocking send or receive. Both threads block once here, at
+/// start-up, so that a wait in the middle of a run allocates nothing.
+fn warm_up_receiver(rx: &Receiver<Msg>, ready: &Barrier) {
+    let _ = rx.recv_timeout(WARM_WAIT);
+    ready.wait();
+}
+
+fn warm_up_sender(tx: &Sender<Msg>, ready: &Barrier) {
+    ready.wait();
+    for _ in 0..QUEUE {
+        let _ = tx.try_send(Msg::Warm);
+    }
+    let _ = tx.send_timeout(Msg::Warm, WARM_WAIT);
+}
+
+const WARM_WAIT: Duration = Duration::from_millis(2);
 
 /// What a run did.
 pub struct Report {
@@ -97,7 +117,7 @@ where
     let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
     let code_dim = reader.header().code_dim as usize;
     let window = Window::new(&cfg.window, code_dim);
-    let guide = Guide::new(&cfg.cues);
+    let guide = Guide::with_camera(&cfg.cues, &cfg.camera);
     let deadline = if mode == Mode::Replay {
         Deadline::Stage
     } else {
@@ -112,11 +132,16 @@ where
     let (tx, rx) = crossbeam_channel::bounded::<Msg>(QUEUE);
     let rx_drop = rx.clone();
     let ingest_clock = clock.clone();
+    // First: the receiver blocks on the empty channel; second: the sender on the full one.
+    let (empty_done, full_done) = (Arc::new(Barrier::new(2)), Arc::new(Barrier::new(2)));
+    let (empty_a, full_a) = (empty_done.clone(), full_done.clone());
 
     let ingest = std::thread::Builder::new()
         .name("egonav-ingest".into())
         .spawn(move || {
             let pinned = pin_to(ingest_core);
+            warm_up_sender(&tx, &empty_a);
+            full_a.wait();
             let mut st = IngestStats::default();
             let mut rejected = heapless::Vec::<ErrorLine, KEEP_ERRORS>::new();
             let mut damage = None;
@@ -146,6 +171,7 @@ where
                         continue;
                     }
                 }
+                let decode = t0.elapsed();
                 st.frames_read += 1;
                 let this = index;
                 index += 1;
@@ -154,13 +180,14 @@ where
                     ingest_clock.sleep_until(run0 + frame.t_us.saturating_sub(rec0));
                 }
                 let arrival = Instant::now();
+                let t1 = arrival;
                 let msg = match validator.check(this, &mut frame) {
                     Ok(quality) => {
                         st.accepted += 1;
                         if !quality.is_good() {
                             st.degraded += 1;
                         }
-                        st.decode.record(t0.elapsed());
+                        st.decode.record(decode + t1.elapsed());
                         Msg::Frame {
                             frame: frame.clone(),
                             quality,
@@ -187,6 +214,8 @@ where
         .name("egonav-predict".into())
         .spawn(move || {
             let pinned = pin_to(predict_core);
+            warm_up_receiver(&rx, &empty_done);
+            full_done.wait();
             predict_loop(&mut pipeline, &rx, mode, &*predict_clock);
             (pipeline.finish(), pinned)
         })
@@ -251,7 +280,7 @@ fn predict_loop<S: CueSink>(
                 anchor = Some((frame.t_us, clock.now()));
                 p.on_frame(&frame, quality, arrival);
             }
-            Msg::Rejected => {}
+            Msg::Rejected | Msg::Warm => {}
             Msg::End => return,
         }
     }

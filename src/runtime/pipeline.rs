@@ -69,6 +69,9 @@ impl<S: CueSink> Pipeline<S> {
         let start = Instant::now();
         let now = frame.t_us;
         self.last_t = now;
+        if self.stats.frames == 0 {
+            self.stats.cues.start(self.guide.state(), now);
+        }
         self.stats.frames += 1;
         self.guide.on_time(now, &mut self.events);
         self.guide.on_frame(now, frame, quality, &mut self.events);

@@ -149,6 +149,14 @@ impl CueTimeline {
         self.last = Some((state, t));
     }
 
+    /// The state the machine starts in, from the first frame on (not an event).
+    pub fn start(&mut self, state: CueState, t: Micros) {
+        if self.last.is_none() {
+            self.entries[index_of(state)] += 1;
+            self.last = Some((state, t));
+        }
+    }
+
     /// Closes the open state at `t` (end of input).
     pub fn close(&mut self, t: Micros) {
         if let Some((prev, since)) = self.last.take() {

@@ -138,15 +138,17 @@ pub fn observe_people(
             let u = cam.fx * p.x / p.z + cam.cx;
             let v = cam.fy * p.y / p.z + cam.cy;
             proj[j] = [u, v];
+            // The box spans the whole projected body, cut at the image border,
+            // as a detector reports it.
+            x0 = x0.min(u);
+            y0 = y0.min(v);
+            x1 = x1.max(u);
+            y1 = y1.max(v);
             if u >= 0.0 && u < cam.width as f32 && v >= 0.0 && v < cam.height as f32 {
                 // Confidence falls off with distance like a real detector's.
                 let conf = (0.95 - 0.02 * p.z - 0.005 * (j % 7) as f32).clamp(0.3, 0.95);
                 *kp = Keypoint { x: u, y: v, conf };
                 visible += 1;
-                x0 = x0.min(u);
-                y0 = y0.min(v);
-                x1 = x1.max(u);
-                y1 = y1.max(v);
             }
         }
         let cu = 0.5 * (proj[18][0] + proj[19][0]);
@@ -156,11 +158,12 @@ pub fn observe_people(
             continue;
         }
         let pad = 0.05 * (y1 - y0);
+        let (wmax, hmax) = (cam.width as f32 - 1.0, cam.height as f32 - 1.0);
         let bbox = [
-            (x0 - pad).max(0.0),
-            (y0 - pad).max(0.0),
-            (x1 + pad).min(cam.width as f32 - 1.0),
-            (y1 + pad).min(cam.height as f32 - 1.0),
+            (x0 - pad).clamp(0.0, wmax),
+            (y0 - pad).clamp(0.0, hmax),
+            (x1 + pad).clamp(0.0, wmax),
+            (y1 + pad).clamp(0.0, hmax),
         ];
         seen.push((
             depth,

@@ -77,7 +77,7 @@ impl Line {
 
 fn corridor(t: f32) -> (Wearer, Vec<Agent>, Layout, TrackState) {
     let layout = Layout {
-        walls: vec![[-1.6, -5.0, -1.6, 45.0], [1.6, -5.0, 1.6, 45.0]],
+        walls: vec![[-2.2, -5.0, -2.2, 45.0], [2.2, -5.0, 2.2, 45.0]],
         pillars: vec![],
     };
     // Both the wearer and the oncoming person step aside when 3 m apart (t = 7.9 s).
@@ -94,7 +94,7 @@ fn corridor(t: f32) -> (Wearer, Vec<Agent>, Layout, TrackState) {
     let people = [
         Line {
             id: 1,
-            x0: 0.9,
+            x0: 1.3,
             z0: 12.0,
             heading: PI,
             speed: 1.3,
@@ -115,21 +115,21 @@ fn corridor(t: f32) -> (Wearer, Vec<Agent>, Layout, TrackState) {
         },
         Line {
             id: 4,
-            x0: 1.3,
+            x0: 1.8,
             z0: 16.0,
             heading: -FRAC_PI_2,
             speed: 0.0,
         },
         Line {
             id: 5,
-            x0: 0.7,
+            x0: 1.1,
             z0: 30.0,
             heading: PI,
             speed: 1.1,
         },
         Line {
             id: 6,
-            x0: 1.15,
+            x0: 1.6,
             z0: 30.4,
             heading: PI,
             speed: 1.1,
@@ -194,8 +194,8 @@ fn turn(t: f32) -> (Wearer, Vec<Agent>, Layout, TrackState) {
     let people = [
         Line {
             id: 11,
-            x0: 0.9,
-            z0: 7.6,
+            x0: 1.6,
+            z0: 5.5,
             heading: -FRAC_PI_2,
             speed: 0.0,
         },
@@ -215,9 +215,9 @@ fn turn(t: f32) -> (Wearer, Vec<Agent>, Layout, TrackState) {
         },
         Line {
             id: 14,
-            x0: -3.0,
-            z0: 2.0,
-            heading: 0.3,
+            x0: -4.5,
+            z0: 0.0,
+            heading: 0.0,
             speed: 1.0,
         },
     ];

@@ -36,6 +36,10 @@ impl<W: Write> JsonLines<W> {
     pub fn new(w: W) -> Self {
         JsonLines { w }
     }
+
+    pub fn into_inner(self) -> W {
+        self.w
+    }
 }
 
 impl<W: Write> CueSink for JsonLines<W> {

@@ -58,7 +58,10 @@ impl Linear {
                 for r in 0..rows {
                     p[r * k_pad..r * k_pad + cols].copy_from_slice(&data[r * cols..(r + 1) * cols]);
                 }
-                Packed::I8 { w: p.into_boxed_slice(), scales: scales.clone().into_boxed_slice() }
+                Packed::I8 {
+                    w: p.into_boxed_slice(),
+                    scales: scales.clone().into_boxed_slice(),
+                }
             }
             (Tensor::F32 { data, .. }, true) => {
                 let mut p = vec![0i8; rows * k_pad];
@@ -69,10 +72,17 @@ impl Linear {
                     let s = if amax > 0.0 { amax / 127.0 } else { 0.0 };
                     scales[r] = s;
                     for c in 0..cols {
-                        p[r * k_pad + c] = if s > 0.0 { (row[c] / s).round().clamp(-127.0, 127.0) as i8 } else { 0 };
+                        p[r * k_pad + c] = if s > 0.0 {
+                            (row[c] / s).round().clamp(-127.0, 127.0) as i8
+                        } else {
+                            0
+                        };
                     }
                 }
-                Packed::I8 { w: p.into_boxed_slice(), scales: scales.into_boxed_slice() }
+                Packed::I8 {
+                    w: p.into_boxed_slice(),
+                    scales: scales.into_boxed_slice(),
+                }
             }
             (Tensor::I8 { data, scales, .. }, false) => {
                 let mut p = vec![0f32; rows * k_pad];
@@ -84,7 +94,13 @@ impl Linear {
                 Packed::F32(p.into_boxed_slice())
             }
         };
-        Linear { rows, cols, k_pad, w: packed, bias: b.to_vec().into_boxed_slice() }
+        Linear {
+            rows,
+            cols,
+            k_pad,
+            w: packed,
+            bias: b.to_vec().into_boxed_slice(),
+        }
     }
 
     pub fn weight_bytes(&self) -> usize {
@@ -105,9 +121,19 @@ impl Linear {
                     dst[..cols].copy_from_slice(&x[t * cols..(t + 1) * cols]);
                     dst[cols..].fill(0.0);
                 }
-                (k.gemm_f32)(w, rows, kp, &s.xf[..tokens * kp], tokens, &mut out[..tokens * rows]);
+                (k.gemm_f32)(
+                    w,
+                    rows,
+                    kp,
+                    &s.xf[..tokens * kp],
+                    tokens,
+                    &mut out[..tokens * rows],
+                );
                 for t in 0..tokens {
-                    for (o, b) in out[t * rows..(t + 1) * rows].iter_mut().zip(self.bias.iter()) {
+                    for (o, b) in out[t * rows..(t + 1) * rows]
+                        .iter_mut()
+                        .zip(self.bias.iter())
+                    {
                         *o += b;
                     }
                 }
@@ -125,7 +151,14 @@ impl Linear {
                     }
                     dst[cols..].fill(0);
                 }
-                (k.gemm_i8)(w, rows, kp, &s.xq[..tokens * kp], tokens, &mut s.acc[..tokens * rows]);
+                (k.gemm_i8)(
+                    w,
+                    rows,
+                    kp,
+                    &s.xq[..tokens * kp],
+                    tokens,
+                    &mut s.acc[..tokens * rows],
+                );
                 for t in 0..tokens {
                     let xs = s.xs[t];
                     let acc = &s.acc[t * rows..(t + 1) * rows];

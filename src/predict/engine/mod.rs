@@ -12,7 +12,7 @@ pub mod kernels;
 pub mod linear;
 
 use crate::model::{Fusion, Modality, ModelError, ModelFile, PosEncoding, Tensor, arch::sinusoid};
-use crate::predict::{ModelInput, Path, PredictError, Predictor, MAX_OBS};
+use crate::predict::{MAX_OBS, ModelInput, Path, PredictError, Predictor};
 use kernels::Kernels;
 use linear::{Linear, Scratch};
 
@@ -133,10 +133,29 @@ impl Engine {
         m.validate()?;
         let s = &m.spec;
         let int8 = precision == Precision::Int8;
-        let (d, ff, t_obs, t_pred) = (s.d_model as usize, s.ff as usize, s.t_obs as usize, s.t_pred as usize);
-        let lin = |name: &str| Linear::pack(&m.tensors[&format!("{name}.w")], &f32s(m, &format!("{name}.b")), int8);
-        let ln = |name: &str| Ln { g: f32s(m, &format!("{name}.g")), b: f32s(m, &format!("{name}.b")) };
-        let attn = |name: &str| Attn { q: lin(&format!("{name}.q")), k: lin(&format!("{name}.k")), v: lin(&format!("{name}.v")), o: lin(&format!("{name}.o")) };
+        let (d, ff, t_obs, t_pred) = (
+            s.d_model as usize,
+            s.ff as usize,
+            s.t_obs as usize,
+            s.t_pred as usize,
+        );
+        let lin = |name: &str| {
+            Linear::pack(
+                &m.tensors[&format!("{name}.w")],
+                &f32s(m, &format!("{name}.b")),
+                int8,
+            )
+        };
+        let ln = |name: &str| Ln {
+            g: f32s(m, &format!("{name}.g")),
+            b: f32s(m, &format!("{name}.b")),
+        };
+        let attn = |name: &str| Attn {
+            q: lin(&format!("{name}.q")),
+            k: lin(&format!("{name}.k")),
+            v: lin(&format!("{name}.v")),
+            o: lin(&format!("{name}.o")),
+        };
         let pos_table = |name: &str, n: usize| match s.pos {
             PosEncoding::Learned => f32s(m, name),
             PosEncoding::Sinusoidal => (0..n * d).map(|i| sinusoid(i / d, i % d, d)).collect(),
@@ -165,7 +184,15 @@ impl Engine {
             .collect::<Vec<_>>();
         let fuse = match s.fusion {
             Fusion::Cxa => Fuse::Cxa(
-                s.modalities.iter().map(|md| (ln(&format!("fuse.{}.ln", md.name())), attn(&format!("fuse.{}.attn", md.name())))).collect(),
+                s.modalities
+                    .iter()
+                    .map(|md| {
+                        (
+                            ln(&format!("fuse.{}.ln", md.name())),
+                            attn(&format!("fuse.{}.attn", md.name())),
+                        )
+                    })
+                    .collect(),
             ),
             Fusion::Linear => Fuse::Linear(lin("fuse.lin")),
             Fusion::AvgPool => Fuse::Avg,
@@ -186,7 +213,13 @@ impl Engine {
             })
             .collect::<Vec<_>>();
         let n_streams = streams.len();
-        let max_in = s.modalities.iter().map(|md| md.dim(s.code_dim as usize)).max().unwrap_or(0).max(7);
+        let max_in = s
+            .modalities
+            .iter()
+            .map(|md| md.dim(s.code_dim as usize))
+            .max()
+            .unwrap_or(0)
+            .max(7);
         let max_cols = max_in.max(ff).max(d * n_streams);
         let max_rows = ff.max(d);
         let tm = t_obs.max(t_pred);
@@ -212,7 +245,12 @@ impl Engine {
             cross_v: (0..nl).map(|_| zbuf(t_obs * d)).collect(),
             scratch: Scratch::new(tm, max_cols, max_rows),
         };
-        let norm = |n: &crate::model::Norm| (n.mean.clone().into_boxed_slice(), n.std.clone().into_boxed_slice());
+        let norm = |n: &crate::model::Norm| {
+            (
+                n.mean.clone().into_boxed_slice(),
+                n.std.clone().into_boxed_slice(),
+            )
+        };
         let mut e = Engine {
             name: if int8 { "cxa-int8" } else { "cxa-f32" },
             precision,
@@ -242,7 +280,10 @@ impl Engine {
     /// Loads a model file from disk and builds the engine.
     pub fn load(path: &std::path::Path, precision: Precision) -> Result<Engine, ModelError> {
         let m = ModelFile::load(path)?;
-        Engine::new(&m, precision, kernels::detect()).map_err(|msg| ModelError { file: path.display().to_string(), msg })
+        Engine::new(&m, precision, kernels::detect()).map_err(|msg| ModelError {
+            file: path.display().to_string(),
+            msg,
+        })
     }
 
     pub fn precision(&self) -> Precision {
@@ -289,11 +330,19 @@ impl Engine {
     }
 
     /// Copies one modality of the input, normalised, into `x_in` (`[t_obs][dim]`).
-    fn load_input(&mut self, which: Option<usize>, input: &ModelInput) -> Result<usize, PredictError> {
+    fn load_input(
+        &mut self,
+        which: Option<usize>,
+        input: &ModelInput,
+    ) -> Result<usize, PredictError> {
         let t_obs = self.t_obs;
         let (mean, std, dim) = match which {
             None => (&self.norm_y.0, &self.norm_y.1, 7),
-            Some(i) => (&self.norms[i].0, &self.norms[i].1, self.modalities[i].dim(self.code_dim)),
+            Some(i) => (
+                &self.norms[i].0,
+                &self.norms[i].1,
+                self.modalities[i].dim(self.code_dim),
+            ),
         };
         for t in 0..t_obs {
             let src: &[f32] = match which.map(|i| self.modalities[i]) {
@@ -320,7 +369,9 @@ impl Engine {
 
     fn run(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {
         if input.t_obs != self.t_obs {
-            return Err(PredictError::BadInput("observed ticks differ from the model's t_obs"));
+            return Err(PredictError::BadInput(
+                "observed ticks differ from the model's t_obs",
+            ));
         }
         let (d, t_obs, t_pred) = (self.d, self.t_obs, self.t_pred);
         let k = self.kernels;
@@ -330,24 +381,45 @@ impl Engine {
             let b = &mut self.b;
             let st = &self.streams[si];
             let e = &mut b.e[si];
-            st.embed.forward(&k, &b.x_in[..t_obs * dim], t_obs, e, &mut b.scratch);
+            st.embed
+                .forward(&k, &b.x_in[..t_obs * dim], t_obs, e, &mut b.scratch);
             for (x, p) in e.iter_mut().zip(st.pos.iter()) {
                 *x += p;
             }
             for l in &st.layers {
                 layer_norm(&e[..t_obs * d], d, &l.ln1, &mut b.h);
-                attention(&k, &l.attn, &b.h[..t_obs * d], t_obs, AttnKv::Compute { src: &b.h[..t_obs * d], n: t_obs }, self.heads, d, Bufs {
-                    q: &mut b.q,
-                    k: &mut b.k,
-                    v: &mut b.v,
-                    att: &mut b.att,
-                    proj: &mut b.proj,
-                    scores: &mut b.scores,
-                    s: &mut b.scratch,
-                });
+                attention(
+                    &k,
+                    &l.attn,
+                    &b.h[..t_obs * d],
+                    t_obs,
+                    AttnKv::Compute {
+                        src: &b.h[..t_obs * d],
+                        n: t_obs,
+                    },
+                    self.heads,
+                    d,
+                    Bufs {
+                        q: &mut b.q,
+                        k: &mut b.k,
+                        v: &mut b.v,
+                        att: &mut b.att,
+                        proj: &mut b.proj,
+                        scores: &mut b.scores,
+                        s: &mut b.scratch,
+                    },
+                );
                 add(&mut e[..t_obs * d], &b.proj[..t_obs * d]);
                 layer_norm(&e[..t_obs * d], d, &l.ln2, &mut b.h);
-                feed_forward(&k, l, &b.h[..t_obs * d], t_obs, &mut b.ff, &mut b.proj, &mut b.scratch);
+                feed_forward(
+                    &k,
+                    l,
+                    &b.h[..t_obs * d],
+                    t_obs,
+                    &mut b.ff,
+                    &mut b.proj,
+                    &mut b.scratch,
+                );
                 add(&mut e[..t_obs * d], &b.proj[..t_obs * d]);
             }
             let (ln, tmp) = (&st.ln, &mut b.h);
@@ -363,15 +435,27 @@ impl Engine {
                 Fuse::Cxa(blocks) => {
                     for (i, (ln, at)) in blocks.iter().enumerate() {
                         layer_norm(&b.fused[..n], d, ln, &mut b.h);
-                        attention(&k, at, &b.h[..n], t_obs, AttnKv::Compute { src: &b.e[i + 1][..n], n: t_obs }, self.heads, d, Bufs {
-                            q: &mut b.q,
-                            k: &mut b.k,
-                            v: &mut b.v,
-                            att: &mut b.att,
-                            proj: &mut b.proj,
-                            scores: &mut b.scores,
-                            s: &mut b.scratch,
-                        });
+                        attention(
+                            &k,
+                            at,
+                            &b.h[..n],
+                            t_obs,
+                            AttnKv::Compute {
+                                src: &b.e[i + 1][..n],
+                                n: t_obs,
+                            },
+                            self.heads,
+                            d,
+                            Bufs {
+                                q: &mut b.q,
+                                k: &mut b.k,
+                                v: &mut b.v,
+                                att: &mut b.att,
+                                proj: &mut b.proj,
+                                scores: &mut b.scores,
+                                s: &mut b.scratch,
+                            },
+                        );
                         add(&mut b.fused[..n], &b.proj[..n]);
                     }
                 }
@@ -391,7 +475,8 @@ impl Engine {
                     let ns = b.e.len();
                     for t in 0..t_obs {
                         for (si, e) in b.e.iter().enumerate() {
-                            b.cat[(t * ns + si) * d..(t * ns + si + 1) * d].copy_from_slice(&e[t * d..(t + 1) * d]);
+                            b.cat[(t * ns + si) * d..(t * ns + si + 1) * d]
+                                .copy_from_slice(&e[t * d..(t + 1) * d]);
                         }
                     }
                     l.forward(&k, &b.cat[..n * ns], t_obs, &mut b.fused, &mut b.scratch);
@@ -403,8 +488,20 @@ impl Engine {
         {
             let b = &mut self.b;
             for (li, l) in self.dec.iter().enumerate() {
-                l.cross.k.forward(&k, &b.fused[..t_obs * d], t_obs, &mut b.cross_k[li], &mut b.scratch);
-                l.cross.v.forward(&k, &b.fused[..t_obs * d], t_obs, &mut b.cross_v[li], &mut b.scratch);
+                l.cross.k.forward(
+                    &k,
+                    &b.fused[..t_obs * d],
+                    t_obs,
+                    &mut b.cross_k[li],
+                    &mut b.scratch,
+                );
+                l.cross.v.forward(
+                    &k,
+                    &b.fused[..t_obs * d],
+                    t_obs,
+                    &mut b.cross_v[li],
+                    &mut b.scratch,
+                );
             }
         }
         // Start token: the last observed pose (normalised).
@@ -415,49 +512,95 @@ impl Engine {
         out.len = 0;
         for step in 0..t_pred {
             let b = &mut self.b;
-            self.dec_embed.forward(&k, &b.out7, 1, &mut b.tok, &mut b.scratch);
-            for (x, p) in b.tok.iter_mut().zip(&self.dec_pos[step * d..(step + 1) * d]) {
+            self.dec_embed
+                .forward(&k, &b.out7, 1, &mut b.tok, &mut b.scratch);
+            for (x, p) in b
+                .tok
+                .iter_mut()
+                .zip(&self.dec_pos[step * d..(step + 1) * d])
+            {
                 *x += p;
             }
             for (li, l) in self.dec.iter().enumerate() {
                 // Self-attention over the tokens so far (cache this token's K/V).
                 layer_norm(&b.tok, d, &l.ln1, &mut b.h);
-                l.self_attn.k.forward(&k, &b.h[..d], 1, &mut b.self_k[li][step * d..(step + 1) * d], &mut b.scratch);
-                l.self_attn.v.forward(&k, &b.h[..d], 1, &mut b.self_v[li][step * d..(step + 1) * d], &mut b.scratch);
-                attention(&k, &l.self_attn, &b.h[..d], 1, AttnKv::Cached { k: &b.self_k[li][..(step + 1) * d], v: &b.self_v[li][..(step + 1) * d], n: step + 1 }, self.heads, d, Bufs {
-                    q: &mut b.q,
-                    k: &mut b.k,
-                    v: &mut b.v,
-                    att: &mut b.att,
-                    proj: &mut b.proj,
-                    scores: &mut b.scores,
-                    s: &mut b.scratch,
-                });
+                l.self_attn.k.forward(
+                    &k,
+                    &b.h[..d],
+                    1,
+                    &mut b.self_k[li][step * d..(step + 1) * d],
+                    &mut b.scratch,
+                );
+                l.self_attn.v.forward(
+                    &k,
+                    &b.h[..d],
+                    1,
+                    &mut b.self_v[li][step * d..(step + 1) * d],
+                    &mut b.scratch,
+                );
+                attention(
+                    &k,
+                    &l.self_attn,
+                    &b.h[..d],
+                    1,
+                    AttnKv::Cached {
+                        k: &b.self_k[li][..(step + 1) * d],
+                        v: &b.self_v[li][..(step + 1) * d],
+                        n: step + 1,
+                    },
+                    self.heads,
+                    d,
+                    Bufs {
+                        q: &mut b.q,
+                        k: &mut b.k,
+                        v: &mut b.v,
+                        att: &mut b.att,
+                        proj: &mut b.proj,
+                        scores: &mut b.scores,
+                        s: &mut b.scratch,
+                    },
+                );
                 add(&mut b.tok, &b.proj[..d]);
                 // Cross-attention to the fused memory.
                 layer_norm(&b.tok, d, &l.ln2, &mut b.h);
-                attention(&k, &l.cross, &b.h[..d], 1, AttnKv::Cached { k: &b.cross_k[li][..t_obs * d], v: &b.cross_v[li][..t_obs * d], n: t_obs }, self.heads, d, Bufs {
-                    q: &mut b.q,
-                    k: &mut b.k,
-                    v: &mut b.v,
-                    att: &mut b.att,
-                    proj: &mut b.proj,
-                    scores: &mut b.scores,
-                    s: &mut b.scratch,
-                });
+                attention(
+                    &k,
+                    &l.cross,
+                    &b.h[..d],
+                    1,
+                    AttnKv::Cached {
+                        k: &b.cross_k[li][..t_obs * d],
+                        v: &b.cross_v[li][..t_obs * d],
+                        n: t_obs,
+                    },
+                    self.heads,
+                    d,
+                    Bufs {
+                        q: &mut b.q,
+                        k: &mut b.k,
+                        v: &mut b.v,
+                        att: &mut b.att,
+                        proj: &mut b.proj,
+                        scores: &mut b.scores,
+                        s: &mut b.scratch,
+                    },
+                );
                 add(&mut b.tok, &b.proj[..d]);
                 layer_norm(&b.tok, d, &l.ln3, &mut b.h);
                 feed_forward_dec(&k, l, &b.h[..d], &mut b.ff, &mut b.proj, &mut b.scratch);
                 add(&mut b.tok, &b.proj[..d]);
             }
             layer_norm(&b.tok, d, &self.dec_ln, &mut b.h);
-            self.head.forward(&k, &b.h[..d], 1, &mut b.out7, &mut b.scratch);
+            self.head
+                .forward(&k, &b.h[..d], 1, &mut b.out7, &mut b.scratch);
             // The raw (normalised) output is the next step's input, as in greedy training.
             let mut pose = [0f32; 7];
             for j in 0..7 {
                 pose[j] = b.out7[j] * sy[j] + my[j];
             }
-            let qn = (pose[3] * pose[3] + pose[4] * pose[4] + pose[5] * pose[5] + pose[6] * pose[6]).sqrt();
+            let qn =
+                (pose[3] * pose[3] + pose[4] * pose[4] + pose[5] * pose[5] + pose[6] * pose[6])
+                    .sqrt();
             if !(qn.is_finite() && qn > 1e-6) || pose.iter().any(|v| !v.is_finite()) {
                 return Err(PredictError::BadOutput("non-finite or degenerate pose"));
             }
@@ -516,12 +659,25 @@ enum AttnKv<'a> {
     /// Project keys and values from `src` (`n` tokens).
     Compute { src: &'a [f32], n: usize },
     /// Keys and values already projected (`n` tokens).
-    Cached { k: &'a [f32], v: &'a [f32], n: usize },
+    Cached {
+        k: &'a [f32],
+        v: &'a [f32],
+        n: usize,
+    },
 }
 
 /// Multi-head attention of `tq` query tokens; the result (after W_o) lands in `b.proj`.
 #[allow(clippy::too_many_arguments)]
-fn attention(kern: &Kernels, a: &Attn, xq: &[f32], tq: usize, kv: AttnKv<'_>, heads: usize, d: usize, b: Bufs<'_>) {
+fn attention(
+    kern: &Kernels,
+    a: &Attn,
+    xq: &[f32],
+    tq: usize,
+    kv: AttnKv<'_>,
+    heads: usize,
+    d: usize,
+    b: Bufs<'_>,
+) {
     a.q.forward(kern, xq, tq, b.q, b.s);
     let (keys, vals, n): (&[f32], &[f32], usize) = match kv {
         AttnKv::Compute { src, n } => {
@@ -563,15 +719,34 @@ fn attention(kern: &Kernels, a: &Attn, xq: &[f32], tq: usize, kv: AttnKv<'_>, he
     a.o.forward(kern, &b.att[..tq * d], tq, b.proj, b.s);
 }
 
-fn feed_forward(k: &Kernels, l: &EncLayer, x: &[f32], t: usize, hidden: &mut [f32], out: &mut [f32], s: &mut Scratch) {
+fn feed_forward(
+    k: &Kernels,
+    l: &EncLayer,
+    x: &[f32],
+    t: usize,
+    hidden: &mut [f32],
+    out: &mut [f32],
+    s: &mut Scratch,
+) {
     l.ff1.forward(k, x, t, hidden, s);
-    hidden[..t * l.ff1.rows].iter_mut().for_each(|v| *v = v.max(0.0));
+    hidden[..t * l.ff1.rows]
+        .iter_mut()
+        .for_each(|v| *v = v.max(0.0));
     l.ff2.forward(k, &hidden[..t * l.ff1.rows], t, out, s);
 }
 
-fn feed_forward_dec(k: &Kernels, l: &DecLayer, x: &[f32], hidden: &mut [f32], out: &mut [f32], s: &mut Scratch) {
+fn feed_forward_dec(
+    k: &Kernels,
+    l: &DecLayer,
+    x: &[f32],
+    hidden: &mut [f32],
+    out: &mut [f32],
+    s: &mut Scratch,
+) {
     l.ff1.forward(k, x, 1, hidden, s);
-    hidden[..l.ff1.rows].iter_mut().for_each(|v| *v = v.max(0.0));
+    hidden[..l.ff1.rows]
+        .iter_mut()
+        .for_each(|v| *v = v.max(0.0));
     l.ff2.forward(k, &hidden[..l.ff1.rows], 1, out, s);
 }
 
