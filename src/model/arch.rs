@@ -225,9 +225,16 @@ impl ModelSpec {
     }
 }
 
-/// Linear weight matrices (quantised to int8); everything else stays f32.
+/// Linear weight matrices.
 pub fn is_matrix(name: &str) -> bool {
     name.ends_with(".w")
+}
+
+/// Matrices the int8 file stores quantised: all but the input embeddings and
+/// the output head, which are tiny (≤ 1 % of the weights) and where int8 error
+/// hurts most (raw inputs; the predicted pose itself, fed back every step).
+pub fn is_quantised(name: &str) -> bool {
+    is_matrix(name) && !name.ends_with(".embed.w") && name != "dec.head.w"
 }
 
 /// The sinusoidal position table entry (Vaswani et al.).

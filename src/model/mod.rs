@@ -9,6 +9,7 @@
 pub mod arch;
 pub mod random;
 
+
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
@@ -251,12 +252,13 @@ impl ModelFile {
         self.tensors.values().map(Tensor::bytes).sum()
     }
 
-    /// Quantises every linear weight matrix to int8 per output channel; biases,
-    /// LayerNorm parameters and positional tables stay f32.
+    /// Quantises the linear weight matrices to int8 per output channel (see
+    /// `arch::is_quantised`); biases, LayerNorm parameters, positional tables,
+    /// input embeddings and the output head stay f32.
     pub fn quantized(&self) -> ModelFile {
         let mut m = self.clone();
         for (name, t) in m.tensors.iter_mut() {
-            if !arch::is_matrix(name) {
+            if !arch::is_quantised(name) {
                 continue;
             }
             if let Tensor::F32 { shape, data } = t {
