@@ -18,9 +18,15 @@ fn input(spec: &ModelSpec, seed: u64) -> ModelInput {
     let mut m = ModelInput::zeroed(spec.t_obs as usize, spec.t_pred as usize, 0.5);
     for t in 0..m.t_obs {
         m.y[t] = [0.05 * t as f32, 0.0, 0.6 * t as f32, 0.0, 0.0, 0.0, 1.0];
-        m.keypoints[t].iter_mut().for_each(|v| *v = 240.0 + 100.0 * rng.unit());
-        m.centers[t].iter_mut().for_each(|v| *v = 240.0 + 100.0 * rng.unit());
-        m.boxes[t].iter_mut().for_each(|v| *v = 240.0 + 100.0 * rng.unit());
+        m.keypoints[t]
+            .iter_mut()
+            .for_each(|v| *v = 240.0 + 100.0 * rng.unit());
+        m.centers[t]
+            .iter_mut()
+            .for_each(|v| *v = 240.0 + 100.0 * rng.unit());
+        m.boxes[t]
+            .iter_mut()
+            .for_each(|v| *v = 240.0 + 100.0 * rng.unit());
     }
     let mut codes = [[0f32; egonav::frame::MAX_CODE]; egonav::predict::MAX_OBS];
     codes.iter_mut().flatten().for_each(|v| *v = rng.unit());
@@ -34,7 +40,11 @@ fn input(spec: &ModelSpec, seed: u64) -> ModelInput {
 fn peak_rss_kb() -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)?.parse().ok()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
+        })
         .unwrap_or(0)
 }
 
@@ -63,7 +73,11 @@ fn main() {
     let budget_us = (cfg.board.frame_budget_ms * 1000.0) as u64;
     let quick = std::env::args().any(|a| a == "--quick");
     let iters = if quick { 20 } else { 200 };
-    println!("machine: {} cores; kernels detected: {}", std::thread::available_parallelism().map_or(0, |n| n.get()), kernels::detect().name);
+    println!(
+        "machine: {} cores; kernels detected: {}",
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        kernels::detect().name
+    );
 
     let shipped = cfg.model_path(Path::new("firmware-config/default.toml"));
     if let Some(p) = shipped.filter(|p| p.exists()) {
@@ -78,7 +92,16 @@ fn main() {
     }
 
     let spec = ModelSpec::paper();
-    println!("paper-size spec: d {} ff {} heads {} enc {}x{} dec {} ({} parameters)", spec.d_model, spec.ff, spec.heads, 1 + spec.modalities.len(), spec.enc_layers, spec.dec_layers, spec.parameters());
+    println!(
+        "paper-size spec: d {} ff {} heads {} enc {}x{} dec {} ({} parameters)",
+        spec.d_model,
+        spec.ff,
+        spec.heads,
+        1 + spec.modalities.len(),
+        spec.enc_layers,
+        spec.dec_layers,
+        spec.parameters()
+    );
     let m = ModelFile::random(&spec, 7);
     let inp = input(&spec, 2);
     let mut f32e = Engine::new(&m, Precision::F32, kernels::detect()).expect("engine");
@@ -88,11 +111,22 @@ fn main() {
     drop(m);
     let mut i8e = Engine::new(&q, Precision::Int8, kernels::detect()).expect("engine");
     let h = measure("paper-size int8", &mut i8e, &inp, iters);
-    println!("peak resident memory: {:.1} MB", peak_rss_kb() as f64 / 1024.0);
+    println!(
+        "peak resident memory: {:.1} MB",
+        peak_rss_kb() as f64 / 1024.0
+    );
     let p99 = h.quantile_us(0.99);
     if p99 > budget_us {
-        println!("FAIL: paper-size int8 p99 {:.3} ms exceeds the frame budget {:.1} ms", p99 as f64 / 1e3, budget_us as f64 / 1e3);
+        println!(
+            "FAIL: paper-size int8 p99 {:.3} ms exceeds the frame budget {:.1} ms",
+            p99 as f64 / 1e3,
+            budget_us as f64 / 1e3
+        );
         std::process::exit(1);
     }
-    println!("ok: paper-size int8 p99 {:.3} ms within the frame budget {:.1} ms", p99 as f64 / 1e3, budget_us as f64 / 1e3);
+    println!(
+        "ok: paper-size int8 p99 {:.3} ms within the frame budget {:.1} ms",
+        p99 as f64 / 1e3,
+        budget_us as f64 / 1e3
+    );
 }

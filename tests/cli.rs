@@ -141,3 +141,115 @@ fn live_run_on_stdin_reads_a_recording_stream() {
     assert!(o.status.success(), "{err}");
     assert!(err.contains("frames: 300 read"), "{err}");
 }
+
+/// A project folder with a board profile naming `models/m.egm`, holding `model`.
+fn project_with_model(model: Option<&egonav::model::ModelFile>) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("firmware-config")).unwrap();
+    std::fs::create_dir_all(dir.path().join("models")).unwrap();
+    let text = std::fs::read_to_string("firmware-config/default.toml")
+        .unwrap()
+        .replace("models/cxa-int8.egm", "models/m.egm");
+    std::fs::write(dir.path().join("firmware-config/board.toml"), text).unwrap();
+    if let Some(m) = model {
+        m.save(&dir.path().join("models/m.egm")).unwrap();
+    }
+    dir
+}
+
+fn small_spec(modalities: Vec<egonav::model::Modality>) -> egonav::model::ModelSpec {
+    use egonav::model::{Fusion, ModelSpec, PosEncoding};
+    ModelSpec {
+        d_model: 32,
+        ff: 64,
+        heads: 4,
+        enc_layers: 1,
+        dec_layers: 1,
+        t_obs: 3,
+        t_pred: 7,
+        modalities,
+        fusion: Fusion::Cxa,
+        pos: PosEncoding::Sinusoidal,
+        code_dim: 648,
+    }
+}
+
+#[test]
+fn replay_runs_the_model_named_in_the_config_after_quantize() {
+    use egonav::model::{Modality, ModelFile};
+    let dir = project_with_model(None);
+    let f32_path = dir.path().join("models/f32.egm");
+    ModelFile::random(&small_spec(vec![Modality::Pose]), 1)
+        .save(&f32_path)
+        .unwrap();
+    let q = egonav(&[
+        "quantize",
+        f32_path.to_str().unwrap(),
+        dir.path().join("models/m.egm").to_str().unwrap(),
+    ]);
+    assert!(q.status.success(), "{}", stderr(&q));
+    assert!(stderr(&q).contains("int8"), "{}", stderr(&q));
+    let cfg = dir.path().join("firmware-config/board.toml");
+    let o = egonav(&[
+        "replay",
+        "sim-inputs/corridor.egr",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("predictor cxa-int8"), "{err}");
+    assert!(err.contains("Int8, "), "{err}");
+    // Every prediction came from the model (the recording has what it needs).
+    let line = err.lines().find(|l| l.starts_with("predictions:")).unwrap();
+    assert!(line.contains(" 0 by constant velocity"), "{line}");
+}
+
+#[test]
+fn a_model_without_its_inputs_falls_back_to_constant_velocity_per_prediction() {
+    use egonav::model::{Modality, ModelFile};
+    // The shipped recordings carry scene maps, not codes: a model needing codes cannot run.
+    let dir = project_with_model(Some(&ModelFile::random(
+        &small_spec(vec![Modality::Semantics]),
+        2,
+    )));
+    let cfg = dir.path().join("firmware-config/board.toml");
+    let o = egonav(&[
+        "replay",
+        "sim-inputs/turn.egr",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let line = err.lines().find(|l| l.starts_with("predictions:")).unwrap();
+    assert!(line.contains(" 0 predictions by the model"), "{line}");
+    assert!(!line.contains(" 0 by constant velocity"), "{line}");
+}
+
+#[test]
+fn a_damaged_model_is_named_and_constant_velocity_takes_over() {
+    use egonav::model::{Modality, ModelFile};
+    let dir = project_with_model(Some(&ModelFile::random(
+        &small_spec(vec![Modality::Pose]),
+        3,
+    )));
+    let path = dir.path().join("models/m.egm");
+    let mut bytes = std::fs::read(&path).unwrap();
+    let n = bytes.len();
+    bytes[n / 2] ^= 0x40;
+    std::fs::write(&path, bytes).unwrap();
+    let cfg = dir.path().join("firmware-config/board.toml");
+    let o = egonav(&[
+        "replay",
+        "sim-inputs/corridor.egr",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("m.egm: CRC mismatch") && err.contains("predicting with constant velocity"),
+        "{err}"
+    );
+}

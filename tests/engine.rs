@@ -10,7 +10,19 @@ use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::{ModelInput, Path, Predictor};
 
 fn small(fusion: Fusion, modalities: Vec<Modality>, pos: PosEncoding) -> ModelSpec {
-    ModelSpec { d_model: 32, ff: 48, heads: 4, enc_layers: 2, dec_layers: 2, t_obs: 3, t_pred: 7, modalities, fusion, pos, code_dim: 40 }
+    ModelSpec {
+        d_model: 32,
+        ff: 48,
+        heads: 4,
+        enc_layers: 2,
+        dec_layers: 2,
+        t_obs: 3,
+        t_pred: 7,
+        modalities,
+        fusion,
+        pos,
+        code_dim: 40,
+    }
 }
 
 fn input(spec: &ModelSpec) -> ModelInput {
@@ -18,7 +30,15 @@ fn input(spec: &ModelSpec) -> ModelInput {
     let mut m = ModelInput::zeroed(spec.t_obs as usize, spec.t_pred as usize, 0.5);
     for t in 0..m.t_obs {
         let a = 0.1 * t as f32;
-        m.y[t] = [0.05 * t as f32, 0.01, 0.6 * t as f32, 0.0, (a / 2.0).sin(), 0.0, (a / 2.0).cos()];
+        m.y[t] = [
+            0.05 * t as f32,
+            0.01,
+            0.6 * t as f32,
+            0.0,
+            (a / 2.0).sin(),
+            0.0,
+            (a / 2.0).cos(),
+        ];
         m.keypoints[t].iter_mut().for_each(|v| *v = rng.unit());
         m.centers[t].iter_mut().for_each(|v| *v = rng.unit());
         m.boxes[t].iter_mut().for_each(|v| *v = rng.unit());
@@ -42,7 +62,10 @@ fn model(spec: &ModelSpec, seed: u64) -> ModelFile {
             }
         }
     }
-    m.norm_y = Norm { mean: vec![0.1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.9], std: vec![0.5, 0.1, 1.5, 0.1, 0.2, 0.1, 0.1] };
+    m.norm_y = Norm {
+        mean: vec![0.1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.9],
+        std: vec![0.5, 0.1, 1.5, 0.1, 0.2, 0.1, 0.1],
+    };
     for n in &mut m.norm {
         n.mean.iter_mut().for_each(|v| *v = 0.1 * rng.unit());
         n.std.iter_mut().for_each(|v| *v = 1.0 + 0.5 * rng.unit());
@@ -69,7 +92,13 @@ impl Ref<'_> {
         let w = self.t(&format!("{name}.w"));
         let b = self.t(&format!("{name}.b"));
         let cols = x[0].len();
-        x.iter().map(|r| (0..b.len()).map(|o| b[o] + (0..cols).map(|c| w[o * cols + c] * r[c]).sum::<f32>()).collect()).collect()
+        x.iter()
+            .map(|r| {
+                (0..b.len())
+                    .map(|o| b[o] + (0..cols).map(|c| w[o * cols + c] * r[c]).sum::<f32>())
+                    .collect()
+            })
+            .collect()
     }
     fn ln(&self, name: &str, x: &Mat) -> Mat {
         let (g, b) = (self.t(&format!("{name}.g")), self.t(&format!("{name}.b")));
@@ -78,12 +107,19 @@ impl Ref<'_> {
                 let n = r.len() as f32;
                 let mean = r.iter().sum::<f32>() / n;
                 let var = r.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / n;
-                r.iter().enumerate().map(|(j, v)| (v - mean) / (var + 1e-5).sqrt() * g[j] + b[j]).collect()
+                r.iter()
+                    .enumerate()
+                    .map(|(j, v)| (v - mean) / (var + 1e-5).sqrt() * g[j] + b[j])
+                    .collect()
             })
             .collect()
     }
     fn mha(&self, name: &str, xq: &Mat, xkv: &Mat, causal: bool) -> Mat {
-        let (q, k, v) = (self.linear(&format!("{name}.q"), xq), self.linear(&format!("{name}.k"), xkv), self.linear(&format!("{name}.v"), xkv));
+        let (q, k, v) = (
+            self.linear(&format!("{name}.q"), xq),
+            self.linear(&format!("{name}.k"), xkv),
+            self.linear(&format!("{name}.v"), xkv),
+        );
         let d = q[0].len();
         let heads = self.m.spec.heads as usize;
         let dh = d / heads;
@@ -91,7 +127,14 @@ impl Ref<'_> {
         for (i, qi) in q.iter().enumerate() {
             for h in 0..heads {
                 let n = if causal { i + 1 } else { k.len() };
-                let s: Vec<f32> = (0..n).map(|j| (0..dh).map(|c| qi[h * dh + c] * k[j][h * dh + c]).sum::<f32>() / (dh as f32).sqrt()).collect();
+                let s: Vec<f32> = (0..n)
+                    .map(|j| {
+                        (0..dh)
+                            .map(|c| qi[h * dh + c] * k[j][h * dh + c])
+                            .sum::<f32>()
+                            / (dh as f32).sqrt()
+                    })
+                    .collect();
                 let mx = s.iter().cloned().fold(f32::MIN, f32::max);
                 let e: Vec<f32> = s.iter().map(|x| (x - mx).exp()).collect();
                 let z: f32 = e.iter().sum();
@@ -103,16 +146,25 @@ impl Ref<'_> {
         self.linear(&format!("{name}.o"), &out)
     }
     fn add(a: &Mat, b: &Mat) -> Mat {
-        a.iter().zip(b).map(|(x, y)| x.iter().zip(y).map(|(p, q)| p + q).collect()).collect()
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p + q).collect())
+            .collect()
     }
     fn ff(&self, l: &str, x: &Mat) -> Mat {
-        let h: Mat = self.linear(&format!("{l}.ff1"), x).into_iter().map(|r| r.into_iter().map(|v| v.max(0.0)).collect()).collect();
+        let h: Mat = self
+            .linear(&format!("{l}.ff1"), x)
+            .into_iter()
+            .map(|r| r.into_iter().map(|v| v.max(0.0)).collect())
+            .collect();
         self.linear(&format!("{l}.ff2"), &h)
     }
     fn pos(&self, name: &str, n: usize) -> Mat {
         let d = self.m.spec.d_model as usize;
         match self.m.spec.pos {
-            PosEncoding::Sinusoidal => (0..n).map(|t| (0..d).map(|i| sinusoid(t, i, d)).collect()).collect(),
+            PosEncoding::Sinusoidal => (0..n)
+                .map(|t| (0..d).map(|i| sinusoid(t, i, d)).collect())
+                .collect(),
             PosEncoding::Learned => self.t(name).chunks(d).take(n).map(|c| c.to_vec()).collect(),
         }
     }
@@ -121,7 +173,15 @@ impl Ref<'_> {
         let mut e = Self::add(&self.linear(&format!("{s}.embed"), &x), &p);
         for i in 0..self.m.spec.enc_layers {
             let l = format!("{s}.l{i}");
-            e = Self::add(&e, &self.mha(&format!("{l}.attn"), &self.ln(&format!("{l}.ln1"), &e), &self.ln(&format!("{l}.ln1"), &e), false));
+            e = Self::add(
+                &e,
+                &self.mha(
+                    &format!("{l}.attn"),
+                    &self.ln(&format!("{l}.ln1"), &e),
+                    &self.ln(&format!("{l}.ln1"), &e),
+                    false,
+                ),
+            );
             e = Self::add(&e, &self.ff(&l, &self.ln(&format!("{l}.ln2"), &e)));
         }
         self.ln(&format!("{s}.ln"), &e)
@@ -129,8 +189,16 @@ impl Ref<'_> {
     fn predict(&self, input: &ModelInput) -> Vec<[f32; 7]> {
         let spec = &self.m.spec;
         let t_obs = spec.t_obs as usize;
-        let norm = |x: &[f32], n: &Norm| -> Vec<f32> { x.iter().zip(&n.mean).zip(&n.std).map(|((v, m), s)| (v - m) / s).collect() };
-        let y: Mat = (0..t_obs).map(|t| norm(&input.y[t], &self.m.norm_y)).collect();
+        let norm = |x: &[f32], n: &Norm| -> Vec<f32> {
+            x.iter()
+                .zip(&n.mean)
+                .zip(&n.std)
+                .map(|((v, m), s)| (v - m) / s)
+                .collect()
+        };
+        let y: Mat = (0..t_obs)
+            .map(|t| norm(&input.y[t], &self.m.norm_y))
+            .collect();
         let mut streams = vec![self.encode("y", y)];
         for (i, md) in spec.modalities.iter().enumerate() {
             let k = spec.code_dim as usize;
@@ -153,15 +221,42 @@ impl Ref<'_> {
                 let mut f = streams[0].clone();
                 for (i, md) in spec.modalities.iter().enumerate() {
                     let q = self.ln(&format!("fuse.{}.ln", md.name()), &f);
-                    f = Self::add(&f, &self.mha(&format!("fuse.{}.attn", md.name()), &q, &streams[i + 1], false));
+                    f = Self::add(
+                        &f,
+                        &self.mha(
+                            &format!("fuse.{}.attn", md.name()),
+                            &q,
+                            &streams[i + 1],
+                            false,
+                        ),
+                    );
                 }
                 f
             }
-            Fusion::AvgPool => (0..t_obs).map(|t| (0..streams[0][0].len()).map(|j| streams.iter().map(|s| s[t][j]).sum::<f32>() / streams.len() as f32).collect()).collect(),
-            Fusion::MaxPool => (0..t_obs).map(|t| (0..streams[0][0].len()).map(|j| streams.iter().map(|s| s[t][j]).fold(f32::MIN, f32::max)).collect()).collect(),
+            Fusion::AvgPool => (0..t_obs)
+                .map(|t| {
+                    (0..streams[0][0].len())
+                        .map(|j| {
+                            streams.iter().map(|s| s[t][j]).sum::<f32>() / streams.len() as f32
+                        })
+                        .collect()
+                })
+                .collect(),
+            Fusion::MaxPool => (0..t_obs)
+                .map(|t| {
+                    (0..streams[0][0].len())
+                        .map(|j| streams.iter().map(|s| s[t][j]).fold(f32::MIN, f32::max))
+                        .collect()
+                })
+                .collect(),
             Fusion::Linear => {
-                let cat: Mat = (0..t_obs).map(|t| streams.iter().flat_map(|s| s[t].clone()).collect()).collect();
-                self.linear("fuse.lin", &cat).into_iter().map(|r| r.into_iter().map(|v| v.max(0.0)).collect()).collect()
+                let cat: Mat = (0..t_obs)
+                    .map(|t| streams.iter().flat_map(|s| s[t].clone()).collect())
+                    .collect();
+                self.linear("fuse.lin", &cat)
+                    .into_iter()
+                    .map(|r| r.into_iter().map(|v| v.max(0.0)).collect())
+                    .collect()
             }
         };
         let mut tokens: Mat = vec![norm(&input.y[t_obs - 1], &self.m.norm_y)];
@@ -173,7 +268,15 @@ impl Ref<'_> {
                 let l = format!("dec.l{i}");
                 let h = self.ln(&format!("{l}.ln1"), &x);
                 x = Self::add(&x, &self.mha(&format!("{l}.self"), &h, &h, true));
-                x = Self::add(&x, &self.mha(&format!("{l}.cross"), &self.ln(&format!("{l}.ln2"), &x), &fused, false));
+                x = Self::add(
+                    &x,
+                    &self.mha(
+                        &format!("{l}.cross"),
+                        &self.ln(&format!("{l}.ln2"), &x),
+                        &fused,
+                        false,
+                    ),
+                );
                 x = Self::add(&x, &self.ff(&l, &self.ln(&format!("{l}.ln3"), &x)));
             }
             let last = self.ln("dec.ln", &vec![x[step].clone()]);
@@ -183,7 +286,8 @@ impl Ref<'_> {
             for j in 0..7 {
                 pose[j] = o[j] * self.m.norm_y.std[j] + self.m.norm_y.mean[j];
             }
-            let qn = pose[3..].iter().map(|v| v * v).sum::<f32>().sqrt() * if pose[6] < 0.0 { -1.0 } else { 1.0 };
+            let qn = pose[3..].iter().map(|v| v * v).sum::<f32>().sqrt()
+                * if pose[6] < 0.0 { -1.0 } else { 1.0 };
             pose[3..].iter_mut().for_each(|v| *v /= qn);
             out.push(pose);
         }
@@ -223,7 +327,11 @@ fn f32_engine_equals_the_reference_for_every_fusion_and_both_position_encodings(
                 e.predict(&inp, &mut out).unwrap();
                 assert_eq!(out.len, 7);
                 let err = max_rel_err(&out, &want);
-                assert!(err < 1e-4, "{fusion:?} {mods:?} {pos:?} kernels {}: relative error {err}", ks.name);
+                assert!(
+                    err < 1e-4,
+                    "{fusion:?} {mods:?} {pos:?} kernels {}: relative error {err}",
+                    ks.name
+                );
             }
         }
     }
@@ -231,7 +339,11 @@ fn f32_engine_equals_the_reference_for_every_fusion_and_both_position_encodings(
 
 #[test]
 fn int8_engine_is_the_same_on_every_kernel_and_close_to_f32() {
-    let spec = small(Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Sinusoidal);
+    let spec = small(
+        Fusion::Cxa,
+        vec![Modality::Pose, Modality::Semantics],
+        PosEncoding::Sinusoidal,
+    );
     let m = model(&spec, 11);
     let q = m.quantized();
     let inp = input(&spec);
@@ -248,7 +360,12 @@ fn int8_engine_is_the_same_on_every_kernel_and_close_to_f32() {
             None => reference = Some(b),
             Some(r) => assert_eq!(r, &b, "int8 output differs on kernels {}", ks.name),
         }
-        assert!(e.weight_bytes() * 3 < f.weight_bytes(), "int8 weights {} vs f32 {}", e.weight_bytes(), f.weight_bytes());
+        assert!(
+            e.weight_bytes() * 3 < f.weight_bytes(),
+            "int8 weights {} vs f32 {}",
+            e.weight_bytes(),
+            f.weight_bytes()
+        );
     }
     let b = reference.unwrap();
     let (mut err2, mut mag2) = (0f32, 0f32);
@@ -269,7 +386,11 @@ fn int8_engine_is_the_same_on_every_kernel_and_close_to_f32() {
 
 #[test]
 fn a_model_needing_scene_codes_refuses_input_without_them() {
-    let spec = small(Fusion::Cxa, vec![Modality::Semantics], PosEncoding::Sinusoidal);
+    let spec = small(
+        Fusion::Cxa,
+        vec![Modality::Semantics],
+        PosEncoding::Sinusoidal,
+    );
     let mut e = Engine::new(&model(&spec, 1), Precision::F32, kernels::detect()).unwrap();
     let mut inp = input(&spec);
     inp.semantics = None;
@@ -287,7 +408,10 @@ fn model_file_round_trips_and_checks_itself() {
     let bytes = m.to_bytes().unwrap();
     assert_eq!(ModelFile::from_bytes(&bytes, "m.egm").unwrap(), m);
     let q = m.quantized();
-    assert_eq!(ModelFile::from_bytes(&q.to_bytes().unwrap(), "q.egm").unwrap(), q);
+    assert_eq!(
+        ModelFile::from_bytes(&q.to_bytes().unwrap(), "q.egm").unwrap(),
+        q
+    );
 
     let err = |b: &[u8]| ModelFile::from_bytes(b, "bad.egm").unwrap_err().to_string();
     assert!(err(b"hello").contains("bad magic"));
@@ -302,7 +426,9 @@ fn model_file_round_trips_and_checks_itself() {
 }
 
 fn invalid(m: &ModelFile) -> String {
-    ModelFile::from_bytes(&m.to_bytes().unwrap(), "x.egm").unwrap_err().to_string()
+    ModelFile::from_bytes(&m.to_bytes().unwrap(), "x.egm")
+        .unwrap_err()
+        .to_string()
 }
 
 #[test]
@@ -311,18 +437,46 @@ fn model_file_validation_names_the_tensor() {
     let base = model(&spec, 3);
     let mut m = base.clone();
     m.tensors.remove("dec.l1.ff2.w");
-    assert!(invalid(&m).contains("`dec.l1.ff2.w` missing"), "{}", invalid(&m));
+    assert!(
+        invalid(&m).contains("`dec.l1.ff2.w` missing"),
+        "{}",
+        invalid(&m)
+    );
     let mut m = base.clone();
-    m.tensors.insert("y.embed.w".into(), Tensor::F32 { shape: vec![32, 6], data: vec![0.0; 192] });
-    assert!(invalid(&m).contains("`y.embed.w`: shape"), "{}", invalid(&m));
+    m.tensors.insert(
+        "y.embed.w".into(),
+        Tensor::F32 {
+            shape: vec![32, 6],
+            data: vec![0.0; 192],
+        },
+    );
+    assert!(
+        invalid(&m).contains("`y.embed.w`: shape"),
+        "{}",
+        invalid(&m)
+    );
     let mut m = base.clone();
     if let Some(Tensor::F32 { data, .. }) = m.tensors.get_mut("p.l0.ff1.b") {
         data[3] = f32::NAN;
     }
-    assert!(invalid(&m).contains("`p.l0.ff1.b`: non-finite"), "{}", invalid(&m));
+    assert!(
+        invalid(&m).contains("`p.l0.ff1.b`: non-finite"),
+        "{}",
+        invalid(&m)
+    );
     let mut m = base.clone();
-    m.tensors.insert("extra.w".into(), Tensor::F32 { shape: vec![1, 1], data: vec![0.0] });
-    assert!(invalid(&m).contains("`extra.w` is not part"), "{}", invalid(&m));
+    m.tensors.insert(
+        "extra.w".into(),
+        Tensor::F32 {
+            shape: vec![1, 1],
+            data: vec![0.0],
+        },
+    );
+    assert!(
+        invalid(&m).contains("`extra.w` is not part"),
+        "{}",
+        invalid(&m)
+    );
     let mut m = base.quantized();
     if let Some(Tensor::I8 { data, .. }) = m.tensors.get_mut("y.l0.attn.q.w") {
         data[0] = -128;

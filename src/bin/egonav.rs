@@ -6,6 +6,7 @@ use std::io::{self, BufWriter, LineWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
+use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 
@@ -13,8 +14,11 @@ use egonav::config::Config;
 use egonav::frame::codec::RecordingReader;
 use egonav::frame::validate::Validator;
 use egonav::frame::{Frame, TrackState, WearerPose};
+use egonav::model::{ModelFile, Tensor};
 use egonav::predict::Predictor;
 use egonav::predict::cv::ConstantVelocity;
+use egonav::predict::engine::{Engine, Precision, kernels};
+use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
 use egonav::sink::JsonLines;
 
@@ -52,6 +56,8 @@ enum Cmd {
         #[arg(long)]
         cues_out: Option<PathBuf>,
     },
+    /// Quantise a model file's weight matrices to int8 (the file a board ships).
+    Quantize { input: PathBuf, output: PathBuf },
     /// Print a recording's header, frame count, duration, rate and validation problems.
     Inspect {
         recording: PathBuf,
@@ -92,6 +98,7 @@ fn main() -> ExitCode {
             Err(e) => fail(2, &e),
         },
         Cmd::Inspect { recording, config } => inspect(&recording, &config),
+        Cmd::Quantize { input, output } => quantize(&input, &output),
     }
 }
 
@@ -149,17 +156,80 @@ fn go(config: &Path, source: &Source, name: &str, mode: Mode, cues_out: Option<&
     }
 }
 
-/// The model named in the config, or constant velocity with the reason.
+/// The model named in the config (constant velocity behind it), or constant
+/// velocity alone with the reason.
 fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Send>, String) {
-    let why = match cfg.model_path(config_file) {
-        None => "no model in the config".to_string(),
-        Some(p) if !p.exists() => format!("model {} not found", p.display()),
-        Some(p) => format!("model {}: this build has no CXA engine yet", p.display()),
+    let cv = |why: String| -> (Box<dyn Predictor + Send>, String) {
+        (
+            Box::new(ConstantVelocity),
+            format!("{why}; predicting with constant velocity"),
+        )
     };
-    (
-        Box::new(ConstantVelocity),
-        format!("{why}; predicting with constant velocity"),
-    )
+    let Some(path) = cfg.model_path(config_file) else {
+        return cv("no model in the config".into());
+    };
+    if !path.exists() {
+        return cv(format!("model {} not found", path.display()));
+    }
+    let model = match ModelFile::load(&path) {
+        Ok(m) => m,
+        Err(e) => return cv(format!("model {e}")),
+    };
+    if model.spec.t_obs as usize != cfg.window.t_obs
+        || model.spec.t_pred as usize != cfg.window.t_pred
+    {
+        return cv(format!(
+            "model {}: made for t_obs {} / t_pred {}, the config's window is {} / {}",
+            path.display(),
+            model.spec.t_obs,
+            model.spec.t_pred,
+            cfg.window.t_obs,
+            cfg.window.t_pred
+        ));
+    }
+    let int8 = model
+        .tensors
+        .values()
+        .any(|t| matches!(t, Tensor::I8 { .. }));
+    let precision = if int8 {
+        Precision::Int8
+    } else {
+        Precision::F32
+    };
+    match Engine::new(&model, precision, kernels::detect()) {
+        Ok(e) => {
+            let note = format!(
+                "model {} ({:?}, {} kernels, {:.1} MB of weights; {})",
+                path.display(),
+                precision,
+                e.kernels(),
+                e.weight_bytes() as f64 / 1e6,
+                model.provenance
+            );
+            let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
+            (Box::new(Fallback::new(Box::new(e), budget)), note)
+        }
+        Err(e) => cv(format!("model {}: {e}", path.display())),
+    }
+}
+
+fn quantize(input: &Path, output: &Path) -> ExitCode {
+    let m = match ModelFile::load(input) {
+        Ok(m) => m,
+        Err(e) => return fail(2, &e.to_string()),
+    };
+    let q = m.quantized();
+    if let Err(e) = q.save(output) {
+        return fail(2, &e.to_string());
+    }
+    eprintln!(
+        "{} ({:.2} MB of weights) -> {} ({:.2} MB, int8 per output channel)",
+        input.display(),
+        m.weight_bytes() as f64 / 1e6,
+        output.display(),
+        q.weight_bytes() as f64 / 1e6
+    );
+    ExitCode::SUCCESS
 }
 
 fn inspect(recording: &Path, config: &Path) -> ExitCode {

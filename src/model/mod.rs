@@ -9,7 +9,6 @@
 pub mod arch;
 pub mod random;
 
-
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;

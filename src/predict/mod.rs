@@ -6,6 +6,7 @@
 
 pub mod cv;
 pub mod engine;
+pub mod fallback;
 
 use crate::frame::{KEYPOINTS, MAX_CODE, MAX_PEOPLE};
 
@@ -120,4 +121,8 @@ impl core::fmt::Display for PredictError {
 pub trait Predictor {
     fn name(&self) -> &'static str;
     fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError>;
+    /// One line for the end-of-run summary (not called on the hot path).
+    fn describe(&self) -> String {
+        self.name().to_string()
+    }
 }

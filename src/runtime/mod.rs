@@ -88,6 +88,8 @@ pub struct Report {
     pub mode: Mode,
     pub predictor: &'static str,
     pub notes: Vec<String>,
+    /// The predictor's own account of the run (e.g. how often it fell back).
+    pub predictor_summary: String,
     pub budget_ms: f32,
     pub ingest: IngestStats,
     pub predict: PredictStats,
@@ -217,14 +219,15 @@ where
             warm_up_receiver(&rx, &empty_done);
             full_done.wait();
             predict_loop(&mut pipeline, &rx, mode, &*predict_clock);
-            (pipeline.finish(), pinned)
+            let summary = pipeline.predictor_summary();
+            (pipeline.finish(), summary, pinned)
         })
         .expect("spawning the predict thread");
 
     let (ingest_stats, rejected, damage, pin_a) = ingest
         .join()
         .unwrap_or_else(|_| (IngestStats::default(), heapless::Vec::new(), None, false));
-    let ((predict_stats, sink, sink_error), pin_b) = match predict.join() {
+    let ((predict_stats, sink, sink_error), predictor_summary, pin_b) = match predict.join() {
         Ok(v) => v,
         Err(_) => panic!("the predict thread panicked"),
     };
@@ -233,6 +236,7 @@ where
         mode,
         predictor: predictor_name,
         notes: Vec::new(),
+        predictor_summary,
         budget_ms: cfg.board.frame_budget_ms,
         ingest: ingest_stats,
         predict: predict_stats,
@@ -354,8 +358,8 @@ impl fmt::Display for Report {
         }
         writeln!(
             f,
-            "predictions: {} ({} failed)",
-            p.predictions, p.predict_failures
+            "predictions: {} ({} failed): {}",
+            p.predictions, p.predict_failures, self.predictor_summary
         )?;
         writeln!(f, "cue timeline ({} events):", p.cues.events)?;
         write!(f, "{}", p.cues)?;

@@ -64,6 +64,10 @@ impl<S: CueSink> Pipeline<S> {
         self.predictor.name()
     }
 
+    pub fn predictor_summary(&self) -> String {
+        self.predictor.describe()
+    }
+
     /// One accepted frame. `arrival` is when ingest received it.
     pub fn on_frame(&mut self, frame: &Frame, quality: Quality, arrival: Instant) {
         let start = Instant::now();
