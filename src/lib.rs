@@ -13,6 +13,7 @@
 //! per-frame path is fixed capacity and allocated once at start-up.
 
 pub mod config;
+pub mod data;
 pub mod frame;
 pub mod geom;
 pub mod guide;

@@ -273,3 +273,123 @@ pub fn render_maps(
     }
     (sem, dep)
 }
+
+/// Share of a person's in-image keypoints that may be hidden behind nearer
+/// people before the detector misses the person altogether.
+pub const MAX_HIDDEN_SHARE: f32 = 0.6;
+
+/// A person's projection before the detector's decisions: per-joint pixels
+/// (None behind the camera), the depth of the body centre.
+struct Projected {
+    depth: f32,
+    id: u32,
+    px: [Option<[f32; 3]>; KEYPOINTS],
+    /// Silhouette as [x0, y0, x1, y1] from all in-front joints.
+    extent: [f32; 4],
+}
+
+fn project(cam: &Camera, inv: &nalgebra::Isometry3<f32>, a: &Agent) -> Option<Projected> {
+    let depth = (inv * Point3::new(a.x, CAM_HEIGHT - 1.2, a.z)).z;
+    if depth < 0.5 {
+        return None;
+    }
+    let mut px = [None; KEYPOINTS];
+    let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+    for (j, out) in px.iter_mut().enumerate() {
+        let p = inv * joint_world(a, j);
+        if p.z < 0.2 {
+            continue;
+        }
+        let u = cam.fx * p.x / p.z + cam.cx;
+        let v = cam.fy * p.y / p.z + cam.cy;
+        *out = Some([u, v, p.z]);
+        x0 = x0.min(u);
+        y0 = y0.min(v);
+        x1 = x1.max(u);
+        y1 = y1.max(v);
+    }
+    Some(Projected {
+        depth,
+        id: a.id,
+        px,
+        extent: [x0, y0, x1, y1],
+    })
+}
+
+/// Like [`observe_people`], with occlusion: a keypoint inside the silhouette
+/// of a nearer person is hidden (confidence 0), the box covers only what is
+/// seen, and a person mostly hidden ([`MAX_HIDDEN_SHARE`]) is not detected.
+/// Silhouettes are the joints' extent narrowed a little, since a body is
+/// thinner than the span of its outstretched wrists and feet.
+pub fn observe_people_occluded(
+    cam: &Camera,
+    wearer: &WearerPose,
+    agents: &[Agent],
+) -> heapless::Vec<Person, MAX_PEOPLE> {
+    let inv = iso_of(wearer).inverse();
+    let mut all: Vec<Projected> = agents
+        .iter()
+        .filter_map(|a| project(cam, &inv, a))
+        .collect();
+    all.sort_by(|a, b| a.depth.total_cmp(&b.depth).then(a.id.cmp(&b.id)));
+    let (w, h) = (cam.width as f32, cam.height as f32);
+    let mut out = heapless::Vec::new();
+    for (n, p) in all.iter().enumerate() {
+        let mut kps = [Keypoint {
+            x: 0.0,
+            y: 0.0,
+            conf: 0.0,
+        }; KEYPOINTS];
+        let (mut in_image, mut hidden) = (0, 0);
+        let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+        for (j, kp) in kps.iter_mut().enumerate() {
+            let Some([u, v, z]) = p.px[j] else { continue };
+            if !(u >= 0.0 && u < w && v >= 0.0 && v < h) {
+                continue;
+            }
+            in_image += 1;
+            let covered = all[..n].iter().any(|q| {
+                let [qx0, qy0, qx1, qy1] = q.extent;
+                let m = 0.15 * (qx1 - qx0);
+                u > qx0 + m && u < qx1 - m && v > qy0 && v < qy1
+            });
+            if covered {
+                hidden += 1;
+                continue;
+            }
+            let conf = (0.95 - 0.02 * z - 0.005 * (j % 7) as f32).clamp(0.3, 0.95);
+            *kp = Keypoint { x: u, y: v, conf };
+            x0 = x0.min(u);
+            y0 = y0.min(v);
+            x1 = x1.max(u);
+            y1 = y1.max(v);
+        }
+        let seen = in_image - hidden;
+        let (Some(neck), Some(hip)) = (p.px[18], p.px[19]) else {
+            continue;
+        };
+        let cu = 0.5 * (neck[0] + hip[0]);
+        let cv = 0.5 * (neck[1] + hip[1]);
+        let inside = cu >= 0.0 && cu < w && cv >= 0.0 && cv < h;
+        if seen < 5 || !inside || hidden as f32 > MAX_HIDDEN_SHARE * in_image as f32 {
+            continue;
+        }
+        let pad = 0.05 * (y1 - y0);
+        let bbox = [
+            (x0 - pad).max(0.0),
+            (y0 - pad).max(0.0),
+            (x1 + pad).min(w - 1.0),
+            (y1 + pad).min(h - 1.0),
+        ];
+        let person = Person {
+            track_id: p.id,
+            center: [cu, cv],
+            bbox,
+            keypoints: kps,
+        };
+        if out.push(person).is_err() {
+            break;
+        }
+    }
+    out
+}

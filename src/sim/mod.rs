@@ -5,3 +5,4 @@
 
 pub mod camera;
 pub mod scripted;
+pub mod world;

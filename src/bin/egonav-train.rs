@@ -1,0 +1,272 @@
+//! `egonav-train`: the trainer's side of the project (behind the `train`
+//! feature, so the runtime binary never builds it). For now: `gen` makes a
+//! synthetic dataset from the crowd world, `stats` checks one is plausible.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+
+use egonav::data::Split;
+use egonav::data::format::{DataError, DatasetReader, Manifest, check_count};
+use egonav::data::stats::Plausibility;
+use egonav::data::synth::{GenConfig, generate};
+use egonav::frame::codec::{Header, RecordingWriter, VERSION};
+use egonav::frame::{Camera, KEYPOINTS, MAX_CODE, MAX_PEOPLE};
+use egonav::sim::world::{Episode, MapPolicy, NoiseConfig, SceneKind};
+
+#[derive(Parser)]
+#[command(
+    name = "egonav-train",
+    version,
+    about = "Datasets and training for egonav"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Generate a synthetic dataset (train.egd, test.egd, manifest.toml) in --out.
+    Gen {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 9_992)]
+        train: u64,
+        #[arg(long, default_value_t = 2_500)]
+        test: u64,
+        /// Comma-separated: mall-corridor, plaza, doorway, counter-flow.
+        #[arg(long, value_delimiter = ',')]
+        scenes: Option<Vec<String>>,
+        /// Put this scene only in the test split.
+        #[arg(long)]
+        holdout: Option<String>,
+        /// Seconds of walking per episode.
+        #[arg(long, default_value_t = 40.0)]
+        episode_seconds: f32,
+        /// Ticks between consecutive samples of an episode.
+        #[arg(long, default_value_t = 2)]
+        stride: usize,
+        #[arg(long, default_value_t = 15)]
+        fps: u32,
+        /// Turn on the SLAM / detector noise models (realistic levels).
+        #[arg(long)]
+        noise: bool,
+        /// No occlusion between people.
+        #[arg(long)]
+        no_occlusion: bool,
+        /// Also write this many recordings (frames, recording format) to OUT/recordings.
+        #[arg(long, default_value_t = 0)]
+        recordings: usize,
+        #[arg(long, default_value_t = 30.0)]
+        recording_seconds: f32,
+        /// Worker threads (the output does not depend on it).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+    },
+    /// Plausibility statistics of a dataset directory (all splits) or one .egd file.
+    Stats { dataset: PathBuf },
+}
+
+fn scene(name: &str) -> Result<SceneKind, String> {
+    SceneKind::from_name(name).ok_or_else(|| {
+        let known: Vec<_> = SceneKind::ALL.iter().map(|s| s.name()).collect();
+        format!("unknown scene `{name}` (known: {})", known.join(", "))
+    })
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Gen {
+            out,
+            seed,
+            train,
+            test,
+            scenes,
+            holdout,
+            episode_seconds,
+            stride,
+            fps,
+            noise,
+            no_occlusion,
+            recordings,
+            recording_seconds,
+            jobs,
+        } => (|| {
+            let scenes = match scenes {
+                Some(v) => v.iter().map(|s| scene(s)).collect::<Result<Vec<_>, _>>()?,
+                None => SceneKind::ALL.to_vec(),
+            };
+            let holdout = holdout.map(|h| scene(&h)).transpose()?;
+            if holdout.is_some_and(|h| !scenes.contains(&h))
+                || (holdout.is_some() && scenes.len() < 2)
+            {
+                return Err("--holdout must be one of at least two --scenes".to_string());
+            }
+            let cfg = GenConfig {
+                seed,
+                train,
+                test,
+                scenes,
+                holdout,
+                episode_s: episode_seconds,
+                stride,
+                fps,
+                occlusion: !no_occlusion,
+                noise: if noise {
+                    NoiseConfig::realistic()
+                } else {
+                    NoiseConfig::default()
+                },
+                jobs,
+            };
+            run_gen(&cfg, &out, recordings, recording_seconds)
+        })(),
+        Cmd::Stats { dataset } => run_stats(&dataset).map_err(|e| e.to_string()),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("egonav-train: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_gen(cfg: &GenConfig, out: &Path, recordings: usize, rec_s: f32) -> Result<(), String> {
+    let t0 = Instant::now();
+    let mut last = Instant::now();
+    let reports = generate(cfg, out, &mut |split, done, total| {
+        if last.elapsed().as_secs_f32() > 2.0 || done >= total {
+            eprintln!("  {}: {done}/{total} samples", split.name());
+            last = Instant::now();
+        }
+    })
+    .map_err(|e| e.to_string())?;
+    let secs = t0.elapsed().as_secs_f32();
+    println!("generated in {secs:.1} s into {}:", out.display());
+    for (split, r) in &reports {
+        let scenes: Vec<String> = r
+            .per_scene
+            .iter()
+            .map(|(s, n)| format!("{s} {n}"))
+            .collect();
+        println!(
+            "  {}: {} samples from {} episodes, {:.1} MB ({})",
+            split.name(),
+            r.samples,
+            r.episodes,
+            r.bytes as f64 / 1e6,
+            scenes.join(", ")
+        );
+        println!(
+            "    world: {} physics steps, min body gap {:.3} m, min wall/obstacle gap {:.3} m, wall crossings {}; builder: {} frames, {} cut short, {} mismatches",
+            r.world.steps,
+            r.world.min_gap,
+            r.world.min_wall_gap,
+            r.world.wall_crossings,
+            r.build.frames,
+            r.build.cut_short,
+            r.build.mismatches
+        );
+    }
+    if recordings > 0 {
+        let t = Instant::now();
+        let dir = out.join("recordings");
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        for i in 0..recordings {
+            let kind = cfg.scenes[i % cfg.scenes.len()];
+            let seed = cfg.seed.wrapping_mul(1000).wrapping_add(i as u64);
+            let path = dir.join(format!("{}-{i}.egr", kind.name()));
+            write_recording(cfg, kind, seed, rec_s, &path)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            println!("  recording {}", path.display());
+        }
+        println!("recordings in {:.1} s", t.elapsed().as_secs_f32());
+    }
+    Ok(())
+}
+
+fn write_recording(
+    cfg: &GenConfig,
+    kind: SceneKind,
+    seed: u64,
+    seconds: f32,
+    path: &Path,
+) -> Result<(), String> {
+    let mut ecfg = egonav::data::synth::episode_config(cfg, kind, seed);
+    ecfg.seconds = seconds;
+    ecfg.maps = MapPolicy::EveryFrame;
+    let camera = Camera::default();
+    ecfg.camera = camera;
+    let header = Header {
+        version: VERSION,
+        camera,
+        keypoints: KEYPOINTS as u16,
+        max_people: MAX_PEOPLE as u16,
+        code_dim: MAX_CODE as u16,
+        source: format!(
+            "synthetic: {} crowd world, seed {seed}, {seconds} s at {} fps ({})",
+            kind.name(),
+            cfg.fps,
+            egonav::data::synth::GENERATOR
+        ),
+    };
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut w =
+        RecordingWriter::new(std::io::BufWriter::new(file), &header).map_err(|e| e.to_string())?;
+    for f in Episode::new(&ecfg) {
+        w.write_frame(&f).map_err(|e| e.to_string())?;
+    }
+    w.finish().map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+fn run_stats(path: &Path) -> Result<(), DataError> {
+    let mut st = Plausibility::default();
+    if path.is_dir() {
+        let m = Manifest::load(path)?;
+        println!(
+            "{}: source {}, generator {}, seed {:?}, scenes [{}]",
+            path.display(),
+            m.source,
+            m.generator,
+            m.seed,
+            m.scenes.join(", ")
+        );
+        for split in Split::ALL {
+            if m.split(split).is_none() {
+                continue;
+            }
+            let (mut r, expected) = m.open_split(path, split)?;
+            let mut n = 0u64;
+            while let Some(s) = r.next_sample()? {
+                st.add(&s);
+                n += 1;
+            }
+            check_count(&r, expected)?;
+            println!("  {}: {n} samples", split.name());
+        }
+    } else {
+        let mut r = DatasetReader::open(path)?;
+        let h = r.header().clone();
+        println!(
+            "{}: source {}, split {}, generator {}, scenes [{}]",
+            path.display(),
+            h.source,
+            h.split.name(),
+            h.generator,
+            h.scenes.join(", ")
+        );
+        while let Some(s) = r.next_sample()? {
+            st.add(&s);
+        }
+    }
+    print!("{}", st.report());
+    Ok(())
+}

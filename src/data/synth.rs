@@ -1,0 +1,291 @@
+//! `egonav-train gen`: synthetic datasets from the crowd world. Episodes are
+//! (scene, seed) pairs; train and test never share one, and with a held-out
+//! scene they do not share a site either. Deterministic: the same config
+//! writes the same bytes, whatever the number of worker threads.
+
+use std::path::Path;
+use std::time::Instant;
+
+use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
+use super::format::{
+    DataError, DatasetWriter, FileHeader, Manifest, SceneCount, SplitEntry, VERSION,
+};
+use super::{CODE_DIM, Modality, Sample, Split, T_OBS, T_PRED, TICK_HZ};
+use crate::sim::world::{
+    Episode, EpisodeConfig, MapPolicy, NoiseConfig, Rng, SceneKind, WorldStats,
+};
+
+pub const GENERATOR: &str = "egonav-sim-world 1";
+
+#[derive(Clone, Debug)]
+pub struct GenConfig {
+    pub seed: u64,
+    pub train: u64,
+    pub test: u64,
+    pub scenes: Vec<SceneKind>,
+    /// This scene only in the test split (None: every scene in both, on different seeds).
+    pub holdout: Option<SceneKind>,
+    pub episode_s: f32,
+    pub stride: usize,
+    pub fps: u32,
+    pub occlusion: bool,
+    pub noise: NoiseConfig,
+    /// Worker threads for episodes (output does not depend on it).
+    pub jobs: usize,
+}
+
+impl Default for GenConfig {
+    /// TISS-sized: 9,992 train and 2,500 test samples.
+    fn default() -> Self {
+        GenConfig {
+            seed: 1,
+            train: 9_992,
+            test: 2_500,
+            scenes: SceneKind::ALL.to_vec(),
+            holdout: None,
+            episode_s: 40.0,
+            stride: 2,
+            fps: 15,
+            occlusion: true,
+            noise: NoiseConfig::default(),
+            jobs: 1,
+        }
+    }
+}
+
+/// What one split's generation made.
+#[derive(Clone, Debug, Default)]
+pub struct SplitReport {
+    pub samples: u64,
+    pub episodes: u64,
+    pub bytes: u64,
+    pub per_scene: Vec<(String, u64)>,
+    pub build: BuildStats,
+    pub world: WorldTotals,
+}
+
+/// The physics' own checks over every simulated step of every episode.
+#[derive(Clone, Debug)]
+pub struct WorldTotals {
+    pub steps: u64,
+    pub min_gap: f32,
+    pub min_wall_gap: f32,
+    pub wall_crossings: u64,
+}
+
+impl Default for WorldTotals {
+    fn default() -> Self {
+        WorldTotals {
+            steps: 0,
+            min_gap: f32::INFINITY,
+            min_wall_gap: f32::INFINITY,
+            wall_crossings: 0,
+        }
+    }
+}
+
+impl WorldTotals {
+    pub fn add(&mut self, s: &WorldStats) {
+        self.steps += s.steps;
+        self.min_gap = self.min_gap.min(s.min_gap);
+        self.min_wall_gap = self.min_wall_gap.min(s.min_wall_gap);
+        self.wall_crossings += s.wall_crossings;
+    }
+}
+
+fn split_tag(s: Split) -> u64 {
+    match s {
+        Split::Train => 0x7472_6169_6e,
+        Split::Test => 0x7465_7374,
+    }
+}
+
+/// The scenes a split draws from.
+pub fn split_scenes(cfg: &GenConfig, split: Split) -> Vec<SceneKind> {
+    match (cfg.holdout, split) {
+        (Some(h), Split::Test) => vec![h],
+        (Some(h), Split::Train) => cfg.scenes.iter().copied().filter(|s| *s != h).collect(),
+        (None, _) => cfg.scenes.clone(),
+    }
+}
+
+/// Episode e of a split: its scene and seed.
+pub fn episode_of(cfg: &GenConfig, split: Split, e: u64) -> (SceneKind, u64) {
+    let scenes = split_scenes(cfg, split);
+    let scene = scenes[(e % scenes.len() as u64) as usize];
+    let mut r = Rng::new(cfg.seed ^ split_tag(split));
+    let seed = r.fork(e).next_u64();
+    (scene, seed)
+}
+
+pub fn episode_config(cfg: &GenConfig, scene: SceneKind, seed: u64) -> EpisodeConfig {
+    EpisodeConfig {
+        scene,
+        seed,
+        fps: cfg.fps,
+        seconds: cfg.episode_s,
+        maps: MapPolicy::AtTicks,
+        occlusion: cfg.occlusion,
+        noise: cfg.noise.clone(),
+        ..EpisodeConfig::default()
+    }
+}
+
+/// Runs one episode through the sample builder.
+pub fn episode_samples(
+    cfg: &GenConfig,
+    split: Split,
+    e: u64,
+) -> (Vec<Sample>, BuildStats, WorldStats) {
+    let (scene, seed) = episode_of(cfg, split, e);
+    let mut ep = Episode::new(&episode_config(cfg, scene, seed));
+    let layout = &ep.world.site.layout;
+    let statics = (layout.walls.clone(), layout.pillars.clone());
+    let origin = Origin {
+        source: "synthetic".into(),
+        scene: scene.name().into(),
+        episode: seed,
+        split,
+    };
+    let bcfg = BuildConfig {
+        stride: cfg.stride,
+        ..BuildConfig::default()
+    };
+    let mut b = SampleBuilder::new(bcfg, origin, statics);
+    let mut out = Vec::new();
+    while let Some((frame, truth)) = ep.next_frame() {
+        b.push(&frame, Some(&truth), &mut out);
+    }
+    (out, b.stats.clone(), ep.world.stats.clone())
+}
+
+pub fn file_header(cfg: &GenConfig, split: Split) -> FileHeader {
+    FileHeader {
+        source: "synthetic".into(),
+        split,
+        generator: GENERATOR.into(),
+        seed: Some(cfg.seed),
+        t_obs: T_OBS as u8,
+        t_pred: T_PRED as u8,
+        tick_hz: TICK_HZ,
+        code_dim: CODE_DIM as u16,
+        semantics: Modality::Maps,
+        depth: Modality::Maps,
+        people: true,
+        truth: true,
+        scenes: split_scenes(cfg, split)
+            .iter()
+            .map(|s| s.name().to_string())
+            .collect(),
+    }
+}
+
+/// Writes `count` samples of a split to `path`, episode after episode;
+/// `progress(done, count)` after each episode.
+pub fn generate_split(
+    cfg: &GenConfig,
+    split: Split,
+    count: u64,
+    path: &Path,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<SplitReport, DataError> {
+    let mut w = DatasetWriter::create(path, &file_header(cfg, split))?;
+    let mut rep = SplitReport::default();
+    let jobs = cfg.jobs.max(1) as u64;
+    let mut e = 0u64;
+    'outer: while w.count() < count {
+        // A batch of episodes in parallel, written in episode order.
+        let batch: Vec<_> = std::thread::scope(|s| {
+            let hs: Vec<_> = (e..e + jobs)
+                .map(|k| s.spawn(move || episode_samples(cfg, split, k)))
+                .collect();
+            hs.into_iter()
+                .map(|h| h.join().expect("episode worker panicked"))
+                .collect()
+        });
+        for (samples, bstats, wstats) in batch {
+            e += 1;
+            rep.episodes += 1;
+            rep.world.add(&wstats);
+            rep.build.frames += bstats.frames;
+            rep.build.observations += bstats.observations;
+            rep.build.cut_short += bstats.cut_short;
+            rep.build.mismatches += bstats.mismatches;
+            for s in samples {
+                if w.count() >= count {
+                    progress(w.count(), count);
+                    break 'outer;
+                }
+                w.write(&s)?;
+                rep.build.samples += 1;
+            }
+            progress(w.count(), count);
+            if e > 100 + 50 * count {
+                // Episodes that give no samples at all (a config that cannot work).
+                break 'outer;
+            }
+        }
+    }
+    let (_, footer) = w.finish()?;
+    rep.samples = footer.samples;
+    rep.per_scene = footer.per_scene;
+    rep.bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    Ok(rep)
+}
+
+/// Generates `train.egd`, `test.egd` and `manifest.toml` in `dir`.
+pub fn generate(
+    cfg: &GenConfig,
+    dir: &Path,
+    progress: &mut dyn FnMut(Split, u64, u64),
+) -> Result<Vec<(Split, SplitReport)>, DataError> {
+    std::fs::create_dir_all(dir).map_err(|e| DataError {
+        file: dir.display().to_string(),
+        record: None,
+        offset: 0,
+        kind: super::format::DataErrorKind::Io(e),
+    })?;
+    let mut reports = Vec::new();
+    let mut entries = Vec::new();
+    for (split, count) in [(Split::Train, cfg.train), (Split::Test, cfg.test)] {
+        let file = format!("{}.egd", split.name());
+        let t = Instant::now();
+        let rep = generate_split(cfg, split, count, &dir.join(&file), &mut |d, n| {
+            progress(split, d, n)
+        })?;
+        let _ = t;
+        entries.push(SplitEntry {
+            split,
+            file,
+            samples: rep.samples,
+            episodes: rep.episodes,
+            per_scene: rep
+                .per_scene
+                .iter()
+                .map(|(scene, samples)| SceneCount {
+                    scene: scene.clone(),
+                    samples: *samples,
+                })
+                .collect(),
+        });
+        reports.push((split, rep));
+    }
+    let manifest = Manifest {
+        format_version: VERSION,
+        source: "synthetic".into(),
+        generator: GENERATOR.into(),
+        seed: Some(cfg.seed),
+        t_obs: T_OBS as u8,
+        t_pred: T_PRED as u8,
+        tick_hz: TICK_HZ,
+        code_dim: CODE_DIM as u16,
+        semantics: Modality::Maps,
+        depth: Modality::Maps,
+        people: true,
+        truth: true,
+        scenes: cfg.scenes.iter().map(|s| s.name().to_string()).collect(),
+        splits: entries,
+    };
+    manifest.save(dir)?;
+    Ok(reports)
+}
