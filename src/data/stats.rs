@@ -12,6 +12,29 @@ use crate::sim::world::force::segments_cross;
 /// Overlap tolerated before two bodies count as interpenetrating (m).
 pub const OVERLAP_TOLERANCE: f32 = 0.02;
 
+/// What stood in the wearer's way at t0: a round obstacle, an oncoming
+/// person, a person walking the same way, or nothing.
+pub const WAY: [&str; 4] = [
+    "obstacle ahead",
+    "oncoming person ahead",
+    "person ahead, same way",
+    "way clear",
+];
+
+/// How the wearer's path went, for one kind of situation at t0.
+#[derive(Clone, Debug, Default)]
+pub struct Bend {
+    /// |heading change| over the sample (degrees).
+    pub turn: Vec<f32>,
+    /// Largest sideways offset of the future path from the straight line
+    /// along the t0 heading, over the next 5 m (m).
+    pub lateral: Vec<f32>,
+    /// The thing in the way was passed without touching it.
+    pub avoided: u64,
+    /// The wearer got ahead of the person walking the same way by the last tick.
+    pub overtook: u64,
+}
+
 #[derive(Clone, Debug, Default)]
 pub struct Plausibility {
     pub samples: u64,
@@ -25,13 +48,8 @@ pub struct Plausibility {
     /// Tick-to-tick movements crossing a wall, and positions inside an obstacle.
     pub wall_crossings: u64,
     pub inside_obstacles: u64,
-    /// Per sample: |heading change| over the sample (degrees) and the largest
-    /// deviation of the path from the straight line between its ends (m),
-    /// split by whether something stood in the wearer's way at t0.
-    pub turn_blocked: Vec<f32>,
-    pub turn_clear: Vec<f32>,
-    pub deviation_blocked: Vec<f32>,
-    pub deviation_clear: Vec<f32>,
+    /// The wearer's path by what stood in its way at t0 (the last observed tick).
+    pub bends: [Bend; 4],
     pub people_hist: [u64; MAX_PEOPLE + 1],
     pub semantics: [u64; 3],
     pub depth: [u64; 3],
@@ -125,40 +143,92 @@ impl Plausibility {
                 }
             }
         }
-        // Bending: something within 4 m ahead of the wearer's body at t0 and near its line?
+        self.bend(s, t);
+    }
+
+    fn bend(&mut self, s: &Sample, t: &super::Truth) {
+        let n = t.wearer.len();
         let k0 = s.t_obs().saturating_sub(1).min(n - 1);
         let [wx, wz, wh] = t.wearer[k0];
         let (sh, ch) = wh.sin_cos();
-        let in_way = |q: [f32; 2], r: f32| {
+        let frame = |q: [f32; 2]| {
             let (dx, dz) = (q[0] - wx, q[1] - wz);
-            let ahead = dx * sh + dz * ch;
-            let lat = dx * ch - dz * sh;
-            (0.3..4.0).contains(&ahead) && lat.abs() < r + t.wearer_radius + 0.3
+            (dx * sh + dz * ch, dx * ch - dz * sh)
         };
-        let blocked = t.obstacles.iter().any(|o| in_way([o[0], o[1]], o[2]))
-            || t.people
-                .iter()
-                .any(|p| p.xz[k0].is_some_and(|q| in_way(q, p.radius)));
+        let rw = t.wearer_radius;
+        let in_way = |q: [f32; 2], r: f32| {
+            let (ahead, lat) = frame(q);
+            (0.3..4.0).contains(&ahead) && lat.abs() < r + rw + 0.3
+        };
+        // The nearest thing in the way, as (kind, centre per future tick, radius).
+        let mut best: Option<(f32, usize, Vec<Option<[f32; 2]>>, f32)> = None;
+        let mut consider = |kind: usize, q: [f32; 2], track: Vec<Option<[f32; 2]>>, r: f32| {
+            let d = frame(q).0;
+            if best.as_ref().is_none_or(|b| d < b.0) {
+                best = Some((d, kind, track, r));
+            }
+        };
+        for o in &t.obstacles {
+            if in_way([o[0], o[1]], o[2]) {
+                consider(0, [o[0], o[1]], vec![Some([o[0], o[1]]); n], o[2]);
+            }
+        }
+        for p in &t.people {
+            let Some(q) = p.xz[k0] else { continue };
+            if !in_way(q, p.radius) {
+                continue;
+            }
+            let v = match (
+                k0.checked_sub(1).and_then(|i| p.xz[i]),
+                p.xz.get(k0 + 1).copied().flatten(),
+            ) {
+                (Some(a), _) => [q[0] - a[0], q[1] - a[1]],
+                (None, Some(b)) => [b[0] - q[0], b[1] - q[1]],
+                _ => [0.0, 0.0],
+            };
+            let speed = (v[0] * v[0] + v[1] * v[1]).sqrt();
+            let along = v[0] * sh + v[1] * ch;
+            let kind = if speed > 0.1 && along < -0.3 * speed {
+                1
+            } else if speed > 0.1 && along > 0.5 * speed {
+                2
+            } else {
+                0
+            };
+            consider(kind, q, p.xz.clone(), p.radius);
+        }
+        let kind = best.as_ref().map_or(3, |b| b.1);
+        let lateral = t.wearer[k0 + 1..]
+            .iter()
+            .map(|p| frame([p[0], p[1]]))
+            .filter(|(ahead, _)| *ahead <= 5.0)
+            .map(|(_, lat)| lat.abs())
+            .fold(0.0, f32::max);
         let turn = crate::geom::wrap_pi(t.wearer[n - 1][2] - t.wearer[0][2])
             .abs()
             .to_degrees();
-        let (a, b) = (t.wearer[0], t.wearer[n - 1]);
-        let chord = [b[0] - a[0], b[1] - a[1]];
-        let cl = (chord[0] * chord[0] + chord[1] * chord[1]).sqrt();
-        let dev = if cl < 1e-3 {
-            0.0
-        } else {
-            t.wearer
-                .iter()
-                .map(|p| ((p[0] - a[0]) * chord[1] - (p[1] - a[1]) * chord[0]).abs() / cl)
-                .fold(0.0, f32::max)
-        };
-        if blocked {
-            self.turn_blocked.push(turn);
-            self.deviation_blocked.push(dev);
-        } else {
-            self.turn_clear.push(turn);
-            self.deviation_clear.push(dev);
+        let b = &mut self.bends[kind];
+        b.turn.push(turn);
+        b.lateral.push(lateral);
+        if let Some((_, _, track, r)) = best {
+            let clear = (k0 + 1..n).all(|i| {
+                track[i].is_none_or(|q| {
+                    let w = t.wearer[i];
+                    ((q[0] - w[0]).powi(2) + (q[1] - w[1]).powi(2)).sqrt()
+                        >= r + rw - OVERLAP_TOLERANCE
+                })
+            });
+            b.avoided += clear as u64;
+            if kind == 2
+                && let Some(q) = track[n - 1]
+            {
+                let w = t.wearer[n - 1];
+                let (sl, cl) = w[2].sin_cos();
+                // Ahead of the person along the wearer's own heading at the end?
+                if (w[0] - q[0]) * sl + (w[1] - q[1]) * cl > 0.0 {
+                    b.overtook += 1;
+                }
+            }
         }
     }
 
@@ -216,24 +286,32 @@ impl Plausibility {
             "walls: tick-to-tick crossings {}; positions inside obstacles {}",
             self.wall_crossings, self.inside_obstacles
         );
-        for (what, turn, dev) in [
-            (
-                "something in the way at t0",
-                &self.turn_blocked,
-                &self.deviation_blocked,
-            ),
-            ("way clear at t0", &self.turn_clear, &self.deviation_clear),
-        ] {
-            let (mut t, mut d) = (turn.clone(), dev.clone());
-            let _ = writeln!(
+        for (what, b) in WAY.iter().zip(&self.bends) {
+            let (mut t, mut l) = (b.turn.clone(), b.lateral.clone());
+            let n = t.len();
+            let _ = write!(
                 o,
-                "wearer path, {what} (n = {}): heading change mean {:.1}° p90 {:.1}°; deviation from chord mean {:.2} m p90 {:.2} m",
-                t.len(),
+                "wearer, {what} (n = {n}): heading change mean {:.1}° p90 {:.1}°; sideways over the next 5 m mean {:.2} m p90 {:.2} m",
                 mean(&t),
                 percentile(&mut t, 90.0),
-                mean(&d),
-                percentile(&mut d, 90.0),
+                mean(&l),
+                percentile(&mut l, 90.0),
             );
+            if b.avoided > 0 || (n > 0 && what != &WAY[3]) {
+                let _ = write!(
+                    o,
+                    "; passed without contact {:.0}%",
+                    100.0 * b.avoided as f32 / n.max(1) as f32
+                );
+            }
+            if what == &WAY[2] {
+                let _ = write!(
+                    o,
+                    "; overtook {:.0}%",
+                    100.0 * b.overtook as f32 / n.max(1) as f32
+                );
+            }
+            let _ = writeln!(o);
         }
         o
     }

@@ -10,7 +10,8 @@ use crate::geom::wrap_pi;
 
 /// Parameters of the model. The defaults are the published values where the
 /// literature gives one (HM95: V0 = 2.1 m²/s², σ = 0.3 m, U0 = 10 m²/s², R =
-/// 0.2 m, τ = 0.5 s, 200° field of view with weight 0.5 outside it).
+/// 0.2 m, τ = 0.5 s, 200° field of view with weight 0.5 outside it; the
+/// ellipse from the relative step as in Johansson, Helbing & Shukla 2007).
 #[derive(Clone, Debug)]
 pub struct SocialParams {
     pub tau: f32,
@@ -165,12 +166,19 @@ fn steer_obstacles(world: &World, i: usize, e: V2, reach: f32, p: &SocialParams)
     best.map_or(e, |(_, th)| rotate(e, th))
 }
 
-/// Desired direction after veering from oncoming people, and the desired
-/// speed after following a slower person ahead.
-fn social_steering(world: &World, i: usize, e: V2, v0: f32, p: &SocialParams) -> (V2, f32) {
+/// Desired direction after veering from oncoming people, the desired speed
+/// after following a slower person ahead, and whom it follows (if anyone).
+fn social_steering(
+    world: &World,
+    i: usize,
+    e: V2,
+    v0: f32,
+    p: &SocialParams,
+) -> (V2, f32, Option<usize>) {
     let me = &world.walkers[i];
     let mut speed = v0;
     let mut veer: f32 = 0.0;
+    let mut leader = None;
     for (j, o) in world.walkers.iter().enumerate() {
         if j == i || (me.group.is_some() && me.group == o.group) {
             continue;
@@ -188,15 +196,20 @@ fn social_steering(world: &World, i: usize, e: V2, v0: f32, p: &SocialParams) ->
         let ov = len(o.vel);
         let along = dot(o.vel, e);
         let touch = me.radius + o.radius;
-        // Following: same direction, slower, right in front, close.
-        if ov > 0.3
-            && along > 0.7 * ov
-            && along < v0 - 0.05
-            && ahead < p.follow_range
-            && lat.abs() < touch + 0.15
-        {
+        // Following: same direction, slower, right in front, close. Once
+        // following, a walker keeps at it while the leader stays roughly
+        // ahead, rather than drifting out and squeezing past.
+        let (range, width) = if me.leader == Some(j) {
+            (p.follow_range + 1.0, touch + 0.6)
+        } else {
+            (p.follow_range, touch + 0.15)
+        };
+        if ov > 0.3 && along > 0.7 * ov && along < v0 - 0.05 && ahead < range && lat.abs() < width {
             let s = (along + 0.8 * (ahead - p.follow_gap)).clamp(0.0, v0);
-            speed = speed.min(s);
+            if s < speed {
+                speed = s;
+                leader = Some(j);
+            }
             continue;
         }
         // Veering: oncoming, on a course that passes too close.
@@ -223,11 +236,16 @@ fn social_steering(world: &World, i: usize, e: V2, v0: f32, p: &SocialParams) ->
             }
         }
     }
-    (rotate(e, veer), speed)
+    (rotate(e, veer), speed, leader)
 }
 
-/// Total acceleration on walker i.
-pub(super) fn acceleration(world: &World, i: usize, noise: V2, p: &SocialParams) -> V2 {
+/// Total acceleration on walker i, and whom it follows.
+pub(super) fn acceleration(
+    world: &World,
+    i: usize,
+    noise: V2,
+    p: &SocialParams,
+) -> (V2, Option<usize>) {
     let me = &world.walkers[i];
     let tgt = target(world, i);
     let to = sub(tgt, me.pos);
@@ -238,17 +256,21 @@ pub(super) fn acceleration(world: &World, i: usize, noise: V2, p: &SocialParams)
         [0.0, 0.0]
     };
     let mut speed = me.v0;
+    let mut leader = None;
     if reach > 1e-6 {
         e = steer_obstacles(world, i, e, reach, p);
-        let (e2, s) = social_steering(world, i, e, me.v0, p);
+        let (e2, s, l) = social_steering(world, i, e, me.v0, p);
         e = e2;
         speed = s;
+        leader = l;
     }
     // Slow down on the final approach to the goal.
     speed = speed.min(0.5 + reach);
     let mut f = scale(sub(scale(e, speed), me.vel), 1.0 / p.tau);
 
-    // Other people: elliptical potential V0 exp(-b/σ), b from the other's step.
+    // Other people: elliptical potential V0 exp(-b/σ), b from the other's
+    // step relative to one's own (Johansson et al. 2007): someone walking
+    // alongside at the same pace presses little, someone closing in a lot.
     for (j, o) in world.walkers.iter().enumerate() {
         if j == i {
             continue;
@@ -258,7 +280,7 @@ pub(super) fn acceleration(world: &World, i: usize, noise: V2, p: &SocialParams)
         if d > 6.0 || d < 1e-6 {
             continue;
         }
-        let y = scale(o.vel, p.ped_step_s);
+        let y = scale(sub(o.vel, me.vel), p.ped_step_s);
         let ry = sub(r, y);
         let dry = len(ry).max(1e-6);
         let yl = len(y);
@@ -277,6 +299,12 @@ pub(super) fn acceleration(world: &World, i: usize, noise: V2, p: &SocialParams)
         }
         if me.group.is_some() && me.group == o.group {
             fij = scale(fij, p.group_repulsion);
+        }
+        if leader == Some(j) {
+            // Behind a leader only the push back along the way counts: the
+            // sideways part would ease the follower out into overtaking.
+            let back = dot(fij, e).min(0.0);
+            fij = scale(e, back);
         }
         // Body contact: a stiff push (the position constraint does the rest).
         let overlap = me.radius + o.radius - d;
@@ -325,7 +353,7 @@ pub(super) fn acceleration(world: &World, i: usize, noise: V2, p: &SocialParams)
             }
         }
     }
-    add(f, noise)
+    (add(f, noise), leader)
 }
 
 /// Heading eased towards the walking direction (bodies and chest cameras turn

@@ -160,7 +160,7 @@ impl Site {
                 ];
                 doors = vec![[0.0, 14.0], [5.5, 14.0]];
                 spawn = vec![[-7.5, 0.5, 7.5, 13.5], [-7.5, 14.5, 7.5, 27.5]];
-                crowd = (3, 30);
+                crowd = (3, 24);
                 group_share = 0.3;
             }
             SceneKind::CounterFlow => {
@@ -173,7 +173,7 @@ impl Site {
                 goals = vec![[-3.0, 0.8, 3.0, 2.5], [-3.0, 77.5, 3.0, 79.2]];
                 doors = vec![];
                 spawn = vec![[-3.5, 0.5, 3.5, 79.5]];
-                crowd = (6, 60);
+                crowd = (4, 45);
                 group_share = 0.3;
             }
         }

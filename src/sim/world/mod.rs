@@ -63,6 +63,8 @@ pub struct Walker {
     pub goal_region: usize,
     /// Index into [`World::groups`].
     pub group: Option<u32>,
+    /// Index of the walker it is following, if any.
+    pub leader: Option<usize>,
     /// Best distance to the goal so far and when it was reached, to re-goal a stuck walker.
     best_dist: f32,
     best_t: f32,
@@ -105,8 +107,10 @@ impl World {
     pub fn new(site: Site, seed: u64, crowd: Option<usize>) -> World {
         let mut rng = Rng::new(seed);
         let n = crowd.unwrap_or_else(|| {
+            // Skewed to the sparse end: most walks meet a few people, some a crowd.
             let (lo, hi) = site.crowd;
-            lo + rng.below(hi - lo + 1)
+            let u = rng.f32();
+            lo + ((hi - lo) as f32 * u * u).round() as usize
         });
         let mut w = World {
             site,
@@ -122,7 +126,10 @@ impl World {
             rng,
         };
         // The wearer first, so it always gets a place.
-        w.spawn_solo(0);
+        if w.spawn_solo(0) {
+            w.regoal(0);
+            w.stats.regoals = 0;
+        }
         let mut id = 1u32;
         let mut tries = 0;
         while (w.walkers.len() - 1) < n && tries < 4 * n + 20 {
@@ -175,6 +182,7 @@ impl World {
             goal,
             goal_region: usize::MAX,
             group: None,
+            leader: None,
             best_dist: f32::INFINITY,
             best_t: 0.0,
         }
@@ -283,7 +291,25 @@ impl World {
 
     fn regoal(&mut self, i: usize) {
         self.stats.regoals += 1;
-        let (k, goal) = self.pick_goal(self.walkers[i].goal_region);
+        let mut pick = self.pick_goal(self.walkers[i].goal_region);
+        if i == 0 {
+            // The wearer walks somewhere, not to the nearest shop front and
+            // back: of a few picks, the farthest roughly ahead, so its walks
+            // have long stretches and few about-turns.
+            let w = &self.walkers[i];
+            let (p, h) = (w.pos, w.heading);
+            let score = |g: V2| {
+                let d = sub(g, p);
+                len(d) * (1.5 + dot(d, [h.sin(), h.cos()]) / len(d).max(1e-6))
+            };
+            for _ in 0..3 {
+                let other = self.pick_goal(self.walkers[i].goal_region);
+                if score(other.1) > score(pick.1) {
+                    pick = other;
+                }
+            }
+        }
+        let (k, goal) = pick;
         let mates = match self.walkers[i].group {
             Some(g) => self.groups[g as usize].clone(),
             None => vec![i],
@@ -320,7 +346,8 @@ impl World {
             acc.push(force::acceleration(self, i, noise, &p));
         }
         let old: Vec<V2> = self.walkers.iter().map(|w| w.pos).collect();
-        for (w, a) in self.walkers.iter_mut().zip(&acc) {
+        for (w, (a, leader)) in self.walkers.iter_mut().zip(&acc) {
+            w.leader = *leader;
             let mut v = add(w.vel, scale(*a, dt));
             let vmax = p.max_speed_factor * w.v0;
             let s = len(v);

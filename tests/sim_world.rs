@@ -1,0 +1,303 @@
+//! The synthetic crowd world: determinism, plausibility (speeds, no overlaps,
+//! no wall crossings, people counts), and the wearer's social behaviours on
+//! hand-built scenes (bending around an obstacle, veering from an oncoming
+//! person, following a slower one), plus occlusion and the noise models.
+
+use egonav::data::Split;
+use egonav::data::stats::Plausibility;
+use egonav::data::synth::{GenConfig, WorldTotals, episode_samples};
+use egonav::frame::{Camera, TrackState};
+use egonav::sim::camera::{Agent, Layout, Wearer, observe_people, observe_people_occluded};
+use egonav::sim::world::{Episode, EpisodeConfig, MapPolicy, NoiseConfig, SceneKind, Site, World};
+
+/// An open hall 20 m × 60 m with nothing in it unless added.
+fn hall(pillars: Vec<[f32; 3]>) -> Site {
+    let mut s = Site::new(SceneKind::Plaza);
+    s.kind = None;
+    s.name = "hall".into();
+    s.layout = Layout {
+        walls: vec![
+            [-10.0, -5.0, 10.0, -5.0],
+            [10.0, -5.0, 10.0, 55.0],
+            [10.0, 55.0, -10.0, 55.0],
+            [-10.0, 55.0, -10.0, -5.0],
+        ],
+        pillars,
+    };
+    s.goals = vec![[-1.0, 50.0, 1.0, 52.0]];
+    s.doors = vec![];
+    s
+}
+
+/// Steps a hand-built world for `seconds`, calling `f` after every 1/30 s.
+fn run(world: &mut World, seconds: f32, mut f: impl FnMut(&World)) {
+    for _ in 0..(seconds * 30.0) as usize {
+        world.step(1.0 / 30.0);
+        f(world);
+    }
+}
+
+#[test]
+fn same_seed_same_frames_other_seed_other_frames() {
+    let cfg = EpisodeConfig {
+        scene: SceneKind::Doorway,
+        seed: 11,
+        seconds: 4.0,
+        maps: MapPolicy::AtTicks,
+        ..EpisodeConfig::default()
+    };
+    let a: Vec<_> = Episode::new(&cfg).collect();
+    let b: Vec<_> = Episode::new(&cfg).collect();
+    assert_eq!(a.len(), 60);
+    assert_eq!(a, b, "one seed must give one world");
+    let c: Vec<_> = Episode::new(&EpisodeConfig { seed: 12, ..cfg }).collect();
+    assert_ne!(a, c, "another seed must give another world");
+}
+
+#[test]
+fn maps_at_ticks_are_on_the_frames_the_window_takes_ticks_from() {
+    let cfg = EpisodeConfig {
+        seconds: 6.0,
+        maps: MapPolicy::AtTicks,
+        ..EpisodeConfig::default()
+    };
+    let frames: Vec<_> = Episode::new(&cfg).collect();
+    let with_maps: Vec<u64> = frames
+        .iter()
+        .filter(|f| !matches!(f.semantics, egonav::frame::Scene::Absent))
+        .map(|f| f.t_us)
+        .collect();
+    // Every tick inside the stream has its nearest frame (ties to the later) rendered.
+    let p = 500_000u64;
+    let mut ticks = 0;
+    for w in frames.windows(2) {
+        let (a, b) = (w[0].t_us, w[1].t_us);
+        let mut k = a / p + 1;
+        while k * p <= b {
+            let t = k * p;
+            let near = if t - a < b - t { a } else { b };
+            assert!(
+                with_maps.contains(&near),
+                "tick {t}: frame {near} has no maps"
+            );
+            ticks += 1;
+            k += 1;
+        }
+    }
+    assert!(ticks >= 11);
+    assert!(
+        with_maps.len() <= ticks + 1,
+        "only tick frames are rendered"
+    );
+}
+
+#[test]
+fn small_world_is_plausible() {
+    let cfg = GenConfig {
+        episode_s: 20.0,
+        stride: 1,
+        ..GenConfig::default()
+    };
+    let mut st = Plausibility::default();
+    let mut world = WorldTotals::default();
+    for e in 0..8 {
+        let (samples, build, w) = episode_samples(&cfg, Split::Train, e);
+        assert_eq!(build.mismatches, 0);
+        world.add(&w);
+        for s in &samples {
+            st.add(s);
+        }
+    }
+    println!("{}", st.report());
+    assert!(st.samples >= 8 * 25, "{} samples", st.samples);
+    let mut ped = st.pedestrian_speeds.clone();
+    let mut wear = st.wearer_speeds.clone();
+    let pm = egonav::data::stats::percentile(&mut ped, 50.0);
+    let wm = egonav::data::stats::percentile(&mut wear, 50.0);
+    assert!((1.0..=1.5).contains(&pm), "pedestrian median speed {pm}");
+    assert!((1.0..=1.5).contains(&wm), "wearer median speed {wm}");
+    let p95 = egonav::data::stats::percentile(&mut ped, 95.0);
+    assert!(p95 < 2.0, "pedestrian p95 speed {p95}");
+    // No interpenetration: at every physics step and at every tick.
+    assert!(world.min_gap > -0.02, "min body gap {}", world.min_gap);
+    assert_eq!(st.overlaps, 0);
+    assert!(
+        world.min_wall_gap > -0.02,
+        "min wall gap {}",
+        world.min_wall_gap
+    );
+    assert_eq!(world.wall_crossings, 0);
+    assert_eq!(st.wall_crossings, 0);
+    assert_eq!(st.inside_obstacles, 0);
+    // People counts spread over 0..=5, none dominating.
+    let h = st.people_hist;
+    let used = h.iter().filter(|&&c| c > 0).count();
+    let top = *h.iter().max().unwrap() as f32 / st.samples as f32;
+    assert!(used >= 5, "people-count histogram {h:?}");
+    assert!(top < 0.6, "one people count dominates: {h:?}");
+}
+
+#[test]
+fn wearer_bends_around_an_obstacle_in_its_way() {
+    let go = |pillars: Vec<[f32; 3]>| {
+        let me = World::walker(0, [0.0, 0.0], [0.0, 51.0], 1.3);
+        let mut w = World::with_walkers(hall(pillars), 3, vec![me]);
+        let (mut max_x, mut min_d) = (0.0f32, f32::INFINITY);
+        run(&mut w, 14.0, |w| {
+            let p = w.wearer().pos;
+            if (4.0..12.0).contains(&p[1]) {
+                max_x = max_x.max(p[0].abs());
+            }
+            min_d = min_d.min(((p[0]).powi(2) + (p[1] - 8.0).powi(2)).sqrt());
+        });
+        (max_x, min_d, w.wearer().pos[1])
+    };
+    let (free_x, _, free_z) = go(vec![]);
+    assert!(
+        free_x < 0.15,
+        "without an obstacle the wearer walks straight (|x| {free_x})"
+    );
+    assert!(free_z > 15.0);
+    let (x, d, z) = go(vec![[0.0, 8.0, 0.6]]);
+    assert!(
+        x > 0.6 + 0.25,
+        "the wearer must bend around the pillar (max |x| {x})"
+    );
+    assert!(d >= 0.6 + 0.25 - 0.02, "and never touch it (closest {d})");
+    assert!(z > 15.0, "and carry on past it (z {z})");
+}
+
+#[test]
+fn wearer_veers_early_from_an_oncoming_person() {
+    let me = World::walker(0, [0.0, 0.0], [0.0, 51.0], 1.3);
+    let other = World::walker(1, [0.05, 14.0], [0.05, -4.5], 1.3);
+    let mut w = World::with_walkers(hall(vec![]), 5, vec![me, other]);
+    let (mut x_at_4m, mut min_gap) = (None, f32::INFINITY);
+    run(&mut w, 10.0, |w| {
+        let (a, b) = (w.walkers[0].pos, w.walkers[1].pos);
+        let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        if x_at_4m.is_none() && b[1] - a[1] < 4.0 {
+            x_at_4m = Some((a[0] - b[0]).abs());
+        }
+        min_gap = min_gap.min(d - 0.5);
+    });
+    let lat = x_at_4m.expect("they meet");
+    assert!(lat > 0.2, "sideways offset 4 m before meeting: {lat}");
+    assert!(
+        min_gap > 0.15,
+        "they pass with room to spare (closest surface gap {min_gap})"
+    );
+    assert!(w.walkers[0].pos[1] > 10.0, "the wearer carries on");
+}
+
+#[test]
+fn wearer_follows_a_slower_person_ahead_instead_of_overtaking() {
+    let me = World::walker(0, [0.0, 0.0], [0.0, 51.0], 1.4);
+    let slow = World::walker(1, [0.0, 1.6], [0.0, 51.0], 0.8);
+    let mut w = World::with_walkers(hall(vec![]), 7, vec![me, slow]);
+    let mut behind = true;
+    let mut speeds = Vec::new();
+    run(&mut w, 12.0, |w| {
+        let (a, b) = (&w.walkers[0], &w.walkers[1]);
+        if std::env::var("DBG").is_ok() && (w.time * 30.0).round() as i32 % 10 == 0 {
+            eprintln!(
+                "t {:.1} a {:?} {:?} b {:?} {:?} lead {:?}",
+                w.time, a.pos, a.vel, b.pos, b.vel, a.leader
+            );
+        }
+        behind &= a.pos[1] < b.pos[1] - 0.5;
+        if w.time > 6.0 {
+            speeds.push((a.vel[0].powi(2) + a.vel[1].powi(2)).sqrt());
+        }
+    });
+    assert!(behind, "the wearer stays behind the slower person");
+    let mean = speeds.iter().sum::<f32>() / speeds.len() as f32;
+    assert!(
+        (mean - 0.8).abs() < 0.15,
+        "and matches their pace ({mean} m/s)"
+    );
+}
+
+#[test]
+fn a_person_hidden_behind_a_nearer_one_is_not_detected() {
+    let cam = Camera::default();
+    let pose = Wearer {
+        x: 0.0,
+        z: 0.0,
+        heading: 0.0,
+        bob: 0.0,
+    }
+    .pose(TrackState::Tracking);
+    let agent = |id, x, z| Agent {
+        id,
+        x,
+        z,
+        heading: std::f32::consts::PI,
+        phase: 0.0,
+        radius: 0.25,
+    };
+    let row = [agent(1, 0.0, 3.0), agent(2, 0.0, 6.0)];
+    assert_eq!(
+        observe_people(&cam, &pose, &row).len(),
+        2,
+        "without occlusion both are seen"
+    );
+    let seen = observe_people_occluded(&cam, &pose, &row);
+    assert_eq!(seen.len(), 1);
+    assert_eq!(seen[0].track_id, 1);
+    let apart = [agent(1, 0.0, 3.0), agent(2, 2.0, 6.0)];
+    assert_eq!(observe_people_occluded(&cam, &pose, &apart).len(), 2);
+    // Partly hidden: the far person's keypoints behind the near one get confidence 0.
+    let partly = [agent(1, 0.0, 3.0), agent(2, 0.55, 6.0)];
+    let seen = observe_people_occluded(&cam, &pose, &partly);
+    if let Some(p) = seen.iter().find(|p| p.track_id == 2) {
+        assert!(p.keypoints.iter().any(|k| k.conf == 0.0));
+        assert!(p.keypoints.iter().any(|k| k.conf > 0.0));
+    }
+}
+
+#[test]
+fn noise_models_are_off_by_default_and_do_their_job_when_on() {
+    let base = EpisodeConfig {
+        scene: SceneKind::CounterFlow,
+        seed: 2,
+        seconds: 30.0,
+        maps: MapPolicy::Never,
+        ..EpisodeConfig::default()
+    };
+    let clean: Vec<_> = Episode::new(&base).collect();
+    assert!(clean.iter().all(|f| f.pose.state == TrackState::Tracking));
+    let noisy_cfg = EpisodeConfig {
+        noise: NoiseConfig {
+            loss_per_min: 12.0,
+            keypoint_dropout: 0.2,
+            slam_scale_sigma: 0.5,
+            ..NoiseConfig::realistic()
+        },
+        ..base
+    };
+    let noisy: Vec<_> = Episode::new(&noisy_cfg).collect();
+    assert_eq!(noisy.len(), clean.len());
+    assert!(
+        noisy.iter().any(|f| f.pose.state != TrackState::Tracking),
+        "tracking-loss spans"
+    );
+    let zeros = |fs: &[egonav::frame::Frame]| {
+        fs.iter()
+            .flat_map(|f| f.people.iter())
+            .flat_map(|p| p.keypoints.iter())
+            .filter(|k| k.conf == 0.0)
+            .count()
+    };
+    assert!(zeros(&noisy) > zeros(&clean), "keypoint dropouts");
+    // The world underneath is the same: noise has its own random stream.
+    assert!(clean[100].people.len() >= noisy[100].people.len());
+    let d = |f: &egonav::frame::Frame, g: &egonav::frame::Frame| {
+        (f.pose.position[0] - g.pose.position[0]).abs()
+            + (f.pose.position[2] - g.pose.position[2]).abs()
+    };
+    assert!(
+        d(&clean[50], &noisy[50]) > 1e-3,
+        "SLAM scale/drift changes the reported pose"
+    );
+}
