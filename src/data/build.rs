@@ -357,7 +357,7 @@ impl SampleBuilder {
         let n = self.cfg.t_obs;
         let k = input.t0_us / self.period_us;
         self.stats.observations += 1;
-        if (self.stats.observations - 1) % self.cfg.stride.max(1) as u64 != 0 {
+        if !(self.stats.observations - 1).is_multiple_of(self.cfg.stride.max(1) as u64) {
             return;
         }
         let people = (0..input.people)

@@ -27,6 +27,7 @@ pub const TICK_HZ: f32 = 2.0;
 pub const CODE_DIM: usize = MAX_CODE;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Split {
     Train,
     Test,

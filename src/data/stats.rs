@@ -35,6 +35,10 @@ pub struct Bend {
     pub overtook: u64,
 }
 
+/// The nearest thing in the wearer's way: distance ahead, kind (index into
+/// [`WAY`]), its centre at every tick, its radius.
+type InWay = (f32, usize, Vec<Option<[f32; 2]>>, f32);
+
 #[derive(Clone, Debug, Default)]
 pub struct Plausibility {
     pub samples: u64,
@@ -161,7 +165,7 @@ impl Plausibility {
             (0.3..4.0).contains(&ahead) && lat.abs() < r + rw + 0.3
         };
         // The nearest thing in the way, as (kind, centre per future tick, radius).
-        let mut best: Option<(f32, usize, Vec<Option<[f32; 2]>>, f32)> = None;
+        let mut best: Option<InWay> = None;
         let mut consider = |kind: usize, q: [f32; 2], track: Vec<Option<[f32; 2]>>, r: f32| {
             let d = frame(q).0;
             if best.as_ref().is_none_or(|b| d < b.0) {

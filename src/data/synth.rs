@@ -4,7 +4,6 @@
 //! writes the same bytes, whatever the number of worker threads.
 
 use std::path::Path;
-use std::time::Instant;
 
 use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
 use super::format::{
@@ -95,7 +94,7 @@ impl WorldTotals {
 
 fn split_tag(s: Split) -> u64 {
     match s {
-        Split::Train => 0x7472_6169_6e,
+        Split::Train => 0x0074_7261_696e,
         Split::Test => 0x7465_7374,
     }
 }
@@ -193,6 +192,7 @@ pub fn generate_split(
     let mut rep = SplitReport::default();
     let jobs = cfg.jobs.max(1) as u64;
     let mut e = 0u64;
+    let mut barren = 0u32;
     'outer: while w.count() < count {
         // A batch of episodes in parallel, written in episode order.
         let batch: Vec<_> = std::thread::scope(|s| {
@@ -205,6 +205,7 @@ pub fn generate_split(
         });
         for (samples, bstats, wstats) in batch {
             e += 1;
+            barren = if samples.is_empty() { barren + 1 } else { 0 };
             rep.episodes += 1;
             rep.world.add(&wstats);
             rep.build.frames += bstats.frames;
@@ -220,9 +221,18 @@ pub fn generate_split(
                 rep.build.samples += 1;
             }
             progress(w.count(), count);
-            if e > 100 + 50 * count {
-                // Episodes that give no samples at all (a config that cannot work).
-                break 'outer;
+            if barren >= 20 {
+                // Episodes too short for one sample: a config that cannot work.
+                return Err(DataError {
+                    file: path.display().to_string(),
+                    record: Some(w.count()),
+                    offset: 0,
+                    kind: super::format::DataErrorKind::Invalid(format!(
+                        "20 episodes of {} s in a row gave no sample (need at least {} s)",
+                        cfg.episode_s,
+                        (T_OBS + T_PRED) as f32 / TICK_HZ
+                    )),
+                });
             }
         }
     }
@@ -249,11 +259,9 @@ pub fn generate(
     let mut entries = Vec::new();
     for (split, count) in [(Split::Train, cfg.train), (Split::Test, cfg.test)] {
         let file = format!("{}.egd", split.name());
-        let t = Instant::now();
         let rep = generate_split(cfg, split, count, &dir.join(&file), &mut |d, n| {
             progress(split, d, n)
         })?;
-        let _ = t;
         entries.push(SplitEntry {
             split,
             file,

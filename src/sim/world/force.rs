@@ -277,7 +277,7 @@ pub(super) fn acceleration(
         }
         let r = sub(me.pos, o.pos);
         let d = len(r);
-        if d > 6.0 || d < 1e-6 {
+        if !(1e-6..=6.0).contains(&d) {
             continue;
         }
         let y = scale(sub(o.vel, me.vel), p.ped_step_s);
