@@ -38,6 +38,8 @@ pub struct FileHeader {
     /// What made it, with its version (e.g. `egonav-sim-world 1`).
     pub generator: String,
     pub seed: Option<u64>,
+    /// The generator's or converter's settings, enough to make the file again.
+    pub settings: String,
     pub t_obs: u8,
     pub t_pred: u8,
     pub tick_hz: f32,
@@ -458,6 +460,7 @@ pub struct Manifest {
     pub source: String,
     pub generator: String,
     pub seed: Option<u64>,
+    pub settings: String,
     pub t_obs: u8,
     pub t_pred: u8,
     pub tick_hz: f32,

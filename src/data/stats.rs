@@ -47,6 +47,8 @@ pub struct Plausibility {
     pub wearer_speeds: Vec<f32>,
     /// Smallest centre distance minus the two radii seen at any tick (m).
     pub min_gap: Option<f32>,
+    /// Smallest centre-to-centre distance, and the two radii of that pair summed (m).
+    pub min_centre: Option<(f32, f32)>,
     /// Pairs at a tick closer than the radii minus [`OVERLAP_TOLERANCE`].
     pub overlaps: u64,
     /// Tick-to-tick movements crossing a wall, and positions inside an obstacle.
@@ -118,7 +120,11 @@ impl Plausibility {
             );
             for (a, (pa, ra)) in bodies.iter().enumerate() {
                 for (pb, rb) in &bodies[a + 1..] {
-                    let gap = ((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2)).sqrt() - ra - rb;
+                    let centre = ((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2)).sqrt();
+                    if self.min_centre.is_none_or(|(c, _)| centre < c) {
+                        self.min_centre = Some((centre, ra + rb));
+                    }
+                    let gap = centre - ra - rb;
                     self.min_gap = Some(self.min_gap.map_or(gap, |g| g.min(gap)));
                     if gap < -OVERLAP_TOLERANCE {
                         self.overlaps += 1;
@@ -279,9 +285,10 @@ impl Plausibility {
                 percentile(&mut v, 95.0),
             );
         }
+        let (c, rr) = self.min_centre.unwrap_or((f32::NAN, f32::NAN));
         let _ = writeln!(
             o,
-            "closest bodies: min surface gap {:.3} m; interpenetrations (> {OVERLAP_TOLERANCE} m): {}",
+            "closest bodies: centres {c:.3} m apart (radii sum {rr:.2} m); min surface gap {:.3} m; interpenetrations (> {OVERLAP_TOLERANCE} m): {}",
             self.min_gap.unwrap_or(f32::NAN),
             self.overlaps
         );

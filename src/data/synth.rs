@@ -158,12 +158,30 @@ pub fn episode_samples(
     (out, b.stats.clone(), ep.world.stats.clone())
 }
 
+/// The settings that shape a generated dataset, as recorded in its manifest.
+pub fn settings(cfg: &GenConfig) -> String {
+    format!(
+        "episode_s={} stride={} fps={} occlusion={} noise={} holdout={}",
+        cfg.episode_s,
+        cfg.stride,
+        cfg.fps,
+        cfg.occlusion,
+        if cfg.noise.is_off() {
+            "off".to_string()
+        } else {
+            format!("{:?}", cfg.noise)
+        },
+        cfg.holdout.map_or("none", |h| h.name()),
+    )
+}
+
 pub fn file_header(cfg: &GenConfig, split: Split) -> FileHeader {
     FileHeader {
         source: "synthetic".into(),
         split,
         generator: GENERATOR.into(),
         seed: Some(cfg.seed),
+        settings: settings(cfg),
         t_obs: T_OBS as u8,
         t_pred: T_PRED as u8,
         tick_hz: TICK_HZ,
@@ -283,6 +301,7 @@ pub fn generate(
         source: "synthetic".into(),
         generator: GENERATOR.into(),
         seed: Some(cfg.seed),
+        settings: settings(cfg),
         t_obs: T_OBS as u8,
         t_pred: T_PRED as u8,
         tick_hz: TICK_HZ,
