@@ -4,10 +4,7 @@
 use std::process::{Command, Output};
 
 fn egonav(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_egonav"))
-        .args(args)
-        .output()
-        .expect("run egonav")
+    Command::new(env!("CARGO_BIN_EXE_egonav")).args(args).output().expect("run egonav")
 }
 
 fn stderr(o: &Output) -> String {
@@ -22,29 +19,17 @@ fn replay_of_a_shipped_recording_prints_cues_and_summaries() {
     assert!(err.contains("cue timeline"), "{err}");
     assert!(err.contains("predict+cues per pred"), "{err}");
     assert!(err.contains("deadline:"), "{err}");
-    assert!(
-        err.contains("constant velocity"),
-        "the fallback must be announced: {err}"
-    );
+    assert!(err.contains("constant velocity"), "the fallback must be announced: {err}");
     let out = String::from_utf8(o.stdout).unwrap();
     assert!(out.lines().count() > 2, "{out}");
-    assert!(
-        out.lines()
-            .all(|l| l.starts_with("{\"t\":") && l.ends_with('}')),
-        "{out}"
-    );
+    assert!(out.lines().all(|l| l.starts_with("{\"t\":") && l.ends_with('}')), "{out}");
 }
 
 #[test]
 fn cues_out_writes_the_events_to_a_file() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("cues.jsonl");
-    let o = egonav(&[
-        "replay",
-        "sim-inputs/turn.egr",
-        "--cues-out",
-        f.to_str().unwrap(),
-    ]);
+    let o = egonav(&["replay", "sim-inputs/turn.egr", "--cues-out", f.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(o.stdout.is_empty());
     let text = std::fs::read_to_string(&f).unwrap();
@@ -72,31 +57,16 @@ fn a_file_that_is_not_a_recording_is_one_line() {
     let f = dir.path().join("notes.egr");
     std::fs::write(&f, b"this is not a recording at all").unwrap();
     one_line_failure(&["replay", f.to_str().unwrap()], 2, &["notes.egr", "magic"]);
-    one_line_failure(
-        &["inspect", f.to_str().unwrap()],
-        2,
-        &["notes.egr", "magic"],
-    );
+    one_line_failure(&["inspect", f.to_str().unwrap()], 2, &["notes.egr", "magic"]);
 }
 
 #[test]
 fn a_bad_config_is_one_line_naming_file_and_key() {
     let dir = tempfile::tempdir().unwrap();
     let c = dir.path().join("board.toml");
-    let text = std::fs::read_to_string("firmware-config/default.toml")
-        .unwrap()
-        .replace("t_obs = 3", "t_obs = 99");
+    let text = std::fs::read_to_string("firmware-config/default.toml").unwrap().replace("t_obs = 3", "t_obs = 99");
     std::fs::write(&c, text).unwrap();
-    one_line_failure(
-        &[
-            "replay",
-            "sim-inputs/corridor.egr",
-            "--config",
-            c.to_str().unwrap(),
-        ],
-        2,
-        &["board.toml", "window.t_obs"],
-    );
+    one_line_failure(&["replay", "sim-inputs/corridor.egr", "--config", c.to_str().unwrap()], 2, &["board.toml", "window.t_obs"]);
 }
 
 #[test]

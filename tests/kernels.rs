@@ -23,15 +23,8 @@ fn padded_f32(vals: &[f32], rows: usize, k: usize) -> Vec<f32> {
 
 fn i8_case() -> impl Strategy<Value = (usize, usize, usize, Vec<i8>, Vec<i8>)> {
     (1usize..70, 1usize..300, 1usize..10).prop_flat_map(|(rows, k, t)| {
-        let val =
-            prop_oneof![3 => -127i8..=127, 1 => Just(127i8), 1 => Just(-127i8), 1 => Just(0i8)];
-        (
-            Just(rows),
-            Just(k),
-            Just(t),
-            prop::collection::vec(val.clone(), rows * k),
-            prop::collection::vec(val, t * k),
-        )
+        let val = prop_oneof![3 => -127i8..=127, 1 => Just(127i8), 1 => Just(-127i8), 1 => Just(0i8)];
+        (Just(rows), Just(k), Just(t), prop::collection::vec(val.clone(), rows * k), prop::collection::vec(val, t * k))
     })
 }
 
@@ -87,11 +80,7 @@ fn int8_extremes_over_a_long_row_do_not_saturate() {
     for ks in kernels::available() {
         let mut out = vec![0i32; 6];
         (ks.gemm_i8)(&w, 3, k, &x, 2, &mut out);
-        assert!(
-            out.iter().all(|&v| v == 127 * 127 * k as i32),
-            "kernel {}: {out:?}",
-            ks.name
-        );
+        assert!(out.iter().all(|&v| v == 127 * 127 * k as i32), "kernel {}: {out:?}", ks.name);
     }
 }
 

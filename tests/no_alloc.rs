@@ -74,14 +74,7 @@ fn hot_path_allocates_nothing_for_1000_predictions() {
         Duration::from_millis(33),
         Deadline::Stage,
     );
-    let mut frame = Frame::bare(
-        0,
-        WearerPose {
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            state: TrackState::Lost,
-        },
-    );
+    let mut frame = Frame::bare(0, WearerPose { position: [0.0; 3], orientation: [0.0, 0.0, 0.0, 1.0], state: TrackState::Lost });
     let mut index = 0u64;
     let mut predictions_at_start = None;
     let mut counted_frames = 0u64;
@@ -107,16 +100,8 @@ fn hot_path_allocates_nothing_for_1000_predictions() {
     assert!(counted >= 1000, "only {counted} predictions counted");
     assert!(counted_frames > 10_000, "{counted_frames} frames counted");
     assert!(stats.cues.events > 0, "the cue machine must have run");
-    assert_eq!(
-        ALLOCS.load(Ordering::SeqCst),
-        0,
-        "allocations on the hot path"
-    );
-    assert_eq!(
-        FREES.load(Ordering::SeqCst),
-        0,
-        "deallocations on the hot path"
-    );
+    assert_eq!(ALLOCS.load(Ordering::SeqCst), 0, "allocations on the hot path");
+    assert_eq!(FREES.load(Ordering::SeqCst), 0, "deallocations on the hot path");
 }
 
 fn pipeline_predictions<S: egonav::sink::CueSink>(p: &Pipeline<S>) -> u64 {
@@ -137,21 +122,10 @@ fn threaded_loop_allocations_do_not_grow_with_frames() {
         let clock = Arc::new(VirtualClock::default());
         ALLOCS.store(0, Ordering::SeqCst);
         COUNTING.store(true, Ordering::SeqCst);
-        let (report, _) = runtime::run(
-            reader,
-            "test".into(),
-            &cfg,
-            Box::new(ConstantVelocity),
-            JsonLines::new(std::io::sink()),
-            clock,
-            Mode::Replay,
-        );
+        let (report, _) =
+            runtime::run(reader, "test".into(), &cfg, Box::new(ConstantVelocity), JsonLines::new(std::io::sink()), clock, Mode::Replay);
         COUNTING.store(false, Ordering::SeqCst);
-        assert!(
-            report.predict.predictions > 100,
-            "{} predictions",
-            report.predict.predictions
-        );
+        assert!(report.predict.predictions > 100, "{} predictions", report.predict.predictions);
         (ALLOCS.load(Ordering::SeqCst), report.predict.predictions)
     };
     // Prime lazily-initialised process state (thread names, stdio) once.
@@ -159,8 +133,5 @@ fn threaded_loop_allocations_do_not_grow_with_frames() {
     let (a_short, p_short) = count(short);
     let (a_long, p_long) = count(long);
     assert!(p_long > p_short + 200);
-    assert_eq!(
-        a_short, a_long,
-        "allocations grew with the number of frames ({p_short} vs {p_long} predictions)"
-    );
+    assert_eq!(a_short, a_long, "allocations grew with the number of frames ({p_short} vs {p_long} predictions)");
 }

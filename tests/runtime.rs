@@ -11,8 +11,8 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use egonav::config::Config;
-use egonav::frame::Camera;
 use egonav::frame::codec::{RecordingReader, RecordingWriter};
+use egonav::frame::Camera;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::predict::{ModelInput, Path as Forecast, PredictError, Predictor};
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source, VirtualClock};
@@ -26,15 +26,7 @@ fn config() -> Config {
 fn replay_bytes(bytes: Vec<u8>, mode: Mode) -> (runtime::Report, Vec<u8>) {
     let reader = RecordingReader::open(Cursor::new(bytes)).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
-    let (report, sink) = runtime::run(
-        reader,
-        "mem".into(),
-        &config(),
-        Box::new(ConstantVelocity),
-        JsonLines::new(Vec::new()),
-        clock,
-        mode,
-    );
+    let (report, sink) = runtime::run(reader, "mem".into(), &config(), Box::new(ConstantVelocity), JsonLines::new(Vec::new()), clock, mode);
     (report, sink.into_inner())
 }
 
@@ -44,11 +36,7 @@ fn replay_on_the_recorded_clock_is_byte_for_byte_deterministic() {
     let bytes = scripted::write(Script::Corridor, &cam, Vec::new()).unwrap();
     let (r1, out1) = replay_bytes(bytes.clone(), Mode::Replay);
     let (r2, out2) = replay_bytes(bytes, Mode::Replay);
-    assert!(
-        r1.predict.predictions >= 30,
-        "{} predictions",
-        r1.predict.predictions
-    );
+    assert!(r1.predict.predictions >= 30, "{} predictions", r1.predict.predictions);
     assert!(!out1.is_empty());
     assert_eq!(out1, out2, "two replays of the same recording differ");
     assert_eq!(r1.ingest.dropped, 0, "a fast replay never drops frames");
@@ -76,23 +64,12 @@ fn live_frames_over_a_unix_socket_from_a_feeder_thread() {
     assert!(matches!(source, Source::Socket(_)));
     let reader = RecordingReader::open(source.open().unwrap()).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
-    let (report, sink) = runtime::run(
-        reader,
-        source.describe(),
-        &config(),
-        Box::new(ConstantVelocity),
-        JsonLines::new(Vec::new()),
-        clock,
-        Mode::Live,
-    );
+    let (report, sink) = runtime::run(reader, source.describe(), &config(), Box::new(ConstantVelocity), JsonLines::new(Vec::new()), clock, Mode::Live);
     feeder.join().unwrap();
     assert_eq!(report.ingest.frames_read, n);
     assert_eq!(report.ingest.accepted + report.ingest.rejected, n);
     // Every accepted frame was either processed or dropped by the newest-wins policy.
-    assert_eq!(
-        report.predict.frames + report.ingest.dropped,
-        report.ingest.accepted
-    );
+    assert_eq!(report.predict.frames + report.ingest.dropped, report.ingest.accepted);
     assert!(report.predict.predictions > 0);
     assert!(!sink.into_inner().is_empty(), "no cue events");
     assert!(report.damage.is_none());
@@ -104,10 +81,7 @@ fn live_stream_going_silent_raises_fail_one_second_after_the_last_frame() {
     let sock = dir.path().join("camera.sock");
     let listener = UnixListener::bind(&sock).unwrap();
     let cam = Camera::default();
-    let frames: Vec<_> = scripted::frames(Script::Corridor, &cam)
-        .into_iter()
-        .take(15 * 6)
-        .collect();
+    let frames: Vec<_> = scripted::frames(Script::Corridor, &cam).into_iter().take(15 * 6).collect();
     let last_t = frames.last().unwrap().t_us;
     let clock = Arc::new(VirtualClock::default());
     let (sent_tx, sent_rx) = mpsc::channel();
@@ -127,15 +101,7 @@ fn live_stream_going_silent_raises_fail_one_second_after_the_last_frame() {
     let reader = RecordingReader::open(Source::Socket(sock).open().unwrap()).unwrap();
     let run_clock: Arc<dyn Clock> = clock.clone();
     let runner = std::thread::spawn(move || {
-        runtime::run(
-            reader,
-            "socket".into(),
-            &config(),
-            Box::new(ConstantVelocity),
-            JsonLines::new(Vec::new()),
-            run_clock,
-            Mode::Live,
-        )
+        runtime::run(reader, "socket".into(), &config(), Box::new(ConstantVelocity), JsonLines::new(Vec::new()), run_clock, Mode::Live)
     });
     sent_rx.recv().unwrap();
     // Let the predict thread drain the queue, then let 1.5 s pass on its clock.
@@ -148,24 +114,10 @@ fn live_stream_going_silent_raises_fail_one_second_after_the_last_frame() {
     let out = String::from_utf8(sink.into_inner()).unwrap();
     let last = out.lines().last().expect("cue events");
     assert!(last.contains("\"FAIL\""), "last cue should be FAIL: {out}");
-    let t: f64 = last
-        .split("\"t\":")
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let t: f64 = last.split("\"t\":").nth(1).unwrap().split(',').next().unwrap().parse().unwrap();
     let expect = (last_t + 1_000_000) as f64 / 1e6;
-    assert!(
-        (t - expect).abs() < 1e-6,
-        "FAIL at {t}, expected exactly {expect}"
-    );
-    assert_eq!(
-        report.predict.frames + report.ingest.dropped,
-        report.ingest.accepted
-    );
+    assert!((t - expect).abs() < 1e-6, "FAIL at {t}, expected exactly {expect}");
+    assert_eq!(report.predict.frames + report.ingest.dropped, report.ingest.accepted);
 }
 
 /// A predictor slower than the camera: the newest frame must win.
@@ -186,24 +138,10 @@ fn overload_drops_the_oldest_frames_and_counts_them() {
     let bytes = scripted::write(Script::Corridor, &cam, Vec::new()).unwrap();
     let reader = RecordingReader::open(Cursor::new(bytes)).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
-    let (report, _) = runtime::run(
-        reader,
-        "flood".into(),
-        &config(),
-        Box::new(Slow),
-        JsonLines::new(std::io::sink()),
-        clock,
-        Mode::Live,
-    );
+    let (report, _) = runtime::run(reader, "flood".into(), &config(), Box::new(Slow), JsonLines::new(std::io::sink()), clock, Mode::Live);
     assert_eq!(report.ingest.accepted, 300);
-    assert!(
-        report.ingest.dropped > 0,
-        "a flood into a slow predictor must drop frames"
-    );
-    assert_eq!(
-        report.predict.frames + report.ingest.dropped,
-        report.ingest.accepted
-    );
+    assert!(report.ingest.dropped > 0, "a flood into a slow predictor must drop frames");
+    assert_eq!(report.predict.frames + report.ingest.dropped, report.ingest.accepted);
 }
 
 #[test]
@@ -213,16 +151,9 @@ fn truncated_replay_keeps_the_valid_prefix_and_reports_the_damage() {
     let cut = bytes.len() * 2 / 3;
     let (report, out) = replay_bytes(bytes[..cut].to_vec(), Mode::Replay);
     let damage = report.damage.as_ref().expect("damage reported");
-    assert!(
-        report.ingest.frames_read > 150 && report.ingest.frames_read < 300,
-        "{}",
-        report.ingest.frames_read
-    );
+    assert!(report.ingest.frames_read > 150 && report.ingest.frames_read < 300, "{}", report.ingest.frames_read);
     assert_eq!(damage.frame, Some(report.ingest.frames_read));
     assert!(!out.is_empty());
     let line = damage.to_string();
-    assert!(
-        line.contains(&format!("frame {}", report.ingest.frames_read)),
-        "{line}"
-    );
+    assert!(line.contains(&format!("frame {}", report.ingest.frames_read)), "{line}");
 }

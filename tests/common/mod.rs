@@ -24,10 +24,7 @@ pub fn long_walk(seconds: f32, fps: u32) -> Vec<Frame> {
     let cam = Camera::default();
     let radius = 30.0f32;
     let n = (seconds * fps as f32) as u64;
-    let layout = Layout {
-        walls: vec![],
-        pillars: vec![[0.0, 0.0, 1.0]],
-    };
+    let layout = Layout { walls: vec![], pillars: vec![[0.0, 0.0, 1.0]] };
     (0..n)
         .map(|k| {
             let t_us = 5_000_000 + k * 1_000_000 / fps as u64;
@@ -36,34 +33,16 @@ pub fn long_walk(seconds: f32, fps: u32) -> Vec<Frame> {
             let at = |a: f32, r: f32| (r * a.cos() - radius, r * a.sin());
             let (x, z) = at(ang, radius);
             let heading = -ang;
-            let wearer = Wearer {
-                x,
-                z,
-                heading,
-                bob: 0.01 * (TAU * 1.8 * t).sin(),
-            };
+            let wearer = Wearer { x, z, heading, bob: 0.01 * (TAU * 1.8 * t).sin() };
             let mut agents = Vec::new();
             for (id, lead, r) in [(1u32, 0.1f32, radius - 0.6), (2, 0.2, radius + 0.8)] {
                 let (ax, az) = at(ang + lead, r);
-                agents.push(Agent {
-                    id,
-                    x: ax,
-                    z: az,
-                    heading: -(ang + lead),
-                    phase: TAU * t,
-                    radius: 0.25,
-                });
+                agents.push(Agent { id, x: ax, z: az, heading: -(ang + lead), phase: TAU * t, radius: 0.25 });
             }
             let pose = wearer.pose(TrackState::Tracking);
             let people = observe_people(&cam, &pose, &agents);
             let (sem, depth) = render_maps(&cam, &pose, &layout, &agents);
-            Frame {
-                t_us,
-                pose,
-                people,
-                semantics: Scene::Map(sem),
-                depth: Scene::Map(depth),
-            }
+            Frame { t_us, pose, people, semantics: Scene::Map(sem), depth: Scene::Map(depth) }
         })
         .collect()
 }

@@ -6,35 +6,17 @@ use std::arch::x86_64::*;
 
 use super::Kernels;
 
-pub const KERNELS: Kernels = Kernels {
-    name: "avx2",
-    gemm_f32,
-    gemm_i8,
-};
+pub const KERNELS: Kernels = Kernels { name: "avx2", gemm_f32, gemm_i8 };
 
 pub fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
-    assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
+    assert!(super::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
     // SAFETY: KERNELS is only handed out after runtime detection of avx2 and fma;
     // the shapes were checked above.
     unsafe { gemm_f32_avx2(w, rows, k_pad, x, tokens, out) }
 }
 
 pub fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
-    assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
+    assert!(super::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
     // SAFETY: as above.
     unsafe { gemm_i8_avx2(w, rows, k_pad, x, tokens, out) }
 }
@@ -60,14 +42,7 @@ unsafe fn hsum_epi32(v: __m256i) -> i32 {
 }
 
 #[target_feature(enable = "avx2,fma")]
-unsafe fn gemm_f32_avx2(
-    w: &[f32],
-    rows: usize,
-    k_pad: usize,
-    x: &[f32],
-    tokens: usize,
-    out: &mut [f32],
-) {
+unsafe fn gemm_f32_avx2(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
     let wp = w.as_ptr();
     let xp = x.as_ptr();
     let mut t0 = 0;
@@ -94,14 +69,7 @@ unsafe fn gemm_f32_avx2(
 }
 
 #[target_feature(enable = "avx2")]
-unsafe fn gemm_i8_avx2(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    tokens: usize,
-    out: &mut [i32],
-) {
+unsafe fn gemm_i8_avx2(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
     let wp = w.as_ptr();
     let xp = x.as_ptr();
     let ones = _mm256_set1_epi16(1);
@@ -117,9 +85,7 @@ unsafe fn gemm_i8_avx2(
                 // |w| as unsigned, and x carrying w's sign: |w|·(sign(w)·x) = w·x.
                 let aw = _mm256_sign_epi8(wv, wv);
                 for (j, a) in acc.iter_mut().enumerate().take(nt) {
-                    let xv = unsafe {
-                        _mm256_loadu_si256(xp.add((t0 + j) * k_pad + k) as *const __m256i)
-                    };
+                    let xv = unsafe { _mm256_loadu_si256(xp.add((t0 + j) * k_pad + k) as *const __m256i) };
                     let sx = _mm256_sign_epi8(xv, wv);
                     let p16 = _mm256_maddubs_epi16(aw, sx);
                     *a = _mm256_add_epi32(*a, _mm256_madd_epi16(p16, ones));

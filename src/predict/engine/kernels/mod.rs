@@ -6,11 +6,11 @@
 //! scalar version here as its reference and a property test against it. The
 //! best kernel set is chosen once at start-up by runtime feature detection.
 
+pub mod scalar;
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
 #[cfg(target_arch = "aarch64")]
 pub mod neon;
-pub mod scalar;
 
 /// Padding of the reduction dimension (32 int8 = one AVX2 register).
 pub const K_ALIGN: usize = 32;
@@ -21,8 +21,7 @@ pub const fn pad_k(k: usize) -> usize {
 }
 
 /// `out[t * rows + o] = Σ_k w[o * k_pad + k] · x[t * k_pad + k]` for `o` in `rows`.
-pub type GemmF32 =
-    fn(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]);
+pub type GemmF32 = fn(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]);
 /// The same in int8 with i32 accumulation. Values must lie in [-127, 127].
 pub type GemmI8 = fn(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]);
 
@@ -34,11 +33,7 @@ pub struct Kernels {
     pub gemm_i8: GemmI8,
 }
 
-pub const SCALAR: Kernels = Kernels {
-    name: "scalar",
-    gemm_f32: scalar::gemm_f32,
-    gemm_i8: scalar::gemm_i8,
-};
+pub const SCALAR: Kernels = Kernels { name: "scalar", gemm_f32: scalar::gemm_f32, gemm_i8: scalar::gemm_i8 };
 
 /// The fastest kernels this CPU supports (checked once, at start-up).
 pub fn detect() -> Kernels {
@@ -69,16 +64,6 @@ pub fn available() -> Vec<Kernels> {
 
 /// Checks the shapes every kernel relies on; the engine checks once at load,
 /// so the kernels themselves only debug-assert.
-pub fn shapes_ok(
-    w_len: usize,
-    rows: usize,
-    k_pad: usize,
-    x_len: usize,
-    tokens: usize,
-    out_len: usize,
-) -> bool {
-    k_pad % K_ALIGN == 0
-        && w_len >= rows * k_pad
-        && x_len >= tokens * k_pad
-        && out_len >= tokens * rows
+pub fn shapes_ok(w_len: usize, rows: usize, k_pad: usize, x_len: usize, tokens: usize, out_len: usize) -> bool {
+    k_pad % K_ALIGN == 0 && w_len >= rows * k_pad && x_len >= tokens * k_pad && out_len >= tokens * rows
 }

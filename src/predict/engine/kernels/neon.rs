@@ -5,47 +5,22 @@ use std::arch::aarch64::*;
 
 use super::Kernels;
 
-pub const KERNELS: Kernels = Kernels {
-    name: "neon",
-    gemm_f32,
-    gemm_i8,
-};
+pub const KERNELS: Kernels = Kernels { name: "neon", gemm_f32, gemm_i8 };
 
 pub fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
-    assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
+    assert!(super::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
     // SAFETY: NEON is checked at start-up; shapes checked above.
     unsafe { gemm_f32_neon(w, rows, k_pad, x, tokens, out) }
 }
 
 pub fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
-    assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
+    assert!(super::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
     // SAFETY: as above.
     unsafe { gemm_i8_neon(w, rows, k_pad, x, tokens, out) }
 }
 
 #[target_feature(enable = "neon")]
-unsafe fn gemm_f32_neon(
-    w: &[f32],
-    rows: usize,
-    k_pad: usize,
-    x: &[f32],
-    tokens: usize,
-    out: &mut [f32],
-) {
+unsafe fn gemm_f32_neon(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
     let wp = w.as_ptr();
     let xp = x.as_ptr();
     let mut t0 = 0;
@@ -72,14 +47,7 @@ unsafe fn gemm_f32_neon(
 }
 
 #[target_feature(enable = "neon")]
-unsafe fn gemm_i8_neon(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    tokens: usize,
-    out: &mut [i32],
-) {
+unsafe fn gemm_i8_neon(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
     let wp = w.as_ptr();
     let xp = x.as_ptr();
     let mut t0 = 0;

@@ -1,14 +1,7 @@
 //! Portable reference kernels: the definition every SIMD kernel is tested against.
 
 pub fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
-    debug_assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
+    debug_assert!(super::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
     for t in 0..tokens {
         let xt = &x[t * k_pad..(t + 1) * k_pad];
         for o in 0..rows {
@@ -23,14 +16,7 @@ pub fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, 
 }
 
 pub fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
-    debug_assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
+    debug_assert!(super::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
     for t in 0..tokens {
         let xt = &x[t * k_pad..(t + 1) * k_pad];
         for o in 0..rows {
