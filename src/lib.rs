@@ -22,4 +22,6 @@ pub mod predict;
 pub mod runtime;
 pub mod sim;
 pub mod sink;
+#[cfg(feature = "train")]
+pub mod train;
 pub mod window;

@@ -8,6 +8,11 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand};
 
+// The ndarray backend allocates per op; with the system allocator it spent more
+// time in the kernel than in user code (notes/engine-and-trainer.md).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use egonav::data::Split;
 use egonav::data::format::{DataError, DatasetReader, Manifest, check_count};
 use egonav::data::stats::Plausibility;
@@ -70,6 +75,10 @@ enum Cmd {
     },
     /// Plausibility statistics of a dataset directory (all splits) or one .egd file.
     Stats { dataset: PathBuf },
+    /// Train the CXA-Transformer (resumable run directory) and export model.egm.
+    Train(egonav::train::cli::TrainArgs),
+    /// Evaluate model files and constant velocity on a dataset's test split.
+    Eval(egonav::train::cli::EvalArgs),
 }
 
 fn scene(name: &str) -> Result<SceneKind, String> {
@@ -128,6 +137,8 @@ fn main() -> ExitCode {
             run_gen(&cfg, &out, recordings, recording_seconds)
         })(),
         Cmd::Stats { dataset } => run_stats(&dataset).map_err(|e| e.to_string()),
+        Cmd::Train(a) => egonav::train::cli::train(&a),
+        Cmd::Eval(a) => egonav::train::cli::eval(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,231 @@
+//! `egonav-train train` and `eval`: argument types and the commands, kept in
+//! the library so the binary only dispatches.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+
+use super::eval::evaluate;
+use super::features::{Features, missing};
+use super::fit::{Run, TrainConfig};
+use crate::data::format::Manifest;
+use crate::data::{Sample, Split};
+use crate::model::{Fusion, Modality, ModelFile, ModelSpec, PosEncoding};
+use crate::predict::cv::ConstantVelocity;
+use crate::predict::engine::{Engine, Precision, kernels};
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Dataset directory (manifest.toml with train and test splits).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Run directory: config, log.csv, checkpoint, model.egm. An existing run resumes.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Modalities besides Y, in fusion order: center, box, pose, semantics, depth.
+    #[arg(long, value_delimiter = ',', default_value = "pose")]
+    pub modalities: Vec<String>,
+    /// cxa, avg, max or linear.
+    #[arg(long, default_value = "cxa")]
+    pub fusion: String,
+    #[arg(long, default_value_t = 64)]
+    pub d_model: u32,
+    #[arg(long, default_value_t = 128)]
+    pub ff: u32,
+    #[arg(long, default_value_t = 4)]
+    pub heads: u32,
+    #[arg(long, default_value_t = 2)]
+    pub enc_layers: u32,
+    #[arg(long, default_value_t = 2)]
+    pub dec_layers: u32,
+    /// sinusoidal or learned.
+    #[arg(long, default_value = "sinusoidal")]
+    pub pos: String,
+    #[arg(long, default_value_t = 20)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
+    /// The paper's 5e-5 is for 300 epochs; shorter budgets need more.
+    #[arg(long, default_value_t = 5e-4)]
+    pub lr: f64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Use at most this many training samples (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Model files to evaluate (f32 files run in f32 and int8; int8 files in int8).
+    #[arg(long, required = true)]
+    pub model: Vec<PathBuf>,
+    /// Use at most this many test samples (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
+}
+
+pub fn modality(name: &str) -> Result<Modality, String> {
+    Ok(match name {
+        "center" | "c" => Modality::Center,
+        "box" | "b" => Modality::Box,
+        "pose" | "p" => Modality::Pose,
+        "semantics" | "s" => Modality::Semantics,
+        "depth" | "d" => Modality::Depth,
+        _ => return Err(format!("unknown modality `{name}` (center, box, pose, semantics, depth)")),
+    })
+}
+
+fn fusion(name: &str) -> Result<Fusion, String> {
+    Ok(match name {
+        "cxa" => Fusion::Cxa,
+        "avg" => Fusion::AvgPool,
+        "max" => Fusion::MaxPool,
+        "linear" => Fusion::Linear,
+        _ => return Err(format!("unknown fusion `{name}` (cxa, avg, max, linear)")),
+    })
+}
+
+/// All samples of a split (at most `limit`, 0 for all).
+pub fn load_split(dir: &Path, split: Split, limit: usize) -> Result<Vec<Sample>, String> {
+    let manifest = Manifest::load(dir).map_err(|e| e.to_string())?;
+    let (reader, _) = manifest.open_split(dir, split).map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    for s in reader {
+        out.push(s.map_err(|e| e.to_string())?);
+        if limit > 0 && out.len() >= limit {
+            break;
+        }
+    }
+    Ok(out)
+}
+
+pub fn train(a: &TrainArgs) -> Result<(), String> {
+    let modalities = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
+    let spec = ModelSpec {
+        d_model: a.d_model,
+        ff: a.ff,
+        heads: a.heads,
+        enc_layers: a.enc_layers,
+        dec_layers: a.dec_layers,
+        t_obs: crate::data::T_OBS as u32,
+        t_pred: crate::data::T_PRED as u32,
+        modalities: modalities.clone(),
+        fusion: fusion(&a.fusion)?,
+        pos: match a.pos.as_str() {
+            "sinusoidal" => PosEncoding::Sinusoidal,
+            "learned" => PosEncoding::Learned,
+            p => return Err(format!("unknown --pos `{p}` (sinusoidal, learned)")),
+        },
+        code_dim: crate::data::CODE_DIM as u32,
+    };
+    spec.validate()?;
+    let keep = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none()).collect() };
+    let train = load_split(&a.data, Split::Train, a.limit)?;
+    let n_all = train.len();
+    let train = keep(train);
+    if train.is_empty() {
+        return Err(format!("{}: no training sample has the inputs {:?} need", a.data.display(), a.modalities));
+    }
+    let test = keep(load_split(&a.data, Split::Test, 0)?);
+    eprintln!(
+        "data {}: {} train samples ({} usable), {} test; spec d {} ff {} heads {} enc {} dec {} {:?} {:?}; {} parameters",
+        a.data.display(),
+        n_all,
+        train.len(),
+        test.len(),
+        spec.d_model,
+        spec.ff,
+        spec.heads,
+        spec.enc_layers,
+        spec.dec_layers,
+        spec.modalities,
+        spec.fusion,
+        spec.parameters()
+    );
+    let (t_obs, t_pred, k) = (spec.t_obs as usize, spec.t_pred as usize, spec.code_dim as usize);
+    let ftrain = Features::new(&train, &modalities, k, t_obs, t_pred);
+    let ftest = Features::new(&test, &modalities, k, t_obs, t_pred);
+    let cfg = TrainConfig { spec, epochs: a.epochs, batch: a.batch, lr: a.lr, seed: a.seed, data: a.data.display().to_string() };
+    let run = Run { dir: a.run.clone() };
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("epoch {msg} [{bar:30}] {pos}/{len} batches, {elapsed} elapsed, ETA {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let epoch_no = std::cell::Cell::new(0usize);
+    let model = run.train(
+        &cfg,
+        &ftrain,
+        Some(&ftest),
+        |e, total| {
+            bar.suspend(|| {
+                eprintln!(
+                    "epoch {:>3}/{total}: train {:.5}  test {}  {:.1} s ({:.0} samples/s)",
+                    e.epoch,
+                    e.train_loss,
+                    e.test_loss.map_or("-".into(), |v| format!("{v:.5}")),
+                    e.seconds,
+                    e.samples_per_s
+                )
+            });
+            epoch_no.set(e.epoch);
+        },
+        |b, n| {
+            if b == 1 {
+                bar.reset();
+                bar.set_length(n as u64);
+                bar.set_message(format!("{}", epoch_no.get() + 1));
+            }
+            bar.set_position(b as u64);
+        },
+    )?;
+    bar.finish_and_clear();
+    eprintln!("wrote {}", a.run.join("model.egm").display());
+    report(&[("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)], &test);
+    Ok(())
+}
+
+/// The evaluation table (Markdown) of models and constant velocity on the same samples.
+fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) {
+    println!("{}", super::metrics::Summary::HEADER);
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let (cv, _) = evaluate(&mut ConstantVelocity, samples);
+    println!("{}", cv.row("constant velocity"));
+    for (name, m, prec) in models {
+        match Engine::new(m, *prec, kernels::detect()) {
+            Ok(mut e) => {
+                let (s, failed) = evaluate(&mut e, samples);
+                println!("{}", s.row(name));
+                if failed > 0 {
+                    eprintln!("{name}: {failed} samples could not be predicted");
+                }
+            }
+            Err(e) => eprintln!("{name}: {e}"),
+        }
+    }
+}
+
+pub fn eval(a: &EvalArgs) -> Result<(), String> {
+    let test = load_split(&a.data, Split::Test, a.limit)?;
+    let mut files = Vec::new();
+    for p in &a.model {
+        let m = ModelFile::load(p).map_err(|e| e.to_string())?;
+        let int8 = m.tensors.values().any(|t| matches!(t, crate::model::Tensor::I8 { .. }));
+        files.push((p.display().to_string(), m, int8));
+    }
+    let mut rows: Vec<(String, &ModelFile, Precision)> = Vec::new();
+    for (name, m, int8) in &files {
+        if !*int8 {
+            rows.push((format!("{name} f32"), m, Precision::F32));
+        }
+        rows.push((format!("{name} int8"), m, Precision::Int8));
+    }
+    let refs: Vec<(&str, &ModelFile, Precision)> = rows.iter().map(|(n, m, p)| (n.as_str(), *m, *p)).collect();
+    let test: Vec<Sample> = test.into_iter().filter(|s| files.iter().all(|(_, m, _)| missing(s, &m.spec.modalities, m.spec.code_dim as usize).is_none())).collect();
+    eprintln!("{}: {} test samples", a.data.display(), test.len());
+    report(&refs, &test);
+    Ok(())
+}

@@ -1,0 +1,58 @@
+//! Evaluation through the runtime's own predictors (the engine in f32 or
+//! int8, constant velocity), on the samples exactly as the window builds them.
+
+use crate::data::{Sample, SceneSeq};
+use crate::frame::MAX_CODE;
+use crate::predict::{MAX_OBS, ModelInput, Path, Predictor};
+
+use super::metrics::{Metrics, Summary};
+
+/// The model input the runtime window would have built for this sample.
+pub fn input_of(s: &Sample) -> ModelInput {
+    let t_obs = s.t_obs().min(MAX_OBS);
+    let mut m = ModelInput::zeroed(t_obs, s.t_pred(), s.dt);
+    for t in 0..t_obs {
+        m.y[t] = s.observed()[t];
+        m.centers[t] = s.c_row(t);
+        m.boxes[t] = s.b_row(t);
+        m.keypoints[t] = s.p_row(t);
+    }
+    m.people = s.people.len();
+    m.degraded_ticks = s.degraded_ticks as usize;
+    let codes = |seq: &SceneSeq| -> Option<([[f32; MAX_CODE]; MAX_OBS], usize)> {
+        let SceneSeq::Codes(c) = seq else { return None };
+        let k = c.first()?.len();
+        if k > MAX_CODE || c.len() < t_obs || c.iter().any(|r| r.len() != k) {
+            return None;
+        }
+        let mut out = [[0f32; MAX_CODE]; MAX_OBS];
+        for t in 0..t_obs {
+            out[t][..k].copy_from_slice(&c[t]);
+        }
+        Some((out, k))
+    };
+    if let Some((c, k)) = codes(&s.semantics) {
+        m.semantics = Some(c);
+        m.code_dim = k;
+    }
+    if let Some((c, k)) = codes(&s.depth) {
+        m.depth = Some(c);
+        m.code_dim = k;
+    }
+    m
+}
+
+/// Errors of a predictor over samples; samples it cannot predict are counted apart.
+pub fn evaluate(p: &mut dyn Predictor, samples: &[Sample]) -> (Summary, usize) {
+    let mut m = Metrics::default();
+    let mut out = Path::default();
+    let mut failed = 0;
+    for s in samples {
+        let input = input_of(s);
+        match p.predict(&input, &mut out) {
+            Ok(()) => m.add(out.poses(), s.future()),
+            Err(_) => failed += 1,
+        }
+    }
+    (m.summary(), failed)
+}

@@ -1,0 +1,197 @@
+//! The training loop: Adam on the L2 loss of the greedy 7-step decode, a run
+//! directory (config, CSV log, checkpoint) that a stopped run resumes from,
+//! and the export of the result.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::{AutodiffModule, Module};
+use burn::optim::{AdamConfig, GradientsParams, Optimizer};
+use burn::record::{BinFileRecorder, FullPrecisionSettings, Recorder};
+use burn::tensor::backend::Backend as _;
+use burn::tensor::{Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use super::export::export;
+use super::features::Features;
+use super::model::Cxa;
+use super::{AutodiffBackend, Backend};
+use crate::model::random::SplitMix;
+use crate::model::{ModelFile, ModelSpec, Norm};
+
+/// Everything that defines a run (saved as `config.toml` in the run directory).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub spec: ModelSpec,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub seed: u64,
+    /// What the data was (for the model's provenance).
+    pub data: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct State {
+    epochs_done: usize,
+    norm_y: Norm,
+    norm: Vec<Norm>,
+}
+
+/// One epoch's figures (normalised MSE, as the loss).
+#[derive(Clone, Copy, Debug)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub train_loss: f64,
+    pub test_loss: Option<f64>,
+    pub seconds: f64,
+    pub samples_per_s: f64,
+}
+
+fn batch_tensors<B: burn::tensor::backend::Backend>(
+    f: &Features,
+    idx: &[usize],
+    norm_y: &Norm,
+    norm: &[Norm],
+    dev: &burn::tensor::Device<B>,
+) -> (Vec<Tensor<B, 3>>, Tensor<B, 3>) {
+    let b = idx.len();
+    let t = |v: Vec<f32>, rows: usize, dim: usize| Tensor::<B, 3>::from_data(TensorData::new(v, [b, rows, dim]), dev);
+    let mut inputs = vec![t(Features::gather(&f.y, f.t_obs, 7, idx, norm_y), f.t_obs, 7)];
+    for ((data, &dim), n) in f.mods.iter().zip(&f.dims).zip(norm) {
+        inputs.push(t(Features::gather(data, f.t_obs, dim, idx, n), f.t_obs, dim));
+    }
+    let target = t(Features::gather(&f.target, f.t_pred, 7, idx, norm_y), f.t_pred, 7);
+    (inputs, target)
+}
+
+/// Mean squared error (normalised units) of a model on a whole feature set.
+pub fn loss_on<B: burn::tensor::backend::Backend>(m: &Cxa<B>, f: &Features, norm_y: &Norm, norm: &[Norm], batch: usize) -> f64 {
+    let dev = burn::tensor::Device::<B>::default();
+    let (mut sum, mut n) = (0f64, 0usize);
+    let all: Vec<usize> = (0..f.n).collect();
+    for idx in all.chunks(batch.max(1)) {
+        let (x, y) = batch_tensors::<B>(f, idx, norm_y, norm, &dev);
+        let e = (m.forward(&x) - y).powf_scalar(2.0).mean().into_scalar();
+        sum += burn::tensor::ElementConversion::elem::<f64>(e) * idx.len() as f64;
+        n += idx.len();
+    }
+    if n == 0 { f64::NAN } else { sum / n as f64 }
+}
+
+fn shuffled(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
+    let mut rng = SplitMix(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut v: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+        v.swap(i, j);
+    }
+    v
+}
+
+pub struct Run {
+    pub dir: PathBuf,
+}
+
+impl Run {
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Trains (or resumes) in the run directory; returns the exported model file.
+    pub fn train(
+        &self,
+        cfg: &TrainConfig,
+        train: &Features,
+        test: Option<&Features>,
+        mut on_epoch: impl FnMut(&EpochLog, usize),
+        mut on_batch: impl FnMut(usize, usize),
+    ) -> Result<ModelFile, String> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| format!("{}: {e}", self.dir.display()))?;
+        let cfg_path = self.path("config.toml");
+        let cfg_text = toml::to_string(cfg).map_err(|e| e.to_string())?;
+        if cfg_path.exists() {
+            let old = std::fs::read_to_string(&cfg_path).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+            let old: TrainConfig = toml::from_str(&old).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+            // Resuming only makes sense for the same run; more epochs may be asked for.
+            if (TrainConfig { epochs: cfg.epochs, ..old.clone() }) != *cfg {
+                return Err(format!("{}: a different run lives here (its config differs); use another --run directory", self.dir.display()));
+            }
+        }
+        std::fs::write(&cfg_path, cfg_text).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+
+        let dev = burn::tensor::Device::<AutodiffBackend>::default();
+        AutodiffBackend::seed(&dev, cfg.seed);
+        let recorder = BinFileRecorder::<FullPrecisionSettings>::new();
+        let state_path = self.path("state.toml");
+        let mut model = Cxa::<AutodiffBackend>::new(&cfg.spec, &dev);
+        let mut optim = AdamConfig::new().init::<AutodiffBackend, Cxa<AutodiffBackend>>();
+        let (mut state, resumed) = match std::fs::read_to_string(&state_path) {
+            Ok(text) => {
+                let st: State = toml::from_str(&text).map_err(|e| format!("{}: {e}", state_path.display()))?;
+                model = model.load_file(self.path("checkpoint"), &recorder, &dev).map_err(|e| format!("checkpoint: {e}"))?;
+                let rec = recorder.load(self.path("optimizer"), &dev).map_err(|e| format!("optimizer state: {e}"))?;
+                optim = optim.load_record(rec);
+                (st, true)
+            }
+            Err(_) => {
+                let (norm_y, norm) = train.norms();
+                (State { epochs_done: 0, norm_y, norm }, false)
+            }
+        };
+        let mut log = std::fs::OpenOptions::new().create(true).append(true).open(self.path("log.csv")).map_err(|e| format!("log: {e}"))?;
+        if !resumed {
+            let _ = writeln!(log, "epoch,train_loss,test_loss,seconds,samples_per_s");
+        }
+        for epoch in state.epochs_done..cfg.epochs {
+            let start = Instant::now();
+            let order = shuffled(train.n, cfg.seed, epoch);
+            let (mut sum, mut seen) = (0f64, 0usize);
+            let batches = order.len().div_ceil(cfg.batch.max(1));
+            for (bi, idx) in order.chunks(cfg.batch.max(1)).enumerate() {
+                let (x, y) = batch_tensors::<AutodiffBackend>(train, idx, &state.norm_y, &state.norm, &dev);
+                let loss = (model.forward(&x) - y).powf_scalar(2.0).mean();
+                let l: f64 = burn::tensor::ElementConversion::elem(loss.clone().into_scalar());
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(cfg.lr, model, grads);
+                sum += l * idx.len() as f64;
+                seen += idx.len();
+                on_batch(bi + 1, batches);
+            }
+            let secs = start.elapsed().as_secs_f64();
+            let valid = model.valid();
+            let test_loss = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512));
+            let e = EpochLog { epoch: epoch + 1, train_loss: sum / seen.max(1) as f64, test_loss, seconds: secs, samples_per_s: seen as f64 / secs };
+            let _ = writeln!(log, "{},{:.6},{},{:.2},{:.1}", e.epoch, e.train_loss, e.test_loss.map_or(String::new(), |v| format!("{v:.6}")), e.seconds, e.samples_per_s);
+            model.clone().save_file(self.path("checkpoint"), &recorder).map_err(|e| format!("checkpoint: {e}"))?;
+            recorder.record(optim.to_record(), self.path("optimizer")).map_err(|e| format!("optimizer state: {e}"))?;
+            state.epochs_done = epoch + 1;
+            std::fs::write(&state_path, toml::to_string(&state).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", state_path.display()))?;
+            on_epoch(&e, cfg.epochs);
+        }
+        let valid = model.valid();
+        let final_test = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512));
+        let provenance = format!(
+            "egonav-train on {}: {} train samples, {} epochs, batch {}, Adam lr {}, seed {}; final normalised test MSE {}",
+            cfg.data,
+            train.n,
+            state.epochs_done,
+            cfg.batch,
+            cfg.lr,
+            cfg.seed,
+            final_test.map_or("n/a".into(), |v| format!("{v:.5}"))
+        );
+        let file = export(&valid, &cfg.spec, state.norm_y.clone(), state.norm.clone(), provenance)?;
+        file.save(&self.path("model.egm")).map_err(|e| e.to_string())?;
+        Ok(file)
+    }
+}
+
+/// Loads a run's checkpoint as an inference model (for tests and evaluation in burn).
+pub fn load_checkpoint(dir: &Path, spec: &ModelSpec) -> Result<Cxa<Backend>, String> {
+    let dev = burn::tensor::Device::<Backend>::default();
+    let recorder = BinFileRecorder::<FullPrecisionSettings>::new();
+    Cxa::<Backend>::new(spec, &dev).load_file(dir.join("checkpoint"), &recorder, &dev).map_err(|e| e.to_string())
+}

@@ -1,0 +1,101 @@
+//! The paper's errors (Section IV-B): E-MSE over the whole predicted
+//! trajectory (7 ticks × 7 pose values), P-MSE and O-MSE over positions and
+//! quaternions, F-MSE at the final tick, MSE at 1.0–3.0 s; plus ADE/FDE in
+//! metres on the walking plane and the final heading error in degrees.
+
+use crate::geom::{iso_of7, yaw_of, wrap_pi};
+use crate::predict::Pose7;
+
+#[derive(Clone, Debug, Default)]
+pub struct Metrics {
+    n: usize,
+    e: f64,
+    p: f64,
+    o: f64,
+    f: f64,
+    at: Vec<f64>,
+    ade: f64,
+    fde: f64,
+    heading: f64,
+}
+
+/// One row of a results table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    pub n: usize,
+    pub e_mse: f64,
+    pub p_mse: f64,
+    pub o_mse: f64,
+    pub f_mse: f64,
+    /// MSE at 1.0, 1.5, 2.0, 2.5, 3.0 s (ticks 2..=6 at 2 Hz).
+    pub mse_at: Vec<f64>,
+    pub ade_m: f64,
+    pub fde_m: f64,
+    pub heading_deg: f64,
+}
+
+fn sq(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum()
+}
+
+impl Metrics {
+    /// Adds one prediction against the truth (same frame, quaternions with w ≥ 0).
+    pub fn add(&mut self, pred: &[Pose7], truth: &[Pose7]) {
+        let k = pred.len().min(truth.len());
+        if k == 0 {
+            return;
+        }
+        if self.at.len() < k {
+            self.at.resize(k, 0.0);
+        }
+        self.n += 1;
+        let (mut e, mut p, mut o, mut ade) = (0.0, 0.0, 0.0, 0.0);
+        for t in 0..k {
+            let (a, b) = (&pred[t], &truth[t]);
+            let pe = sq(&a[..3], &b[..3]);
+            let oe = sq(&a[3..], &b[3..]);
+            e += pe + oe;
+            p += pe;
+            o += oe;
+            self.at[t] += (pe + oe) / 7.0;
+            ade += (((a[0] - b[0]) as f64).powi(2) + ((a[2] - b[2]) as f64).powi(2)).sqrt();
+        }
+        self.e += e / (7 * k) as f64;
+        self.p += p / (3 * k) as f64;
+        self.o += o / (4 * k) as f64;
+        let (a, b) = (&pred[k - 1], &truth[k - 1]);
+        self.f += (sq(&a[..3], &b[..3]) + sq(&a[3..], &b[3..])) / 7.0;
+        self.ade += ade / k as f64;
+        self.fde += (((a[0] - b[0]) as f64).powi(2) + ((a[2] - b[2]) as f64).powi(2)).sqrt();
+        let dy = wrap_pi(yaw_of(&iso_of7(a).rotation) - yaw_of(&iso_of7(b).rotation));
+        self.heading += (dy as f64).to_degrees().abs();
+    }
+
+    pub fn summary(&self) -> Summary {
+        let n = self.n.max(1) as f64;
+        Summary {
+            n: self.n,
+            e_mse: self.e / n,
+            p_mse: self.p / n,
+            o_mse: self.o / n,
+            f_mse: self.f / n,
+            mse_at: (2..=6).map(|t| self.at.get(t - 1).map_or(f64::NAN, |v| v / n)).collect(),
+            ade_m: self.ade / n,
+            fde_m: self.fde / n,
+            heading_deg: self.heading / n,
+        }
+    }
+}
+
+impl Summary {
+    pub const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
+
+    pub fn row(&self, name: &str) -> String {
+        let mut s = format!("| {name} | {} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |", self.n, self.p_mse, self.o_mse, self.e_mse, self.f_mse);
+        for v in &self.mse_at {
+            s += &format!(" {v:.3e} |");
+        }
+        s += &format!(" {:.3} | {:.3} | {:.1} |", self.ade_m, self.fde_m, self.heading_deg);
+        s
+    }
+}

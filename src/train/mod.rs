@@ -1,0 +1,15 @@
+//! The trainer (feature `train`): the CXA-Transformer in burn on the ndarray
+//! backend, its training loop and the export to the model file the runtime
+//! loads. Nothing here is compiled into the runtime binary.
+
+pub mod export;
+pub mod features;
+pub mod cli;
+pub mod eval;
+pub mod fit;
+pub mod metrics;
+pub mod model;
+
+/// The training backend: burn's ndarray CPU backend.
+pub type Backend = burn::backend::NdArray<f32>;
+pub type AutodiffBackend = burn::backend::Autodiff<Backend>;

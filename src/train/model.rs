@@ -1,0 +1,232 @@
+//! The CXA-Transformer in burn, parameter for parameter the architecture of
+//! `model::arch` (same tensors, same names on export), so the engine runs
+//! exactly what was trained. Decoding is greedy and autoregressive in training
+//! as in inference (the paper found greedy training better): each step feeds
+//! the previous step's raw output back, and gradients flow through it.
+
+use burn::module::{Module, Param};
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::tensor::activation::{relu, softmax};
+use burn::tensor::backend::Backend;
+use burn::tensor::{Tensor, TensorData};
+
+use crate::model::arch::sinusoid;
+use crate::model::{Fusion, ModelSpec, PosEncoding};
+
+#[derive(Module, Debug)]
+pub struct Attn<B: Backend> {
+    pub q: Linear<B>,
+    pub k: Linear<B>,
+    pub v: Linear<B>,
+    pub o: Linear<B>,
+}
+
+#[derive(Module, Debug)]
+pub struct EncLayer<B: Backend> {
+    pub ln1: LayerNorm<B>,
+    pub attn: Attn<B>,
+    pub ln2: LayerNorm<B>,
+    pub ff1: Linear<B>,
+    pub ff2: Linear<B>,
+}
+
+#[derive(Module, Debug)]
+pub struct Stream<B: Backend> {
+    pub embed: Linear<B>,
+    pub pos: Option<Param<Tensor<B, 2>>>,
+    pub layers: Vec<EncLayer<B>>,
+    pub ln: LayerNorm<B>,
+}
+
+#[derive(Module, Debug)]
+pub struct FuseBlock<B: Backend> {
+    pub ln: LayerNorm<B>,
+    pub attn: Attn<B>,
+}
+
+#[derive(Module, Debug)]
+pub struct DecLayer<B: Backend> {
+    pub ln1: LayerNorm<B>,
+    pub self_attn: Attn<B>,
+    pub ln2: LayerNorm<B>,
+    pub cross: Attn<B>,
+    pub ln3: LayerNorm<B>,
+    pub ff1: Linear<B>,
+    pub ff2: Linear<B>,
+}
+
+#[derive(Module, Debug)]
+pub struct Cxa<B: Backend> {
+    /// Y first, then the modalities in fusion order.
+    pub streams: Vec<Stream<B>>,
+    pub fuse: Vec<FuseBlock<B>>,
+    pub fuse_lin: Option<Linear<B>>,
+    pub dec_embed: Linear<B>,
+    pub dec_pos: Option<Param<Tensor<B, 2>>>,
+    pub dec: Vec<DecLayer<B>>,
+    pub dec_ln: LayerNorm<B>,
+    pub head: Linear<B>,
+    pub d: usize,
+    pub heads: usize,
+    pub t_pred: usize,
+    /// 0 CXA, 1 average pooling, 2 max pooling, 3 linear + ReLU.
+    pub fusion: usize,
+}
+
+fn lin<B: Backend>(i: usize, o: usize, dev: &burn::tensor::Device<B>) -> Linear<B> {
+    LinearConfig::new(i, o).init(dev)
+}
+
+fn ln<B: Backend>(d: usize, dev: &burn::tensor::Device<B>) -> LayerNorm<B> {
+    LayerNormConfig::new(d).with_epsilon(1e-5).init(dev)
+}
+
+fn attn<B: Backend>(d: usize, dev: &burn::tensor::Device<B>) -> Attn<B> {
+    Attn { q: lin(d, d, dev), k: lin(d, d, dev), v: lin(d, d, dev), o: lin(d, d, dev) }
+}
+
+fn learned_pos<B: Backend>(n: usize, d: usize, dev: &burn::tensor::Device<B>) -> Param<Tensor<B, 2>> {
+    Param::from_tensor(Tensor::random([n, d], burn::tensor::Distribution::Normal(0.0, 0.02), dev))
+}
+
+pub fn fusion_code(f: Fusion) -> usize {
+    match f {
+        Fusion::Cxa => 0,
+        Fusion::AvgPool => 1,
+        Fusion::MaxPool => 2,
+        Fusion::Linear => 3,
+    }
+}
+
+impl<B: Backend> Cxa<B> {
+    pub fn new(spec: &ModelSpec, dev: &burn::tensor::Device<B>) -> Self {
+        let (d, ff) = (spec.d_model as usize, spec.ff as usize);
+        let learned = spec.pos == PosEncoding::Learned;
+        let mut dims = vec![7usize];
+        dims.extend(spec.modalities.iter().map(|m| m.dim(spec.code_dim as usize)));
+        let streams = dims
+            .iter()
+            .map(|&dim| Stream {
+                embed: lin(dim, d, dev),
+                pos: learned.then(|| learned_pos(spec.t_obs as usize, d, dev)),
+                layers: (0..spec.enc_layers)
+                    .map(|_| EncLayer { ln1: ln(d, dev), attn: attn(d, dev), ln2: ln(d, dev), ff1: lin(d, ff, dev), ff2: lin(ff, d, dev) })
+                    .collect(),
+                ln: ln(d, dev),
+            })
+            .collect();
+        let fuse = if spec.fusion == Fusion::Cxa {
+            spec.modalities.iter().map(|_| FuseBlock { ln: ln(d, dev), attn: attn(d, dev) }).collect()
+        } else {
+            Vec::new()
+        };
+        let fuse_lin = (spec.fusion == Fusion::Linear).then(|| lin(d * (1 + spec.modalities.len()), d, dev));
+        Cxa {
+            streams,
+            fuse,
+            fuse_lin,
+            dec_embed: lin(7, d, dev),
+            dec_pos: learned.then(|| learned_pos(spec.t_pred as usize, d, dev)),
+            dec: (0..spec.dec_layers)
+                .map(|_| DecLayer {
+                    ln1: ln(d, dev),
+                    self_attn: attn(d, dev),
+                    ln2: ln(d, dev),
+                    cross: attn(d, dev),
+                    ln3: ln(d, dev),
+                    ff1: lin(d, ff, dev),
+                    ff2: lin(ff, d, dev),
+                })
+                .collect(),
+            dec_ln: ln(d, dev),
+            head: lin(d, 7, dev),
+            d,
+            heads: spec.heads as usize,
+            t_pred: spec.t_pred as usize,
+            fusion: fusion_code(spec.fusion),
+        }
+    }
+
+    fn positions(&self, learned: &Option<Param<Tensor<B, 2>>>, n: usize, dev: &burn::tensor::Device<B>) -> Tensor<B, 3> {
+        let d = self.d;
+        let p = match learned {
+            Some(p) => p.val().slice([0..n, 0..d]),
+            None => {
+                let v: Vec<f32> = (0..n * d).map(|i| sinusoid(i / d, i % d, d)).collect();
+                Tensor::from_data(TensorData::new(v, [n, d]), dev)
+            }
+        };
+        p.reshape([1, n, d])
+    }
+
+    fn mha(&self, a: &Attn<B>, xq: Tensor<B, 3>, xkv: Tensor<B, 3>, causal: bool) -> Tensor<B, 3> {
+        let [b, tq, d] = xq.dims();
+        let tk = xkv.dims()[1];
+        let (h, dh) = (self.heads, self.d / self.heads);
+        let split = |x: Tensor<B, 3>, t: usize| x.reshape([b, t, h, dh]).swap_dims(1, 2);
+        let q = split(a.q.forward(xq), tq);
+        let k = split(a.k.forward(xkv.clone()), tk);
+        let v = split(a.v.forward(xkv), tk);
+        let mut s = q.matmul(k.swap_dims(2, 3)) / (dh as f32).sqrt();
+        if causal {
+            let mask: Vec<f32> = (0..tq * tk).map(|i| if i % tk > i / tk { -1e9 } else { 0.0 }).collect();
+            let dev = s.device();
+            s = s + Tensor::<B, 2>::from_data(TensorData::new(mask, [tq, tk]), &dev).reshape([1, 1, tq, tk]);
+        }
+        let out = softmax(s, 3).matmul(v).swap_dims(1, 2).reshape([b, tq, d]);
+        a.o.forward(out)
+    }
+
+    fn ff(l1: &Linear<B>, l2: &Linear<B>, x: Tensor<B, 3>) -> Tensor<B, 3> {
+        l2.forward(relu(l1.forward(x)))
+    }
+
+    /// `inputs[0]` is Y `[batch, t_obs, 7]`, then each modality `[batch, t_obs, dim]`,
+    /// all normalised. Returns the normalised predicted poses `[batch, t_pred, 7]`.
+    pub fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
+        let dev = inputs[0].device();
+        let [b, t_obs, _] = inputs[0].dims();
+        let mut enc = Vec::with_capacity(self.streams.len());
+        for (s, x) in self.streams.iter().zip(inputs) {
+            let mut e = s.embed.forward(x.clone()) + self.positions(&s.pos, t_obs, &dev);
+            for l in &s.layers {
+                let h = l.ln1.forward(e.clone());
+                e = e + self.mha(&l.attn, h.clone(), h, false);
+                e = e.clone() + Self::ff(&l.ff1, &l.ff2, l.ln2.forward(e));
+            }
+            enc.push(s.ln.forward(e));
+        }
+        let fused = match self.fusion {
+            0 => {
+                let mut f = enc[0].clone();
+                for (blk, e) in self.fuse.iter().zip(&enc[1..]) {
+                    let q = blk.ln.forward(f.clone());
+                    f = f + self.mha(&blk.attn, q, e.clone(), false);
+                }
+                f
+            }
+            1 => Tensor::stack::<4>(enc, 0).mean_dim(0).squeeze_dim::<3>(0),
+            2 => Tensor::stack::<4>(enc, 0).max_dim(0).squeeze_dim::<3>(0),
+            _ => relu(self.fuse_lin.as_ref().expect("linear fusion layer").forward(Tensor::cat(enc, 2))),
+        };
+        let y = &inputs[0];
+        let mut tokens = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
+        let mut outs = Vec::with_capacity(self.t_pred);
+        for step in 0..self.t_pred {
+            let n = step + 1;
+            let mut x = self.dec_embed.forward(tokens.clone()) + self.positions(&self.dec_pos, n, &dev);
+            for l in &self.dec {
+                let h = l.ln1.forward(x.clone());
+                x = x + self.mha(&l.self_attn, h.clone(), h, true);
+                let h = l.ln2.forward(x.clone());
+                x = x + self.mha(&l.cross, h, fused.clone(), false);
+                x = x.clone() + Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x));
+            }
+            let last = self.dec_ln.forward(x.slice([0..b, step..n, 0..self.d]));
+            let o = self.head.forward(last);
+            tokens = Tensor::cat(vec![tokens, o.clone()], 1);
+            outs.push(o);
+        }
+        Tensor::cat(outs, 1)
+    }
+}

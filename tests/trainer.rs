@@ -1,0 +1,129 @@
+//! The trainer (feature `train`): the burn model and the runtime engine compute
+//! the same function on the same weights; training lowers the loss, resumes
+//! where it stopped, and exports a file the runtime runs.
+#![cfg(feature = "train")]
+
+use burn::tensor::{Tensor, TensorData};
+
+use egonav::data::synth::{GenConfig, generate};
+use egonav::model::{Fusion, Modality, ModelSpec, Norm, PosEncoding};
+use egonav::predict::engine::{Engine, Precision, kernels};
+use egonav::predict::{ModelInput, Path as Forecast, Predictor};
+use egonav::train::Backend;
+use egonav::train::export::export;
+use egonav::train::features::Features;
+use egonav::train::fit::{Run, TrainConfig};
+use egonav::train::model::Cxa;
+
+fn spec(fusion: Fusion, modalities: Vec<Modality>, pos: PosEncoding) -> ModelSpec {
+    ModelSpec { d_model: 32, ff: 64, heads: 4, enc_layers: 2, dec_layers: 2, t_obs: 3, t_pred: 7, modalities, fusion, pos, code_dim: 24 }
+}
+
+#[test]
+fn burn_and_the_engine_agree_to_1e4_for_every_fusion() {
+    let dev = burn::tensor::Device::<Backend>::default();
+    let mut rng = egonav::model::random::SplitMix(3);
+    for (fusion, mods, pos) in [
+        (Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Sinusoidal),
+        (Fusion::Cxa, vec![Modality::Box], PosEncoding::Learned),
+        (Fusion::AvgPool, vec![Modality::Center, Modality::Depth], PosEncoding::Sinusoidal),
+        (Fusion::MaxPool, vec![Modality::Pose], PosEncoding::Sinusoidal),
+        (Fusion::Linear, vec![Modality::Box, Modality::Semantics], PosEncoding::Learned),
+    ] {
+        let sp = spec(fusion, mods.clone(), pos);
+        let model = Cxa::<Backend>::new(&sp, &dev);
+        let norm_y = Norm { mean: vec![0.1, 0.0, 0.5, 0.0, 0.01, 0.0, 0.95], std: vec![0.3, 0.05, 1.2, 0.02, 0.1, 0.02, 0.05] };
+        let norms: Vec<Norm> = mods
+            .iter()
+            .map(|m| {
+                let d = m.dim(sp.code_dim as usize);
+                Norm { mean: (0..d).map(|_| 100.0 * rng.unit()).collect(), std: (0..d).map(|_| 50.0 + 10.0 * rng.unit()).collect() }
+            })
+            .collect();
+        let file = export(&model, &sp, norm_y.clone(), norms.clone(), "test".into()).unwrap();
+        // Raw inputs for the engine; the same, normalised, for burn.
+        let mut input = ModelInput::zeroed(3, 7, 0.5);
+        for t in 0..3 {
+            let a = 0.05 * t as f32;
+            input.y[t] = [0.1 * t as f32, 0.01, 0.6 * t as f32, 0.0, (a / 2.0).sin(), 0.0, (a / 2.0).cos()];
+            input.centers[t].iter_mut().for_each(|v| *v = 240.0 + 100.0 * rng.unit());
+            input.boxes[t].iter_mut().for_each(|v| *v = 240.0 + 100.0 * rng.unit());
+            input.keypoints[t].iter_mut().for_each(|v| *v = 240.0 + 100.0 * rng.unit());
+        }
+        let mut codes = [[0f32; egonav::frame::MAX_CODE]; egonav::predict::MAX_OBS];
+        codes.iter_mut().flatten().for_each(|v| *v = 100.0 * rng.unit());
+        input.semantics = Some(codes);
+        input.depth = Some(codes);
+        input.code_dim = sp.code_dim as usize;
+        let tensor = |rows: Vec<Vec<f32>>, n: &Norm| {
+            let d = rows[0].len();
+            let flat: Vec<f32> = rows.iter().flat_map(|r| r.iter().enumerate().map(|(j, v)| (v - n.mean[j]) / n.std[j])).collect();
+            Tensor::<Backend, 3>::from_data(TensorData::new(flat, [1, 3, d]), &dev)
+        };
+        let mut xs = vec![tensor((0..3).map(|t| input.y[t].to_vec()).collect(), &norm_y)];
+        for (m, n) in mods.iter().zip(&norms) {
+            let k = sp.code_dim as usize;
+            let rows = (0..3)
+                .map(|t| match m {
+                    Modality::Center => input.centers[t].to_vec(),
+                    Modality::Box => input.boxes[t].to_vec(),
+                    Modality::Pose => input.keypoints[t].to_vec(),
+                    Modality::Semantics | Modality::Depth => codes[t][..k].to_vec(),
+                })
+                .collect();
+            xs.push(tensor(rows, n));
+        }
+        let out: Vec<f32> = model.forward(&xs).into_data().to_vec::<f32>().unwrap();
+        let mut want = Vec::new();
+        for step in 0..7 {
+            let mut p: Vec<f32> = (0..7).map(|j| out[step * 7 + j] * norm_y.std[j] + norm_y.mean[j]).collect();
+            let qn = p[3..].iter().map(|v| v * v).sum::<f32>().sqrt() * if p[6] < 0.0 { -1.0 } else { 1.0 };
+            p[3..].iter_mut().for_each(|v| *v /= qn);
+            want.push(p);
+        }
+        let mut engine = Engine::new(&file, Precision::F32, kernels::detect()).unwrap();
+        let mut got = Forecast::default();
+        engine.predict(&input, &mut got).unwrap();
+        for (g, w) in got.poses().iter().zip(&want) {
+            for j in 0..7 {
+                let rel = (g[j] - w[j]).abs() / w[j].abs().max(0.1);
+                assert!(rel < 1e-4, "{fusion:?} {mods:?} {pos:?}: engine {g:?} vs burn {w:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn training_lowers_the_loss_resumes_and_exports_a_runnable_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let gcfg = GenConfig { seed: 5, train: 240, test: 60, ..GenConfig::default() };
+    generate(&gcfg, &data, &mut |_, _, _| {}).unwrap();
+    let train = egonav::train::cli::load_split(&data, egonav::data::Split::Train, 0).unwrap();
+    let test = egonav::train::cli::load_split(&data, egonav::data::Split::Test, 0).unwrap();
+    let sp = ModelSpec { d_model: 16, ff: 32, enc_layers: 1, dec_layers: 1, ..spec(Fusion::Cxa, vec![Modality::Box], PosEncoding::Sinusoidal) };
+    let ft = Features::new(&train, &sp.modalities, 648, 3, 7);
+    let fe = Features::new(&test, &sp.modalities, 648, 3, 7);
+    let run = Run { dir: dir.path().join("run") };
+    let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, seed: 1, data: "synthetic".into() };
+    let mut losses = Vec::new();
+    run.train(&cfg, &ft, Some(&fe), |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
+    cfg.epochs = 8;
+    let model = run.train(&cfg, &ft, Some(&fe), |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
+    assert_eq!(losses.len(), 8, "the second call resumes after epoch 2: {losses:?}");
+    assert!(losses[7] < 0.8 * losses[0], "loss did not fall: {losses:?}");
+    let log = std::fs::read_to_string(run.dir.join("log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 9, "{log}");
+    // A different run in the same directory is refused.
+    let other = TrainConfig { lr: 1.0, ..cfg.clone() };
+    assert!(run.train(&other, &ft, None, |_, _| {}, |_, _| {}).is_err());
+    // The export loads from disk and runs in the runtime engine, f32 and int8.
+    let on_disk = egonav::model::ModelFile::load(&run.dir.join("model.egm")).unwrap();
+    assert_eq!(on_disk, model);
+    for (m, p) in [(model.clone(), Precision::F32), (model.quantized(), Precision::Int8)] {
+        let mut e = Engine::new(&m, p, kernels::detect()).unwrap();
+        let (s, failed) = egonav::train::eval::evaluate(&mut e, &test);
+        assert_eq!(failed, 0);
+        assert!(s.e_mse.is_finite() && s.n == test.len());
+    }
+}
