@@ -92,6 +92,8 @@ fn main() {
     }
 
     let spec = ModelSpec::paper();
+    #[cfg(feature = "train")]
+    burn_comparison(&spec, quick);
     println!(
         "paper-size spec: d {} ff {} heads {} enc {}x{} dec {} ({} parameters)",
         spec.d_model,
@@ -129,4 +131,47 @@ fn main() {
         p99 as f64 / 1e3,
         budget_us as f64 / 1e3
     );
+}
+
+/// The same paper-size weights in burn's ndarray backend (batch 1, no autodiff)
+/// against the engine: the ratio is what the on-device engine buys.
+#[cfg(feature = "train")]
+fn burn_comparison(spec: &ModelSpec, quick: bool) {
+    use burn::tensor::{Tensor, TensorData};
+    use egonav::model::Norm;
+    use egonav::train::Backend;
+    use egonav::train::model::Cxa;
+    let dev = burn::tensor::Device::<Backend>::default();
+    let model = Cxa::<Backend>::new(spec, &dev);
+    let norms: Vec<Norm> = spec.modalities.iter().map(|m| Norm::identity(m.dim(spec.code_dim as usize))).collect();
+    let file = egonav::train::export::export(&model, spec, Norm::identity(7), norms, "random burn init".into()).expect("export");
+    let inp = input(spec, 3);
+    let mut xs = vec![Tensor::<Backend, 3>::from_data(TensorData::new(inp.y[..3].iter().flatten().copied().collect::<Vec<f32>>(), [1, 3, 7]), &dev)];
+    for m in &spec.modalities {
+        let rows: Vec<f32> = (0..3)
+            .flat_map(|t| match m {
+                egonav::model::Modality::Pose => inp.keypoints[t].to_vec(),
+                egonav::model::Modality::Box => inp.boxes[t].to_vec(),
+                egonav::model::Modality::Center => inp.centers[t].to_vec(),
+                _ => inp.semantics.as_ref().unwrap()[t][..spec.code_dim as usize].to_vec(),
+            })
+            .collect();
+        let d = rows.len() / 3;
+        xs.push(Tensor::<Backend, 3>::from_data(TensorData::new(rows, [1, 3, d]), &dev));
+    }
+    let iters = if quick { 3 } else { 10 };
+    let _ = model.forward(&xs).into_data();
+    let mut h = Histogram::default();
+    for _ in 0..iters {
+        let t = Instant::now();
+        let _ = model.forward(&xs).into_data();
+        h.record(t.elapsed());
+    }
+    println!("{:<28} {:>5}  {}", "paper-size burn ndarray f32", "-", h);
+    for prec in [Precision::F32, Precision::Int8] {
+        let m = if prec == Precision::Int8 { file.quantized() } else { file.clone() };
+        let mut e = Engine::new(&m, prec, kernels::detect()).expect("engine");
+        let he = measure(&format!("  same weights, engine {prec:?}"), &mut e, &inp, iters * 5);
+        println!("  burn / engine {prec:?} (p50): {:.1}x", h.quantile_us(0.5) as f64 / he.quantile_us(0.5).max(1) as f64);
+    }
 }

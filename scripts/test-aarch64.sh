@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# The NEON kernels against the scalar reference (and the engine tests) on
+# aarch64 under qemu user emulation. Times under emulation mean nothing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+rustup target add aarch64-unknown-linux-gnu
+if ! command -v aarch64-linux-gnu-gcc >/dev/null || ! command -v qemu-aarch64 >/dev/null; then
+    apt-get update -qq && apt-get install -y -qq gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user
+fi
+export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc
+export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_RUNNER="qemu-aarch64 -L /usr/aarch64-linux-gnu"
+cargo test --locked --target aarch64-unknown-linux-gnu --test kernels --test engine
