@@ -17,6 +17,7 @@ pub mod data;
 pub mod frame;
 pub mod geom;
 pub mod guide;
+pub mod model;
 pub mod predict;
 pub mod runtime;
 pub mod sim;

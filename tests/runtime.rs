@@ -51,6 +51,7 @@ fn replay_on_the_recorded_clock_is_byte_for_byte_deterministic() {
     );
     assert!(!out1.is_empty());
     assert_eq!(out1, out2, "two replays of the same recording differ");
+    assert_eq!(r1.predict.predictions, r2.predict.predictions);
     assert_eq!(r1.ingest.dropped, 0, "a fast replay never drops frames");
     assert_eq!(r1.ingest.frames_read, 300);
     assert_eq!(r1.predict.frames, r1.ingest.accepted);
@@ -109,6 +110,7 @@ fn live_stream_going_silent_raises_fail_one_second_after_the_last_frame() {
         .take(15 * 6)
         .collect();
     let last_t = frames.last().unwrap().t_us;
+    let frame_times: Vec<u64> = frames.iter().map(|f| f.t_us).collect();
     let clock = Arc::new(VirtualClock::default());
     let (sent_tx, sent_rx) = mpsc::channel();
     let (done_tx, done_rx) = mpsc::channel::<()>();
@@ -157,10 +159,16 @@ fn live_stream_going_silent_raises_fail_one_second_after_the_last_frame() {
         .unwrap()
         .parse()
         .unwrap();
-    let expect = (last_t + 1_000_000) as f64 / 1e6;
+    // FAIL comes 1.0 s after the last valid input (the last prediction, at most one
+    // tick before the last frame), stamped exactly on the virtual clock.
+    let us = (t * 1e6).round() as u64;
     assert!(
-        (t - expect).abs() < 1e-6,
-        "FAIL at {t}, expected exactly {expect}"
+        us <= last_t + 1_000_000 && us + 500_000 >= last_t + 1_000_000,
+        "FAIL at {t}, last frame {last_t} µs"
+    );
+    assert!(
+        frame_times.contains(&(us - 1_000_000)),
+        "FAIL at {t} is not 1 s after a frame"
     );
     assert_eq!(
         report.predict.frames + report.ingest.dropped,

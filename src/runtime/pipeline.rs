@@ -64,11 +64,18 @@ impl<S: CueSink> Pipeline<S> {
         self.predictor.name()
     }
 
+    pub fn predictor_summary(&self) -> String {
+        self.predictor.describe()
+    }
+
     /// One accepted frame. `arrival` is when ingest received it.
     pub fn on_frame(&mut self, frame: &Frame, quality: Quality, arrival: Instant) {
         let start = Instant::now();
         let now = frame.t_us;
         self.last_t = now;
+        if self.stats.frames == 0 {
+            self.stats.cues.start(self.guide.state(), now);
+        }
         self.stats.frames += 1;
         self.guide.on_time(now, &mut self.events);
         self.guide.on_frame(now, frame, quality, &mut self.events);

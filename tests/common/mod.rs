@@ -1,6 +1,8 @@
 //! Shared fixtures: long synthetic walks and in-memory recordings.
 #![allow(dead_code)]
 
+pub mod counting;
+
 use std::f32::consts::TAU;
 
 use egonav::frame::codec::{Header, RecordingWriter, VERSION};
