@@ -242,14 +242,32 @@ fn a_person_hidden_behind_a_nearer_one_is_not_detected() {
         2,
         "without occlusion both are seen"
     );
-    let seen = observe_people_occluded(&cam, &pose, &row);
+    let open = Layout::default();
+    let seen = observe_people_occluded(&cam, &pose, &row, &open);
     assert_eq!(seen.len(), 1);
     assert_eq!(seen[0].track_id, 1);
     let apart = [agent(1, 0.0, 3.0), agent(2, 2.0, 6.0)];
-    assert_eq!(observe_people_occluded(&cam, &pose, &apart).len(), 2);
+    assert_eq!(observe_people_occluded(&cam, &pose, &apart, &open).len(), 2);
+    // Behind a wall or a pillar nobody is seen; beside the pillar they are.
+    let wall = Layout {
+        walls: vec![[-3.0, 4.0, 3.0, 4.0]],
+        pillars: vec![],
+    };
+    assert_eq!(observe_people_occluded(&cam, &pose, &apart, &wall).len(), 1);
+    let pillar = Layout {
+        walls: vec![],
+        pillars: vec![[2.0 / 3.0, 2.0, 0.4]],
+    };
+    let seen = observe_people_occluded(&cam, &pose, &apart, &pillar);
+    assert_eq!(
+        seen.len(),
+        1,
+        "the far person stands right behind the pillar"
+    );
+    assert_eq!(seen[0].track_id, 1);
     // Partly hidden: the far person's keypoints behind the near one get confidence 0.
     let partly = [agent(1, 0.0, 3.0), agent(2, 0.55, 6.0)];
-    let seen = observe_people_occluded(&cam, &pose, &partly);
+    let seen = observe_people_occluded(&cam, &pose, &partly, &open);
     if let Some(p) = seen.iter().find(|p| p.track_id == 2) {
         assert!(p.keypoints.iter().any(|k| k.conf == 0.0));
         assert!(p.keypoints.iter().any(|k| k.conf > 0.0));

@@ -289,6 +289,49 @@ struct Projected {
     px: [Option<[f32; 3]>; KEYPOINTS],
     /// Silhouette as [x0, y0, x1, y1] from all in-front joints.
     extent: [f32; 4],
+    /// Floor-plane (x, z) of every joint, for occlusion by walls and obstacles.
+    floor: [[f32; 2]; KEYPOINTS],
+    centre: [f32; 2],
+}
+
+fn seg_point_dist(a: [f32; 2], b: [f32; 2], p: [f32; 2]) -> f32 {
+    let ab = [b[0] - a[0], b[1] - a[1]];
+    let l2 = (ab[0] * ab[0] + ab[1] * ab[1]).max(1e-12);
+    let t = (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0);
+    let (dx, dz) = (a[0] + t * ab[0] - p[0], a[1] + t * ab[1] - p[1]);
+    (dx * dx + dz * dz).sqrt()
+}
+
+fn crosses(a: [f32; 2], b: [f32; 2], w: &[f32; 4]) -> bool {
+    let cr = |p: [f32; 2], q: [f32; 2], r: [f32; 2]| {
+        (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+    };
+    let (c, d) = ([w[0], w[1]], [w[2], w[3]]);
+    let (d1, d2) = (cr(c, d, a), cr(c, d, b));
+    let (d3, d4) = (cr(a, b, c), cr(a, b, d));
+    d1 * d2 < 0.0 && d3 * d4 < 0.0
+}
+
+/// How far the sight line a→b stays from the walls and obstacles (m); ≤ 0 when blocked.
+/// Walls (3 m) and obstacles (2 m) are taller than any joint seen from 1.3 m,
+/// so a sight line that meets one in the floor plane is blocked.
+fn sight_clearance(a: [f32; 2], b: [f32; 2], layout: &Layout) -> f32 {
+    let mut c = f32::INFINITY;
+    for w in &layout.walls {
+        if crosses(a, b, w) {
+            return 0.0;
+        }
+        let (p, q) = ([w[0], w[1]], [w[2], w[3]]);
+        let d = seg_point_dist(a, b, p)
+            .min(seg_point_dist(a, b, q))
+            .min(seg_point_dist(p, q, a))
+            .min(seg_point_dist(p, q, b));
+        c = c.min(d);
+    }
+    for o in &layout.pillars {
+        c = c.min(seg_point_dist(a, b, [o[0], o[1]]) - o[2]);
+    }
+    c
 }
 
 fn project(cam: &Camera, inv: &nalgebra::Isometry3<f32>, a: &Agent) -> Option<Projected> {
@@ -297,9 +340,12 @@ fn project(cam: &Camera, inv: &nalgebra::Isometry3<f32>, a: &Agent) -> Option<Pr
         return None;
     }
     let mut px = [None; KEYPOINTS];
+    let mut floor = [[0.0; 2]; KEYPOINTS];
     let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
     for (j, out) in px.iter_mut().enumerate() {
-        let p = inv * joint_world(a, j);
+        let world = joint_world(a, j);
+        floor[j] = [world.x, world.z];
+        let p = inv * world;
         if p.z < 0.2 {
             continue;
         }
@@ -316,20 +362,26 @@ fn project(cam: &Camera, inv: &nalgebra::Isometry3<f32>, a: &Agent) -> Option<Pr
         id: a.id,
         px,
         extent: [x0, y0, x1, y1],
+        floor,
+        centre: [a.x, a.z],
     })
 }
 
-/// Like [`observe_people`], with occlusion: a keypoint inside the silhouette
-/// of a nearer person is hidden (confidence 0), the box covers only what is
-/// seen, and a person mostly hidden ([`MAX_HIDDEN_SHARE`]) is not detected.
-/// Silhouettes are the joints' extent narrowed a little, since a body is
-/// thinner than the span of its outstretched wrists and feet.
+/// Like [`observe_people`], with occlusion: a keypoint behind a wall or an
+/// obstacle of `layout`, or inside the silhouette of a nearer person, is
+/// hidden (confidence 0), the box covers only what is seen, and a person
+/// mostly hidden ([`MAX_HIDDEN_SHARE`]) is not detected. Silhouettes are the
+/// joints' extent narrowed a little, since a body is thinner than the span of
+/// its outstretched wrists and feet.
 pub fn observe_people_occluded(
     cam: &Camera,
     wearer: &WearerPose,
     agents: &[Agent],
+    layout: &Layout,
 ) -> heapless::Vec<Person, MAX_PEOPLE> {
-    let inv = iso_of(wearer).inverse();
+    let iso = iso_of(wearer);
+    let eye = [iso.translation.vector.x, iso.translation.vector.z];
+    let inv = iso.inverse();
     let mut all: Vec<Projected> = agents
         .iter()
         .filter_map(|a| project(cam, &inv, a))
@@ -338,6 +390,8 @@ pub fn observe_people_occluded(
     let (w, h) = (cam.width as f32, cam.height as f32);
     let mut out = heapless::Vec::new();
     for (n, p) in all.iter().enumerate() {
+        // Joints are checked one by one only when the body is near a sight blocker.
+        let statics_near = sight_clearance(eye, p.centre, layout) < 0.6;
         let mut kps = [Keypoint {
             x: 0.0,
             y: 0.0,
@@ -355,7 +409,7 @@ pub fn observe_people_occluded(
                 let [qx0, qy0, qx1, qy1] = q.extent;
                 let m = 0.15 * (qx1 - qx0);
                 u > qx0 + m && u < qx1 - m && v > qy0 && v < qy1
-            });
+            }) || (statics_near && sight_clearance(eye, p.floor[j], layout) <= 0.0);
             if covered {
                 hidden += 1;
                 continue;

@@ -173,7 +173,7 @@ impl Episode {
         let agents = self.world.agents(VIEW_RANGE_M);
         let cam = &self.cfg.camera;
         let mut people = if self.cfg.occlusion {
-            observe_people_occluded(cam, &true_pose, &agents)
+            observe_people_occluded(cam, &true_pose, &agents, &self.world.site.layout)
         } else {
             observe_people(cam, &true_pose, &agents)
         };
