@@ -70,6 +70,28 @@ enum Cmd {
     },
     /// Plausibility statistics of a dataset directory (all splits) or one .egd file.
     Stats { dataset: PathBuf },
+    /// Egocentric ETH/UCY benchmark: every pedestrian as the camera wearer in
+    /// turn; writes OUT/<scene>/{train,test}.egd and OUT/<scene>/val/val.egd,
+    /// reports coverage and a constant-velocity check on each test split.
+    EthUcy {
+        /// The ETH/UCY folder (scene folders with train/val/test, and maps/).
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Comma-separated leave-one-out scenes (default: every scene folder found).
+        #[arg(long, value_delimiter = ',')]
+        scenes: Option<Vec<String>>,
+        /// Ticks between consecutive samples of a wearer's track.
+        #[arg(long, default_value_t = 1)]
+        stride: usize,
+        /// No semantic/depth maps (much faster).
+        #[arg(long)]
+        no_maps: bool,
+        /// No occlusion between people or by walls.
+        #[arg(long)]
+        no_occlusion: bool,
+    },
 }
 
 fn scene(name: &str) -> Result<SceneKind, String> {
@@ -128,6 +150,22 @@ fn main() -> ExitCode {
             run_gen(&cfg, &out, recordings, recording_seconds)
         })(),
         Cmd::Stats { dataset } => run_stats(&dataset).map_err(|e| e.to_string()),
+        Cmd::EthUcy {
+            data,
+            out,
+            scenes,
+            stride,
+            no_maps,
+            no_occlusion,
+        } => {
+            let cfg = egonav::data::eth_ucy::ConvertConfig {
+                stride: stride.max(1),
+                maps: !no_maps,
+                occlusion: !no_occlusion,
+                ..Default::default()
+            };
+            run_eth_ucy(&data, &out, scenes, &cfg)
+        }
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -268,5 +306,69 @@ fn run_stats(path: &Path) -> Result<(), DataError> {
         }
     }
     print!("{}", st.report());
+    Ok(())
+}
+
+fn run_eth_ucy(
+    data: &Path,
+    out: &Path,
+    scenes: Option<Vec<String>>,
+    cfg: &egonav::data::eth_ucy::ConvertConfig,
+) -> Result<(), String> {
+    use egonav::data::eth_ucy::{convert_scene, reference_cv};
+    let scenes = match scenes {
+        Some(s) => s,
+        None => {
+            let rd = std::fs::read_dir(data).map_err(|e| format!("{}: {e}", data.display()))?;
+            let mut v: Vec<String> = rd
+                .filter_map(|e| e.ok())
+                .filter(|e| e.path().is_dir() && e.file_name() != "maps")
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect();
+            v.sort();
+            v
+        }
+    };
+    let t0 = Instant::now();
+    let mut cv_rows = Vec::new();
+    for scene in &scenes {
+        let t = Instant::now();
+        let reps = convert_scene(data, scene, out, cfg, &mut |m| eprintln!("  {m}"))
+            .map_err(|e| e.to_string())?;
+        if reps.is_empty() {
+            return Err(format!("{}: no trajectory files", data.join(scene).display()));
+        }
+        println!("{scene} ({:.1} s):", t.elapsed().as_secs_f32());
+        for r in &reps {
+            println!(
+                "  {}: {} wearers, {:.1} MB, builder {} frames / {} cut short / {} mismatches",
+                r.part,
+                r.wearers,
+                r.bytes as f64 / 1e6,
+                r.build.frames,
+                r.build.cut_short,
+                r.build.mismatches
+            );
+            println!("    {}", r.coverage.report());
+            if r.part == "test"
+                && let Some((ade, fde)) = r.coverage.cv()
+            {
+                cv_rows.push((scene.clone(), ade, fde, r.coverage.cv_n));
+            }
+        }
+    }
+    if !cv_rows.is_empty() {
+        println!("constant velocity on the test splits (egocentric, ADE / FDE m, windows):");
+        for (scene, ade, fde, n) in cv_rows {
+            match reference_cv(&scene) {
+                Some((ra, rf, rn)) => println!(
+                    "  {scene}: {ade:.3} / {fde:.3} ({n})  reference {ra:.3} / {rf:.3} ({rn})  ADE {:+.0}%",
+                    100.0 * (ade - ra) / ra
+                ),
+                None => println!("  {scene}: {ade:.3} / {fde:.3} ({n})  no reference"),
+            }
+        }
+    }
+    println!("done in {:.1} s into {}", t0.elapsed().as_secs_f32(), out.display());
     Ok(())
 }

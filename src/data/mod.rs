@@ -8,10 +8,12 @@
 //! sees exactly what the board will see. [`format`] is the on-disk dataset.
 
 pub mod build;
+pub mod eth_ucy;
 pub mod format;
 mod rle;
 pub mod stats;
 pub mod synth;
+pub mod tiss;
 
 use serde::{Deserialize, Serialize};
 

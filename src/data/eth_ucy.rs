@@ -1,0 +1,958 @@
+//! An egocentric benchmark from real bird's-eye-view ETH/UCY trajectories:
+//! every pedestrian with a long enough track is the camera wearer in turn,
+//! seen through the same virtual chest camera and sample builder as the
+//! synthetic world, so real human motion comes with all of the paper's inputs.
+//!
+//! Coordinates: an ETH/UCY world point `(x, y)` on the ground plane is the
+//! project's floor point `(x, z) = (x, y)`, with "up" mapped to camera −y.
+//! That is a proper rotation (no mirror): walking from +y towards +x is a
+//! right turn in both frames, so headings keep their sign convention
+//! (positive to the right of +z).
+//!
+//! Time: tracks are linearly resampled onto the absolute 2 Hz grid using the
+//! true step length (0.4 s per 10 frame ids, but about 0.667 s for
+//! `biwi_eth*`, whose 0.4 s annotation was re-interpolated onto a 10-id grid).
+//! Samples come from ticks at exactly the grid times, so the runtime window
+//! takes every tick from one frame without interpolation.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
+use super::format::{
+    DataError, DatasetWriter, FileHeader, Manifest, SceneCount, SplitEntry, VERSION,
+};
+use super::{
+    CODE_DIM, Modality, Sample, SceneSeq, Snapshot, SnapshotPerson, Split, T_OBS, T_PRED, TICK_HZ,
+};
+use crate::frame::{Camera, Frame, Scene, SemanticClass, TrackState};
+use crate::sim::camera::{
+    Agent, Layout, Wearer, observe_people, observe_people_occluded, render_maps,
+};
+
+pub const GENERATOR: &str = "egonav-eth-ucy 1";
+/// Seconds per annotation step (10 frame ids) in the ETH/UCY files.
+pub const STEP_S: f64 = 0.4;
+/// `biwi_eth*`: the 6-id, 0.4 s annotation stretched onto a 10-id grid.
+pub const ETH_STEP_S: f64 = 0.4 * 10.0 / 6.0;
+/// Body radius of every pedestrian (the datasets give only centre points).
+pub const BODY_RADIUS: f32 = 0.25;
+/// Below this speed (m/s) a heading from velocity is noise; the last one is kept.
+pub const MIN_HEADING_SPEED: f32 = 0.2;
+/// Same gait length as the synthetic world, so skeletons swing alike.
+const STRIDE_M: f32 = 1.4;
+/// People further away are neither seen nor kept in the ground truth.
+const VIEW_RANGE_M: f32 = 26.0;
+
+/// A bad input file: which file, which line (1-based) if any, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EthError {
+    pub file: String,
+    pub line: Option<usize>,
+    pub msg: String,
+}
+
+impl std::fmt::Display for EthError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}: line {l}: {}", self.file, self.msg),
+            None => write!(f, "{}: {}", self.file, self.msg),
+        }
+    }
+}
+
+impl std::error::Error for EthError {}
+
+impl From<DataError> for EthError {
+    fn from(e: DataError) -> Self {
+        EthError {
+            file: e.file.clone(),
+            line: None,
+            msg: e.kind.to_string(),
+        }
+    }
+}
+
+fn err(file: &str, line: Option<usize>, msg: impl Into<String>) -> EthError {
+    EthError {
+        file: file.to_string(),
+        line,
+        msg: msg.into(),
+    }
+}
+
+/// One annotation: frame id, pedestrian id, world position (m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Row {
+    pub frame: f64,
+    pub ped: u32,
+    pub x: f32,
+    pub y: f32,
+}
+
+/// A parsed trajectory file.
+#[derive(Clone, Debug)]
+pub struct Recording {
+    /// File stem, e.g. `crowds_zara01_train`.
+    pub name: String,
+    /// Seconds per annotation step (see [`step_seconds`]).
+    pub step_s: f64,
+    /// Frame ids per annotation step (10 in every standard file).
+    pub frame_step: f64,
+    pub rows: Vec<Row>,
+}
+
+impl Recording {
+    /// The recording without its `_train`/`_val` suffix (what `Meta::scene` holds).
+    pub fn base_name(&self) -> &str {
+        let n = self.name.as_str();
+        n.strip_suffix("_train")
+            .or_else(|| n.strip_suffix("_val"))
+            .unwrap_or(n)
+    }
+    pub fn seconds_per_frame_id(&self) -> f64 {
+        self.step_s / self.frame_step
+    }
+}
+
+/// True seconds per annotation step of a file, from its name (the ETH caveat).
+pub fn step_seconds(file_name: &str) -> f64 {
+    if file_name.starts_with("biwi_eth") {
+        ETH_STEP_S
+    } else {
+        STEP_S
+    }
+}
+
+/// The `maps/` folder holding a recording's obstacles.
+pub fn map_dir_for(file_name: &str) -> Option<&'static str> {
+    if file_name.starts_with("biwi_eth") {
+        Some("eth")
+    } else if file_name.starts_with("biwi_hotel") {
+        Some("hotel")
+    } else if file_name.starts_with("crowds_zara") {
+        Some("zara")
+    } else if file_name.starts_with("students") || file_name.starts_with("uni_examples") {
+        Some("univ")
+    } else {
+        None
+    }
+}
+
+fn finite(file: &str, line: usize, what: &str, s: &str) -> Result<f64, EthError> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| err(file, Some(line), format!("{what} `{s}` is not a number")))?;
+    if !v.is_finite() {
+        return Err(err(
+            file,
+            Some(line),
+            format!("{what} is {s}, not a finite number"),
+        ));
+    }
+    Ok(v)
+}
+
+/// Parses `frame ped x y` lines (tabs or spaces); `name` is what errors call the file.
+pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording, EthError> {
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let ln = i + 1;
+        let cols: Vec<&str> = line.split_whitespace().collect();
+        if cols.is_empty() {
+            continue;
+        }
+        if cols.len() != 4 {
+            return Err(err(
+                name,
+                Some(ln),
+                format!("expected 4 columns (frame ped x y), found {}", cols.len()),
+            ));
+        }
+        let frame = finite(name, ln, "frame id", cols[0])?;
+        let ped = finite(name, ln, "pedestrian id", cols[1])?;
+        if frame < 0.0 || ped < 0.0 || ped.fract() != 0.0 || ped > u32::MAX as f64 {
+            return Err(err(
+                name,
+                Some(ln),
+                "frame and pedestrian ids must be non-negative, ids whole",
+            ));
+        }
+        let x = finite(name, ln, "x", cols[2])?;
+        let y = finite(name, ln, "y", cols[3])?;
+        if x.abs() > 1e5 || y.abs() > 1e5 {
+            return Err(err(name, Some(ln), "position beyond 100 km: not metres"));
+        }
+        rows.push(Row {
+            frame,
+            ped: ped as u32,
+            x: x as f32,
+            y: y as f32,
+        });
+    }
+    if rows.is_empty() {
+        return Err(err(name, None, "no annotations"));
+    }
+    let mut frames: Vec<f64> = rows.iter().map(|r| r.frame).collect();
+    frames.sort_by(f64::total_cmp);
+    frames.dedup();
+    // The annotation step is the smallest frame-id difference (10 in the standard files).
+    let frame_step = frames
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold(f64::INFINITY, f64::min);
+    let frame_step = if frame_step.is_finite() && frame_step > 0.0 {
+        frame_step
+    } else {
+        10.0
+    };
+    let stem = Path::new(name)
+        .file_stem()
+        .map_or(name.to_string(), |s| s.to_string_lossy().into_owned());
+    Ok(Recording {
+        name: stem,
+        step_s,
+        frame_step,
+        rows,
+    })
+}
+
+/// Reads a trajectory file; the step length comes from its name.
+pub fn parse_tracks(path: &Path) -> Result<Recording, EthError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| err(&name, None, e.to_string()))?;
+    let file = path
+        .file_name()
+        .map_or(String::new(), |f| f.to_string_lossy().into_owned());
+    parse_tracks_str(&name, &text, step_seconds(&file))
+}
+
+/// A track on the 2 Hz grid: positions at ticks `k0, k0 + 1, ...` (tick k at `k / TICK_HZ` s).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TickTrack {
+    /// Unique within a recording (a pedestrian whose track has a gap gets several).
+    pub id: u32,
+    pub ped: u32,
+    pub k0: i64,
+    pub pos: Vec<[f32; 2]>,
+}
+
+impl TickTrack {
+    pub fn at(&self, k: i64) -> Option<[f32; 2]> {
+        let i = k - self.k0;
+        (i >= 0)
+            .then(|| self.pos.get(i as usize).copied())
+            .flatten()
+    }
+    pub fn end(&self) -> i64 {
+        self.k0 + self.pos.len() as i64
+    }
+}
+
+/// Resamples every pedestrian to the tick grid by linear interpolation. A gap
+/// of more than 1.5 annotation steps breaks a track: nothing is invented across it.
+pub fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
+    let spf = rec.seconds_per_frame_id();
+    let mut by_ped: BTreeMap<u32, Vec<(f64, [f32; 2])>> = BTreeMap::new();
+    for r in &rec.rows {
+        by_ped
+            .entry(r.ped)
+            .or_default()
+            .push((r.frame * spf, [r.x, r.y]));
+    }
+    let mut out = Vec::new();
+    for (ped, mut pts) in by_ped {
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        pts.dedup_by(|b, a| b.0 == a.0);
+        let mut start = 0;
+        for i in 1..=pts.len() {
+            let broken = i == pts.len() || pts[i].0 - pts[i - 1].0 > 1.5 * rec.step_s;
+            if !broken {
+                continue;
+            }
+            let run = &pts[start..i];
+            start = i;
+            let (t0, t1) = (run[0].0, run[run.len() - 1].0);
+            // A small tolerance, so a tick on an annotation is not lost to rounding.
+            let k0 = ((t0 - 1e-6) / tick_s).ceil() as i64;
+            let k1 = ((t1 + 1e-6) / tick_s).floor() as i64;
+            if k1 < k0 {
+                continue;
+            }
+            let mut pos = Vec::with_capacity((k1 - k0 + 1) as usize);
+            let mut j = 0;
+            for k in k0..=k1 {
+                let t = k as f64 * tick_s;
+                while j + 1 < run.len() - 1 && run[j + 1].0 < t {
+                    j += 1;
+                }
+                let (ta, pa) = run[j];
+                let (tb, pb) = run[(j + 1).min(run.len() - 1)];
+                let a = if tb > ta {
+                    ((t - ta) / (tb - ta)).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                } as f32;
+                pos.push([pa[0] + (pb[0] - pa[0]) * a, pa[1] + (pb[1] - pa[1]) * a]);
+            }
+            out.push(TickTrack {
+                id: out.len() as u32,
+                ped,
+                k0,
+                pos,
+            });
+        }
+    }
+    out
+}
+
+/// Heading at every tick (radians, positive from +z towards +x) from the
+/// velocity smoothed over ±1 tick; slower than [`MIN_HEADING_SPEED`] keeps
+/// the previous heading, and a track that starts standing takes its first
+/// walking heading.
+pub fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<f32> {
+    let n = pos.len();
+    let mut raw: Vec<Option<f32>> = Vec::with_capacity(n);
+    for k in 0..n {
+        let (lo, hi) = (k.saturating_sub(1), (k + 1).min(n.saturating_sub(1)));
+        if hi <= lo {
+            raw.push(None);
+            continue;
+        }
+        let span = (hi - lo) as f32 * dt;
+        let (vx, vz) = (
+            (pos[hi][0] - pos[lo][0]) / span,
+            (pos[hi][1] - pos[lo][1]) / span,
+        );
+        let speed = (vx * vx + vz * vz).sqrt();
+        raw.push((speed >= MIN_HEADING_SPEED).then(|| vx.atan2(vz)));
+    }
+    let first = raw.iter().flatten().next().copied().unwrap_or(0.0);
+    let mut cur = first;
+    raw.into_iter()
+        .map(|h| {
+            if let Some(h) = h {
+                cur = h;
+            }
+            cur
+        })
+        .collect()
+}
+
+/// Obstacles of a scene on the floor plane.
+#[derive(Clone, Debug, Default)]
+pub struct SceneGeometry {
+    /// Segments as walls, circles as round obstacles: what the camera sees.
+    pub layout: Layout,
+    /// The annotated area's limits. Not rendered: they bound the annotation,
+    /// not walls anyone could see (Zara's and Univ's are the video frame).
+    pub boundary: Vec<[f32; 4]>,
+}
+
+/// Parses `obstacles_world.txt`: `l x1 y1 x2 y2 thickness`, `c x y r`, a `-`
+/// line between obstacles and boundary. Segment thickness is a drawing width
+/// and is ignored.
+pub fn parse_obstacles_str(name: &str, text: &str) -> Result<SceneGeometry, EthError> {
+    let mut g = SceneGeometry::default();
+    let mut boundary = false;
+    for (i, line) in text.lines().enumerate() {
+        let ln = i + 1;
+        let cols: Vec<&str> = line.split_whitespace().collect();
+        match cols.first().copied() {
+            None => {}
+            Some("-") if cols.len() == 1 => boundary = true,
+            Some("l") => {
+                if cols.len() != 6 && cols.len() != 5 {
+                    return Err(err(
+                        name,
+                        Some(ln),
+                        format!(
+                            "segment needs `l x1 y1 x2 y2 thickness`, found {} columns",
+                            cols.len()
+                        ),
+                    ));
+                }
+                let mut v = [0.0f32; 4];
+                for (j, c) in cols[1..5].iter().enumerate() {
+                    v[j] = finite(name, ln, "coordinate", c)? as f32;
+                }
+                if boundary {
+                    g.boundary.push(v);
+                } else {
+                    g.layout.walls.push(v);
+                }
+            }
+            Some("c") => {
+                if cols.len() != 4 {
+                    return Err(err(
+                        name,
+                        Some(ln),
+                        format!("circle needs `c x y r`, found {} columns", cols.len()),
+                    ));
+                }
+                let x = finite(name, ln, "x", cols[1])? as f32;
+                let y = finite(name, ln, "y", cols[2])? as f32;
+                let r = finite(name, ln, "radius", cols[3])? as f32;
+                if r <= 0.0 {
+                    return Err(err(name, Some(ln), "radius must be positive"));
+                }
+                if !boundary {
+                    g.layout.pillars.push([x, y, r]);
+                }
+            }
+            Some(other) => {
+                return Err(err(
+                    name,
+                    Some(ln),
+                    format!("unknown shape `{other}` (expected l, c or -)"),
+                ));
+            }
+        }
+    }
+    Ok(g)
+}
+
+pub fn parse_obstacles(path: &Path) -> Result<SceneGeometry, EthError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| err(&name, None, e.to_string()))?;
+    parse_obstacles_str(&name, &text)
+}
+
+#[derive(Clone, Debug)]
+pub struct ConvertConfig {
+    pub camera: Camera,
+    pub occlusion: bool,
+    /// A sample every `stride` ticks of a wearer's track.
+    pub stride: usize,
+    /// Render semantic and depth maps (the slow part).
+    pub maps: bool,
+}
+
+impl Default for ConvertConfig {
+    fn default() -> Self {
+        ConvertConfig {
+            camera: Camera::default(),
+            occlusion: true,
+            stride: 1,
+            maps: true,
+        }
+    }
+}
+
+pub fn settings(cfg: &ConvertConfig) -> String {
+    format!(
+        "tick_hz={} stride={} occlusion={} maps={} body_radius={BODY_RADIUS} eth_step_s={ETH_STEP_S:.4} step_s={STEP_S}",
+        TICK_HZ, cfg.stride, cfg.occlusion, cfg.maps
+    )
+}
+
+/// Position of tick k on the frame clock (1 s offset keeps the clock above 0).
+fn tick_us(k: i64) -> u64 {
+    let period = (1e6 / TICK_HZ as f64).round() as i64;
+    (1_000_000 + k.max(0) * period) as u64
+}
+
+struct Prepared {
+    tracks: Vec<TickTrack>,
+    heading: Vec<Vec<f32>>,
+    phase: Vec<Vec<f32>>,
+}
+
+fn prepare(rec: &Recording) -> Prepared {
+    let dt = 1.0 / TICK_HZ;
+    let tracks = resample(rec, dt as f64);
+    let heading = tracks.iter().map(|t| headings(&t.pos, dt)).collect();
+    let phase = tracks
+        .iter()
+        .map(|t| {
+            let mut walked = 0.0f32;
+            let mut out = Vec::with_capacity(t.pos.len());
+            for (i, p) in t.pos.iter().enumerate() {
+                if i > 0 {
+                    let q = t.pos[i - 1];
+                    walked += ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+                }
+                // Each pedestrian starts at its own gait phase.
+                out.push(
+                    (std::f32::consts::TAU * walked / STRIDE_M + t.id as f32)
+                        % std::f32::consts::TAU,
+                );
+            }
+            out
+        })
+        .collect();
+    Prepared {
+        tracks,
+        heading,
+        phase,
+    }
+}
+
+/// The samples of one recording: every track of ≥ T_OBS + T_PRED ticks is
+/// the wearer in turn. `episode_base` makes `Meta::episode` unique across
+/// recordings (episode = base + track id).
+pub fn recording_samples(
+    rec: &Recording,
+    geo: &SceneGeometry,
+    cfg: &ConvertConfig,
+    split: Split,
+    episode_base: u64,
+    out: &mut Vec<Sample>,
+) -> BuildStats {
+    let p = prepare(rec);
+    let mut stats = BuildStats::default();
+    let need = T_OBS + T_PRED;
+    let statics = (geo.layout.walls.clone(), geo.layout.pillars.clone());
+    for (w, track) in p.tracks.iter().enumerate() {
+        if track.pos.len() < need {
+            continue;
+        }
+        let origin = Origin {
+            source: "eth-ucy".into(),
+            scene: rec.base_name().to_string(),
+            episode: episode_base + track.id as u64,
+            split,
+        };
+        let bcfg = BuildConfig {
+            stride: cfg.stride,
+            ..BuildConfig::default()
+        };
+        let mut b = SampleBuilder::new(bcfg, origin, statics.clone());
+        for (i, pos) in track.pos.iter().enumerate() {
+            let k = track.k0 + i as i64;
+            let (frame, snap) = frame_at(&p, w, i, k, *pos, geo, cfg);
+            b.push(&frame, Some(&snap), out);
+        }
+        let s = &b.stats;
+        stats.frames += s.frames;
+        stats.observations += s.observations;
+        stats.samples += s.samples;
+        stats.cut_short += s.cut_short;
+        stats.mismatches += s.mismatches;
+    }
+    stats
+}
+
+/// The camera frame and ground truth of wearer track `w` at its i-th tick k.
+fn frame_at(
+    p: &Prepared,
+    w: usize,
+    i: usize,
+    k: i64,
+    pos: [f32; 2],
+    geo: &SceneGeometry,
+    cfg: &ConvertConfig,
+) -> (Frame, Snapshot) {
+    let phase = p.phase[w][i];
+    // The same chest sway and bob as the synthetic wearer.
+    let wearer = Wearer {
+        x: pos[0],
+        z: pos[1],
+        heading: p.heading[w][i] + 0.02 * phase.sin(),
+        bob: 0.015 * (2.0 * phase).sin(),
+    };
+    let pose = wearer.pose(TrackState::Tracking);
+    let mut agents = Vec::new();
+    let mut people = Vec::new();
+    for (j, t) in p.tracks.iter().enumerate() {
+        if j == w {
+            continue;
+        }
+        let Some(q) = t.at(k) else { continue };
+        if (q[0] - pos[0]).hypot(q[1] - pos[1]) > VIEW_RANGE_M {
+            continue;
+        }
+        let ti = (k - t.k0) as usize;
+        agents.push(Agent {
+            id: t.id,
+            x: q[0],
+            z: q[1],
+            heading: p.heading[j][ti],
+            phase: p.phase[j][ti],
+            radius: BODY_RADIUS,
+        });
+        people.push(SnapshotPerson {
+            id: t.id,
+            pos: q,
+            radius: BODY_RADIUS,
+        });
+    }
+    let cam = &cfg.camera;
+    let seen = if cfg.occlusion {
+        observe_people_occluded(cam, &pose, &agents, &geo.layout)
+    } else {
+        observe_people(cam, &pose, &agents)
+    };
+    let (semantics, depth) = if cfg.maps {
+        let (s, d) = render_maps(cam, &pose, &geo.layout, &agents);
+        (Scene::Map(s), Scene::Map(d))
+    } else {
+        (Scene::Absent, Scene::Absent)
+    };
+    let frame = Frame {
+        t_us: tick_us(k),
+        pose,
+        people: seen,
+        semantics,
+        depth,
+    };
+    let snap = Snapshot {
+        wearer: [pos[0], pos[1], p.heading[w][i]],
+        wearer_radius: BODY_RADIUS,
+        people,
+    };
+    (frame, snap)
+}
+
+/// Constant-velocity ADE and FDE (m) of a sample, on the floor plane: the
+/// velocity of the last two observed ticks continued in a straight line (the
+/// reference protocol of `notes/data.md`).
+pub fn cv_errors(s: &Sample) -> Option<(f32, f32)> {
+    let n = s.t_obs();
+    if n < 2 || s.t_pred() == 0 {
+        return None;
+    }
+    let xz = |p: &crate::predict::Pose7| [p[0], p[2]];
+    let (a, b) = (xz(&s.poses[n - 2]), xz(&s.poses[n - 1]));
+    let v = [b[0] - a[0], b[1] - a[1]];
+    let mut sum = 0.0;
+    let mut last = 0.0;
+    for (i, f) in s.future().iter().enumerate() {
+        let m = (i + 1) as f32;
+        let g = xz(f);
+        last = (b[0] + m * v[0] - g[0]).hypot(b[1] + m * v[1] - g[1]);
+        sum += last;
+    }
+    Some((sum / s.t_pred() as f32, last))
+}
+
+/// What a split holds, for the converter's report.
+#[derive(Clone, Debug, Default)]
+pub struct Coverage {
+    pub samples: u64,
+    /// Samples with at least one person seen at some observed tick.
+    pub with_people: u64,
+    /// Person slots summed over samples (mean = people_slots / samples).
+    pub people_slots: u64,
+    /// Observed (slot, tick) pairs with a detection, over all slots' ticks.
+    pub seen_ticks: u64,
+    pub slot_ticks: u64,
+    pub semantics_maps: u64,
+    pub depth_maps: u64,
+    pub truth: u64,
+    /// Semantic cells per class (floor, wall, obstacle, person, other).
+    pub classes: [u64; SemanticClass::COUNT as usize],
+    /// Depth cells with a hit.
+    pub depth_hits: u64,
+    pub depth_cells: u64,
+    pub cv_ade_sum: f64,
+    pub cv_fde_sum: f64,
+    pub cv_n: u64,
+    pub per_recording: BTreeMap<String, u64>,
+}
+
+impl Coverage {
+    pub fn add(&mut self, s: &Sample) {
+        self.samples += 1;
+        *self.per_recording.entry(s.meta.scene.clone()).or_default() += 1;
+        let mut any = false;
+        for t in &s.people {
+            self.people_slots += 1;
+            for o in &t.obs {
+                self.slot_ticks += 1;
+                if o.is_some() {
+                    self.seen_ticks += 1;
+                    any = true;
+                }
+            }
+        }
+        self.with_people += any as u64;
+        if let SceneSeq::Maps(m) = &s.semantics {
+            self.semantics_maps += 1;
+            for c in m.iter().flat_map(|m| m.cells.iter()) {
+                if let Some(n) = self.classes.get_mut(*c as usize) {
+                    *n += 1;
+                }
+            }
+        }
+        if let SceneSeq::Maps(m) = &s.depth {
+            self.depth_maps += 1;
+            for c in m.iter().flat_map(|m| m.cells.iter()) {
+                self.depth_cells += 1;
+                self.depth_hits += (*c != crate::frame::DEPTH_NONE) as u64;
+            }
+        }
+        self.truth += s.truth.is_some() as u64;
+        if let Some((a, f)) = cv_errors(s) {
+            self.cv_ade_sum += a as f64;
+            self.cv_fde_sum += f as f64;
+            self.cv_n += 1;
+        }
+    }
+
+    pub fn cv(&self) -> Option<(f64, f64)> {
+        (self.cv_n > 0).then(|| {
+            (
+                self.cv_ade_sum / self.cv_n as f64,
+                self.cv_fde_sum / self.cv_n as f64,
+            )
+        })
+    }
+
+    pub fn report(&self) -> String {
+        let pct = |a: u64, b: u64| {
+            if b == 0 {
+                0.0
+            } else {
+                100.0 * a as f64 / b as f64
+            }
+        };
+        let cells: u64 = self.classes.iter().sum();
+        let names = ["floor", "wall", "obstacle", "person", "other"];
+        let classes: Vec<String> = names
+            .iter()
+            .zip(&self.classes)
+            .map(|(n, c)| format!("{n} {:.1}%", pct(*c, cells)))
+            .collect();
+        let recs: Vec<String> = self
+            .per_recording
+            .iter()
+            .map(|(r, n)| format!("{r} {n}"))
+            .collect();
+        format!(
+            "{} samples ({}); people seen in {:.1}% of samples, {:.2} slots per sample, {:.1}% of slot ticks detected; semantics maps {:.0}%, depth maps {:.0}% ({:.1}% cells with a hit), truth {:.0}%; semantic cells: {}",
+            self.samples,
+            recs.join(", "),
+            pct(self.with_people, self.samples),
+            if self.samples == 0 {
+                0.0
+            } else {
+                self.people_slots as f64 / self.samples as f64
+            },
+            pct(self.seen_ticks, self.slot_ticks),
+            pct(self.semantics_maps, self.samples),
+            pct(self.depth_maps, self.samples),
+            pct(self.depth_hits, self.depth_cells),
+            pct(self.truth, self.samples),
+            classes.join(", ")
+        )
+    }
+}
+
+/// The reference constant-velocity figures of `notes/data.md` (ADE, FDE, windows)
+/// on each scene's test recording, tracks resampled to 0.5 s ticks.
+pub fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
+    match scene {
+        "eth" => Some((0.364, 0.712, 3_953)),
+        "hotel" => Some((0.262, 0.494, 2_144)),
+        "zara1" => Some((0.306, 0.631, 2_760)),
+        "zara2" => Some((0.256, 0.539, 5_902)),
+        _ => None,
+    }
+}
+
+/// The parts of a leave-one-scene-out folder: (folder, written as, split in files).
+/// The dataset `Split` has no validation value, so `val/` is written as a
+/// dataset of its own in `OUT/<scene>/val/` whose single split is `train`.
+pub const PARTS: [(&str, Split); 3] = [
+    ("train", Split::Train),
+    ("val", Split::Train),
+    ("test", Split::Test),
+];
+
+/// What converting one part (train, val or test) of a scene made.
+#[derive(Clone, Debug, Default)]
+pub struct PartReport {
+    pub part: String,
+    pub files: Vec<String>,
+    pub coverage: Coverage,
+    pub build: BuildStats,
+    /// Tracks that gave at least one sample (each is an episode).
+    pub wearers: u64,
+    pub bytes: u64,
+}
+
+/// The trajectory files of `DATA/<scene>/<part>/`, sorted (so output is deterministic).
+pub fn part_files(data: &Path, scene: &str, part: &str) -> Result<Vec<PathBuf>, EthError> {
+    let dir = data.join(scene).join(part);
+    if !dir.is_dir() {
+        return Ok(Vec::new());
+    }
+    let rd = std::fs::read_dir(&dir)
+        .map_err(|e| err(&dir.display().to_string(), None, e.to_string()))?;
+    let mut v: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+fn header(split: Split, cfg: &ConvertConfig, scenes: Vec<String>, part: &str) -> FileHeader {
+    FileHeader {
+        source: "eth-ucy".into(),
+        split,
+        generator: GENERATOR.into(),
+        seed: None,
+        settings: format!("part={part} {}", settings(cfg)),
+        t_obs: T_OBS as u8,
+        t_pred: T_PRED as u8,
+        tick_hz: TICK_HZ,
+        code_dim: CODE_DIM as u16,
+        semantics: if cfg.maps {
+            Modality::Maps
+        } else {
+            Modality::Absent
+        },
+        depth: if cfg.maps {
+            Modality::Maps
+        } else {
+            Modality::Absent
+        },
+        people: true,
+        truth: true,
+        scenes,
+    }
+}
+
+/// Geometry for a recording, cached per map folder; a recording with no
+/// known map folder (or a folder without obstacles) gets an empty scene.
+fn geometry<'a>(
+    data: &Path,
+    file: &str,
+    cache: &'a mut BTreeMap<String, SceneGeometry>,
+) -> Result<&'a SceneGeometry, EthError> {
+    let key = map_dir_for(file).unwrap_or("").to_string();
+    if !cache.contains_key(&key) {
+        let path = data.join("maps").join(&key).join("obstacles_world.txt");
+        let g = if !key.is_empty() && path.is_file() {
+            parse_obstacles(&path)?
+        } else {
+            SceneGeometry::default()
+        };
+        cache.insert(key.clone(), g);
+    }
+    Ok(&cache[&key])
+}
+
+/// Converts one leave-one-scene-out folder `DATA/<scene>` into `OUT/<scene>/`
+/// (`train.egd`, `test.egd`, manifest) and `OUT/<scene>/val/` (`val.egd`, manifest).
+pub fn convert_scene(
+    data: &Path,
+    scene: &str,
+    out: &Path,
+    cfg: &ConvertConfig,
+    progress: &mut dyn FnMut(&str),
+) -> Result<Vec<PartReport>, EthError> {
+    let mut cache = BTreeMap::new();
+    let mut reports = Vec::new();
+    let mut main_entries = Vec::new();
+    let mut main_scenes = Vec::new();
+    for (fi, (part, split)) in PARTS.iter().enumerate() {
+        let files = part_files(data, scene, part)?;
+        if files.is_empty() {
+            continue;
+        }
+        let dir = if *part == "val" {
+            out.join(scene).join("val")
+        } else {
+            out.join(scene)
+        };
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| err(&dir.display().to_string(), None, e.to_string()))?;
+        let recs = files
+            .iter()
+            .map(|f| parse_tracks(f))
+            .collect::<Result<Vec<_>, _>>()?;
+        let names: Vec<String> = recs.iter().map(|r| r.base_name().to_string()).collect();
+        let file = format!("{part}.egd");
+        let path = dir.join(&file);
+        let mut w = DatasetWriter::create(&path, &header(*split, cfg, names.clone(), part))?;
+        let mut rep = PartReport {
+            part: part.to_string(),
+            files: files.iter().map(|f| f.display().to_string()).collect(),
+            ..PartReport::default()
+        };
+        for (ri, (rec, f)) in recs.iter().zip(&files).enumerate() {
+            let fname = f
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+            let geo = geometry(data, &fname, &mut cache)?.clone();
+            let mut samples = Vec::new();
+            let base = ((fi as u64) << 40) | ((ri as u64) << 32);
+            let st = recording_samples(rec, &geo, cfg, *split, base, &mut samples);
+            let mut wearers = std::collections::BTreeSet::new();
+            for s in &samples {
+                wearers.insert(s.meta.episode);
+                rep.coverage.add(s);
+                w.write(s)?;
+            }
+            rep.wearers += wearers.len() as u64;
+            rep.build.frames += st.frames;
+            rep.build.observations += st.observations;
+            rep.build.samples += st.samples;
+            rep.build.cut_short += st.cut_short;
+            rep.build.mismatches += st.mismatches;
+            progress(&format!(
+                "{scene}/{part}/{}: {} samples",
+                rec.name,
+                samples.len()
+            ));
+        }
+        let (_, footer) = w.finish()?;
+        rep.bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        let entry = SplitEntry {
+            split: *split,
+            file,
+            samples: footer.samples,
+            episodes: rep.wearers,
+            per_scene: footer
+                .per_scene
+                .iter()
+                .map(|(scene, samples)| SceneCount {
+                    scene: scene.clone(),
+                    samples: *samples,
+                })
+                .collect(),
+        };
+        if *part == "val" {
+            manifest(cfg, names, vec![entry], part).save(&dir)?;
+        } else {
+            main_scenes.extend(names);
+            main_entries.push(entry);
+        }
+        reports.push(rep);
+    }
+    if !main_entries.is_empty() {
+        main_scenes.sort();
+        main_scenes.dedup();
+        manifest(cfg, main_scenes, main_entries, "train+test").save(&out.join(scene))?;
+    }
+    Ok(reports)
+}
+
+fn manifest(
+    cfg: &ConvertConfig,
+    scenes: Vec<String>,
+    splits: Vec<SplitEntry>,
+    part: &str,
+) -> Manifest {
+    let h = header(Split::Train, cfg, Vec::new(), part);
+    Manifest {
+        format_version: VERSION,
+        source: h.source,
+        generator: h.generator,
+        seed: None,
+        settings: h.settings,
+        t_obs: h.t_obs,
+        t_pred: h.t_pred,
+        tick_hz: h.tick_hz,
+        code_dim: h.code_dim,
+        semantics: h.semantics,
+        depth: h.depth,
+        people: h.people,
+        truth: h.truth,
+        scenes,
+        splits,
+    }
+}

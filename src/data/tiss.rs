@@ -1,0 +1,1 @@
+//! TISS loader (todo)
