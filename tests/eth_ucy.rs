@@ -1,0 +1,515 @@
+//! The ETH/UCY egocentric benchmark on small hand-made ETH-format files:
+//! projection through the virtual chest camera, headings, the 2 Hz
+//! resampling with the true (ETH) step length, parse errors that name the
+//! file and line, the converter's dataset folders; and, when the shared data
+//! is present, one real test recording against the constant-velocity reference.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use egonav::data::Split;
+use egonav::data::eth_ucy::{
+    ConvertConfig, ETH_STEP_S, SceneGeometry, convert_scene, cv_errors, headings, parse_obstacles,
+    parse_obstacles_str, parse_tracks, parse_tracks_str, recording_samples, reference_cv, resample,
+};
+use egonav::data::format::{Manifest, check_count};
+use egonav::frame::Camera;
+
+/// `frame ped x y` lines, tab-separated like the standard files.
+fn lines(rows: &[(u32, u32, f32, f32)]) -> String {
+    let mut s = String::new();
+    for (f, p, x, y) in rows {
+        writeln!(s, "{f}.0\t{p}.0\t{x:.4}\t{y:.4}").unwrap();
+    }
+    s
+}
+
+/// Walker `ped` from `(x0, y0)` with velocity `(vx, vy)` m/s over `steps`
+/// annotation steps of 0.4 s (10 frame ids each).
+fn walker(ped: u32, x0: f32, y0: f32, vx: f32, vy: f32, steps: u32) -> Vec<(u32, u32, f32, f32)> {
+    (0..=steps)
+        .map(|i| {
+            let t = 0.4 * i as f32;
+            (10 * i, ped, x0 + vx * t, y0 + vy * t)
+        })
+        .collect()
+}
+
+fn sorted(mut rows: Vec<(u32, u32, f32, f32)>) -> Vec<(u32, u32, f32, f32)> {
+    rows.sort_by_key(|r| (r.0, r.1));
+    rows
+}
+
+fn samples_of(text: &str, geo: &SceneGeometry) -> Vec<egonav::data::Sample> {
+    let rec = parse_tracks_str("hand.txt", text, 0.4).unwrap();
+    let mut out = Vec::new();
+    let st = recording_samples(
+        &rec,
+        geo,
+        &ConvertConfig::default(),
+        Split::Test,
+        0,
+        &mut out,
+    );
+    assert_eq!(st.mismatches, 0);
+    out
+}
+
+#[test]
+fn person_straight_ahead_at_3m_lands_at_the_centre_column() {
+    let cam = Camera::default();
+    // The wearer walks +y (floor +z); a second walker keeps 3 m ahead on the same line.
+    let rows = sorted(
+        [
+            walker(1, 2.0, 1.0, 0.0, 1.2, 20),
+            walker(2, 2.0, 4.0, 0.0, 1.2, 20),
+        ]
+        .concat(),
+    );
+    let samples = samples_of(&lines(&rows), &SceneGeometry::default());
+    let mine: Vec<_> = samples.iter().filter(|s| s.meta.episode == 0).collect();
+    assert!(!mine.is_empty());
+    for s in mine {
+        assert_eq!(s.people.len(), 1, "{}", s.meta.id);
+        for o in s.people[0].obs.iter() {
+            let o = o.as_ref().expect("seen at every tick");
+            // The chest sways 0.02 rad with the gait: ±2.8 px at 3 m.
+            assert!((o.center[0] - cam.cx).abs() < 4.0, "{:?}", o.center);
+            // The centre is midway between neck (1.50 m) and hip (0.94 m): 0.08 m below a 1.3 m camera.
+            let v = cam.cy + cam.fy * (1.3 - 0.5 * (1.50 + 0.94)) / 3.0;
+            assert!(
+                (o.center[1] - v).abs() < 1.5,
+                "v {} expected {v}",
+                o.center[1]
+            );
+            // Head to toe: 1.72 m tall at 3 m; a foot swung back towards the
+            // camera reaches lower in the image.
+            let (top, bottom) = (
+                cam.cy + cam.fy * (1.3 - 1.72) / 3.0,
+                cam.cy + cam.fy * 1.3 / 3.0,
+            );
+            assert!(
+                (o.bbox[1] - top).abs() < 6.0
+                    && o.bbox[3] > bottom - 2.0
+                    && o.bbox[3] < bottom + 15.0,
+                "{:?}",
+                o.bbox
+            );
+        }
+        // The wearer walks forward: 0.6 m per tick along camera z.
+        let z9 = s.poses[9][2];
+        assert!((z9 - 9.0 * 0.6).abs() < 0.05, "{z9}");
+        // Sideways only by the chest's 0.02 rad sway of the first pose's axes.
+        assert!(s.poses[9][0].abs() < 0.02 * 5.4 + 0.01, "{:?}", s.poses[9]);
+        assert!((s.dt - 0.5).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn world_to_floor_mapping_is_not_mirrored() {
+    let cam = Camera::default();
+    // The wearer walks +x; one person 3 m ahead, one 3 m ahead and 1 m to the
+    // walker's right, which on a y-up map is -y.
+    let rows = sorted(
+        [
+            walker(1, 0.0, 5.0, 1.2, 0.0, 20),
+            walker(2, 3.0, 5.0, 1.2, 0.0, 20),
+            walker(3, 3.0, 4.0, 1.2, 0.0, 20),
+        ]
+        .concat(),
+    );
+    let samples = samples_of(&lines(&rows), &SceneGeometry::default());
+    let s = samples.iter().find(|s| s.meta.episode == 0).unwrap();
+    assert_eq!(s.people.len(), 2);
+    let us: Vec<f32> = s
+        .people
+        .iter()
+        .map(|t| t.obs[2].as_ref().unwrap().center[0])
+        .collect();
+    let (ahead, right) = (
+        us.iter().cloned().fold(f32::MAX, f32::min),
+        us.iter().cloned().fold(f32::MIN, f32::max),
+    );
+    assert!((ahead - cam.cx).abs() < 4.0, "{us:?}");
+    let expect = cam.cx + cam.fx * 1.0 / 3.0;
+    assert!((right - expect).abs() < 6.0, "{us:?}, expected {expect}");
+    // Ground truth in the wearer's floor frame: the right-hand person at x ≈ +1.
+    let t = s.truth.as_ref().unwrap();
+    let xs: Vec<f32> = t
+        .people
+        .iter()
+        .filter_map(|p| p.xz[0])
+        .map(|p| p[0])
+        .collect();
+    assert!(xs.iter().any(|x| (x - 1.0).abs() < 0.1), "{xs:?}");
+}
+
+#[test]
+fn heading_from_smoothed_velocity() {
+    let dt = 0.5;
+    let east: Vec<[f32; 2]> = (0..5).map(|i| [0.6 * i as f32, 0.0]).collect();
+    for h in headings(&east, dt) {
+        assert!((h - std::f32::consts::FRAC_PI_2).abs() < 1e-5, "{h}");
+    }
+    let south: Vec<[f32; 2]> = (0..5).map(|i| [0.0, -0.6 * i as f32]).collect();
+    for h in headings(&south, dt) {
+        assert!((h.abs() - std::f32::consts::PI).abs() < 1e-5, "{h}");
+    }
+    // Standing at first, then walking +z, then stopping: the walking heading throughout.
+    let mut p = vec![[1.0, 1.0]; 4];
+    p.extend((1..5).map(|i| [1.0, 1.0 + 0.6 * i as f32]));
+    p.extend(vec![[1.0, 3.4]; 4]);
+    for h in headings(&p, dt) {
+        assert!(h.abs() < 1e-5, "{h}");
+    }
+    // A zig-zag of ±0.1 m around a +x walk is smoothed over neighbours.
+    let zig: Vec<[f32; 2]> = (0..9)
+        .map(|i| [0.6 * i as f32, if i % 2 == 0 { 0.1 } else { -0.1 }])
+        .collect();
+    for h in headings(&zig, dt) {
+        assert!((h - std::f32::consts::FRAC_PI_2).abs() < 0.2, "{h}");
+    }
+}
+
+fn temp_file(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn resampling_to_2hz_with_the_true_step_length() {
+    let d = tempfile::tempdir().unwrap();
+    // 0.5 m per annotation step, frames 0..=100 (10 steps).
+    let rows: Vec<_> = (0..=10).map(|i| (10 * i, 7, 0.5 * i as f32, 2.0)).collect();
+    let text = lines(&rows);
+    // Standard file: 0.4 s per step, so 1.25 m/s and ticks 0..=8 (0 to 4.0 s).
+    let rec = parse_tracks(&temp_file(d.path(), "crowds_zara01.txt", &text)).unwrap();
+    assert!((rec.step_s - 0.4).abs() < 1e-12);
+    assert_eq!(rec.frame_step, 10.0);
+    let t = resample(&rec, 0.5);
+    assert_eq!(t.len(), 1);
+    assert_eq!((t[0].k0, t[0].pos.len()), (0, 9));
+    for (k, p) in t[0].pos.iter().enumerate() {
+        assert!(
+            (p[0] - 0.625 * k as f32).abs() < 1e-4 && (p[1] - 2.0).abs() < 1e-6,
+            "{k}: {p:?}"
+        );
+    }
+    // biwi_eth: a step is 0.4·10/6 s, so 0.75 m/s and ticks 0..=13 (0 to 6.67 s).
+    let rec = parse_tracks(&temp_file(d.path(), "biwi_eth_train.txt", &text)).unwrap();
+    assert!((rec.step_s - ETH_STEP_S).abs() < 1e-12 && (ETH_STEP_S - 2.0 / 3.0).abs() < 1e-9);
+    let t = resample(&rec, 0.5);
+    assert_eq!((t[0].k0, t[0].pos.len()), (0, 14));
+    for (k, p) in t[0].pos.iter().enumerate() {
+        assert!((p[0] - 0.375 * k as f32).abs() < 1e-4, "{k}: {p:?}");
+    }
+    // A track starting off the grid (frame 7 → 0.28 s) starts at the next tick, 0.5 s.
+    let rows: Vec<_> = (0..=10).map(|i| (7 + 10 * i, 1, i as f32, 0.0)).collect();
+    let rec = parse_tracks_str("x.txt", &lines(&rows), 0.4).unwrap();
+    let t = resample(&rec, 0.5);
+    assert_eq!(t[0].k0, 1);
+    assert!((t[0].pos[0][0] - (0.5 - 0.28) / 0.4).abs() < 1e-4);
+    // A gap of 3 steps breaks the track in two; nothing is invented across it.
+    let mut rows: Vec<_> = (0..=10).map(|i| (10 * i, 1, i as f32, 0.0)).collect();
+    rows.extend((14..=24).map(|i| (10 * i, 1, i as f32, 0.0)));
+    let rec = parse_tracks_str("gap.txt", &lines(&rows), 0.4).unwrap();
+    let t = resample(&rec, 0.5);
+    assert_eq!(t.len(), 2);
+    assert!(t[0].end() <= t[1].k0);
+}
+
+#[test]
+fn samples_per_track_and_stride() {
+    // One wearer with 20 ticks (0..=9.5 s): 20 - 10 + 1 windows at stride 1.
+    let rows: Vec<_> = (0..=24).map(|i| (10 * i, 1, 0.0, 0.5 * i as f32)).collect();
+    let text = lines(&rows);
+    let rec = parse_tracks_str("one.txt", &text, 0.4).unwrap();
+    assert_eq!(resample(&rec, 0.5)[0].pos.len(), 20);
+    let mut out = Vec::new();
+    recording_samples(
+        &rec,
+        &SceneGeometry::default(),
+        &ConvertConfig::default(),
+        Split::Train,
+        0,
+        &mut out,
+    );
+    assert_eq!(out.len(), 11);
+    for s in &out {
+        s.check(3, 7, 648).unwrap();
+        let (ade, fde) = cv_errors(s).unwrap();
+        assert!(ade < 1e-3 && fde < 1e-3, "straight walk: {ade} {fde}");
+    }
+    let cfg = ConvertConfig {
+        stride: 2,
+        ..ConvertConfig::default()
+    };
+    let mut out = Vec::new();
+    recording_samples(
+        &rec,
+        &SceneGeometry::default(),
+        &cfg,
+        Split::Train,
+        0,
+        &mut out,
+    );
+    assert_eq!(out.len(), 6);
+    // Too short a track (9 ticks) gives nothing.
+    let rec = parse_tracks_str("short.txt", &lines(&rows[..11]), 0.4).unwrap();
+    let mut out = Vec::new();
+    recording_samples(
+        &rec,
+        &SceneGeometry::default(),
+        &ConvertConfig::default(),
+        Split::Train,
+        0,
+        &mut out,
+    );
+    assert!(out.is_empty());
+}
+
+#[test]
+fn walls_show_in_the_maps_and_hide_people() {
+    // A wall across the path 1.5 m ahead of the wearer, a person 4 m ahead behind it
+    // (both shuffling at 0.15 m/s: too slow for a heading, so they face +y).
+    let geo = parse_obstacles_str(
+        "obst.txt",
+        "l\t-5\t-3.5\t5\t-3.5\t1\n-\nl\t-9\t-9\t9\t-9\t1\n",
+    )
+    .unwrap();
+    assert_eq!(geo.layout.walls.len(), 1);
+    assert_eq!(geo.boundary.len(), 1);
+    let rows = sorted(
+        [
+            walker(1, 0.0, -5.0, 0.0, 0.15, 20),
+            walker(2, 0.0, -1.0, 0.0, 0.15, 20),
+        ]
+        .concat(),
+    );
+    let samples = samples_of(&lines(&rows), &geo);
+    let s = samples.iter().find(|s| s.meta.episode == 0).unwrap();
+    assert!(s.people.is_empty(), "seen through a wall: {:?}", s.people);
+    let egonav::data::SceneSeq::Maps(m) = &s.semantics else {
+        panic!("no maps")
+    };
+    let wall = egonav::frame::SemanticClass::Wall as u8;
+    assert!(m[0].cells.iter().filter(|c| **c == wall).count() > 100);
+    assert!(!s.truth.as_ref().unwrap().walls.is_empty());
+}
+
+#[test]
+fn malformed_input_names_file_and_line() {
+    let d = tempfile::tempdir().unwrap();
+    let good = "0\t1\t1.0\t2.0\n10\t1\t1.5\t2.0\n";
+    let cases = [
+        ("three.txt", format!("{good}20\t1\t2.0\n"), 3, "4 columns"),
+        (
+            "five.txt",
+            format!("0\t1\t1.0\t2.0\t0.3\n{good}"),
+            1,
+            "found 5",
+        ),
+        (
+            "nan.txt",
+            format!("{good}20\t1\tNaN\t2.0\n"),
+            3,
+            "not a finite",
+        ),
+        (
+            "inf.txt",
+            format!("{good}\n\n20\t1\t1.0\tinf\n"),
+            5,
+            "not a finite",
+        ),
+        (
+            "word.txt",
+            format!("frame\tped\tx\ty\n{good}"),
+            1,
+            "not a number",
+        ),
+        (
+            "neg.txt",
+            format!("{good}20\t-1\t1.0\t2.0\n"),
+            3,
+            "non-negative",
+        ),
+        ("frac.txt", format!("{good}20\t1.5\t1.0\t2.0\n"), 3, "whole"),
+    ];
+    for (name, text, line, why) in cases {
+        let p = temp_file(d.path(), name, &text);
+        let e = parse_tracks(&p).unwrap_err();
+        let m = e.to_string();
+        assert_eq!(e.line, Some(line), "{m}");
+        assert!(
+            m.contains(name) && m.contains(&format!("line {line}")) && m.contains(why),
+            "{m}"
+        );
+    }
+    let e = parse_tracks(&temp_file(d.path(), "empty.txt", "\n\n")).unwrap_err();
+    assert!(e.to_string().contains("empty.txt"), "{e}");
+    let e = parse_tracks(&d.path().join("absent.txt")).unwrap_err();
+    assert!(e.to_string().contains("absent.txt"), "{e}");
+    for (text, line) in [
+        ("l\t0\t0\t1\t1\t1\np\t1\t2\n", 2),
+        ("c\t0\t0\n", 1),
+        ("c\t0\t0\tnan\n", 1),
+        ("l\t0\t0\t1\n", 1),
+        ("c\t0\t0\t-1\n", 1),
+    ] {
+        let p = temp_file(d.path(), "obstacles_world.txt", text);
+        let e = parse_obstacles(&p).unwrap_err();
+        assert_eq!(e.line, Some(line), "{e}");
+        assert!(e.to_string().contains("obstacles_world.txt"), "{e}");
+    }
+}
+
+#[test]
+fn converter_writes_a_dataset_per_scene_and_part() {
+    let data = tempfile::tempdir().unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let rows = sorted(
+        [
+            walker(1, 2.0, 1.0, 0.0, 1.2, 14),
+            walker(2, 2.0, 4.0, 0.3, 1.0, 14),
+        ]
+        .concat(),
+    );
+    let text = lines(&rows);
+    for (part, file) in [
+        ("train", "crowds_zara02_train.txt"),
+        ("val", "crowds_zara02_val.txt"),
+        ("test", "crowds_zara01.txt"),
+    ] {
+        let dir = data.path().join("zz").join(part);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(file), &text).unwrap();
+    }
+    std::fs::create_dir_all(data.path().join("maps/zara")).unwrap();
+    std::fs::write(
+        data.path().join("maps/zara/obstacles_world.txt"),
+        "c\t9\t9\t0.5\n-\n",
+    )
+    .unwrap();
+    let reps = convert_scene(
+        data.path(),
+        "zz",
+        out.path(),
+        &ConvertConfig::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(reps.len(), 3);
+    // 14 steps of 0.4 s = 5.6 s: ticks 0..=11, so 12 - 10 + 1 = 3 windows per walker.
+    for r in &reps {
+        assert_eq!(r.coverage.samples, 6, "{}", r.part);
+        assert_eq!(r.wearers, 2);
+    }
+    let dir = out.path().join("zz");
+    let m = Manifest::load(&dir).unwrap();
+    assert_eq!(m.source, "eth-ucy");
+    assert_eq!(m.splits.len(), 2);
+    for split in [Split::Train, Split::Test] {
+        let (mut r, n) = m.open_split(&dir, split).unwrap();
+        let mut k = 0;
+        while let Some(s) = r.next_sample().unwrap() {
+            assert_eq!(s.meta.split, split);
+            k += 1;
+        }
+        check_count(&r, n).unwrap();
+        assert_eq!(k, 6);
+    }
+    let val = Manifest::load(&dir.join("val")).unwrap();
+    assert_eq!(val.splits[0].file, "val.egd");
+    assert_eq!(val.splits[0].samples, 6);
+    assert!(val.settings.contains("part=val"));
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn eth_ucy_subcommand_reports_per_scene() {
+    let data = tempfile::tempdir().unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let rows = sorted(
+        [
+            walker(1, 2.0, 1.0, 0.0, 1.2, 14),
+            walker(2, 2.0, 4.0, 0.3, 1.0, 14),
+        ]
+        .concat(),
+    );
+    let dir = data.path().join("hotel/test");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("biwi_hotel.txt"), lines(&rows)).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))
+        .args(["eth-ucy", "--data"])
+        .arg(data.path())
+        .arg("--out")
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("hotel"), "{stdout}");
+    assert!(stdout.contains("samples (biwi_hotel 6)"), "{stdout}");
+    assert!(stdout.contains("reference 0.262 / 0.494"), "{stdout}");
+    // A malformed file is an error naming it.
+    std::fs::write(dir.join("biwi_hotel.txt"), "0\t1\t2\n").unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))
+        .args(["eth-ucy", "--data"])
+        .arg(data.path())
+        .arg("--out")
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("biwi_hotel.txt: line 1"), "{err}");
+}
+
+#[test]
+fn shared_zara1_test_split_matches_the_cv_reference() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/eth_ucy");
+    if !root.join("zara1/test/crowds_zara01.txt").is_file() {
+        println!(
+            "note: {} absent, skipping the real-data check",
+            root.display()
+        );
+        return;
+    }
+    let rec = parse_tracks(&root.join("zara1/test/crowds_zara01.txt")).unwrap();
+    let geo = parse_obstacles(&root.join("maps/zara/obstacles_world.txt")).unwrap();
+    assert!(!geo.layout.walls.is_empty() && !geo.layout.pillars.is_empty());
+    let mut out = Vec::new();
+    let st = recording_samples(
+        &rec,
+        &geo,
+        &ConvertConfig::default(),
+        Split::Test,
+        0,
+        &mut out,
+    );
+    assert_eq!(st.mismatches, 0);
+    let (ra, rf, rn) = reference_cv("zara1").unwrap();
+    let n = out.len() as f64;
+    assert!(
+        (n - rn as f64).abs() < 0.1 * rn as f64,
+        "{n} windows, reference {rn}"
+    );
+    let (mut ade, mut fde) = (0.0, 0.0);
+    let mut seen = 0;
+    for s in &out {
+        s.check(3, 7, 648).unwrap();
+        let (a, f) = cv_errors(s).unwrap();
+        ade += a as f64 / n;
+        fde += f as f64 / n;
+        seen += s.people.iter().any(|t| t.obs.iter().any(|o| o.is_some())) as usize;
+    }
+    println!("zara1 test: {n} windows, CV ADE/FDE {ade:.3}/{fde:.3} (reference {ra}/{rf}, {rn})");
+    assert!((ade - ra).abs() < 0.25 * ra && (fde - rf).abs() < 0.25 * rf);
+    // A busy street: most wearers see someone.
+    assert!(seen as f64 > 0.5 * n, "{seen} of {n}");
+}
