@@ -456,6 +456,34 @@ fn eth_ucy_subcommand_reports_per_scene() {
     assert!(stdout.contains("hotel"), "{stdout}");
     assert!(stdout.contains("samples (biwi_hotel 6)"), "{stdout}");
     assert!(stdout.contains("reference 0.262 / 0.494"), "{stdout}");
+    // The picture of a converted sample.
+    let svg = out.path().join("s.svg");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))
+        .arg("show")
+        .arg(out.path().join("hotel"))
+        .args(["--index", "0", "--out"])
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"));
+    assert!(
+        text.contains("biwi_hotel/") && text.contains("<polyline"),
+        "{text}"
+    );
+    // Keypoints of the person ahead are drawn (white dots) and the maps are there.
+    assert!(text.matches(r##"fill="#fff""##).count() >= 20);
+    assert!(text.contains("semantics map 48×27") && text.contains("depth map"));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))
+        .arg("show")
+        .arg(out.path().join("hotel"))
+        .args(["--index", "6", "--out"])
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no index 6"));
     // A malformed file is an error naming it.
     std::fs::write(dir.join("biwi_hotel.txt"), "0\t1\t2\n").unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))

@@ -92,6 +92,19 @@ enum Cmd {
         #[arg(long)]
         no_occlusion: bool,
     },
+    /// Draw one sample of a dataset (directory or .egd file) as SVG: floor
+    /// plan, camera view with boxes and keypoints, semantic and depth maps.
+    Show {
+        dataset: PathBuf,
+        /// Sample number in the file (0-based).
+        #[arg(long, default_value_t = 0)]
+        index: u64,
+        /// For a dataset directory: train or test (default: the first in the manifest).
+        #[arg(long)]
+        split: Option<String>,
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn scene(name: &str) -> Result<SceneKind, String> {
@@ -166,6 +179,12 @@ fn main() -> ExitCode {
             };
             run_eth_ucy(&data, &out, scenes, &cfg)
         }
+        Cmd::Show {
+            dataset,
+            index,
+            split,
+            out,
+        } => run_show(&dataset, index, split.as_deref(), &out),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -370,5 +389,42 @@ fn run_eth_ucy(
         }
     }
     println!("done in {:.1} s into {}", t0.elapsed().as_secs_f32(), out.display());
+    Ok(())
+}
+
+fn run_show(path: &Path, index: u64, split: Option<&str>, out: &Path) -> Result<(), String> {
+    let mut r = if path.is_dir() {
+        let m = Manifest::load(path).map_err(|e| e.to_string())?;
+        let split = match split {
+            Some(name) => Split::ALL
+                .into_iter()
+                .find(|s| s.name() == name)
+                .ok_or_else(|| format!("unknown split `{name}` (train or test)"))?,
+            None => m
+                .splits
+                .first()
+                .map(|e| e.split)
+                .ok_or_else(|| format!("{}: manifest lists no split", path.display()))?,
+        };
+        m.open_split(path, split).map_err(|e| e.to_string())?.0
+    } else {
+        DatasetReader::open(path).map_err(|e| e.to_string())?
+    };
+    let mut n = 0u64;
+    let sample = loop {
+        match r.next_sample().map_err(|e| e.to_string())? {
+            Some(s) if n == index => break s,
+            Some(_) => n += 1,
+            None => return Err(format!("{}: {n} samples, no index {index}", r.name())),
+        }
+    };
+    let svg = egonav::data::picture::sample_svg(&sample, &Camera::default());
+    std::fs::write(out, svg).map_err(|e| format!("{}: {e}", out.display()))?;
+    println!(
+        "{}: sample {index} ({}) drawn to {}",
+        r.name(),
+        sample.meta.id,
+        out.display()
+    );
     Ok(())
 }

@@ -850,7 +850,7 @@ pub fn convert_scene(
     let mut reports = Vec::new();
     let mut main_entries = Vec::new();
     let mut main_scenes = Vec::new();
-    for (fi, (part, split)) in PARTS.iter().enumerate() {
+    for (part, split) in PARTS.iter() {
         let files = part_files(data, scene, part)?;
         if files.is_empty() {
             continue;
@@ -875,14 +875,14 @@ pub fn convert_scene(
             files: files.iter().map(|f| f.display().to_string()).collect(),
             ..PartReport::default()
         };
-        for (ri, (rec, f)) in recs.iter().zip(&files).enumerate() {
+        for (rec, f) in recs.iter().zip(&files) {
             let fname = f
                 .file_name()
                 .map_or(String::new(), |n| n.to_string_lossy().into_owned());
             let geo = geometry(data, &fname, &mut cache)?.clone();
             let mut samples = Vec::new();
-            let base = ((fi as u64) << 40) | ((ri as u64) << 32);
-            let st = recording_samples(rec, &geo, cfg, *split, base, &mut samples);
+            // Recording names are unique within a file, so (scene, track) is unique too.
+            let st = recording_samples(rec, &geo, cfg, *split, 0, &mut samples);
             let mut wearers = std::collections::BTreeSet::new();
             for s in &samples {
                 wearers.insert(s.meta.episode);
