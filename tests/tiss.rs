@@ -156,3 +156,24 @@ fn shared_reference_bomb_is_an_error() {
     let e = unpickle(&p).unwrap_err();
     assert!(e.contains("too many"), "{e}");
 }
+
+#[test]
+fn converted_dataset_reads_back_the_same_samples() {
+    use egonav::data::format::{Manifest, check_count};
+    let dir = tempfile::tempdir().unwrap();
+    let counts = egonav::data::tiss::convert(
+        &[
+            (fixture("tiss_numpy.pkl"), Split::Train),
+            (fixture("tiss_lists.pkl"), Split::Test),
+        ],
+        dir.path(),
+    )
+    .unwrap();
+    assert_eq!(counts, vec![(Split::Train, 2), (Split::Test, 2)]);
+    let m = Manifest::load(dir.path()).unwrap();
+    assert_eq!((m.source.as_str(), m.code_dim), ("tiss", 8));
+    let (mut r, n) = m.open_split(dir.path(), Split::Train).unwrap();
+    let back: Vec<Sample> = std::iter::from_fn(|| r.next_sample().unwrap()).collect();
+    check_count(&r, n).unwrap();
+    assert_eq!(back, loaded("tiss_numpy.pkl"));
+}

@@ -14,6 +14,16 @@
 //! `biwi_eth*`, whose 0.4 s annotation was re-interpolated onto a 10-id grid).
 //! Samples come from ticks at exactly the grid times, so the runtime window
 //! takes every tick from one frame without interpolation.
+//!
+//! Against the bird's-eye constant-velocity reference (`notes/data.md`): the
+//! egocentric poses are the world track in the first pose's frame, a rigid
+//! motion, so a window's CV errors are the same; the windows differ a little.
+//! Every person shares one absolute grid (the camera must see everyone at the
+//! same instants), where the reference starts each track's grid at its first
+//! annotation, so a track starting between ticks loses up to one tick (eth
+//! 3,835 windows against 3,953); tracks are also split at gaps of more than
+//! 1.5 steps. Scene geometry comes from `obstacles_world.txt` alone
+//! (`map.png` and `H.txt` are image-space views of the same obstacles).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -206,7 +206,7 @@ impl<'a> Unpickler<'a> {
         }
     }
     fn set_items(&mut self, dict: usize, items: Vec<usize>) -> R<()> {
-        if items.len() % 2 != 0 {
+        if !items.len().is_multiple_of(2) {
             return Err("odd number of dict items".into());
         }
         match &mut self.heap[dict] {
@@ -402,10 +402,9 @@ impl<'a> Unpickler<'a> {
                 b'b' => {
                     let st = self.pop()?;
                     let o = self.top()?;
-                    match &mut self.heap[o] {
-                        Obj::Reduce { state, .. } => *state = Some(st),
-                        // BUILD on a plain container: nothing numpy-like to do.
-                        _ => {}
+                    // BUILD on a plain container: nothing numpy-like to do.
+                    if let Obj::Reduce { state, .. } = &mut self.heap[o] {
+                        *state = Some(st);
                     }
                 }
                 b'0' => {
@@ -1080,4 +1079,89 @@ pub fn load_bytes(name: &str, bytes: &[u8], split: Split) -> Result<Vec<Sample>,
         msg: format!("not a readable pickle: {msg}"),
     })?;
     samples_of(name, &top, split)
+}
+
+/// Converts TISS pickles (e.g. the train and test files) into a dataset
+/// directory (`train.egd`, `test.egd`, manifest) the trainer reads like any other.
+pub fn convert(
+    inputs: &[(std::path::PathBuf, Split)],
+    dir: &Path,
+) -> Result<Vec<(Split, u64)>, String> {
+    use super::format::{DatasetWriter, FileHeader, Manifest, SceneCount, SplitEntry, VERSION};
+    use super::{Modality, TICK_HZ};
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut entries = Vec::new();
+    let mut code_dim = None;
+    for (path, split) in inputs {
+        let samples = load(path, *split).map_err(|e| e.to_string())?;
+        let k = match samples.first().map(|s| &s.semantics) {
+            Some(SceneSeq::Codes(c)) => c[0].len(),
+            _ => MAX_CODE,
+        };
+        if code_dim.is_some_and(|d| d != k) {
+            return Err(format!(
+                "{}: codes of {k} values, other files have {}",
+                path.display(),
+                code_dim.unwrap_or(0)
+            ));
+        }
+        code_dim = Some(k);
+        let header = FileHeader {
+            source: "tiss".into(),
+            split: *split,
+            generator: "egonav-tiss 1".into(),
+            seed: None,
+            settings: format!("from {}", path.display()),
+            t_obs: T_OBS as u8,
+            t_pred: T_PRED as u8,
+            tick_hz: TICK_HZ,
+            code_dim: k as u16,
+            semantics: Modality::Codes,
+            depth: Modality::Codes,
+            people: true,
+            truth: false,
+            scenes: vec!["tiss".into()],
+        };
+        let file = format!("{}.egd", split.name());
+        let mut w = DatasetWriter::create(&dir.join(&file), &header).map_err(|e| e.to_string())?;
+        for s in &samples {
+            w.write(s).map_err(|e| e.to_string())?;
+        }
+        let (_, footer) = w.finish().map_err(|e| e.to_string())?;
+        entries.push(SplitEntry {
+            split: *split,
+            file,
+            samples: footer.samples,
+            episodes: footer.samples,
+            per_scene: footer
+                .per_scene
+                .iter()
+                .map(|(scene, samples)| SceneCount {
+                    scene: scene.clone(),
+                    samples: *samples,
+                })
+                .collect(),
+        });
+    }
+    let counts = entries.iter().map(|e| (e.split, e.samples)).collect();
+    Manifest {
+        format_version: VERSION,
+        source: "tiss".into(),
+        generator: "egonav-tiss 1".into(),
+        seed: None,
+        settings: String::new(),
+        t_obs: T_OBS as u8,
+        t_pred: T_PRED as u8,
+        tick_hz: TICK_HZ,
+        code_dim: code_dim.unwrap_or(MAX_CODE) as u16,
+        semantics: Modality::Codes,
+        depth: Modality::Codes,
+        people: true,
+        truth: false,
+        scenes: vec!["tiss".into()],
+        splits: entries,
+    }
+    .save(dir)
+    .map_err(|e| e.to_string())?;
+    Ok(counts)
 }
