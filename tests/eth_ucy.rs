@@ -541,3 +541,35 @@ fn shared_zara1_test_split_matches_the_cv_reference() {
     // A busy street: most wearers see someone.
     assert!(seen as f64 > 0.5 * n, "{seen} of {n}");
 }
+
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn row() -> impl Strategy<Value = String> {
+        prop_oneof![
+            8 => (0u32..60, 0u32..4, -20.0f32..20.0, -20.0f32..20.0)
+                .prop_map(|(f, p, x, y)| format!("{}\t{p}.0\t{x}\t{y}", 10 * f)),
+            1 => "[ -~\t]{0,30}",
+            1 => (0u32..600, 0u32..4).prop_map(|(f, p)| format!("{f}\t{p}\t1e9\t0")),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        #[test]
+        fn any_text_is_a_result_never_a_panic(rows in proptest::collection::vec(row(), 0..60)) {
+            let text = rows.join("\n");
+            if let Ok(rec) = parse_tracks_str("fuzz.txt", &text, 0.4) {
+                let cfg = ConvertConfig { maps: false, ..ConvertConfig::default() };
+                let mut out = Vec::new();
+                let st = recording_samples(&rec, &SceneGeometry::default(), &cfg, Split::Train, 0, &mut out);
+                prop_assert_eq!(st.mismatches, 0);
+                for s in &out {
+                    prop_assert!(s.check(3, 7, 648).is_ok());
+                }
+            }
+            let _ = parse_obstacles_str("fuzz_obstacles.txt", &text);
+        }
+    }
+}

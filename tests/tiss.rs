@@ -177,3 +177,84 @@ fn converted_dataset_reads_back_the_same_samples() {
     check_count(&r, n).unwrap();
     assert_eq!(back, loaded("tiss_numpy.pkl"));
 }
+
+#[test]
+fn numpy_1_module_path_loads_too() {
+    // numpy 1.x (as the 2022 TISS files would be) names the reconstructor
+    // `numpy.core.multiarray`, numpy 2 `numpy._core.multiarray`.
+    let bytes = std::fs::read(fixture("tiss_numpy_p2.pkl")).unwrap();
+    let text = bytes.clone();
+    let from = b"numpy._core.multiarray\n_reconstruct";
+    let to = b"numpy.core.multiarray\n_reconstruct";
+    let mut out = Vec::new();
+    let mut i = 0;
+    let mut n = 0;
+    while i < text.len() {
+        if text[i..].starts_with(from) {
+            out.extend_from_slice(to);
+            i += from.len();
+            n += 1;
+        } else {
+            out.push(text[i]);
+            i += 1;
+        }
+    }
+    assert!(n > 0);
+    let s = load_bytes("np1.pkl", &out, Split::Train).unwrap();
+    assert_eq!(s, loaded("tiss_numpy_p2.pkl"));
+}
+
+#[test]
+fn tiss_samples_draw() {
+    for s in loaded("tiss_numpy.pkl") {
+        let svg = egonav::data::picture::sample_svg(&s, &egonav::frame::Camera::default());
+        assert!(svg.contains("semantics code, 8 values"), "{svg}");
+    }
+}
+
+/// Bytes that look like a pickle: a protocol header, then opcodes this reader
+/// knows with short arguments, so the fuzzing gets past the first byte.
+fn pickle_like() -> impl Strategy<Value = Vec<u8>> {
+    let op = prop_oneof![
+        Just(vec![b'}']),
+        Just(vec![b']']),
+        Just(vec![b')']),
+        Just(vec![b'(']),
+        Just(vec![b'N']),
+        Just(vec![b's']),
+        Just(vec![b'u']),
+        Just(vec![b'a']),
+        Just(vec![b'e']),
+        Just(vec![b't']),
+        Just(vec![0x85]),
+        Just(vec![0x86]),
+        Just(vec![0x87]),
+        Just(vec![0x94]),
+        Just(vec![b'R']),
+        Just(vec![b'b']),
+        Just(vec![0x93]),
+        Just(vec![b'.']),
+        any::<u8>().prop_map(|v| vec![b'K', v]),
+        any::<u8>().prop_map(|v| vec![b'h', v % 8]),
+        any::<[u8; 8]>().prop_map(|v| [&[b'G'][..], &v].concat()),
+        "[a-z_.]{0,12}".prop_map(|s| [&[0x8c, s.len() as u8][..], s.as_bytes()].concat()),
+        Just([&[0x8c, 5][..], b"numpy"].concat()),
+        Just([&[0x8c, 5][..], b"dtype"].concat()),
+        Just([&[0x8c, 12][..], b"_reconstruct"].concat()),
+        Just([&[0x8c, 2][..], b"f4"].concat()),
+        proptest::collection::vec(any::<u8>(), 0..12).prop_map(|b| [
+            &[b'C', b.len() as u8][..],
+            &b
+        ]
+        .concat()),
+    ];
+    proptest::collection::vec(op, 0..80).prop_map(|ops| [vec![0x80, 4], ops.concat()].concat())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3000))]
+    #[test]
+    fn pickle_like_bytes_never_panic(bytes in pickle_like()) {
+        let _ = load_bytes("p.pkl", &bytes, Split::Train);
+    }
+}

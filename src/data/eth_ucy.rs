@@ -181,11 +181,13 @@ pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording
         }
         let frame = finite(name, ln, "frame id", cols[0])?;
         let ped = finite(name, ln, "pedestrian id", cols[1])?;
-        if frame < 0.0 || ped < 0.0 || ped.fract() != 0.0 || ped > u32::MAX as f64 {
+        // 1e9 frame ids is over a year of video: beyond it is damage, not data.
+        if !(0.0..=1e9).contains(&frame) || ped < 0.0 || ped.fract() != 0.0 || ped > u32::MAX as f64
+        {
             return Err(err(
                 name,
                 Some(ln),
-                "frame and pedestrian ids must be non-negative, ids whole",
+                "frame id must be within 0..=1e9, pedestrian id a non-negative whole number",
             ));
         }
         let x = finite(name, ln, "x", cols[2])?;
@@ -206,16 +208,19 @@ pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording
     let mut frames: Vec<f64> = rows.iter().map(|r| r.frame).collect();
     frames.sort_by(f64::total_cmp);
     frames.dedup();
-    // The annotation step is the smallest frame-id difference (10 in the standard files).
-    let frame_step = frames
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .fold(f64::INFINITY, f64::min);
-    let frame_step = if frame_step.is_finite() && frame_step > 0.0 {
-        frame_step
-    } else {
-        10.0
-    };
+    // The annotation step is the commonest frame-id difference (10 in the
+    // standard files); a stray odd frame id must not halve the time scale.
+    let mut diffs: BTreeMap<u64, usize> = BTreeMap::new();
+    for w in frames.windows(2) {
+        *diffs
+            .entry(((w[1] - w[0]) * 1000.0).round() as u64)
+            .or_default() += 1;
+    }
+    let frame_step = diffs
+        .iter()
+        .max_by_key(|(d, n)| (**n, std::cmp::Reverse(**d)))
+        .map_or(10.0, |(d, _)| *d as f64 / 1000.0);
+    let frame_step = if frame_step > 0.0 { frame_step } else { 10.0 };
     let stem = Path::new(name)
         .file_stem()
         .map_or(name.to_string(), |s| s.to_string_lossy().into_owned());
