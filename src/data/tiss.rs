@@ -10,6 +10,10 @@
 //! `keypoints` (3, 26, 2|3)}}, `semantics_encoding` and `depth_encoding`
 //! (3, k) }. Arrays may be numpy arrays, nested lists or tuples; trajectory
 //! rows may also be TUM text lines.
+//!
+//! Poses are kept in the files' units: monocular ORB-SLAM3 map units, which
+//! the paper says have the right shape but not metric scale, so errors in
+//! metres on TISS need a scale the files do not carry.
 
 use std::collections::BTreeMap;
 use std::path::Path;
