@@ -79,6 +79,41 @@ enum Cmd {
     Train(egonav::train::cli::TrainArgs),
     /// Evaluate model files and constant velocity on a dataset's test split.
     Eval(egonav::train::cli::EvalArgs),
+    /// Egocentric ETH/UCY benchmark: every pedestrian as the camera wearer in
+    /// turn; writes OUT/<scene>/{train,test}.egd and OUT/<scene>/val/val.egd,
+    /// reports coverage and a constant-velocity check on each test split.
+    EthUcy {
+        /// The ETH/UCY folder (scene folders with train/val/test, and maps/).
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Comma-separated leave-one-out scenes (default: every scene folder found).
+        #[arg(long, value_delimiter = ',')]
+        scenes: Option<Vec<String>>,
+        /// Ticks between consecutive samples of a wearer's track.
+        #[arg(long, default_value_t = 1)]
+        stride: usize,
+        /// No semantic/depth maps (much faster).
+        #[arg(long)]
+        no_maps: bool,
+        /// No occlusion between people or by walls.
+        #[arg(long)]
+        no_occlusion: bool,
+    },
+    /// Draw one sample of a dataset (directory or .egd file) as SVG: floor
+    /// plan, camera view with boxes and keypoints, semantic and depth maps.
+    Show {
+        dataset: PathBuf,
+        /// Sample number in the file (0-based).
+        #[arg(long, default_value_t = 0)]
+        index: u64,
+        /// For a dataset directory: train or test (default: the first in the manifest).
+        #[arg(long)]
+        split: Option<String>,
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn scene(name: &str) -> Result<SceneKind, String> {
@@ -139,6 +174,28 @@ fn main() -> ExitCode {
         Cmd::Stats { dataset } => run_stats(&dataset).map_err(|e| e.to_string()),
         Cmd::Train(a) => egonav::train::cli::train(&a),
         Cmd::Eval(a) => egonav::train::cli::eval(&a),
+        Cmd::EthUcy {
+            data,
+            out,
+            scenes,
+            stride,
+            no_maps,
+            no_occlusion,
+        } => {
+            let cfg = egonav::data::eth_ucy::ConvertConfig {
+                stride: stride.max(1),
+                maps: !no_maps,
+                occlusion: !no_occlusion,
+                ..Default::default()
+            };
+            run_eth_ucy(&data, &out, scenes, &cfg)
+        }
+        Cmd::Show {
+            dataset,
+            index,
+            split,
+            out,
+        } => run_show(&dataset, index, split.as_deref(), &out),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -279,5 +336,106 @@ fn run_stats(path: &Path) -> Result<(), DataError> {
         }
     }
     print!("{}", st.report());
+    Ok(())
+}
+
+fn run_eth_ucy(
+    data: &Path,
+    out: &Path,
+    scenes: Option<Vec<String>>,
+    cfg: &egonav::data::eth_ucy::ConvertConfig,
+) -> Result<(), String> {
+    use egonav::data::eth_ucy::{convert_scene, reference_cv};
+    let scenes = match scenes {
+        Some(s) => s,
+        None => {
+            let rd = std::fs::read_dir(data).map_err(|e| format!("{}: {e}", data.display()))?;
+            let mut v: Vec<String> = rd
+                .filter_map(|e| e.ok())
+                .filter(|e| e.path().is_dir() && e.file_name() != "maps")
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect();
+            v.sort();
+            v
+        }
+    };
+    let t0 = Instant::now();
+    let mut cv_rows = Vec::new();
+    for scene in &scenes {
+        let t = Instant::now();
+        let reps = convert_scene(data, scene, out, cfg, &mut |m| eprintln!("  {m}"))
+            .map_err(|e| e.to_string())?;
+        if reps.is_empty() {
+            return Err(format!("{}: no trajectory files", data.join(scene).display()));
+        }
+        println!("{scene} ({:.1} s):", t.elapsed().as_secs_f32());
+        for r in &reps {
+            println!(
+                "  {}: {} wearers, {:.1} MB, builder {} frames / {} cut short / {} mismatches",
+                r.part,
+                r.wearers,
+                r.bytes as f64 / 1e6,
+                r.build.frames,
+                r.build.cut_short,
+                r.build.mismatches
+            );
+            println!("    {}", r.coverage.report());
+            if r.part == "test"
+                && let Some((ade, fde)) = r.coverage.cv()
+            {
+                cv_rows.push((scene.clone(), ade, fde, r.coverage.cv_n));
+            }
+        }
+    }
+    if !cv_rows.is_empty() {
+        println!("constant velocity on the test splits (egocentric, ADE / FDE m, windows):");
+        for (scene, ade, fde, n) in cv_rows {
+            match reference_cv(&scene) {
+                Some((ra, rf, rn)) => println!(
+                    "  {scene}: {ade:.3} / {fde:.3} ({n})  reference {ra:.3} / {rf:.3} ({rn})  ADE {:+.0}%",
+                    100.0 * (ade - ra) / ra
+                ),
+                None => println!("  {scene}: {ade:.3} / {fde:.3} ({n})  no reference"),
+            }
+        }
+    }
+    println!("done in {:.1} s into {}", t0.elapsed().as_secs_f32(), out.display());
+    Ok(())
+}
+
+fn run_show(path: &Path, index: u64, split: Option<&str>, out: &Path) -> Result<(), String> {
+    let mut r = if path.is_dir() {
+        let m = Manifest::load(path).map_err(|e| e.to_string())?;
+        let split = match split {
+            Some(name) => Split::ALL
+                .into_iter()
+                .find(|s| s.name() == name)
+                .ok_or_else(|| format!("unknown split `{name}` (train or test)"))?,
+            None => m
+                .splits
+                .first()
+                .map(|e| e.split)
+                .ok_or_else(|| format!("{}: manifest lists no split", path.display()))?,
+        };
+        m.open_split(path, split).map_err(|e| e.to_string())?.0
+    } else {
+        DatasetReader::open(path).map_err(|e| e.to_string())?
+    };
+    let mut n = 0u64;
+    let sample = loop {
+        match r.next_sample().map_err(|e| e.to_string())? {
+            Some(s) if n == index => break s,
+            Some(_) => n += 1,
+            None => return Err(format!("{}: {n} samples, no index {index}", r.name())),
+        }
+    };
+    let svg = egonav::data::picture::sample_svg(&sample, &Camera::default());
+    std::fs::write(out, svg).map_err(|e| format!("{}: {e}", out.display()))?;
+    println!(
+        "{}: sample {index} ({}) drawn to {}",
+        r.name(),
+        sample.meta.id,
+        out.display()
+    );
     Ok(())
 }
