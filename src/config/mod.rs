@@ -65,6 +65,8 @@ pub struct Config {
     pub cues: CueConfig,
     #[serde(default)]
     pub output: OutputConfig,
+    #[serde(default)]
+    pub user: UserConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -95,6 +97,7 @@ impl Default for ModelConfig {
 pub struct OutputConfig {
     pub haptic: Option<HapticConfig>,
     pub audio: Option<AudioConfig>,
+    pub speech: Option<SpeechConfig>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -114,6 +117,33 @@ pub struct HapticConfig {
     /// Overall intensity in [0, 1].
     #[serde(default = "one")]
     pub intensity: f32,
+    /// Motor frames per second of the pattern scheduler.
+    #[serde(default = "hundred")]
+    pub tick_hz: f32,
+    /// Belt: a bearing between two motors drives both (else one motor, switched with hysteresis).
+    #[serde(default = "yes")]
+    pub blend: bool,
+    /// ON: the optional 60 ms front tick every 3 s.
+    #[serde(default)]
+    pub on_tick: bool,
+    /// Linux sysfs PWM channels driving the motors (none: the log sink only).
+    #[serde(default)]
+    pub pwm: Option<PwmConfig>,
+}
+
+/// `/sys/class/pwm/pwmchipN/pwmM/{period,duty_cycle,enable}`, one channel per motor.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PwmConfig {
+    #[serde(default = "sys_pwm")]
+    pub root: PathBuf,
+    #[serde(default)]
+    pub chip: u32,
+    /// PWM channel of each motor, in motor order.
+    pub channels: Vec<u32>,
+    /// PWM period, nanoseconds (default 40 µs: 25 kHz, above hearing).
+    #[serde(default = "pwm_period")]
+    pub period_ns: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -123,6 +153,77 @@ pub struct AudioConfig {
     /// Overall volume in [0, 1].
     #[serde(default = "one")]
     pub volume: f32,
+}
+
+/// Text to speech: a command run per phrase on its own thread, or a log.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpeechConfig {
+    /// Program given each phrase as its last argument (e.g. `espeak-ng`); none: phrases are logged.
+    pub command: Option<String>,
+    pub args: Vec<String>,
+    /// Least time between two utterances, seconds.
+    pub min_gap_s: f32,
+    /// Least time before the same message again, seconds.
+    pub same_gap_s: f32,
+}
+
+impl Default for SpeechConfig {
+    fn default() -> Self {
+        SpeechConfig {
+            command: None,
+            args: Vec::new(),
+            min_gap_s: 5.0,
+            same_gap_s: 15.0,
+        }
+    }
+}
+
+/// `[user]`: what the wearer may change (the on-axis width is `cues.on_axis_deg`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UserConfig {
+    /// Channels on or off.
+    pub haptic: bool,
+    pub audio: bool,
+    pub speech: bool,
+    /// Scales haptic intensity and audio volume, [0, 1].
+    pub intensity: f32,
+    pub verbosity: crate::render::Verbosity,
+    /// A button replays the last phrase.
+    pub repeat_last: bool,
+    /// Start paused: outputs silent (the state machine still runs and logs).
+    pub paused: bool,
+}
+
+impl Default for UserConfig {
+    fn default() -> Self {
+        UserConfig {
+            haptic: true,
+            audio: true,
+            speech: true,
+            intensity: 1.0,
+            verbosity: crate::render::Verbosity::Normal,
+            repeat_last: true,
+            paused: false,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn hundred() -> f32 {
+    100.0
+}
+
+fn sys_pwm() -> PathBuf {
+    PathBuf::from("/sys/class/pwm")
+}
+
+fn pwm_period() -> u32 {
+    40_000
 }
 
 fn one() -> f32 {
@@ -236,12 +337,43 @@ impl Config {
                 _ => {}
             }
             hap(in_range("intensity", h.intensity, 0.0, 1.0))?;
+            hap(in_range("tick_hz", h.tick_hz, 10.0, 1000.0))?;
+            if let Some(p) = &h.pwm {
+                let pwm = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic.pwm", i));
+                if p.channels.len() != h.motors as usize {
+                    return Err((
+                        "output.haptic.pwm",
+                        Invalid::new(
+                            "channels",
+                            format!(
+                                "must list one channel per motor ({}), got {}",
+                                h.motors,
+                                p.channels.len()
+                            ),
+                        ),
+                    ));
+                }
+                pwm(in_range("period_ns", p.period_ns, 1000, 100_000_000))?;
+            }
         }
         if let Some(a) = &self.output.audio {
             let au = |r: Result<(), Invalid>| r.map_err(|i| ("output.audio", i));
             au(in_range("sample_rate", a.sample_rate, 8000, 192_000))?;
             au(in_range("volume", a.volume, 0.0, 1.0))?;
         }
+        if let Some(sp) = &self.output.speech {
+            let spk = |r: Result<(), Invalid>| r.map_err(|i| ("output.speech", i));
+            spk(in_range("min_gap_s", sp.min_gap_s, 0.5, 60.0))?;
+            spk(in_range("same_gap_s", sp.same_gap_s, sp.min_gap_s, 600.0))?;
+            if sp.command.as_deref().is_some_and(|c| c.trim().is_empty()) {
+                return Err((
+                    "output.speech",
+                    Invalid::new("command", "must name a program, or be left out"),
+                ));
+            }
+        }
+        let user = |r: Result<(), Invalid>| r.map_err(|i| ("user", i));
+        user(in_range("intensity", self.user.intensity, 0.0, 1.0))?;
         Ok(())
     }
 

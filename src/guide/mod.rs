@@ -299,7 +299,28 @@ pub struct Guide {
 
     heading: Heading,
     zones: Option<Zones>,
+
+    /// Since when a hazard has been in view (for "time from hazard to STOP").
+    hazard_since: Option<Micros>,
+    hazard_last: Option<Micros>,
+    ttc_s: Option<f32>,
+    free_m: Option<f32>,
 }
+
+/// What the hazard detector saw on the newest frame.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct HazardView {
+    /// Since when a person has been in the path approaching, or an obstacle
+    /// within twice the STOP distance (gaps shorter than `stop_clear_s` bridged).
+    pub since_us: Option<Micros>,
+    /// Time to contact with the nearest person in the path, seconds.
+    pub ttc_s: Option<f32>,
+    /// Free path ahead from depth, metres.
+    pub free_m: Option<f32>,
+}
+
+/// A person further than this in time is not yet a hazard worth timing.
+const HAZARD_VIEW_TTC_S: f32 = 6.0;
 
 impl Guide {
     /// A guide for the default camera (480 × 270).
@@ -353,6 +374,24 @@ impl Guide {
             waiting: false,
             heading: Heading::new(),
             zones: None,
+            hazard_since: None,
+            hazard_last: None,
+            ttc_s: None,
+            free_m: None,
+        }
+    }
+
+    /// Frame-clock time of the newest frame (renderers fade directions without frames).
+    pub fn last_frame_us(&self) -> Option<Micros> {
+        self.last_frame
+    }
+
+    /// The hazard detector's view of the newest frame.
+    pub fn hazard(&self) -> HazardView {
+        HazardView {
+            since_us: self.hazard_since,
+            ttc_s: self.ttc_s,
+            free_m: self.free_m,
         }
     }
 
@@ -392,6 +431,19 @@ impl Guide {
         } else {
             None
         };
+        self.ttc_s = ttc;
+        self.free_m = free;
+        let in_view = ttc.is_some_and(|t| t < HAZARD_VIEW_TTC_S)
+            || free.is_some_and(|d| d < 2.0 * self.cfg.stop_free_m);
+        if in_view {
+            self.hazard_since.get_or_insert(now);
+            self.hazard_last = Some(now);
+        } else if self
+            .hazard_last
+            .is_none_or(|l| now.saturating_sub(l) >= self.stop_clear_us)
+        {
+            self.hazard_since = None;
+        }
         if let Some(why) = hazard {
             self.stop_until = Some(now.saturating_add(self.stop_clear_us));
             self.stop_reason = why;

@@ -1,6 +1,8 @@
 //! The per-frame path of the predict+cue thread, in one place:
 //! window → predictor → guide → sink. Owns every buffer it uses, so after
-//! construction a frame costs no allocation.
+//! construction a frame costs no allocation. After each frame or time step the
+//! sink's renderers are advanced to that time on the frame clock (they keep
+//! their own fixed tick inside), with the guide's live bearing.
 
 use std::io;
 use std::time::{Duration, Instant};
@@ -77,6 +79,7 @@ impl<S: CueSink> Pipeline<S> {
             self.stats.cues.start(self.guide.state(), now);
         }
         self.stats.frames += 1;
+        self.sink.on_frame(frame);
         self.guide.on_time(now, &mut self.events);
         self.guide.on_frame(now, frame, quality, &mut self.events);
         if self.window.push(frame, quality) {
@@ -89,6 +92,7 @@ impl<S: CueSink> Pipeline<S> {
             let path = if ok { Some(&self.path) } else { None };
             self.guide.on_prediction(now, input, path, &mut self.events);
             self.drain();
+            self.render(now);
             let stage = start.elapsed();
             let e2e = arrival.elapsed();
             self.stats.stage.record(stage);
@@ -101,8 +105,12 @@ impl<S: CueSink> Pipeline<S> {
             if measured > self.budget {
                 self.stats.deadline_misses += 1;
             }
+            let path = if ok { Some(&self.path) } else { None };
+            self.sink
+                .on_prediction(now, self.window.input(), path, stage);
         } else {
             self.drain();
+            self.render(now);
         }
     }
 
@@ -113,6 +121,7 @@ impl<S: CueSink> Pipeline<S> {
         }
         self.guide.on_time(now, &mut self.events);
         self.drain();
+        self.render(now);
     }
 
     pub fn stats(&self) -> &PredictStats {
@@ -134,6 +143,16 @@ impl<S: CueSink> Pipeline<S> {
             }
         }
         self.events.clear();
+    }
+
+    /// Lets the sink's renderers play on to `now` (the frame clock, so a
+    /// replay renders the same patterns whatever its pace).
+    fn render(&mut self, now: Micros) {
+        if self.sink_error.is_none() {
+            if let Err(e) = self.sink.advance(now, &self.guide) {
+                self.sink_error = Some(e);
+            }
+        }
     }
 
     /// Flushes the sink and hands back the statistics, the sink and its first error.

@@ -5,14 +5,46 @@
 //! byte-for-byte deterministic (time as exact integer microseconds printed as
 //! seconds, bearing to 0.1°, `null` when there is none), which lets recorded
 //! runs be diffed.
+//!
+//! Renderers need more than events: `advance` lets time run to `now` with the
+//! guide's live (world-stable) bearing, and `on_frame` / `on_prediction` let
+//! a sink draw the walk. All default to nothing, so a plain log ignores them.
+//! `Outputs` plays events on haptics, audio and speech (`outputs.rs`); the
+//! hardware and file ends are `pwm`, `wav`, `speech` and `log`.
+
+pub mod log;
+pub mod outputs;
+pub mod pwm;
+pub mod speech;
+pub mod wav;
 
 use std::io::{self, Write};
+use std::time::Duration;
 
-use crate::guide::CueEvent;
+use crate::frame::{Frame, Micros};
+use crate::guide::{CueEvent, Guide};
+use crate::predict::{ModelInput, Path};
+
+pub use outputs::Outputs;
 
 pub trait CueSink {
     fn emit(&mut self, ev: &CueEvent) -> io::Result<()>;
     fn flush(&mut self) -> io::Result<()>;
+    /// Time has reached `now` (frame clock); `guide` has the live bearing.
+    fn advance(&mut self, _now: Micros, _guide: &Guide) -> io::Result<()> {
+        Ok(())
+    }
+    /// Every accepted frame, before the guide sees it.
+    fn on_frame(&mut self, _frame: &Frame) {}
+    /// Every prediction with its compute latency (window + predictor + cues).
+    fn on_prediction(
+        &mut self,
+        _t_us: Micros,
+        _input: &ModelInput,
+        _path: Option<&Path>,
+        _latency: Duration,
+    ) {
+    }
 }
 
 /// Discards cues.

@@ -1,0 +1,272 @@
+//! Audio beacon and earcons of `cues.md`, synthesised sample by sample
+//! (sines, envelopes, equal-power stereo pan), so the board needs no sample
+//! files and a replay renders the same bytes every time.
+//!
+//! The beacon sits at the live target bearing (pan = sin(error)), with one
+//! timbre per zone and a beat rate of 1/2/4 per second for ON/BEAR/TURN (BACK
+//! keeps 4 with its own low sound). UNCERTAIN is a neutral centred beat 14 dB
+//! down; STOP (5 pulses at 700 Hz) and FAIL (three falling notes) are centred.
+//! Samples are rendered in fixed blocks into a buffer allocated at start-up.
+
+use std::f32::consts::{FRAC_PI_4, TAU};
+use std::io;
+
+use super::{Playing, freshness};
+use crate::frame::Micros;
+use crate::guide::CueState;
+
+/// Stereo frames rendered per block.
+const BLOCK: usize = 256;
+
+/// Interleaved stereo 16-bit samples out (a WAV file, a sound device).
+pub trait AudioOut {
+    fn write(&mut self, stereo: &[i16]) -> io::Result<()>;
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+/// One sound inside a pattern period.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Note {
+    pub at_ms: u32,
+    pub dur_ms: u32,
+    pub freq_hz: f32,
+    /// Linear amplitude before the volume setting.
+    pub level: f32,
+    /// Weight of the third harmonic: the zone timbre.
+    pub third: f32,
+    /// Follows the bearing (else centred).
+    pub panned: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sound {
+    pub period_ms: u32,
+    pub notes: &'static [Note],
+}
+
+const fn n(at_ms: u32, dur_ms: u32, freq_hz: f32, level: f32, third: f32, panned: bool) -> Note {
+    Note {
+        at_ms,
+        dur_ms,
+        freq_hz,
+        level,
+        third,
+        panned,
+    }
+}
+
+/// -14 dB.
+const QUIET: f32 = 0.1995;
+
+const ON: &[Note] = &[n(0, 90, 880.0, 0.5, 0.0, true)];
+const BEAR: &[Note] = &[
+    n(0, 80, 660.0, 0.5, 0.25, true),
+    n(500, 80, 660.0, 0.5, 0.25, true),
+];
+const TURN: &[Note] = &[
+    n(0, 70, 523.0, 0.5, 0.5, true),
+    n(250, 70, 523.0, 0.5, 0.5, true),
+    n(500, 70, 523.0, 0.5, 0.5, true),
+    n(750, 70, 523.0, 0.5, 0.5, true),
+];
+const BACK: &[Note] = &[
+    n(0, 90, 392.0, 0.55, 0.8, true),
+    n(250, 90, 392.0, 0.55, 0.8, true),
+    n(500, 90, 392.0, 0.55, 0.8, true),
+    n(750, 90, 392.0, 0.55, 0.8, true),
+];
+const WAIT: &[Note] = &[
+    n(0, 60, 600.0, 0.25, 0.0, false),
+    n(160, 60, 600.0, 0.25, 0.0, false),
+];
+const UNCERTAIN: &[Note] = &[n(0, 120, 600.0, 0.5 * QUIET, 0.0, false)];
+/// Five 60 ms pulses at 700 Hz, 40 ms apart: 500 ms, then the word "stop".
+const STOP: &[Note] = &[
+    n(0, 60, 700.0, 0.8, 0.2, false),
+    n(100, 60, 700.0, 0.8, 0.2, false),
+    n(200, 60, 700.0, 0.8, 0.2, false),
+    n(300, 60, 700.0, 0.8, 0.2, false),
+    n(400, 60, 700.0, 0.8, 0.2, false),
+];
+const FAIL: &[Note] = &[
+    n(0, 150, 880.0, 0.6, 0.0, false),
+    n(200, 150, 660.0, 0.6, 0.0, false),
+    n(400, 150, 495.0, 0.6, 0.0, false),
+];
+
+/// Length of the earcon that opens a state's sound, ms (speech waits for it).
+pub const STOP_BURST_MS: u32 = 460;
+pub const FAIL_FIGURE_MS: u32 = 550;
+
+/// The sound of a state.
+pub fn sound(state: CueState) -> Sound {
+    let (period_ms, notes) = match state {
+        CueState::On => (1000, ON),
+        CueState::Bear => (1000, BEAR),
+        CueState::Turn => (1000, TURN),
+        CueState::Back => (1000, BACK),
+        CueState::Wait => (2000, WAIT),
+        CueState::Uncertain => (1000, UNCERTAIN),
+        CueState::Stop => (2000, STOP),
+        CueState::Fail => (10_000, FAIL),
+    };
+    Sound { period_ms, notes }
+}
+
+/// Equal-power gains (left, right) for a pan in [-1, 1].
+pub fn pan_gains(pan: f32) -> (f32, f32) {
+    let a = (pan.clamp(-1.0, 1.0) + 1.0) * FRAC_PI_4;
+    (a.cos(), a.sin())
+}
+
+/// Ramp in and out, so notes do not click.
+const RAMP_S: f32 = 0.005;
+
+pub struct AudioRenderer {
+    rate: u32,
+    volume: f32,
+    playing: Option<Playing>,
+    /// Sample index of `playing.since_us`.
+    start_n: u64,
+    pan: f32,
+    last_input_us: Option<Micros>,
+    /// Frame-clock time of sample 0, set by the first call.
+    origin: Option<Micros>,
+    /// Samples rendered so far.
+    done: u64,
+    buf: Box<[i16]>,
+}
+
+impl AudioRenderer {
+    pub fn new(sample_rate: u32, volume: f32) -> Self {
+        AudioRenderer {
+            rate: sample_rate.clamp(8000, 192_000),
+            volume: if volume.is_finite() {
+                volume.clamp(0.0, 1.0)
+            } else {
+                0.0
+            },
+            playing: None,
+            start_n: 0,
+            pan: 0.0,
+            last_input_us: None,
+            origin: None,
+            done: 0,
+            buf: vec![0i16; 2 * BLOCK].into_boxed_slice(),
+        }
+    }
+
+    pub fn sample_rate(&self) -> u32 {
+        self.rate
+    }
+
+    /// Frame-clock time of the first sample (None before any call).
+    pub fn origin_us(&self) -> Option<Micros> {
+        self.origin
+    }
+
+    pub fn set_volume(&mut self, v: f32) {
+        self.volume = if v.is_finite() {
+            v.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// Samples due by frame-clock time `t`.
+    fn samples_at(&mut self, t: Micros) -> u64 {
+        let origin = *self.origin.get_or_insert(t);
+        (t.saturating_sub(origin) as u128 * self.rate as u128 / 1_000_000) as u64
+    }
+
+    /// A cue event: renders the old sound up to its time, then starts the new one there.
+    pub fn on_event(
+        &mut self,
+        t_us: Micros,
+        state: CueState,
+        bearing_deg: Option<f32>,
+        out: &mut dyn AudioOut,
+    ) -> io::Result<()> {
+        let n = self.samples_at(t_us);
+        self.render_to(n, out)?;
+        self.playing = Some(Playing::from_event(t_us, state, bearing_deg));
+        self.start_n = n.max(self.done);
+        if let Some(b) = bearing_deg.filter(|b| b.is_finite()) {
+            self.pan = b.to_radians().sin();
+        }
+        Ok(())
+    }
+
+    /// Renders up to `now` with the live bearing.
+    pub fn advance(
+        &mut self,
+        now: Micros,
+        bearing_deg: Option<f32>,
+        last_input_us: Option<Micros>,
+        out: &mut dyn AudioOut,
+    ) -> io::Result<()> {
+        if let Some(b) = bearing_deg.filter(|b| b.is_finite()) {
+            self.pan = b.to_radians().sin();
+        }
+        self.last_input_us = last_input_us;
+        let n = self.samples_at(now);
+        self.render_to(n, out)
+    }
+
+    fn render_to(&mut self, end: u64, out: &mut dyn AudioOut) -> io::Result<()> {
+        while self.done < end {
+            let k = ((end - self.done) as usize).min(BLOCK);
+            for i in 0..k {
+                let (l, r) = self.sample(self.done + i as u64);
+                self.buf[2 * i] = to_i16(l);
+                self.buf[2 * i + 1] = to_i16(r);
+            }
+            out.write(&self.buf[..2 * k])?;
+            self.done += k as u64;
+        }
+        Ok(())
+    }
+
+    fn t_of(&self, n: u64) -> Micros {
+        self.origin.unwrap_or(0) + (n as u128 * 1_000_000 / self.rate as u128) as Micros
+    }
+
+    fn sample(&self, n: u64) -> (f32, f32) {
+        let Some(play) = self.playing else {
+            return (0.0, 0.0);
+        };
+        let snd = sound(play.state);
+        let rate = self.rate as u64;
+        let period = snd.period_ms as u64 * rate / 1000;
+        let phase = n.saturating_sub(self.start_n) % period.max(1);
+        for note in snd.notes {
+            let at = note.at_ms as u64 * rate / 1000;
+            let len = note.dur_ms as u64 * rate / 1000;
+            if phase < at || phase >= at + len {
+                continue;
+            }
+            let k = (phase - at) as f32;
+            let t = k / self.rate as f32;
+            let dur = len as f32 / self.rate as f32;
+            let env = (t / RAMP_S).min((dur - t) / RAMP_S).clamp(0.0, 1.0);
+            let w = TAU * note.freq_hz * t;
+            let v = (w.sin() + note.third * (3.0 * w).sin()) / (1.0 + note.third);
+            let mut a = v * env * note.level * self.volume;
+            if !note.panned {
+                // Centred: the same on both sides, at the power of one side of a centred pan.
+                let g = std::f32::consts::FRAC_1_SQRT_2;
+                return (a * g, a * g);
+            }
+            a *= freshness(self.t_of(n), self.last_input_us);
+            let (gl, gr) = pan_gains(self.pan);
+            return (a * gl, a * gr);
+        }
+        (0.0, 0.0)
+    }
+}
+
+fn to_i16(v: f32) -> i16 {
+    (v.clamp(-1.0, 1.0) * 32767.0) as i16
+}

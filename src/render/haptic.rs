@@ -1,0 +1,349 @@
+//! Haptic patterns of `cues.md` for a belt of N motors or the 2-actuator
+//! board, and the scheduler that plays them as motor intensity frames at a
+//! fixed tick.
+//!
+//! A pattern is a table of pulses per period, started at the cue event's
+//! exact time; the tick grid restarts there too and every pulse edge is a
+//! multiple of 10 ms, so at 100 Hz each edge lands exactly on a tick. The
+//! guide already changes zones only on pulse boundaries; the renderer keeps
+//! that by restarting the pattern only at events. Where a directional pulse
+//! goes is fixed at the pulse's start, so a pulse never slides between motors.
+//! Non-directional states (STOP, UNCERTAIN, FAIL, WAIT) use only places that
+//! are mirror-symmetric, so they cannot point anywhere.
+
+use std::io;
+
+use super::{Playing, freshness};
+use crate::config::{HapticConfig, HapticLayout};
+use crate::frame::Micros;
+use crate::guide::CueState;
+
+/// Largest belt the renderer keeps buffers for.
+pub const MAX_MOTORS: usize = 32;
+
+/// Where one pulse is felt.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Place {
+    /// The motor(s) at the target bearing.
+    Bearing,
+    /// The bearing, held to the guide's chosen side (BACK: the shorter turn).
+    TurnSide,
+    /// The front motor (both actuators on the pair).
+    Front,
+    /// Every motor within ±60° of the front.
+    FrontArc,
+    /// The motors nearest ±90°, both at once.
+    BothSides,
+    /// Every motor.
+    All,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pulse {
+    pub at_ms: u32,
+    pub dur_ms: u32,
+    pub level: f32,
+    pub place: Place,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pattern {
+    pub period_ms: u32,
+    pub pulses: &'static [Pulse],
+}
+
+const fn p(at_ms: u32, dur_ms: u32, level: f32, place: Place) -> Pulse {
+    Pulse {
+        at_ms,
+        dur_ms,
+        level,
+        place,
+    }
+}
+
+const ON_TICK: &[Pulse] = &[p(0, 60, 0.5, Place::Front)];
+const BEAR: &[Pulse] = &[p(0, 120, 1.0, Place::Bearing)];
+const TURN: &[Pulse] = &[
+    p(0, 150, 1.0, Place::Bearing),
+    p(300, 150, 1.0, Place::Bearing),
+];
+const BACK: &[Pulse] = &[
+    p(0, 400, 1.0, Place::TurnSide),
+    p(800, 400, 1.0, Place::TurnSide),
+];
+const WAIT: &[Pulse] = &[p(0, 80, 0.4, Place::Front), p(160, 80, 0.4, Place::Front)];
+const STOP: &[Pulse] = &[
+    p(0, 100, 1.0, Place::FrontArc),
+    p(200, 100, 1.0, Place::FrontArc),
+    p(400, 100, 1.0, Place::FrontArc),
+];
+const UNCERTAIN: &[Pulse] = &[p(0, 300, 0.3, Place::BothSides)];
+const FAIL: &[Pulse] = &[
+    p(0, 200, 1.0, Place::All),
+    p(300, 200, 0.66, Place::All),
+    p(600, 200, 0.33, Place::All),
+];
+
+/// The spec's pattern for a state (`on_tick`: the optional 60 ms front tick every 3 s in ON).
+pub fn pattern(state: CueState, on_tick: bool) -> Pattern {
+    let (period_ms, pulses) = match state {
+        CueState::On if on_tick => (3000, ON_TICK),
+        CueState::On => (3000, &[][..]),
+        CueState::Bear => (1000, BEAR),
+        CueState::Turn => (1000, TURN),
+        CueState::Back => (2000, BACK),
+        CueState::Wait => (2000, WAIT),
+        CueState::Stop => (1000, STOP),
+        CueState::Uncertain => (3000, UNCERTAIN),
+        CueState::Fail => (10_000, FAIL),
+    };
+    Pattern { period_ms, pulses }
+}
+
+/// A motor driver: receives every tick's intensities in [0, 1], one per motor.
+pub trait MotorOut {
+    fn set(&mut self, t_us: Micros, levels: &[f32]) -> io::Result<()>;
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Motor geometry: the pair (0 left, 1 right) or a belt (motor 0 front, clockwise).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Layout {
+    Pair,
+    Belt(usize),
+}
+
+pub struct HapticRenderer {
+    layout: Layout,
+    intensity: f32,
+    blend: bool,
+    on_tick: bool,
+    tick_us: Micros,
+
+    playing: Option<Playing>,
+    bearing_deg: Option<f32>,
+    last_input_us: Option<Micros>,
+    /// Next tick to render; the grid restarts at every event.
+    next_tick: Micros,
+    /// The pulse whose place is latched: (cycle, index within the pattern).
+    latched: Option<(u64, usize)>,
+    weights: [f32; MAX_MOTORS],
+    /// Belt without blending: the motor shown, for switch hysteresis.
+    motor: Option<usize>,
+    frame: [f32; MAX_MOTORS],
+}
+
+impl HapticRenderer {
+    pub fn new(cfg: &HapticConfig) -> Self {
+        let layout = match cfg.layout {
+            HapticLayout::Pair => Layout::Pair,
+            HapticLayout::Belt => Layout::Belt((cfg.motors as usize).clamp(3, MAX_MOTORS)),
+        };
+        let hz = if cfg.tick_hz.is_finite() && cfg.tick_hz > 0.0 {
+            cfg.tick_hz
+        } else {
+            100.0
+        };
+        HapticRenderer {
+            layout,
+            intensity: cfg.intensity.clamp(0.0, 1.0),
+            blend: cfg.blend,
+            on_tick: cfg.on_tick,
+            tick_us: ((1e6 / hz as f64).round() as Micros).max(1),
+            playing: None,
+            bearing_deg: None,
+            last_input_us: None,
+            next_tick: 0,
+            latched: None,
+            weights: [0.0; MAX_MOTORS],
+            motor: None,
+            frame: [0.0; MAX_MOTORS],
+        }
+    }
+
+    pub fn motors(&self) -> usize {
+        match self.layout {
+            Layout::Pair => 2,
+            Layout::Belt(n) => n,
+        }
+    }
+
+    pub fn tick_us(&self) -> Micros {
+        self.tick_us
+    }
+
+    /// Scales every pulse (user setting); 0 silences the haptics.
+    pub fn set_intensity(&mut self, v: f32) {
+        self.intensity = if v.is_finite() {
+            v.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// A cue event at its time: plays the old pattern up to it, then starts
+    /// the new one (and a fresh tick grid) exactly there.
+    pub fn on_event(
+        &mut self,
+        t_us: Micros,
+        state: CueState,
+        bearing_deg: Option<f32>,
+        out: &mut dyn MotorOut,
+    ) -> io::Result<()> {
+        if self.playing.is_some() {
+            self.run(t_us, false, out)?;
+        }
+        let t = t_us.max(self.next_tick.saturating_sub(self.tick_us));
+        self.playing = Some(Playing::from_event(t, state, bearing_deg));
+        if bearing_deg.is_some() {
+            self.bearing_deg = bearing_deg;
+        }
+        self.latched = None;
+        self.next_tick = t;
+        Ok(())
+    }
+
+    /// Time has reached `now`; `bearing_deg` is the guide's live bearing and
+    /// `last_input_us` its newest frame (directional pulses fade without frames).
+    pub fn advance(
+        &mut self,
+        now: Micros,
+        bearing_deg: Option<f32>,
+        last_input_us: Option<Micros>,
+        out: &mut dyn MotorOut,
+    ) -> io::Result<()> {
+        if bearing_deg.is_some_and(f32::is_finite) {
+            self.bearing_deg = bearing_deg;
+        }
+        self.last_input_us = last_input_us;
+        if self.playing.is_none() {
+            return Ok(());
+        }
+        self.run(now, true, out)
+    }
+
+    /// Renders every tick before `until` (or at it, if `inclusive`).
+    fn run(&mut self, until: Micros, inclusive: bool, out: &mut dyn MotorOut) -> io::Result<()> {
+        while self.next_tick < until || (inclusive && self.next_tick == until) {
+            let t = self.next_tick;
+            let n = self.motors();
+            self.render_at(t);
+            out.set(t, &self.frame[..n])?;
+            self.next_tick = t.saturating_add(self.tick_us);
+        }
+        Ok(())
+    }
+
+    /// The intensities at `t` (also what the scheduler sends at each tick).
+    pub fn frame_at(&mut self, t: Micros) -> &[f32] {
+        self.render_at(t);
+        &self.frame[..self.motors()]
+    }
+
+    fn render_at(&mut self, t: Micros) {
+        let n = self.motors();
+        self.frame[..n].fill(0.0);
+        let Some(play) = self.playing else {
+            return;
+        };
+        let pat = pattern(play.state, self.on_tick);
+        let period = pat.period_ms as Micros * 1000;
+        let since = t.saturating_sub(play.since_us);
+        let (cycle, phase) = (since / period, since % period);
+        let active = pat.pulses.iter().enumerate().find(|(_, p)| {
+            let at = p.at_ms as Micros * 1000;
+            phase >= at && phase < at + p.dur_ms as Micros * 1000
+        });
+        let Some((idx, pulse)) = active else {
+            return;
+        };
+        if self.latched != Some((cycle, idx)) {
+            self.latched = Some((cycle, idx));
+            self.place(pulse.place, play.side);
+        }
+        let mut gain = pulse.level * self.intensity;
+        if play.state.is_directional() {
+            gain *= freshness(t, self.last_input_us);
+        }
+        for i in 0..n {
+            self.frame[i] = (self.weights[i] * gain).clamp(0.0, 1.0);
+        }
+    }
+
+    /// Fills `weights` for a pulse's place.
+    fn place(&mut self, place: Place, side: i8) {
+        let n = self.motors();
+        let w = &mut self.weights;
+        w.fill(0.0);
+        let bearing = self.bearing_deg.filter(|b| b.is_finite());
+        match (self.layout, place) {
+            (_, Place::All) => w[..n].fill(1.0),
+            (Layout::Pair, Place::Front | Place::FrontArc | Place::BothSides) => w[..2].fill(1.0),
+            (Layout::Pair, Place::Bearing) => {
+                let right = bearing.map_or(side > 0, |b| b >= 0.0);
+                w[right as usize] = 1.0;
+            }
+            (Layout::Pair, Place::TurnSide) => w[(side > 0) as usize] = 1.0,
+            (Layout::Belt(_), Place::Front) => w[0] = 1.0,
+            (Layout::Belt(n), Place::FrontArc) => {
+                for (i, wi) in w[..n].iter_mut().enumerate() {
+                    if wrap_deg(i as f32 * 360.0 / n as f32).abs() <= 60.0 + 1e-3 {
+                        *wi = 1.0;
+                    }
+                }
+            }
+            (Layout::Belt(n), Place::BothSides) => {
+                let spacing = 360.0 / n as f32;
+                // Nearest to +90° and its mirror image, so the pair is symmetric.
+                let k = (90.0 / spacing).round() as usize % n;
+                w[k] = 1.0;
+                w[(n - k) % n] = 1.0;
+            }
+            (Layout::Belt(_), Place::Bearing | Place::TurnSide) => {
+                let Some(mut b) = bearing else {
+                    return;
+                };
+                if place == Place::TurnSide && (b < 0.0) != (side < 0) {
+                    b = 179.0 * side as f32;
+                }
+                self.belt_at(b);
+            }
+        }
+    }
+
+    /// Belt weights for a bearing: blended between the two neighbouring
+    /// motors, or one motor switched only a quarter spacing past the midpoint.
+    fn belt_at(&mut self, b_deg: f32) {
+        let Layout::Belt(n) = self.layout else {
+            return;
+        };
+        let spacing = 360.0 / n as f32;
+        let f = wrap_deg(b_deg).rem_euclid(360.0) / spacing;
+        if self.blend {
+            let lo = (f.floor() as usize) % n;
+            let hi = (lo + 1) % n;
+            let frac = f - f.floor();
+            self.weights[lo] = 1.0 - frac;
+            self.weights[hi] += frac;
+            self.motor = Some(if frac < 0.5 { lo } else { hi });
+            return;
+        }
+        let nearest = (f.round() as usize) % n;
+        let m = match self.motor {
+            Some(m) => {
+                let off = wrap_deg((f - m as f32) * spacing).abs() / spacing;
+                if off > 0.75 { nearest } else { m }
+            }
+            None => nearest,
+        };
+        self.motor = Some(m);
+        self.weights[m] = 1.0;
+    }
+}
+
+fn wrap_deg(a: f32) -> f32 {
+    let a = a.rem_euclid(360.0);
+    if a > 180.0 { a - 360.0 } else { a }
+}
