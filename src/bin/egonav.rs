@@ -15,12 +15,18 @@ use egonav::frame::codec::RecordingReader;
 use egonav::frame::validate::Validator;
 use egonav::frame::{Frame, TrackState, WearerPose};
 use egonav::model::{ModelFile, Tensor};
+use egonav::plot::PlotRecorder;
 use egonav::predict::Predictor;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
+use egonav::render::speech::Limits;
+use egonav::render::{AudioRenderer, HapticRenderer, Speaker};
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
-use egonav::sink::JsonLines;
+use egonav::sink::pwm::SysfsPwm;
+use egonav::sink::speech::SpeechCommand;
+use egonav::sink::wav::WavWriter;
+use egonav::sink::{JsonLines, Outputs};
 
 #[derive(Parser)]
 #[command(
@@ -46,6 +52,12 @@ enum Cmd {
         /// Write cue events (JSON lines) here instead of stdout.
         #[arg(long)]
         cues_out: Option<PathBuf>,
+        /// Render the audio beacon and earcons of the whole walk to this WAV file.
+        #[arg(long)]
+        audio_out: Option<PathBuf>,
+        /// Draw the walk top-down with predicted paths, cue states and latency (SVG).
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// Run on live frames: `-` (stdin), a Unix socket path, or a serial device path.
     Run {
@@ -74,6 +86,8 @@ fn main() -> ExitCode {
             config,
             realtime,
             cues_out,
+            audio_out,
+            plot,
         } => {
             let mode = if realtime {
                 Mode::RealtimeReplay
@@ -81,12 +95,17 @@ fn main() -> ExitCode {
                 Mode::Replay
             };
             let source = Source::File(recording.clone());
+            let extras = Extras {
+                audio_out: audio_out.as_deref(),
+                plot: plot.as_deref(),
+            };
             go(
                 &config,
                 &source,
                 &recording.display().to_string(),
                 mode,
                 cues_out.as_deref(),
+                extras,
             )
         }
         Cmd::Run {
@@ -94,7 +113,14 @@ fn main() -> ExitCode {
             config,
             cues_out,
         } => match Source::parse(&input) {
-            Ok(source) => go(&config, &source, &input, Mode::Live, cues_out.as_deref()),
+            Ok(source) => go(
+                &config,
+                &source,
+                &input,
+                Mode::Live,
+                cues_out.as_deref(),
+                Extras::default(),
+            ),
             Err(e) => fail(2, &e),
         },
         Cmd::Inspect { recording, config } => inspect(&recording, &config),
@@ -107,7 +133,70 @@ fn fail(code: u8, line: &str) -> ExitCode {
     ExitCode::from(code)
 }
 
-fn go(config: &Path, source: &Source, name: &str, mode: Mode, cues_out: Option<&Path>) -> ExitCode {
+/// Replay-only outputs.
+#[derive(Default)]
+struct Extras<'a> {
+    audio_out: Option<&'a Path>,
+    plot: Option<&'a Path>,
+}
+
+/// The wearer's outputs the config and flags ask for: audio to a WAV file
+/// (replay), haptics on sysfs PWM and speech through its command (live only,
+/// so a replay on a desk drives no hardware), a plot recorder.
+fn outputs(
+    cfg: &Config,
+    mode: Mode,
+    events: JsonLines<Box<dyn Write + Send>>,
+    extras: &Extras,
+) -> Result<Outputs, String> {
+    let u = &cfg.user;
+    let mut out = Outputs::new().with_events(events).paused(u.paused);
+    if let Some(p) = extras.audio_out {
+        let (rate, volume) = cfg
+            .output
+            .audio
+            .as_ref()
+            .map_or((16_000, 0.7), |a| (a.sample_rate, a.volume));
+        let wav = WavWriter::create(p, rate)
+            .map_err(|e| format!("{}: cannot create: {e}", p.display()))?;
+        out = out.with_audio(AudioRenderer::new(rate, volume * u.intensity), wav);
+    }
+    if mode == Mode::Live {
+        if let Some(h) = cfg.output.haptic.as_ref().filter(|_| u.haptic) {
+            if let Some(pwm) = &h.pwm {
+                let dev = SysfsPwm::open(pwm).map_err(|e| format!("haptics: {e}"))?;
+                let mut r = HapticRenderer::new(h);
+                r.set_intensity(h.intensity * u.intensity);
+                out = out.with_haptic(r, dev);
+            }
+        }
+        if let Some(sp) = cfg.output.speech.as_ref().filter(|_| u.speech) {
+            if let Some(cmd) = &sp.command {
+                let tts = SpeechCommand::spawn(cmd, &sp.args)
+                    .map_err(|e| format!("speech: {cmd}: {e}"))?;
+                let limits = Limits {
+                    min_gap_us: (sp.min_gap_s as f64 * 1e6) as u64,
+                    same_gap_us: (sp.same_gap_s as f64 * 1e6) as u64,
+                };
+                out = out.with_speech(Speaker::new(u.verbosity, limits), tts);
+            }
+        }
+    }
+    if extras.plot.is_some() {
+        // Two hours of walk; beyond that the picture keeps the first two.
+        out = out.with_plot(PlotRecorder::with_capacity_s(7200));
+    }
+    Ok(out)
+}
+
+fn go(
+    config: &Path,
+    source: &Source,
+    name: &str,
+    mode: Mode,
+    cues_out: Option<&Path>,
+    extras: Extras,
+) -> ExitCode {
     let cfg = match Config::load(config) {
         Ok(c) => c,
         Err(e) => return fail(2, &e.to_string()),
@@ -135,18 +224,37 @@ fn go(config: &Path, source: &Source, name: &str, mode: Mode, cues_out: Option<&
         None if mode == Mode::Live => Box::new(LineWriter::new(io::stdout())),
         None => Box::new(BufWriter::new(io::stdout())),
     };
+    let outs = match outputs(&cfg, mode, JsonLines::new(sink), &extras) {
+        Ok(o) => o,
+        Err(e) => return fail(2, &e),
+    };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
-    let (mut report, _) = runtime::run(
+    let (mut report, outs) = runtime::run(
         reader,
         source.describe(),
         &cfg,
         predictor,
-        JsonLines::new(sink),
+        outs,
         clock,
         mode,
     );
     report.notes.extend(notes);
     eprint!("{report}");
+    let (plot, summary) = outs.into_parts();
+    eprint!("{summary}");
+    if let Some(p) = extras.audio_out {
+        eprintln!("audio: {}", p.display());
+    }
+    if let (Some(path), Some(plot)) = (extras.plot, plot) {
+        if let Err(e) = std::fs::write(path, plot.svg(name)) {
+            return fail(1, &format!("{}: cannot write: {e}", path.display()));
+        }
+        eprintln!(
+            "plot: {} ({} predictions drawn)",
+            path.display(),
+            plot.predictions().len()
+        );
+    }
     if report.damage.is_some() {
         ExitCode::from(3)
     } else if report.sink_error.is_some() {
