@@ -198,6 +198,9 @@ impl CueSink for Outputs {
             }
             self.unfilled = 0;
         }
+        if let Some(s) = &mut self.events {
+            s.advance(now, guide)?;
+        }
         if self.paused {
             return Ok(());
         }
@@ -216,6 +219,9 @@ impl CueSink for Outputs {
     }
 
     fn on_frame(&mut self, frame: &Frame) {
+        if let Some(s) = &mut self.events {
+            s.on_frame(frame);
+        }
         if let Some(p) = &mut self.plot {
             p.on_frame(frame);
         }
@@ -228,6 +234,9 @@ impl CueSink for Outputs {
         path: Option<&Path>,
         latency: Duration,
     ) {
+        if let Some(s) = &mut self.events {
+            s.on_prediction(t_us, input, path, latency);
+        }
         if let Some(p) = &mut self.plot {
             let us = latency.as_micros().min(u32::MAX as u128) as u32;
             p.on_prediction(t_us, input, path, us);
