@@ -474,6 +474,56 @@ fn no_stop_for_a_person_passing_at_one_and_a_half_metres() {
 }
 
 #[test]
+fn stop_at_least_two_seconds_before_contact_at_any_walking_closing_speed() {
+    // Closing speeds from a slow approach to both walking briskly at each other.
+    for closing in [1.0f32, 1.5, 2.0, 2.7] {
+        let start = 2 * S;
+        let d0 = 8.0f32;
+        let contact = start + (d0 / closing * 1e6) as u64;
+        let frames = move |t: u64| {
+            let mut f = bare(t);
+            if t >= start {
+                let d = d0 - closing * (t - start) as f32 * 1e-6;
+                f.people.push(person(7, 240.0, 200.0 / d.max(0.3))).unwrap();
+            }
+            f
+        };
+        let mut r = booted(&cfg());
+        r.script(S, contact, frames, |r, t| r.pred(t, 0.0));
+        let stop = r
+            .after(2 * S)
+            .into_iter()
+            .find(|e| e.state == CueState::Stop)
+            .unwrap_or_else(|| panic!("{closing} m/s: no STOP"));
+        assert!(
+            stop.t_us + 2 * S <= contact,
+            "{closing} m/s: STOP at {} for contact at {contact}",
+            stop.t_us
+        );
+    }
+}
+
+#[test]
+fn a_path_that_jumps_away_from_constant_velocity_is_uncertain() {
+    let mut r = booted(&cfg());
+    // Walking ahead at 1 m/s, the path reverses at once at 2.5 m/s: a
+    // plausible speed, but its first step is 1.75 m from the momentum's.
+    let jump = path_toward(180.0, 2.5);
+    r.script(S, 2 * S + 1, bare, |r, t| {
+        r.pred_with(t, &walk_input(t), Some(&jump))
+    });
+    let ev = r.after(S + PRED);
+    assert_eq!(ev.len(), 1, "{ev:?}");
+    assert_eq!(ev[0].state, CueState::Uncertain);
+    assert_eq!(ev[0].reason, "disagrees with constant velocity");
+    assert_eq!(ev[0].bearing_deg, None);
+    // The same turn made gradually is trusted.
+    let mut r = booted(&cfg());
+    r.walk(S, 3 * S, |_| 40.0);
+    assert!(r.after(S).iter().all(|e| e.state != CueState::Uncertain));
+}
+
+#[test]
 fn stop_for_a_person_converging_at_a_constant_bearing_off_centre() {
     // Constant bearing, decreasing range: a collision course even at the image edge.
     let mut r = booted(&cfg());

@@ -17,11 +17,14 @@
 //!   content is UNCERTAIN. The guide starts in FAIL, so it points nowhere
 //!   before it has input and a prediction.
 //! * STOP: a depth return closer than `stop_free_m` ahead, or a person in the
-//!   path with time to contact below `stop_ttc_s`; held until no frame has
+//!   path with time to contact below `stop_ttc_s` by the next frame (the
+//!   threshold carries one frame interval, so STOP is never a frame late
+//!   for the spec's 2 s); held until no frame has
 //!   shown a hazard for `stop_clear_s`.
 //! * UNCERTAIN: `uncertain_after` bad predictions in a row (degraded input
 //!   ticks or frames with an unusable pose, predictor failure, or a path that
-//!   fails sanity: non-finite, or faster than `max_path_speed_mps`); left after
+//!   fails sanity: non-finite, faster than `max_path_speed_mps`, or a first
+//!   step further than `max_cv_gap_m` from constant velocity's); left after
 //!   `certain_after` good ones. Also shown when no direction is known yet.
 //! * WAIT: predicted travel over the horizon below `wait_travel_m`; left when
 //!   it reaches `wait_leave_m` (a small hysteresis band not in the spec, so a
@@ -41,7 +44,8 @@ use crate::config::{Invalid, in_range};
 use crate::frame::validate::Quality;
 use crate::frame::{Camera, Frame, Micros};
 use crate::geom::{iso_of, yaw_of};
-use crate::predict::{ModelInput, Path};
+use crate::predict::cv::ConstantVelocity;
+use crate::predict::{ModelInput, Path, Predictor};
 
 use bearing::{AimParams, Heading, aim};
 use hazard::{LoomParams, Looming, free_path_m};
@@ -79,6 +83,10 @@ pub struct CueConfig {
     pub certain_after: u32,
     /// A path implying a faster walk is implausible, metres per second.
     pub max_path_speed_mps: f32,
+    /// A path whose first predicted pose is further than this from the
+    /// constant-velocity fallback's is not trusted, metres (0.5 s ahead a
+    /// walker cannot change velocity by more than about 1.5 m/s).
+    pub max_cv_gap_m: f32,
     /// WAIT when the predicted travel over the horizon is shorter, metres.
     pub wait_travel_m: f32,
     /// WAIT is left when the predicted travel reaches this, metres.
@@ -120,6 +128,7 @@ impl Default for CueConfig {
             uncertain_after: 2,
             certain_after: 2,
             max_path_speed_mps: 3.0,
+            max_cv_gap_m: 1.5,
             wait_travel_m: 0.5,
             wait_leave_m: 0.75,
             bearing_smoothing: 0.5,
@@ -161,6 +170,7 @@ impl CueConfig {
         in_range("uncertain_after", self.uncertain_after, 1, 10)?;
         in_range("certain_after", self.certain_after, 1, 10)?;
         in_range("max_path_speed_mps", self.max_path_speed_mps, 1.0, 10.0)?;
+        in_range("max_cv_gap_m", self.max_cv_gap_m, 0.3, 10.0)?;
         in_range("wait_travel_m", self.wait_travel_m, 0.1, 3.0)?;
         in_range("wait_leave_m", self.wait_leave_m, self.wait_travel_m, 5.0)?;
         in_range("bearing_smoothing", self.bearing_smoothing, 0.05, 1.0)?;
@@ -303,6 +313,8 @@ pub struct Guide {
     /// Since when a hazard has been in view (for "time from hazard to STOP").
     hazard_since: Option<Micros>,
     hazard_last: Option<Micros>,
+    /// Scratch for the constant-velocity sanity check.
+    cv_path: Path,
     ttc_s: Option<f32>,
     free_m: Option<f32>,
 }
@@ -318,6 +330,9 @@ pub struct HazardView {
     /// Free path ahead from depth, metres.
     pub free_m: Option<f32>,
 }
+
+/// Longest frame interval added to the STOP time-to-contact threshold.
+const MAX_FRAME_GAP_US: Micros = 200_000;
 
 /// A person further than this in time is not yet a hazard worth timing.
 const HAZARD_VIEW_TTC_S: f32 = 6.0;
@@ -376,6 +391,7 @@ impl Guide {
             zones: None,
             hazard_since: None,
             hazard_last: None,
+            cv_path: Path::default(),
             ttc_s: None,
             free_m: None,
         }
@@ -411,6 +427,12 @@ impl Guide {
     /// Every accepted frame (liveness, hazards from looming people and depth).
     pub fn on_frame(&mut self, now: Micros, frame: &Frame, quality: Quality, out: &mut Events) {
         let now = self.advance(now, out);
+        // Contact must not come closer than `stop_ttc_s` before the next
+        // frame can say so: the STOP threshold carries one frame interval
+        // (capped, so a stalled stream does not make STOP jumpy).
+        let frame_gap_s = self.last_frame.map_or(0.0, |l| {
+            now.saturating_sub(l).min(MAX_FRAME_GAP_US) as f32 * 1e-6
+        });
         self.last_frame = Some(now);
         let yaw = if quality.pose_unusable() {
             self.frame_degraded = true;
@@ -426,7 +448,7 @@ impl Guide {
         let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
         let hazard = if free.is_some_and(|d| d < self.cfg.stop_free_m) {
             Some("obstacle ahead")
-        } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s) {
+        } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + frame_gap_s) {
             Some("person approaching")
         } else {
             None
@@ -467,7 +489,12 @@ impl Guide {
         } else {
             match path {
                 None => Err("prediction failed"),
-                Some(p) => aim(&self.aim, input, p),
+                Some(p) => match aim(&self.aim, input, p) {
+                    Ok(_) if !self.agrees_with_cv(input, p) => {
+                        Err("disagrees with constant velocity")
+                    }
+                    r => r,
+                },
             }
         };
         self.frame_degraded = false;
@@ -504,6 +531,20 @@ impl Guide {
         }
         self.note_live(now);
         self.settle(now, out);
+    }
+
+    /// Whether the path's first step is within `max_cv_gap_m` of what constant
+    /// velocity predicts: a model that jumps away from the walker's own
+    /// momentum is more likely wrong than right. Unknown (too few ticks) agrees.
+    fn agrees_with_cv(&mut self, input: &ModelInput, path: &Path) -> bool {
+        if ConstantVelocity.predict(input, &mut self.cv_path).is_err() {
+            return true;
+        }
+        let (Some(a), Some(b)) = (path.poses().first(), self.cv_path.poses().first()) else {
+            return true;
+        };
+        let gap = (a[0] - b[0]).hypot(a[2] - b[2]);
+        !gap.is_finite() || gap <= self.cfg.max_cv_gap_m
     }
 
     /// Time passing, with or without input (timeouts such as FAIL).
