@@ -514,3 +514,75 @@ fn fail_is_felt_within_one_second_of_the_input_stopping() {
     let (_, l) = r.rec.frames.iter().find(|f| f.0 == fail.0).unwrap();
     assert!(l[0] > 0.0 && l[0] == l[1], "FAIL pulse on both: {l:?}");
 }
+
+// ---- turn preview ----
+
+fn turning_path(final_yaw_deg: f32) -> Path {
+    let mut p = Path {
+        len: 7,
+        ..Path::default()
+    };
+    for k in 0..7 {
+        let yaw = final_yaw_deg * (k + 1) as f32 / 7.0;
+        let q = yaw_rotation(yaw.to_radians());
+        p.poses[k] = [0.0, 0.0, 1.0 + 0.5 * (k + 1) as f32, q.i, q.j, q.k, q.w];
+    }
+    p
+}
+
+#[test]
+fn a_turn_ahead_is_seen_from_the_predicted_yaw_at_2_5_to_3_5_s() {
+    use egonav::render::haptic::turn_ahead;
+    let input = walk_input(0);
+    assert_eq!(turn_ahead(&input, &turning_path(70.0)), Some(1));
+    assert_eq!(turn_ahead(&input, &turning_path(-70.0)), Some(-1));
+    // 40° by 3.5 s is not a turn worth previewing.
+    assert_eq!(turn_ahead(&input, &turning_path(40.0)), None);
+    assert_eq!(turn_ahead(&input, &path_toward(0.0)), None);
+}
+
+#[test]
+fn turn_preview_is_three_80_ms_pulses_on_the_turn_side_at_most_every_5_s() {
+    let mut r = HapticRenderer::new(&pair());
+    let mut rec = Rec::default();
+    r.on_event(T0, CueState::On, Some(2.0), &mut rec).unwrap();
+    let step = |r: &mut HapticRenderer, rec: &mut Rec, to: u64| {
+        r.advance(to, Some(2.0), Some(to), rec).unwrap();
+    };
+    step(&mut r, &mut rec, T0 + 495 * MS);
+    r.preview(T0 + 495 * MS, 1);
+    step(&mut r, &mut rec, T0 + 3 * S);
+    // Too soon for another.
+    r.preview(T0 + 3 * S, -1);
+    step(&mut r, &mut rec, T0 + 5_595 * MS);
+    r.preview(T0 + 5_595 * MS, -1);
+    step(&mut r, &mut rec, T0 + 7 * S);
+    assert_eq!(
+        pulses(&rec),
+        ms_pairs(&[
+            (500, 580),
+            (660, 740),
+            (820, 900),
+            (5600, 5680),
+            (5760, 5840),
+            (5920, 6000)
+        ])
+    );
+    for (t, l) in &rec.frames {
+        if *t < T0 + 5 * S {
+            assert_eq!(l[0], 0.0, "first preview on the right only");
+        } else {
+            assert_eq!(l[1], 0.0, "second preview on the left only");
+        }
+    }
+    // Never over a non-directional state.
+    let mut r = HapticRenderer::new(&pair());
+    let mut rec = Rec::default();
+    r.on_event(T0, CueState::Uncertain, None, &mut rec).unwrap();
+    r.advance(T0 + 500 * MS, None, Some(T0 + 500 * MS), &mut rec)
+        .unwrap();
+    r.preview(T0 + 500 * MS, 1);
+    r.advance(T0 + 2 * S, None, Some(T0 + 2 * S), &mut rec)
+        .unwrap();
+    assert_eq!(pulses(&rec), ms_pairs(&[(0, 300)]));
+}

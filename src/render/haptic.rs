@@ -9,14 +9,18 @@
 //! that by restarting the pattern only at events. Where a directional pulse
 //! goes is fixed at the pulse's start, so a pulse never slides between motors.
 //! Non-directional states (STOP, UNCERTAIN, FAIL, WAIT) use only places that
-//! are mirror-symmetric, so they cannot point anywhere.
+//! are mirror-symmetric, so they cannot point anywhere. A turn preview (a
+//! prediction sees the heading change by more than 45° 2.5–3.5 s ahead) is
+//! laid over ON and BEAR only.
 
 use std::io;
 
 use super::{Playing, freshness};
 use crate::config::{HapticConfig, HapticLayout};
 use crate::frame::Micros;
+use crate::geom::{iso_of7, yaw_of};
 use crate::guide::CueState;
+use crate::predict::{ModelInput, Path};
 
 /// Largest belt the renderer keeps buffers for.
 pub const MAX_MOTORS: usize = 32;
@@ -133,6 +137,39 @@ pub struct HapticRenderer {
     /// Belt without blending: the motor shown, for switch hysteresis.
     motor: Option<usize>,
     frame: [f32; MAX_MOTORS],
+    /// A turn preview playing: start (on the tick grid) and side.
+    preview: Option<(Micros, i8)>,
+    last_preview: Option<Micros>,
+}
+
+/// Turn preview: 3 × 80 ms on the turn side, at most every 5 s.
+const PREVIEW: [(u32, u32); 3] = [(0, 80), (160, 80), (320, 80)];
+const PREVIEW_LEN_US: Micros = 400_000;
+const PREVIEW_EVERY_US: Micros = 5_000_000;
+/// The predicted heading change 2.5–3.5 s ahead that asks for a preview, degrees.
+const PREVIEW_YAW_DEG: f32 = 45.0;
+
+/// The side (-1 left, +1 right) of a turn coming up: the predicted yaw 2.5 to
+/// 3.5 s ahead, relative to the wearer now, beyond 45°.
+pub fn turn_ahead(input: &ModelInput, path: &Path) -> Option<i8> {
+    let cur = input.observed().last()?;
+    if !(input.dt.is_finite() && input.dt > 0.0) || !cur.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let now = iso_of7(cur).rotation;
+    let mut best: Option<f32> = None;
+    for (k, p) in path.poses().iter().enumerate() {
+        let ahead = (k + 1) as f32 * input.dt;
+        if !(2.5 - 1e-3..=3.5 + 1e-3).contains(&ahead) || !p.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        let yaw = yaw_of(&(now.inverse() * iso_of7(p).rotation)).to_degrees();
+        if yaw.abs() > best.map_or(0.0, f32::abs) {
+            best = Some(yaw);
+        }
+    }
+    let yaw = best?;
+    (yaw.abs() > PREVIEW_YAW_DEG).then_some(if yaw < 0.0 { -1 } else { 1 })
 }
 
 impl HapticRenderer {
@@ -160,6 +197,8 @@ impl HapticRenderer {
             weights: [0.0; MAX_MOTORS],
             motor: None,
             frame: [0.0; MAX_MOTORS],
+            preview: None,
+            last_preview: None,
         }
     }
 
@@ -202,7 +241,29 @@ impl HapticRenderer {
         }
         self.latched = None;
         self.next_tick = t;
+        if !previewable(state) {
+            self.preview = None;
+        }
         Ok(())
+    }
+
+    /// A prediction sees a turn coming on `side`: plays the preview from the
+    /// next tick, in ON and BEAR only (TURN and BACK already say it; the
+    /// non-directional states must not point), at most every 5 s.
+    pub fn preview(&mut self, t_us: Micros, side: i8) {
+        let Some(play) = self.playing else {
+            return;
+        };
+        if !previewable(play.state)
+            || self
+                .last_preview
+                .is_some_and(|l| t_us.saturating_sub(l) < PREVIEW_EVERY_US)
+        {
+            return;
+        }
+        let start = self.next_tick.max(t_us);
+        self.preview = Some((start, if side < 0 { -1 } else { 1 }));
+        self.last_preview = Some(start);
     }
 
     /// Time has reached `now`; `bearing_deg` is the guide's live bearing and
@@ -248,6 +309,37 @@ impl HapticRenderer {
         let Some(play) = self.playing else {
             return;
         };
+        self.render_pattern(t, play);
+        if let Some((start, side)) = self.preview {
+            if t >= start + PREVIEW_LEN_US {
+                self.preview = None;
+            } else if t >= start {
+                let ph = t - start;
+                let on = PREVIEW
+                    .iter()
+                    .any(|&(a, d)| ph >= a as Micros * 1000 && ph < (a + d) as Micros * 1000);
+                if on {
+                    let g = self.intensity * freshness(t, self.last_input_us);
+                    let m = self.side_motor(side);
+                    self.frame[m] = self.frame[m].max(g.clamp(0.0, 1.0));
+                }
+            }
+        }
+    }
+
+    /// The motor of a side: the pair's actuator, or the belt's nearest to ±90°.
+    fn side_motor(&self, side: i8) -> usize {
+        match self.layout {
+            Layout::Pair => (side > 0) as usize,
+            Layout::Belt(n) => {
+                let k = (90.0 / (360.0 / n as f32)).round() as usize % n;
+                if side > 0 { k } else { (n - k) % n }
+            }
+        }
+    }
+
+    fn render_pattern(&mut self, t: Micros, play: Playing) {
+        let n = self.motors();
         let pat = pattern(play.state, self.on_tick);
         let period = pat.period_ms as Micros * 1000;
         let since = t.saturating_sub(play.since_us);
@@ -341,6 +433,10 @@ impl HapticRenderer {
         self.motor = Some(m);
         self.weights[m] = 1.0;
     }
+}
+
+fn previewable(s: CueState) -> bool {
+    matches!(s, CueState::On | CueState::Bear)
 }
 
 fn wrap_deg(a: f32) -> f32 {

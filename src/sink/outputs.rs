@@ -15,6 +15,7 @@ use crate::frame::{Frame, Micros};
 use crate::guide::{CueEvent, CueState, Guide, HazardView};
 use crate::plot::PlotRecorder;
 use crate::predict::{ModelInput, Path};
+use crate::render::haptic::turn_ahead;
 use crate::render::{AudioOut, AudioRenderer, HapticRenderer, MotorOut, Speaker, SpeechOut};
 use crate::sink::CueSink;
 
@@ -236,6 +237,11 @@ impl CueSink for Outputs {
     ) {
         if let Some(s) = &mut self.events {
             s.on_prediction(t_us, input, path, latency);
+        }
+        if let (Some((r, _)), Some(path), false) = (&mut self.haptic, path, self.paused) {
+            if let Some(side) = turn_ahead(input, path) {
+                r.preview(t_us, side);
+            }
         }
         if let Some(p) = &mut self.plot {
             let us = latency.as_micros().min(u32::MAX as u128) as u32;
