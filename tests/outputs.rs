@@ -272,7 +272,11 @@ fn speech_log_is_one_json_object_per_phrase() {
 
 #[test]
 fn output_and_user_sections_parse_and_name_bad_keys() {
-    let base = fs::read_to_string("firmware-config/default.toml").unwrap();
+    let full = fs::read_to_string("firmware-config/default.toml").unwrap();
+    let cfg = Config::parse(&full, Path::new("default.toml")).unwrap();
+    assert_eq!(cfg.user.verbosity, Verbosity::Normal);
+    // The profile up to its speech and user sections, to add them here.
+    let base = full[..full.find("\n# Text to speech").unwrap()].to_string();
     let cfg = Config::parse(&base, Path::new("default.toml")).unwrap();
     let h = cfg.output.haptic.as_ref().unwrap();
     assert_eq!(h.tick_hz, 100.0);
@@ -301,13 +305,10 @@ fn output_and_user_sections_parse_and_name_bad_keys() {
         let e = Config::parse(&format!("{base}\n{extra}"), Path::new("x.toml")).unwrap_err();
         assert_eq!(e.key, key, "{e}");
     }
-    let bad_pwm = base.replace("intensity = 0.8", "intensity = 0.8\ntick_hz = 5.0");
+    let bad_pwm = base.replace("tick_hz = 100.0", "tick_hz = 5.0");
     let e = Config::parse(&bad_pwm, Path::new("x.toml")).unwrap_err();
     assert_eq!(e.key, "output.haptic.tick_hz", "{e}");
-    let bad_pwm = base.replace(
-        "intensity = 0.8",
-        "intensity = 0.8\n[output.haptic.pwm]\nchannels = [0]",
-    );
+    let bad_pwm = format!("{base}\n[output.haptic.pwm]\nchannels = [0]\n");
     let e = Config::parse(&bad_pwm, Path::new("x.toml")).unwrap_err();
     assert_eq!(e.key, "output.haptic.pwm.channels", "{e}");
 }

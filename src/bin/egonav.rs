@@ -23,6 +23,7 @@ use egonav::predict::fallback::Fallback;
 use egonav::render::speech::Limits;
 use egonav::render::{AudioRenderer, HapticRenderer, Speaker};
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
+use egonav::sink::log::SpeechLog;
 use egonav::sink::pwm::SysfsPwm;
 use egonav::sink::speech::SpeechCommand;
 use egonav::sink::wav::WavWriter;
@@ -171,15 +172,20 @@ fn outputs(
             }
         }
         if let Some(sp) = cfg.output.speech.as_ref().filter(|_| u.speech) {
-            if let Some(cmd) = &sp.command {
-                let tts = SpeechCommand::spawn(cmd, &sp.args)
-                    .map_err(|e| format!("speech: {cmd}: {e}"))?;
-                let limits = Limits {
-                    min_gap_us: (sp.min_gap_s as f64 * 1e6) as u64,
-                    same_gap_us: (sp.same_gap_s as f64 * 1e6) as u64,
-                };
-                out = out.with_speech(Speaker::new(u.verbosity, limits), tts);
-            }
+            let limits = Limits {
+                min_gap_us: (sp.min_gap_s as f64 * 1e6) as u64,
+                same_gap_us: (sp.same_gap_s as f64 * 1e6) as u64,
+            };
+            let speaker = Speaker::new(u.verbosity, limits);
+            out = match &sp.command {
+                Some(cmd) => {
+                    let tts = SpeechCommand::spawn(cmd, &sp.args)
+                        .map_err(|e| format!("speech: {cmd}: {e}"))?;
+                    out.with_speech(speaker, tts)
+                }
+                // No program: the phrases are logged on stderr.
+                None => out.with_speech(speaker, SpeechLog::new(io::stderr())),
+            };
         }
     }
     if extras.plot.is_some() {
