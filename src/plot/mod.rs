@@ -198,10 +198,14 @@ impl PlotRecorder {
                 r#"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="{col}" stroke-width="4" stroke-linecap="round"/>"#
             );
         }
+        let mut marks = 0;
         for &(t, st) in &self.events {
             if st != CueState::Stop && st != CueState::Fail && st != CueState::Uncertain {
                 continue;
             }
+            // Alternate label heights so neighbouring markers stay readable.
+            let lift = 8.0 + 14.0 * (marks % 3) as f32;
+            marks += 1;
             if let Some(&(_, p)) = self.poses.iter().rev().find(|(tp, _)| *tp <= t) {
                 let (x, y) = px(p);
                 let _ = writeln!(
@@ -209,7 +213,7 @@ impl PlotRecorder {
                     r#"<circle cx="{x:.1}" cy="{y:.1}" r="6" fill="none" stroke="{}" stroke-width="2"/><text x="{:.1}" y="{:.1}">{} {:.1} s</text>"#,
                     colour(st),
                     x + 8.0,
-                    y - 8.0,
+                    y - lift,
                     st.name(),
                     t as f64 / 1e6
                 );
@@ -259,12 +263,18 @@ impl PlotRecorder {
             top - 4.0,
             max_lat as f64 / 1000.0
         );
-        for &(t, st) in &self.events {
-            let next = self
-                .events
-                .iter()
-                .find(|(te, _)| *te > t)
-                .map_or(t1, |e| e.0);
+        // The guide starts in FAIL before its first event.
+        let first = self.events.first().map_or(t1, |e| e.0);
+        let spans = std::iter::once((t0, CueState::Fail, first)).chain(
+            self.events.iter().enumerate().map(|(i, &(t, st))| {
+                let next = self.events.get(i + 1).map_or(t1, |e| e.0);
+                (t, st, next)
+            }),
+        );
+        for (t, st, next) in spans {
+            if next <= t {
+                continue;
+            }
             let _ = writeln!(
                 s,
                 r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="8" fill="{}"/>"#,
