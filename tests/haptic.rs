@@ -441,7 +441,7 @@ impl Rig {
         let mut t = from;
         while t < to {
             self.frame(t, yaw);
-            if t % (500 * MS) == 0 {
+            if t.is_multiple_of(500 * MS) {
                 self.pred(t, bearing);
             }
             t += 100 * MS;
@@ -482,7 +482,7 @@ fn a_30_degree_turn_between_predictions_moves_the_cue_30_degrees_back() {
     let mut f = t + 100 * MS;
     while f <= 3 * S {
         r.frame(f, 30.0);
-        if f % (500 * MS) == 0 {
+        if f.is_multiple_of(500 * MS) {
             r.pred(f, 30.0);
         }
         f += 10 * MS;

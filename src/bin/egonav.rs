@@ -163,13 +163,13 @@ fn outputs(
         out = out.with_audio(AudioRenderer::new(rate, volume * u.intensity), wav);
     }
     if mode == Mode::Live {
-        if let Some(h) = cfg.output.haptic.as_ref().filter(|_| u.haptic) {
-            if let Some(pwm) = &h.pwm {
-                let dev = SysfsPwm::open(pwm).map_err(|e| format!("haptics: {e}"))?;
-                let mut r = HapticRenderer::new(h);
-                r.set_intensity(h.intensity * u.intensity);
-                out = out.with_haptic(r, dev);
-            }
+        if let Some(h) = cfg.output.haptic.as_ref().filter(|_| u.haptic)
+            && let Some(pwm) = &h.pwm
+        {
+            let dev = SysfsPwm::open(pwm).map_err(|e| format!("haptics: {e}"))?;
+            let mut r = HapticRenderer::new(h);
+            r.set_intensity(h.intensity * u.intensity);
+            out = out.with_haptic(r, dev);
         }
         if let Some(sp) = cfg.output.speech.as_ref().filter(|_| u.speech) {
             let limits = Limits {

@@ -153,7 +153,7 @@ const PREVIEW_YAW_DEG: f32 = 45.0;
 /// 3.5 s ahead, relative to the wearer now, beyond 45°.
 pub fn turn_ahead(input: &ModelInput, path: &Path) -> Option<i8> {
     let cur = input.observed().last()?;
-    if !(input.dt.is_finite() && input.dt > 0.0) || !cur.iter().all(|v| v.is_finite()) {
+    if !input.dt.is_finite() || input.dt <= 0.0 || !cur.iter().all(|v| v.is_finite()) {
         return None;
     }
     let now = iso_of7(cur).rotation;

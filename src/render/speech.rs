@@ -161,10 +161,8 @@ impl Speaker {
             return Ok(());
         };
         let mut at = p.due_us;
-        if !p.interrupt {
-            if let Some((t, _)) = self.last {
-                at = at.max(t.saturating_add(self.limits.min_gap_us));
-            }
+        if let (false, Some((t, _))) = (p.interrupt, self.last) {
+            at = at.max(t.saturating_add(self.limits.min_gap_us));
         }
         if now < at {
             return Ok(());

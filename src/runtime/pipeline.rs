@@ -148,10 +148,11 @@ impl<S: CueSink> Pipeline<S> {
     /// Lets the sink's renderers play on to `now` (the frame clock, so a
     /// replay renders the same patterns whatever its pace).
     fn render(&mut self, now: Micros) {
-        if self.sink_error.is_none() {
-            if let Err(e) = self.sink.advance(now, &self.guide) {
-                self.sink_error = Some(e);
-            }
+        if self.sink_error.is_some() {
+            return;
+        }
+        if let Err(e) = self.sink.advance(now, &self.guide) {
+            self.sink_error = Some(e);
         }
     }
 

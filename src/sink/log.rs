@@ -73,10 +73,7 @@ impl<W: Write> SpeechOut for SpeechLog<W> {
         self.w.write_all(b"{\"t\":")?;
         write_t(&mut self.w, t_us)?;
         // Phrases are the renderer's own constants: no quoting needed.
-        write!(
-            self.w,
-            ",\"say\":\"{phrase}\",\"interrupt\":{interrupt}}}\n"
-        )
+        writeln!(self.w, ",\"say\":\"{phrase}\",\"interrupt\":{interrupt}}}")
     }
     fn flush(&mut self) -> io::Result<()> {
         self.w.flush()

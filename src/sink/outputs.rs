@@ -238,10 +238,10 @@ impl CueSink for Outputs {
         if let Some(s) = &mut self.events {
             s.on_prediction(t_us, input, path, latency);
         }
-        if let (Some((r, _)), Some(path), false) = (&mut self.haptic, path, self.paused) {
-            if let Some(side) = turn_ahead(input, path) {
-                r.preview(t_us, side);
-            }
+        if let (Some((r, _)), Some(path), false) = (&mut self.haptic, path, self.paused)
+            && let Some(side) = turn_ahead(input, path)
+        {
+            r.preview(t_us, side);
         }
         if let Some(p) = &mut self.plot {
             let us = latency.as_micros().min(u32::MAX as u128) as u32;
