@@ -332,6 +332,7 @@ fn replay_prints_counts_and_hazard_to_stop_and_writes_wav_and_svg() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains("STOP      entered"), "{err}");
         assert!(err.contains("hazard to STOP: STOP at"), "{err}");
+        assert!(err.contains("cue events per state: FAIL"), "{err}");
         assert!(err.contains("after the hazard came into view"), "{err}");
         let bytes = fs::read(&wav).unwrap();
         assert_eq!(&bytes[0..4], b"RIFF");
@@ -343,5 +344,33 @@ fn replay_prints_counts_and_hazard_to_stop_and_writes_wav_and_svg() {
         assert!(text.matches("<polyline").count() >= 30, "{rec}");
         assert!(text.contains("STOP "), "{rec}");
         assert!(text.contains("latency per prediction"), "{rec}");
+    }
+}
+
+#[test]
+fn speech_command_gets_each_phrase_on_its_own_thread() {
+    use egonav::sink::speech::SpeechCommand;
+    let dir = tempfile::tempdir().unwrap();
+    let said = dir.path().join("said.txt");
+    // The phrase arrives as the last argument: `$0` of the shell's script.
+    let script = format!("echo \"$0\" >> '{}'", said.display());
+    let mut tts = SpeechCommand::spawn("sh", &["-c".to_string(), script]).unwrap();
+    tts.say(0, "turn left", false).unwrap();
+    tts.say(S, "stop", true).unwrap();
+    drop(tts); // joins the thread after the last utterance
+    let text = fs::read_to_string(&said).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines.contains(&"stop"), "{text:?}");
+    // "turn left" may have been cut off by the interrupting STOP, never reordered after it.
+    assert_eq!(lines.last(), Some(&"stop"), "{text:?}");
+}
+
+#[test]
+fn a_missing_speech_command_is_not_an_error_for_the_caller() {
+    use egonav::sink::speech::SpeechCommand;
+    let mut tts = SpeechCommand::spawn("/nonexistent/espeak-ng", &[]).unwrap();
+    // The predict thread must carry on: every call succeeds (a full queue drops).
+    for k in 0..100 {
+        tts.say(k * S, "stop", true).unwrap();
     }
 }

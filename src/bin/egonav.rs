@@ -188,6 +188,19 @@ fn outputs(
             };
         }
     }
+    if mode != Mode::Live
+        && let Some(sp) = cfg.output.speech.as_ref().filter(|_| u.speech)
+    {
+        // A replay says nothing aloud; the summary lists what would have been said.
+        let limits = Limits {
+            min_gap_us: (sp.min_gap_s as f64 * 1e6) as u64,
+            same_gap_us: (sp.same_gap_s as f64 * 1e6) as u64,
+        };
+        out = out.with_speech(
+            Speaker::new(u.verbosity, limits),
+            SpeechLog::new(io::sink()),
+        );
+    }
     if extras.plot.is_some() {
         // Two hours of walk; beyond that the picture keeps the first two.
         out = out.with_plot(PlotRecorder::with_capacity_s(7200));

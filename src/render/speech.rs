@@ -156,16 +156,23 @@ impl Speaker {
     }
 
     /// Says the waiting phrase once its time and the rate limits allow.
-    pub fn advance(&mut self, now: Micros, out: &mut dyn SpeechOut) -> io::Result<()> {
+
+    /// Says the waiting phrase once its time and the rate limits allow;
+    /// returns what was said.
+    pub fn advance(
+        &mut self,
+        now: Micros,
+        out: &mut dyn SpeechOut,
+    ) -> io::Result<Option<(Micros, &'static str)>> {
         let Some(p) = self.pending else {
-            return Ok(());
+            return Ok(None);
         };
         let mut at = p.due_us;
         if let (false, Some((t, _))) = (p.interrupt, self.last) {
             at = at.max(t.saturating_add(self.limits.min_gap_us));
         }
         if now < at {
-            return Ok(());
+            return Ok(None);
         }
         self.pending = None;
         let recent = self
@@ -174,7 +181,7 @@ impl Speaker {
             .find(|(m, _)| *m == p.phrase)
             .is_some_and(|&(_, t)| at < t.saturating_add(self.limits.same_gap_us));
         if recent && !p.interrupt && !p.asked {
-            return Ok(());
+            return Ok(None);
         }
         out.say(at, p.phrase, p.interrupt)?;
         self.last = Some((at, p.phrase));
@@ -189,6 +196,6 @@ impl Speaker {
             }
             let _ = self.said.push((p.phrase, at));
         }
-        Ok(())
+        Ok(Some((at, p.phrase)))
     }
 }

@@ -21,6 +21,8 @@ use crate::sink::CueSink;
 
 /// STOP records kept for the summary.
 const STOPS: usize = 64;
+/// Phrases kept for the summary.
+const PHRASES: usize = 64;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StopRecord {
@@ -44,11 +46,14 @@ pub struct OutputSummary {
     pub entries: [u32; 8],
     pub stops: heapless::Vec<StopRecord, STOPS>,
     pub stops_dropped: u32,
+    /// What speech said, and when.
+    pub phrases: heapless::Vec<(Micros, &'static str), PHRASES>,
+    pub phrases_dropped: u32,
 }
 
 impl fmt::Display for OutputSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "cue entries:")?;
+        write!(f, "cue events per state:")?;
         for (i, s) in CueState::ALL.iter().enumerate() {
             write!(f, " {} {}", s.name(), self.entries[i])?;
         }
@@ -77,6 +82,13 @@ impl fmt::Display for OutputSummary {
         }
         if self.stops_dropped > 0 {
             writeln!(f, "  ({} more STOPs not listed)", self.stops_dropped)?;
+        }
+        if !self.phrases.is_empty() {
+            write!(f, "speech ({} phrases):", self.phrases.len())?;
+            for (t, p) in &self.phrases {
+                write!(f, " {:.3} s \"{p}\";", *t as f64 / 1e6)?;
+            }
+            writeln!(f)?;
         }
         Ok(())
     }
@@ -213,8 +225,11 @@ impl CueSink for Outputs {
         if let Some((r, out)) = &mut self.audio {
             r.advance(now, bearing, last, out.as_mut())?;
         }
-        if let Some((s, out)) = &mut self.speech {
-            s.advance(now, out.as_mut())?;
+        if let Some((s, out)) = &mut self.speech
+            && let Some(said) = s.advance(now, out.as_mut())?
+            && self.summary.phrases.push(said).is_err()
+        {
+            self.summary.phrases_dropped += 1;
         }
         Ok(())
     }
