@@ -586,3 +586,45 @@ fn turn_preview_is_three_80_ms_pulses_on_the_turn_side_at_most_every_5_s() {
         .unwrap();
     assert_eq!(pulses(&rec), ms_pairs(&[(0, 300)]));
 }
+
+#[test]
+fn a_clock_jump_renders_at_most_ten_seconds_of_ticks() {
+    let mut r = HapticRenderer::new(&pair());
+    let mut rec = Rec::default();
+    r.on_event(T0, CueState::Stop, None, &mut rec).unwrap();
+    r.advance(T0 + 3600 * S, None, Some(T0 + 3600 * S), &mut rec)
+        .unwrap();
+    assert!(rec.frames.len() <= 1001, "{} frames", rec.frames.len());
+    // Still on the pattern's grid: the last frame is the jump's own time.
+    assert_eq!(rec.frames.last().unwrap().0, T0 + 3600 * S);
+    assert_eq!(pulses(&rec).first().map(|p| p.0 % S), Some(0));
+}
+
+#[test]
+fn no_flapping_on_the_motors_when_the_bearing_dithers_around_20() {
+    let mut r = Rig::new(&pair());
+    r.walk(0, S, 0.0, 0.0);
+    let mut t = S;
+    let mut k = 0;
+    while t < 12 * S {
+        r.frame(t, 0.0);
+        if t.is_multiple_of(500 * MS) {
+            k += 1;
+            r.pred(t, if k % 2 == 0 { 18.0 } else { 22.0 });
+        }
+        t += 100 * MS;
+    }
+    let changes: Vec<_> = r.log.iter().filter(|e| e.0 > S).collect();
+    assert!(changes.len() <= 1, "{changes:?}");
+    // Whatever zone it settled in, the pulses come on a regular 1 s beat.
+    let on: Vec<u64> = r
+        .rec
+        .frames
+        .windows(2)
+        .filter(|w| w[0].1.iter().all(|&v| v == 0.0) && w[1].1.iter().any(|&v| v > 0.0))
+        .map(|w| w[1].0)
+        .collect();
+    for w in on.windows(2) {
+        assert_eq!(w[1] - w[0], S, "{on:?}");
+    }
+}

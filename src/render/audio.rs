@@ -136,6 +136,9 @@ pub struct AudioRenderer {
     origin: Option<Micros>,
     /// Samples rendered so far.
     done: u64,
+    /// Timeline samples never written, over clock jumps (the file's k-th
+    /// sample is timeline sample k + skipped).
+    skipped: u64,
     buf: Box<[i16]>,
 }
 
@@ -154,12 +157,18 @@ impl AudioRenderer {
             last_input_us: None,
             origin: None,
             done: 0,
+            skipped: 0,
             buf: vec![0i16; 2 * BLOCK].into_boxed_slice(),
         }
     }
 
     pub fn sample_rate(&self) -> u32 {
         self.rate
+    }
+
+    /// Samples left out of the output over clock jumps.
+    pub fn skipped_samples(&self) -> u64 {
+        self.skipped
     }
 
     /// Frame-clock time of the first sample (None before any call).
@@ -216,6 +225,14 @@ impl AudioRenderer {
     }
 
     fn render_to(&mut self, end: u64, out: &mut dyn AudioOut) -> io::Result<()> {
+        // A clock jump must not write hours of sound in one call: beyond 10 s
+        // behind, the file skips ahead (and from then on runs late by the skip).
+        let max = 10 * self.rate as u64;
+        if end.saturating_sub(self.done) > max {
+            let skip = end - self.done - max;
+            self.done += skip;
+            self.skipped += skip;
+        }
         while self.done < end {
             let k = ((end - self.done) as usize).min(BLOCK);
             for i in 0..k {

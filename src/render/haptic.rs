@@ -25,6 +25,9 @@ use crate::predict::{ModelInput, Path};
 /// Largest belt the renderer keeps buffers for.
 pub const MAX_MOTORS: usize = 32;
 
+/// Most time one call renders; older ticks of a clock jump are skipped.
+const MAX_CATCHUP_US: Micros = 10_000_000;
+
 /// Where one pulse is felt.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Place {
@@ -287,6 +290,13 @@ impl HapticRenderer {
 
     /// Renders every tick before `until` (or at it, if `inclusive`).
     fn run(&mut self, until: Micros, inclusive: bool, out: &mut dyn MotorOut) -> io::Result<()> {
+        // A clock jump (hours between two calls) must not make one call spin:
+        // skip to the last `MAX_CATCHUP_US` on the same grid.
+        let behind = until.saturating_sub(self.next_tick);
+        if behind > MAX_CATCHUP_US {
+            let skip = (behind - MAX_CATCHUP_US) / self.tick_us * self.tick_us;
+            self.next_tick = self.next_tick.saturating_add(skip);
+        }
         while self.next_tick < until || (inclusive && self.next_tick == until) {
             let t = self.next_tick;
             let n = self.motors();
