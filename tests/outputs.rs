@@ -374,3 +374,29 @@ fn a_missing_speech_command_is_not_an_error_for_the_caller() {
         tts.say(k * S, "stop", true).unwrap();
     }
 }
+
+#[test]
+fn pipe_player_streams_the_samples_to_its_program() {
+    use egonav::render::AudioOut;
+    use egonav::sink::player::PipePlayer;
+    let dir = tempfile::tempdir().unwrap();
+    let pcm = dir.path().join("out.pcm");
+    let argv = vec![
+        "sh".to_string(),
+        "-c".to_string(),
+        format!("cat > '{}'", pcm.display()),
+    ];
+    let mut p = PipePlayer::spawn(&argv).unwrap();
+    let samples: Vec<i16> = (0..2000).map(|i| (i * 7 - 5000) as i16).collect();
+    p.write(&samples).unwrap();
+    let dropped = p.dropped();
+    drop(p);
+    assert_eq!(dropped, 0);
+    let bytes = fs::read(&pcm).unwrap();
+    let got: Vec<i16> = bytes
+        .chunks_exact(2)
+        .map(|c| i16::from_le_bytes([c[0], c[1]]))
+        .collect();
+    assert_eq!(got, samples);
+    assert!(PipePlayer::spawn(&[]).is_err());
+}

@@ -24,6 +24,7 @@ use egonav::render::speech::Limits;
 use egonav::render::{AudioRenderer, HapticRenderer, Speaker};
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
 use egonav::sink::log::SpeechLog;
+use egonav::sink::player::PipePlayer;
 use egonav::sink::pwm::SysfsPwm;
 use egonav::sink::speech::SpeechCommand;
 use egonav::sink::wav::WavWriter;
@@ -163,6 +164,15 @@ fn outputs(
         out = out.with_audio(AudioRenderer::new(rate, volume * u.intensity), wav);
     }
     if mode == Mode::Live {
+        if let Some(a) = cfg.output.audio.as_ref().filter(|_| u.audio)
+            && let Some(argv) = &a.player
+        {
+            let dev = PipePlayer::spawn(argv).map_err(|e| format!("audio: {e}"))?;
+            out = out.with_audio(
+                AudioRenderer::new(a.sample_rate, a.volume * u.intensity),
+                dev,
+            );
+        }
         if let Some(h) = cfg.output.haptic.as_ref().filter(|_| u.haptic)
             && let Some(pwm) = &h.pwm
         {

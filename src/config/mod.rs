@@ -153,6 +153,10 @@ pub struct AudioConfig {
     /// Overall volume in [0, 1].
     #[serde(default = "one")]
     pub volume: f32,
+    /// Live runs: a program playing raw 16-bit stereo PCM from stdin, with its
+    /// arguments (e.g. `["aplay", "-q", "-t", "raw", "-f", "S16_LE", "-c", "2", "-r", "16000"]`).
+    #[serde(default)]
+    pub player: Option<Vec<String>>,
 }
 
 /// Text to speech: a command run per phrase on its own thread, or a log.
@@ -360,6 +364,15 @@ impl Config {
             let au = |r: Result<(), Invalid>| r.map_err(|i| ("output.audio", i));
             au(in_range("sample_rate", a.sample_rate, 8000, 192_000))?;
             au(in_range("volume", a.volume, 0.0, 1.0))?;
+            if a.player
+                .as_ref()
+                .is_some_and(|p| p.is_empty() || p[0].trim().is_empty())
+            {
+                return Err((
+                    "output.audio",
+                    Invalid::new("player", "must name a program, or be left out"),
+                ));
+            }
         }
         if let Some(sp) = &self.output.speech {
             let spk = |r: Result<(), Invalid>| r.map_err(|i| ("output.speech", i));

@@ -14,6 +14,7 @@
 
 pub mod log;
 pub mod outputs;
+pub mod player;
 pub mod pwm;
 pub mod speech;
 pub mod wav;
