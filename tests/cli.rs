@@ -22,10 +22,9 @@ fn replay_of_a_shipped_recording_prints_cues_and_summaries() {
     assert!(err.contains("cue timeline"), "{err}");
     assert!(err.contains("predict+cues per pred"), "{err}");
     assert!(err.contains("deadline:"), "{err}");
-    assert!(
-        err.contains("constant velocity"),
-        "the fallback must be announced: {err}"
-    );
+    // The default profile names the shipped int8 model, and the runtime says how it fared.
+    assert!(err.contains("predictor cxa-int8"), "{err}");
+    assert!(err.contains("predictions by the model"), "{err}");
     let out = String::from_utf8(o.stdout).unwrap();
     assert!(out.lines().count() > 2, "{out}");
     assert!(
