@@ -119,3 +119,19 @@ fn model_path_is_resolved_against_the_project_root() {
         .unwrap();
     assert_eq!(p, Path::new("/opt/egonav/models/cxa-int8.egm"));
 }
+
+#[test]
+fn audio_device_is_checked_and_player_still_loads() {
+    const AUDIO: &str = include_str!("../firmware-config/audio.toml");
+    let with = |extra: &str| AUDIO.replace("volume = 0.7", &format!("volume = 0.7\n{extra}"));
+    let a = parse(&with("device = \"plughw:CARD=Device\"")).unwrap();
+    let audio = a.output.audio.unwrap();
+    assert_eq!(audio.device.as_deref(), Some("plughw:CARD=Device"));
+    assert_eq!(audio.player, None);
+    let both = parse(&with("device = \"default\"\nplayer = [\"aplay\"]")).unwrap();
+    assert!(both.output.audio.unwrap().player.is_some());
+    for bad in ["\"\"", "\" default\"", "\"a\\u0000b\"", "\"a\\nb\""] {
+        let e = err_of(&with(&format!("device = {bad}")));
+        assert!(e.contains("`output.audio.device`"), "{bad}: {e}");
+    }
+}

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 
-use egonav::config::Config;
+use egonav::config::{AudioConfig, Config};
 use egonav::frame::codec::RecordingReader;
 use egonav::frame::validate::Validator;
 use egonav::frame::{Frame, TrackState, WearerPose};
@@ -23,6 +23,8 @@ use egonav::predict::fallback::Fallback;
 use egonav::render::speech::Limits;
 use egonav::render::{AudioRenderer, HapticRenderer, Speaker};
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
+#[cfg(feature = "alsa")]
+use egonav::sink::alsa::AlsaSink;
 use egonav::sink::log::SpeechLog;
 use egonav::sink::player::PipePlayer;
 use egonav::sink::pwm::SysfsPwm;
@@ -164,14 +166,8 @@ fn outputs(
         out = out.with_audio(AudioRenderer::new(rate, volume * u.intensity), wav);
     }
     if mode == Mode::Live {
-        if let Some(a) = cfg.output.audio.as_ref().filter(|_| u.audio)
-            && let Some(argv) = &a.player
-        {
-            let dev = PipePlayer::spawn(argv).map_err(|e| format!("audio: {e}"))?;
-            out = out.with_audio(
-                AudioRenderer::new(a.sample_rate, a.volume * u.intensity),
-                dev,
-            );
+        if let Some(a) = cfg.output.audio.as_ref().filter(|_| u.audio) {
+            out = live_audio(out, a, a.volume * u.intensity)?;
         }
         if let Some(h) = cfg.output.haptic.as_ref().filter(|_| u.haptic)
             && let Some(pwm) = &h.pwm
@@ -216,6 +212,41 @@ fn outputs(
         out = out.with_plot(PlotRecorder::with_capacity_s(7200));
     }
     Ok(out)
+}
+
+/// Live sound: the ALSA device when the build has the `alsa` feature and the
+/// config names one (a device that cannot be opened is one line, and the run
+/// goes on without sound), else the player program, else none.
+fn live_audio(out: Outputs, a: &AudioConfig, volume: f32) -> Result<Outputs, String> {
+    let renderer = AudioRenderer::new(a.sample_rate, volume);
+    #[cfg(feature = "alsa")]
+    if let Some(d) = &a.device {
+        return Ok(match AlsaSink::open(d, a.sample_rate) {
+            Ok(dev) => out.with_audio(renderer, dev),
+            Err(e) => {
+                eprintln!("egonav: audio: {e}; running without sound");
+                out
+            }
+        });
+    }
+    #[cfg(not(feature = "alsa"))]
+    if a.device.is_some() {
+        eprintln!(
+            "egonav: audio: `[output.audio] device` needs a build with the `alsa` feature; {}",
+            if a.player.is_some() {
+                "playing through `player`"
+            } else {
+                "running without sound"
+            }
+        );
+    }
+    match &a.player {
+        Some(argv) => {
+            let dev = PipePlayer::spawn(argv).map_err(|e| format!("audio: {e}"))?;
+            Ok(out.with_audio(renderer, dev))
+        }
+        None => Ok(out),
+    }
 }
 
 fn go(

@@ -157,6 +157,10 @@ pub struct AudioConfig {
     /// arguments (e.g. `["aplay", "-q", "-t", "raw", "-f", "S16_LE", "-c", "2", "-r", "16000"]`).
     #[serde(default)]
     pub player: Option<Vec<String>>,
+    /// Live runs, builds with the `alsa` feature: the ALSA PCM device to play
+    /// on (e.g. `"default"`, `"plughw:CARD=Device"`); used instead of `player`.
+    #[serde(default)]
+    pub device: Option<String>,
 }
 
 /// Text to speech: a command run per phrase on its own thread, or a log.
@@ -371,6 +375,23 @@ impl Config {
                 return Err((
                     "output.audio",
                     Invalid::new("player", "must name a program, or be left out"),
+                ));
+            }
+            if let Some(d) = &a.device
+                && (d.trim().is_empty()
+                    || d.trim() != d
+                    || d.len() > 256
+                    || d.chars().any(char::is_control))
+            {
+                return Err((
+                    "output.audio",
+                    Invalid::new(
+                        "device",
+                        format!(
+                            "must be an ALSA device name (1 to 256 characters, no control \
+                             characters or surrounding spaces), or be left out; got {d:?}"
+                        ),
+                    ),
                 ));
             }
         }

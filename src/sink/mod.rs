@@ -10,8 +10,11 @@
 //! guide's live (world-stable) bearing, and `on_frame` / `on_prediction` let
 //! a sink draw the walk. All default to nothing, so a plain log ignores them.
 //! `Outputs` plays events on haptics, audio and speech (`outputs.rs`); the
-//! hardware and file ends are `pwm`, `wav`, `speech` and `log`.
+//! hardware and file ends are `pwm`, `wav`, `speech`, `log`, the `player`
+//! pipe and (feature `alsa`) the `alsa` sound device.
 
+#[cfg(feature = "alsa")]
+pub mod alsa;
 pub mod log;
 pub mod outputs;
 pub mod player;

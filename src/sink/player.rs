@@ -18,13 +18,29 @@ use crossbeam_channel::{Sender, TrySendError};
 use crate::render::AudioOut;
 
 /// Interleaved samples per message (256 stereo frames, 16 ms at 16 kHz).
-const CHUNK: usize = 512;
+pub(super) const CHUNK: usize = 512;
 /// Messages queued: about 0.5 s at 16 kHz.
-const QUEUE: usize = 32;
+pub(super) const QUEUE: usize = 32;
 
-struct Chunk {
-    len: usize,
-    s: [i16; CHUNK],
+/// One fixed-size block of interleaved samples (also the ALSA sink's message).
+pub(super) struct Chunk {
+    pub(super) len: usize,
+    pub(super) s: [i16; CHUNK],
+}
+
+/// Copies `stereo` into blocks and queues them without waiting; a block that
+/// finds the queue full (or the feeding thread gone) is dropped and counted.
+pub(super) fn queue_blocks(tx: &Sender<Chunk>, stereo: &[i16], dropped: &AtomicU64) {
+    for part in stereo.chunks(CHUNK) {
+        let mut c = Chunk {
+            len: part.len(),
+            s: [0; CHUNK],
+        };
+        c.s[..part.len()].copy_from_slice(part);
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(c) {
+            dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
 }
 
 pub struct PipePlayer {
@@ -77,18 +93,8 @@ impl PipePlayer {
 
 impl AudioOut for PipePlayer {
     fn write(&mut self, stereo: &[i16]) -> io::Result<()> {
-        let Some(tx) = &self.tx else {
-            return Ok(());
-        };
-        for part in stereo.chunks(CHUNK) {
-            let mut c = Chunk {
-                len: part.len(),
-                s: [0; CHUNK],
-            };
-            c.s[..part.len()].copy_from_slice(part);
-            if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(c) {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
-            }
+        if let Some(tx) = &self.tx {
+            queue_blocks(tx, stereo, &self.dropped);
         }
         Ok(())
     }
