@@ -8,7 +8,9 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
+
+use crate::window::interp::interpolate;
 
 use crate::frame::validate::Quality;
 use crate::frame::{Frame, KEYPOINTS, Scene, SceneMap, TrackState};
@@ -132,42 +134,9 @@ pub struct SampleBuilder {
     pub stats: BuildStats,
 }
 
+/// The window's own pose rules, so samples and the runtime agree to the bit.
 fn finite_pose(frame: &Frame) -> Option<Isometry3<f64>> {
-    let p = &frame.pose;
-    let finite = p
-        .position
-        .iter()
-        .chain(&p.orientation)
-        .all(|v| v.is_finite());
-    let n2: f32 = p.orientation.iter().map(|v| v * v).sum();
-    if !(finite && n2 > 1e-12 && n2.is_finite()) {
-        return None;
-    }
-    let iso = geom::iso_of(p).cast::<f64>();
-    let q = UnitQuaternion::new_normalize(iso.rotation.into_inner());
-    Some(Isometry3::from_parts(iso.translation, q))
-}
-
-fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, alpha: f64) -> Isometry3<f64> {
-    let alpha = if alpha.is_finite() {
-        alpha.clamp(0.0, 1.0)
-    } else {
-        1.0
-    };
-    let pa = a.translation.vector;
-    let p = pa + (b.translation.vector - pa) * alpha;
-    let qa = a.rotation.as_ref();
-    let qb = if qa.coords.dot(&b.rotation.as_ref().coords) < 0.0 {
-        -*b.rotation.as_ref()
-    } else {
-        *b.rotation.as_ref()
-    };
-    let qb = UnitQuaternion::new_unchecked(qb);
-    let q = a.rotation.try_slerp(&qb, alpha, 1e-12).unwrap_or_else(|| {
-        let c: Quaternion<f64> = qa * (1.0 - alpha) + qb.as_ref() * alpha;
-        UnitQuaternion::new_normalize(c)
-    });
-    Isometry3::from_parts(Translation3::from(p), q)
+    crate::window::interp::finite_pose(&frame.pose)
 }
 
 fn relative(origin_inv: &Isometry3<f64>, pose: &Isometry3<f64>) -> Pose7 {

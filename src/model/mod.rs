@@ -79,6 +79,27 @@ pub struct ModelFile {
     pub provenance: String,
 }
 
+/// Symmetric int8 per row of a `[rows][cols]` matrix: values in [-127, 127]
+/// and one scale per row (`w ≈ q · scale`; an all-zero row has scale 0).
+pub fn quantize_rows(data: &[f32], rows: usize, cols: usize) -> (Vec<i8>, Vec<f32>) {
+    let mut q = vec![0i8; rows * cols];
+    let mut scales = vec![0f32; rows];
+    for r in 0..rows {
+        let row = &data[r * cols..(r + 1) * cols];
+        let amax = row.iter().fold(0f32, |a, v| a.max(v.abs()));
+        let s = if amax > 0.0 { amax / 127.0 } else { 0.0 };
+        scales[r] = s;
+        for c in 0..cols {
+            q[r * cols + c] = if s > 0.0 {
+                (row[c] / s).round().clamp(-127.0, 127.0) as i8
+            } else {
+                0
+            };
+        }
+    }
+    (q, scales)
+}
+
 /// A model file that cannot be used: which file, and what is wrong.
 #[derive(Debug)]
 pub struct ModelError {
@@ -262,21 +283,7 @@ impl ModelFile {
             }
             if let Tensor::F32 { shape, data } = t {
                 let (rows, cols) = (shape[0] as usize, shape[1] as usize);
-                let mut q = vec![0i8; rows * cols];
-                let mut scales = vec![0f32; rows];
-                for r in 0..rows {
-                    let row = &data[r * cols..(r + 1) * cols];
-                    let amax = row.iter().fold(0f32, |a, v| a.max(v.abs()));
-                    let s = if amax > 0.0 { amax / 127.0 } else { 0.0 };
-                    scales[r] = s;
-                    for c in 0..cols {
-                        q[r * cols + c] = if s > 0.0 {
-                            (row[c] / s).round().clamp(-127.0, 127.0) as i8
-                        } else {
-                            0
-                        };
-                    }
-                }
+                let (q, scales) = quantize_rows(data, rows, cols);
                 *t = Tensor::I8 {
                     rows: rows as u32,
                     cols: cols as u32,

@@ -10,7 +10,7 @@ use crate::geom;
 
 /// The frame's camera-to-world pose, or None when it cannot be trusted as a
 /// number (non-finite, or a quaternion too short to normalise).
-pub(super) fn finite_pose(p: &WearerPose) -> Option<Isometry3<f64>> {
+pub(crate) fn finite_pose(p: &WearerPose) -> Option<Isometry3<f64>> {
     let finite = p
         .position
         .iter()
@@ -28,7 +28,7 @@ pub(super) fn finite_pose(p: &WearerPose) -> Option<Isometry3<f64>> {
 
 /// The pose a fraction `alpha` ∈ [0, 1] of the way from `a` to `b`: linear in
 /// position, slerp in orientation along the shorter arc.
-pub(super) fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, alpha: f64) -> Isometry3<f64> {
+pub(crate) fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, alpha: f64) -> Isometry3<f64> {
     let alpha = if alpha.is_finite() {
         alpha.clamp(0.0, 1.0)
     } else {

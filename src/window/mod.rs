@@ -32,7 +32,7 @@
 //! buffers only.
 
 mod build;
-mod interp;
+pub(crate) mod interp;
 
 use nalgebra::Isometry3;
 use serde::Deserialize;

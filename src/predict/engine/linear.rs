@@ -64,20 +64,10 @@ impl Linear {
                 }
             }
             (Tensor::F32 { data, .. }, true) => {
+                let (q, scales) = crate::model::quantize_rows(data, rows, cols);
                 let mut p = vec![0i8; rows * k_pad];
-                let mut scales = vec![0f32; rows];
                 for r in 0..rows {
-                    let row = &data[r * cols..(r + 1) * cols];
-                    let amax = row.iter().fold(0f32, |a, v| a.max(v.abs()));
-                    let s = if amax > 0.0 { amax / 127.0 } else { 0.0 };
-                    scales[r] = s;
-                    for c in 0..cols {
-                        p[r * k_pad + c] = if s > 0.0 {
-                            (row[c] / s).round().clamp(-127.0, 127.0) as i8
-                        } else {
-                            0
-                        };
-                    }
+                    p[r * k_pad..r * k_pad + cols].copy_from_slice(&q[r * cols..(r + 1) * cols]);
                 }
                 Packed::I8 {
                     w: p.into_boxed_slice(),

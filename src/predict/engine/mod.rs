@@ -18,6 +18,22 @@ use linear::{Linear, Scratch};
 
 const LN_EPS: f32 = 1e-5;
 
+/// The attention scratch of `Buffers`, borrowed field by field so the other
+/// buffers stay usable alongside.
+macro_rules! bufs {
+    ($b:expr) => {
+        Bufs {
+            q: &mut $b.q,
+            k: &mut $b.k,
+            v: &mut $b.v,
+            att: &mut $b.att,
+            proj: &mut $b.proj,
+            scores: &mut $b.scores,
+            s: &mut $b.scratch,
+        }
+    };
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Precision {
     F32,
@@ -399,21 +415,14 @@ impl Engine {
                     },
                     self.heads,
                     d,
-                    Bufs {
-                        q: &mut b.q,
-                        k: &mut b.k,
-                        v: &mut b.v,
-                        att: &mut b.att,
-                        proj: &mut b.proj,
-                        scores: &mut b.scores,
-                        s: &mut b.scratch,
-                    },
+                    bufs!(b),
                 );
                 add(&mut e[..t_obs * d], &b.proj[..t_obs * d]);
                 layer_norm(&e[..t_obs * d], d, &l.ln2, &mut b.h);
                 feed_forward(
                     &k,
-                    l,
+                    &l.ff1,
+                    &l.ff2,
                     &b.h[..t_obs * d],
                     t_obs,
                     &mut b.ff,
@@ -446,15 +455,7 @@ impl Engine {
                             },
                             self.heads,
                             d,
-                            Bufs {
-                                q: &mut b.q,
-                                k: &mut b.k,
-                                v: &mut b.v,
-                                att: &mut b.att,
-                                proj: &mut b.proj,
-                                scores: &mut b.scores,
-                                s: &mut b.scratch,
-                            },
+                            bufs!(b),
                         );
                         add(&mut b.fused[..n], &b.proj[..n]);
                     }
@@ -550,15 +551,7 @@ impl Engine {
                     },
                     self.heads,
                     d,
-                    Bufs {
-                        q: &mut b.q,
-                        k: &mut b.k,
-                        v: &mut b.v,
-                        att: &mut b.att,
-                        proj: &mut b.proj,
-                        scores: &mut b.scores,
-                        s: &mut b.scratch,
-                    },
+                    bufs!(b),
                 );
                 add(&mut b.tok, &b.proj[..d]);
                 // Cross-attention to the fused memory.
@@ -575,19 +568,20 @@ impl Engine {
                     },
                     self.heads,
                     d,
-                    Bufs {
-                        q: &mut b.q,
-                        k: &mut b.k,
-                        v: &mut b.v,
-                        att: &mut b.att,
-                        proj: &mut b.proj,
-                        scores: &mut b.scores,
-                        s: &mut b.scratch,
-                    },
+                    bufs!(b),
                 );
                 add(&mut b.tok, &b.proj[..d]);
                 layer_norm(&b.tok, d, &l.ln3, &mut b.h);
-                feed_forward_dec(&k, l, &b.h[..d], &mut b.ff, &mut b.proj, &mut b.scratch);
+                feed_forward(
+                    &k,
+                    &l.ff1,
+                    &l.ff2,
+                    &b.h[..d],
+                    1,
+                    &mut b.ff,
+                    &mut b.proj,
+                    &mut b.scratch,
+                );
                 add(&mut b.tok, &b.proj[..d]);
             }
             layer_norm(&b.tok, d, &self.dec_ln, &mut b.h);
@@ -719,35 +713,23 @@ fn attention(
     a.o.forward(kern, &b.att[..tq * d], tq, b.proj, b.s);
 }
 
+/// ReLU feed-forward of `t` tokens: `ff2(relu(ff1(x)))` into `out`.
+#[allow(clippy::too_many_arguments)]
 fn feed_forward(
     k: &Kernels,
-    l: &EncLayer,
+    ff1: &Linear,
+    ff2: &Linear,
     x: &[f32],
     t: usize,
     hidden: &mut [f32],
     out: &mut [f32],
     s: &mut Scratch,
 ) {
-    l.ff1.forward(k, x, t, hidden, s);
-    hidden[..t * l.ff1.rows]
+    ff1.forward(k, x, t, hidden, s);
+    hidden[..t * ff1.rows]
         .iter_mut()
         .for_each(|v| *v = v.max(0.0));
-    l.ff2.forward(k, &hidden[..t * l.ff1.rows], t, out, s);
-}
-
-fn feed_forward_dec(
-    k: &Kernels,
-    l: &DecLayer,
-    x: &[f32],
-    hidden: &mut [f32],
-    out: &mut [f32],
-    s: &mut Scratch,
-) {
-    l.ff1.forward(k, x, 1, hidden, s);
-    hidden[..l.ff1.rows]
-        .iter_mut()
-        .for_each(|v| *v = v.max(0.0));
-    l.ff2.forward(k, &hidden[..l.ff1.rows], 1, out, s);
+    ff2.forward(k, &hidden[..t * ff1.rows], t, out, s);
 }
 
 // The window never produces more observed ticks than this; keep the engine in step.
