@@ -56,11 +56,10 @@ fn model(spec: &ModelSpec, seed: u64) -> ModelFile {
     let mut m = ModelFile::random(spec, seed);
     let mut rng = egonav::model::random::SplitMix(seed + 1);
     for (name, t) in m.tensors.iter_mut() {
-        if let Tensor::F32 { data, .. } = t {
-            if name.ends_with(".g") {
+        if let Tensor::F32 { data, .. } = t
+            && name.ends_with(".g") {
                 data.iter_mut().for_each(|v| *v = 1.0 + 0.2 * rng.unit());
             }
-        }
     }
     m.norm_y = Norm {
         mean: vec![0.1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.9],

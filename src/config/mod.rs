@@ -81,16 +81,12 @@ pub struct BoardConfig {
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[derive(Default)]
 pub struct ModelConfig {
     /// Model file, relative to the config file's folder's parent (the project root) when relative.
     pub path: Option<PathBuf>,
 }
 
-impl Default for ModelConfig {
-    fn default() -> Self {
-        ModelConfig { path: None }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]

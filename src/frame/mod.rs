@@ -92,6 +92,8 @@ pub const DEPTH_UNIT_M: f32 = 0.1;
 
 /// Scene semantics or depth for one frame: a precomputed k-dim code, a
 /// low-resolution map for the model's scene encoder, or nothing.
+// Fixed capacity on purpose: boxing the code would allocate per frame.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 pub enum Scene {
     #[default]

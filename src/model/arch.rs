@@ -122,7 +122,7 @@ impl ModelSpec {
         r("dec_layers", self.dec_layers, 1, 12)?;
         r("t_obs", self.t_obs, 2, MAX_OBS as u32)?;
         r("t_pred", self.t_pred, 1, MAX_PRED as u32)?;
-        if self.d_model % self.heads != 0 {
+        if !self.d_model.is_multiple_of(self.heads) {
             return Err(format!(
                 "spec: d_model {} is not a multiple of heads {}",
                 self.d_model, self.heads
@@ -154,8 +154,7 @@ impl ModelSpec {
             t.insert(format!("{name}.g"), vec![d]);
             t.insert(format!("{name}.b"), vec![d]);
         };
-        let attn = |t: &mut BTreeMap<String, Vec<u32>>,
-                    lin: &mut dyn FnMut(&mut BTreeMap<String, Vec<u32>>, &str, u32, u32),
+        let attn = |t: &mut Shapes, lin: &mut dyn FnMut(&mut Shapes, &str, u32, u32),
                     name: &str| {
             for p in ["q", "k", "v", "o"] {
                 lin(t, &format!("{name}.{p}"), d, d);
@@ -225,6 +224,9 @@ impl ModelSpec {
     }
 }
 
+/// Tensor name → shape.
+pub type Shapes = BTreeMap<String, Vec<u32>>;
+
 /// Linear weight matrices.
 pub fn is_matrix(name: &str) -> bool {
     name.ends_with(".w")
@@ -241,5 +243,5 @@ pub fn is_quantised(name: &str) -> bool {
 pub fn sinusoid(pos: usize, i: usize, d: usize) -> f32 {
     let pair = (i / 2) as f32;
     let angle = pos as f32 / 10000f32.powf(2.0 * pair / d as f32);
-    if i % 2 == 0 { angle.sin() } else { angle.cos() }
+    if i.is_multiple_of(2) { angle.sin() } else { angle.cos() }
 }

@@ -155,8 +155,6 @@ impl Speaker {
         }
     }
 
-    /// Says the waiting phrase once its time and the rate limits allow.
-
     /// Says the waiting phrase once its time and the rate limits allow;
     /// returns what was said.
     pub fn advance(

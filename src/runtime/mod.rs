@@ -52,6 +52,8 @@ const KEEP_ERRORS: usize = 5;
 
 pub type ErrorLine = heapless::String<192>;
 
+// Frames travel by value: boxing them would allocate per frame.
+#[allow(clippy::large_enum_variant)]
 enum Msg {
     Frame {
         frame: Frame,

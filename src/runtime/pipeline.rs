@@ -136,11 +136,10 @@ impl<S: CueSink> Pipeline<S> {
     fn drain(&mut self) {
         for ev in self.events.iter() {
             self.stats.cues.on_event(ev.state, ev.t_us);
-            if self.sink_error.is_none() {
-                if let Err(e) = self.sink.emit(ev) {
+            if self.sink_error.is_none()
+                && let Err(e) = self.sink.emit(ev) {
                     self.sink_error = Some(e);
                 }
-            }
         }
         self.events.clear();
     }
@@ -159,11 +158,10 @@ impl<S: CueSink> Pipeline<S> {
     /// Flushes the sink and hands back the statistics, the sink and its first error.
     pub fn finish(mut self) -> (PredictStats, S, Option<io::Error>) {
         self.stats.cues.close(self.last_t);
-        if self.sink_error.is_none() {
-            if let Err(e) = self.sink.flush() {
+        if self.sink_error.is_none()
+            && let Err(e) = self.sink.flush() {
                 self.sink_error = Some(e);
             }
-        }
         (self.stats, self.sink, self.sink_error)
     }
 }

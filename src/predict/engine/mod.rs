@@ -108,6 +108,9 @@ struct Buffers {
     scratch: Scratch,
 }
 
+/// A normalisation as the engine keeps it: (mean, std) per feature.
+type MeanStd = (Box<[f32]>, Box<[f32]>);
+
 pub struct Engine {
     name: &'static str,
     precision: Precision,
@@ -118,8 +121,8 @@ pub struct Engine {
     t_pred: usize,
     code_dim: usize,
     modalities: Vec<Modality>,
-    norm_y: (Box<[f32]>, Box<[f32]>),
-    norms: Vec<(Box<[f32]>, Box<[f32]>)>,
+    norm_y: MeanStd,
+    norms: Vec<MeanStd>,
     streams: Vec<Stream>,
     fuse: Fuse,
     dec_embed: Linear,

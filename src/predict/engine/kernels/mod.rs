@@ -77,7 +77,7 @@ pub fn shapes_ok(
     tokens: usize,
     out_len: usize,
 ) -> bool {
-    k_pad % K_ALIGN == 0
+    k_pad.is_multiple_of(K_ALIGN)
         && w_len >= rows * k_pad
         && x_len >= tokens * k_pad
         && out_len >= tokens * rows
