@@ -72,12 +72,11 @@ fn main() {
     let cfg = Config::load(Path::new("firmware-config/default.toml")).expect("default config");
     let budget_us = (cfg.board.frame_budget_ms * 1000.0) as u64;
     let quick = std::env::args().any(|a| a == "--quick");
+    // Inference runs on the predict thread's core: the last one the profile names.
+    let core = *cfg.board.cores.last().unwrap_or(&0);
+    let pinned = egonav::runtime::pin_to(core);
     let iters = if quick { 20 } else { 200 };
-    println!(
-        "machine: {} cores; kernels detected: {}",
-        std::thread::available_parallelism().map_or(0, |n| n.get()),
-        kernels::detect().name
-    );
+    println!("kernels detected: {}; measuring on core {core} of the profile's {:?} (pinned: {pinned})", kernels::detect().name, cfg.board.cores);
 
     let shipped = cfg.model_path(Path::new("firmware-config/default.toml"));
     if let Some(p) = shipped.filter(|p| p.exists()) {

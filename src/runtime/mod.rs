@@ -323,7 +323,7 @@ fn keep_error(kept: &mut heapless::Vec<ErrorLine, KEEP_ERRORS>, e: &FrameError) 
 }
 
 /// Pins the calling thread to `core`; false when the OS refused.
-fn pin_to(core: usize) -> bool {
+pub fn pin_to(core: usize) -> bool {
     // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against its size.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
