@@ -26,7 +26,8 @@
 //! (default the middle 20 %, about shoulder width at 1.5 m with the default
 //! 120° lens) of the lower half of the depth map. When a semantic map of the
 //! same size is present, its floor cells are skipped, since a pitched chest
-//! camera sees the floor itself closer than 1.5 m at the bottom rows. No
+//! camera sees the floor itself closer than 1.5 m at the bottom rows, and so
+//! are its person cells: people are judged by their time to contact. No
 //! depth, or no return in that region, means unknown: no STOP from it.
 
 use crate::frame::{
@@ -272,7 +273,9 @@ pub(crate) fn free_path_m(depth: &Scene, semantics: &Scene, band: f32) -> Option
             if v == DEPTH_NONE {
                 continue;
             }
-            if floor.is_some_and(|f| f[i] == SemanticClass::Floor as u8) {
+            // People are judged by their looming (time to contact): someone
+            // walked behind at a steady 1.2 m is not an obstacle.
+            if floor.is_some_and(|f| f[i] == SemanticClass::Floor as u8 || f[i] == SemanticClass::Person as u8) {
                 continue;
             }
             nearest = Some(nearest.map_or(v, |n| n.min(v)));
