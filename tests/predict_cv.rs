@@ -95,79 +95,77 @@ fn on_circle(r: f32, omega: f32, t: f32) -> Isometry3<f32> {
     Isometry3::from_parts(Translation3::from(p), geom::yaw_rotation(th))
 }
 
-fn check_circle(r: f32, omega: f32) {
+/// On a turn the fallback does not continue the turn (see `predict::cv`): it
+/// goes straight on with the last step's velocity and holds the orientation.
+fn check_turn_not_continued(r: f32, omega: f32) {
     let obs: Vec<Pose7> = (0..3)
         .map(|i| geom::pose7_of(&on_circle(r, omega, i as f32 * DT)))
         .collect();
     let out = predict(&input_of(&obs, 7)).unwrap();
+    let (a, b) = (geom::iso_of7(&obs[1]), geom::iso_of7(&obs[2]));
+    let step = b.translation.vector - a.translation.vector;
     for (k, p) in out.poses().iter().enumerate() {
-        let truth = on_circle(r, omega, (k + 3) as f32 * DT);
         let got = geom::iso_of7(p);
-        let err = (got.translation.vector - truth.translation.vector).norm();
-        assert!(err < 1e-3, "step {k}: off the circle by {err} m");
-        let dist_to_centre =
-            (got.translation.vector - Vector3::new(r * omega.signum(), 0.0, 0.0)).norm();
-        assert_close(dist_to_centre, r, 1e-3, "radius");
-        assert!(
-            got.rotation.angle_to(&truth.rotation) < 1e-4,
-            "step {k} orientation"
-        );
+        let want = b.translation.vector + step * (k + 1) as f32;
+        let err = (got.translation.vector - want).norm();
+        assert!(err < 1e-4, "step {k}: {err} m off the straight line");
+        assert!(got.rotation.angle_to(&b.rotation) < 1e-5, "step {k}: orientation not held");
     }
+    // And that straight line does leave the circle: the turn really is dropped.
+    let last = geom::iso_of7(&out.poses[6]).translation.vector;
+    let dist_to_centre = (last - Vector3::new(r * omega.signum(), 0.0, 0.0)).norm();
+    assert!(dist_to_centre > r + 0.5, "still on the circle ({dist_to_centre} vs {r})");
 }
 
 #[test]
-fn constant_right_turn_continues_on_the_circle() {
+fn a_right_turn_is_not_continued() {
     // 1.2 m/s on a 4 m radius: 0.3 rad/s.
-    check_circle(4.0, 0.3);
+    check_turn_not_continued(4.0, 0.3);
 }
 
 #[test]
-fn constant_left_turn_continues_on_the_circle() {
-    check_circle(2.5, -0.48);
+fn a_left_turn_is_not_continued() {
+    check_turn_not_continued(2.5, -0.48);
 }
 
 #[test]
 fn relative_input_from_a_moved_start_works() {
-    // The same turn, walked from a rotated and translated world pose, and
-    // observed late in the turn. The window hands over T0⁻¹ Ti; mapped back
-    // with T0 the prediction must match the world truth.
+    // A straight walk from a rotated and translated world pose. The window
+    // hands over T0⁻¹ Ti; mapped back with T0 the prediction must match the
+    // world truth.
     let world = Isometry3::from_parts(
         Translation3::new(3.0, 0.1, -2.0),
         UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 1.0),
     );
-    let (r, omega, t_start) = (4.0, 0.3, 2.0);
-    let at = |t: f32| world * on_circle(r, omega, t);
-    let t0 = at(t_start);
+    let at = |t: f32| world * Isometry3::from_parts(Translation3::new(0.2 * t, 0.0, 1.3 * t), geom::yaw_rotation(0.15));
+    let t0 = at(2.0);
     let obs: Vec<Pose7> = (0..3)
-        .map(|i| geom::pose7_of(&(t0.inverse() * at(t_start + i as f32 * DT))))
+        .map(|i| geom::pose7_of(&(t0.inverse() * at(2.0 + i as f32 * DT))))
         .collect();
     assert!(obs[0][..3].iter().all(|v| v.abs() < 1e-6));
     let out = predict(&input_of(&obs, 7)).unwrap();
     for (k, p) in out.poses().iter().enumerate() {
         let got = t0 * geom::iso_of7(p);
-        let truth = at(t_start + (k + 3) as f32 * DT);
+        let truth = at(2.0 + (k + 3) as f32 * DT);
         let err = (got.translation.vector - truth.translation.vector).norm();
-        assert!(err < 1e-3, "step {k}: {err} m");
+        assert!(err < 1e-4, "step {k}: {err} m");
         assert!(got.rotation.angle_to(&truth.rotation) < 1e-4);
         assert!(p[6] >= 0.0, "w >= 0 convention");
     }
 }
 
 #[test]
-fn yaw_difference_wraps_across_pi() {
-    // Heading from just left of π to just right of −π is a small right turn,
-    // not a spin the other way round.
+fn orientation_is_held_with_w_non_negative_across_pi() {
+    // The last tick faces just right of −π; the prediction keeps that heading
+    // (as the w ≥ 0 quaternion), whatever the previous tick's heading was.
     let a = pose([0.0, 0.0, 0.0], 3.1);
     let b = pose([0.0, 0.0, -0.6], -3.1);
-    let out = predict(&input_of(&[a, b], 1)).unwrap();
-    let q = geom::iso_of7(&out.poses[0]).rotation;
-    let turned = geom::wrap_pi(geom::yaw_of(&q) - geom::yaw_of(&geom::iso_of7(&b).rotation));
-    assert_close(
-        turned,
-        2.0 * (core::f32::consts::PI - 3.1),
-        1e-4,
-        "turn per tick",
-    );
+    let out = predict(&input_of(&[a, b], 2)).unwrap();
+    for p in out.poses() {
+        assert!(p[6] >= 0.0);
+        let q = geom::iso_of7(p).rotation;
+        assert!(q.angle_to(&geom::iso_of7(&b).rotation) < 1e-5);
+    }
 }
 
 #[test]

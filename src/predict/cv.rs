@@ -1,18 +1,19 @@
-//! Constant velocity (and yaw rate): the fallback predictor.
+//! Constant velocity: the fallback predictor.
 //!
 //! Used when the model is unavailable or its output fails its checks, so it
 //! must be simple, total and allocation free. It continues the last observed
-//! step of the walker:
+//! step of the walker in a straight line:
 //!
 //! - velocity `v` in the walking plane (x-z of the first observed pose) from
 //!   the last two ticks; the height (y) is held at the last tick's, because a
 //!   chest camera's vertical motion is gait bob, not a trend to extrapolate;
-//! - yaw rate `ω` from the wrapped yaw difference of the last two ticks;
-//! - step k (k = 1..t_pred) moves by `v·dt` rotated by the accumulated
-//!   heading change `k·ω·dt` about the vertical, so a constant turn is
-//!   continued on its circle and ω = 0 gives a straight line;
-//! - orientation k is the last orientation turned by that same accumulated
-//!   yaw about the vertical of the input frame, quaternion with `w ≥ 0`.
+//! - step k moves by `v·dt`; the orientation is held at the last one.
+//!
+//! Why not continue the yaw rate as well (constant turn rate): measured on the
+//! ETH/UCY egocentric test sets it made ADE 12–35 % worse than a straight line
+//! (zara1 0.380 vs 0.306 m, eth 0.494 vs 0.366, hotel 0.352 vs 0.261, zara2
+//! 0.288 vs 0.254) and 44 % worse on the synthetic test set (0.722 vs 0.502):
+//! walkers' turns do not persist over 3.5 s, and a chest camera's yaw sways.
 //!
 //! Output poses are in the input's frame (relative to the first observed pose).
 
@@ -55,13 +56,10 @@ impl Predictor for ConstantVelocity {
         let pb = geom::iso_of7(b);
         let d = pb.translation.vector - pa.translation.vector;
         let v = Vector3::new(d.x / dt, 0.0, d.z / dt);
-        let omega = geom::wrap_pi(geom::yaw_of(&pb.rotation) - geom::yaw_of(&pa.rotation)) / dt;
-
         let mut p = pb.translation.vector;
         for k in 0..input.t_pred {
-            let turn = geom::yaw_rotation(omega * dt * (k + 1) as f32);
-            p += turn * (v * dt);
-            let q = (turn * pb.rotation).into_inner();
+            p += v * dt;
+            let q = pb.rotation.into_inner();
             // One sign for all quaternions, as the window gives them.
             let s = if q.w < 0.0 { -1.0 } else { 1.0 };
             let pose = [p.x, p.y, p.z, s * q.i, s * q.j, s * q.k, s * q.w];
