@@ -4,16 +4,10 @@
 
 mod common;
 
-use common::counting::{ALLOCS, COUNTING, Counting, FREES};
+use std::time::Duration;
 
-use std::io::Cursor;
-use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
-
+use common::counting::{Counting, drive};
 use egonav::config::Config;
-use egonav::frame::codec::RecordingReader;
-use egonav::frame::validate::Validator;
-use egonav::frame::{Frame, TrackState, WearerPose};
 use egonav::guide::Guide;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::{Deadline, Pipeline};
@@ -23,71 +17,26 @@ use egonav::window::Window;
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-fn config() -> Config {
-    Config::load(std::path::Path::new("firmware-config/default.toml")).unwrap()
-}
-
 #[test]
 fn hot_path_allocates_nothing_for_1000_predictions() {
-    let cfg = config();
+    let cfg = Config::load(std::path::Path::new("firmware-config/default.toml")).unwrap();
     // 540 s at 15 Hz: 1,080 ticks.
     let frames = common::long_walk(540.0, 15);
     let bytes = common::encode(&common::header("no-alloc walk"), &frames);
     drop(frames);
-
-    let mut reader = RecordingReader::open(Cursor::new(bytes)).unwrap();
-    let code_dim = reader.header().code_dim as usize;
-    let mut validator = Validator::new(&cfg.camera, &cfg.input).with_code_dim(code_dim);
-    let sink = JsonLines::new(std::io::sink());
     let mut p = Pipeline::new(
-        Window::new(&cfg.window, code_dim),
+        Window::new(&cfg.window, egonav::frame::MAX_CODE),
         Box::new(ConstantVelocity),
         Guide::with_camera(&cfg.cues, &cfg.camera),
-        sink,
+        JsonLines::new(std::io::sink()),
         Duration::from_millis(33),
         Deadline::Stage,
     );
-    let mut frame = Frame::bare(
-        0,
-        WearerPose {
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            state: TrackState::Lost,
-        },
-    );
-    let mut index = 0u64;
-    let mut predictions_at_start = None;
-    let mut counted_frames = 0u64;
-    while reader.next_frame(&mut frame).expect("valid recording") {
-        let q = validator.check(index, &mut frame).expect("valid frame");
-        index += 1;
-        p.on_frame(&frame, q, Instant::now());
-        p.on_time(frame.t_us + 10_000);
-        let preds = pipeline_predictions(&p);
-        if predictions_at_start.is_none() && preds >= 20 {
-            // Warm-up over: from here on nothing may allocate or free.
-            predictions_at_start = Some(preds);
-            COUNTING.store(true, Ordering::SeqCst);
-        } else if predictions_at_start.is_some() {
-            counted_frames += 1;
-        }
-    }
-    COUNTING.store(false, Ordering::SeqCst);
-    let (allocs, frees) = (
-        ALLOCS.swap(0, Ordering::SeqCst),
-        FREES.swap(0, Ordering::SeqCst),
-    );
-    let start = predictions_at_start.expect("warm-up finished");
+    let c = drive(&mut p, bytes, &cfg, 20);
     let (stats, _, err) = p.finish();
     assert!(err.is_none());
-    let counted = stats.predictions - start;
-    assert!(counted >= 1000, "only {counted} predictions counted");
-    assert!(counted_frames > 7_500, "{counted_frames} frames counted");
+    assert!(c.predictions >= 1000, "only {} predictions counted", c.predictions);
+    assert!(c.frames > 7_500, "{} frames counted", c.frames);
     assert!(stats.cues.events > 0, "the cue machine must have run");
-    assert_eq!(allocs, 0, "allocations on the hot path");
-    assert_eq!(frees, 0, "deallocations on the hot path");
-}
-
-fn pipeline_predictions<S: egonav::sink::CueSink>(p: &Pipeline<S>) -> u64 {
-    p.stats().predictions
+    assert_eq!((c.allocs, c.frees), (0, 0), "allocations / frees on the hot path");
 }

@@ -4,15 +4,10 @@
 
 mod common;
 
-use std::io::Cursor;
-use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use common::counting::{ALLOCS, COUNTING, Counting, FREES};
+use common::counting::{Counting, drive};
 use egonav::config::Config;
-use egonav::frame::codec::RecordingReader;
-use egonav::frame::validate::Validator;
-use egonav::frame::{Frame, TrackState, WearerPose};
 use egonav::guide::Guide;
 use egonav::model::{Fusion, Modality, ModelFile, ModelSpec, PosEncoding};
 use egonav::predict::engine::{Engine, Precision, kernels};
@@ -46,40 +41,18 @@ fn engine_hot_path_allocates_nothing_for_1000_predictions() {
     let frames = common::long_walk(540.0, 10);
     let bytes = common::encode(&common::header("engine walk"), &frames);
     drop(frames);
-    let mut reader = RecordingReader::open(Cursor::new(bytes)).unwrap();
-    let code_dim = reader.header().code_dim as usize;
-    let mut validator = Validator::new(&cfg.camera, &cfg.input).with_code_dim(code_dim);
     let mut p = Pipeline::new(
-        Window::new(&cfg.window, code_dim),
+        Window::new(&cfg.window, egonav::frame::MAX_CODE),
         Box::new(predictor),
         Guide::with_camera(&cfg.cues, &cfg.camera),
         JsonLines::new(std::io::sink()),
         Duration::from_millis(33),
         Deadline::Stage,
     );
-    let mut frame = Frame::bare(
-        0,
-        WearerPose {
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            state: TrackState::Lost,
-        },
-    );
-    let (mut index, mut start) = (0u64, None);
-    while reader.next_frame(&mut frame).expect("valid recording") {
-        let q = validator.check(index, &mut frame).expect("valid frame");
-        index += 1;
-        p.on_frame(&frame, q, Instant::now());
-        if start.is_none() && p.stats().predictions >= 20 {
-            start = Some(p.stats().predictions);
-            COUNTING.store(true, Ordering::SeqCst);
-        }
-    }
-    COUNTING.store(false, Ordering::SeqCst);
-    let (allocs, frees) = (ALLOCS.load(Ordering::SeqCst), FREES.load(Ordering::SeqCst));
+    let c = drive(&mut p, bytes, &cfg, 20);
     let summary = p.predictor_summary();
-    let (stats, _, _) = p.finish();
-    let counted = stats.predictions - start.unwrap();
+    let counted = c.predictions;
+    let (allocs, frees) = (c.allocs, c.frees);
     assert!(counted >= 1000, "{counted} predictions counted");
     assert!(
         summary.contains(" 0 by constant velocity"),

@@ -6,17 +6,12 @@
 
 mod common;
 
-use common::counting::{ALLOCS, COUNTING, Counting, FREES};
+use common::counting::{Counting, drive};
 
-use std::io::Cursor;
-use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use egonav::config::Config;
 use egonav::config::{HapticConfig, HapticLayout};
-use egonav::frame::codec::RecordingReader;
-use egonav::frame::validate::Validator;
-use egonav::frame::{Frame, TrackState, WearerPose};
 use egonav::guide::Guide;
 use egonav::plot::PlotRecorder;
 use egonav::predict::cv::ConstantVelocity;
@@ -43,9 +38,7 @@ fn outputs_allocate_nothing_for_1000_predictions() {
     let bytes = common::encode(&common::header("no-alloc walk"), &frames);
     drop(frames);
 
-    let mut reader = RecordingReader::open(Cursor::new(bytes)).unwrap();
-    let code_dim = reader.header().code_dim as usize;
-    let mut validator = Validator::new(&cfg.camera, &cfg.input).with_code_dim(code_dim);
+    let code_dim = egonav::frame::MAX_CODE;
     let dir = tempfile::tempdir().unwrap();
     let belt = HapticConfig {
         layout: HapticLayout::Belt,
@@ -76,37 +69,7 @@ fn outputs_allocate_nothing_for_1000_predictions() {
         Duration::from_millis(33),
         Deadline::Stage,
     );
-    let mut frame = Frame::bare(
-        0,
-        WearerPose {
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            state: TrackState::Lost,
-        },
-    );
-    let mut index = 0u64;
-    let mut predictions_at_start = None;
-    let mut counted_frames = 0u64;
-    while reader.next_frame(&mut frame).expect("valid recording") {
-        let q = validator.check(index, &mut frame).expect("valid frame");
-        index += 1;
-        p.on_frame(&frame, q, Instant::now());
-        p.on_time(frame.t_us + 10_000);
-        let preds = pipeline_predictions(&p);
-        if predictions_at_start.is_none() && preds >= 20 {
-            // Warm-up over: from here on nothing may allocate or free.
-            predictions_at_start = Some(preds);
-            COUNTING.store(true, Ordering::SeqCst);
-        } else if predictions_at_start.is_some() {
-            counted_frames += 1;
-        }
-    }
-    COUNTING.store(false, Ordering::SeqCst);
-    let (allocs, frees) = (
-        ALLOCS.swap(0, Ordering::SeqCst),
-        FREES.swap(0, Ordering::SeqCst),
-    );
-    let start = predictions_at_start.expect("warm-up finished");
+    let c = drive(&mut p, bytes, &cfg, 20);
     let (stats, outs, err) = p.finish();
     assert!(err.is_none(), "{err:?}");
     let wav = std::fs::metadata(dir.path().join("walk.wav"))
@@ -115,14 +78,8 @@ fn outputs_allocate_nothing_for_1000_predictions() {
     // 540 s of 16 kHz stereo 16-bit audio, less the first frame's offset.
     assert!(wav > 500 * 16_000 * 4, "{wav} bytes of audio");
     assert!(outs.plot().unwrap().predictions().len() >= 1000);
-    let counted = stats.predictions - start;
-    assert!(counted >= 1000, "only {counted} predictions counted");
-    assert!(counted_frames > 7_500, "{counted_frames} frames counted");
+    assert!(c.predictions >= 1000, "only {} predictions counted", c.predictions);
+    assert!(c.frames > 7_500, "{} frames counted", c.frames);
     assert!(stats.cues.events > 0, "the cue machine must have run");
-    assert_eq!(allocs, 0, "allocations on the hot path");
-    assert_eq!(frees, 0, "deallocations on the hot path");
-}
-
-fn pipeline_predictions<S: egonav::sink::CueSink>(p: &Pipeline<S>) -> u64 {
-    p.stats().predictions
+    assert_eq!((c.allocs, c.frees), (0, 0), "allocations / frees on the hot path");
 }

@@ -29,3 +29,53 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.realloc(p, l, n) }
     }
 }
+
+/// What `drive` counted after the warm-up.
+pub struct Counted {
+    pub allocs: u64,
+    pub frees: u64,
+    /// Predictions and frames after the warm-up.
+    pub predictions: u64,
+    pub frames: u64,
+}
+
+/// Decodes, validates and runs a recording through the pipeline on this
+/// thread, with time passing between frames; from the `warm`-th prediction on,
+/// every allocation and free of the process is counted.
+pub fn drive<S: egonav::sink::CueSink>(
+    p: &mut egonav::runtime::Pipeline<S>,
+    bytes: Vec<u8>,
+    cfg: &egonav::config::Config,
+    warm: u64,
+) -> Counted {
+    use egonav::frame::{Frame, TrackState, WearerPose};
+    let mut reader = egonav::frame::codec::RecordingReader::open(std::io::Cursor::new(bytes)).unwrap();
+    let code_dim = reader.header().code_dim as usize;
+    let mut validator = egonav::frame::validate::Validator::new(&cfg.camera, &cfg.input).with_code_dim(code_dim);
+    let mut frame = Frame::bare(0, WearerPose { position: [0.0; 3], orientation: [0.0, 0.0, 0.0, 1.0], state: TrackState::Lost });
+    let (mut index, mut start, mut frames) = (0u64, None, 0u64);
+    while reader.next_frame(&mut frame).expect("valid recording") {
+        let q = validator.check(index, &mut frame).expect("valid frame");
+        index += 1;
+        p.on_frame(&frame, q, std::time::Instant::now());
+        p.on_time(frame.t_us + 10_000);
+        match start {
+            None if p.stats().predictions >= warm => {
+                // Warm-up over: from here on nothing may allocate or free.
+                start = Some(p.stats().predictions);
+                ALLOCS.store(0, Ordering::SeqCst);
+                FREES.store(0, Ordering::SeqCst);
+                COUNTING.store(true, Ordering::SeqCst);
+            }
+            Some(_) => frames += 1,
+            None => {}
+        }
+    }
+    COUNTING.store(false, Ordering::SeqCst);
+    Counted {
+        allocs: ALLOCS.load(Ordering::SeqCst),
+        frees: FREES.load(Ordering::SeqCst),
+        predictions: p.stats().predictions - start.expect("warm-up finished"),
+        frames,
+    }
+}
