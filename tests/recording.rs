@@ -2,8 +2,8 @@
 //! flips, garbage, over-long records) reported at the right frame and byte,
 //! resynchronisation, header errors, and random input never panicking.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod common;
+
 use std::io::{self, Cursor, Read};
 
 use egonav::frame::codec::{
@@ -18,24 +18,11 @@ use proptest::prelude::*;
 use serde::Serialize;
 
 // Counts allocations per thread, to check the per-frame path does not allocate.
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: common::counting::ThreadCounting = common::counting::ThreadCounting;
 
 fn allocs() -> u64 {
-    ALLOCS.with(|c| c.get())
+    common::counting::thread_allocs()
 }
 
 fn header() -> Header {

@@ -1,8 +1,8 @@
 //! Frame validation: one test per error and flag, each checking the kind and
 //! that the message names the frame and the field; plus garbage never panics.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod common;
+
 use std::fmt::Write as _;
 
 use egonav::frame::validate::{ErrorKind, Field, FrameError, InputConfig, Quality, Validator};
@@ -11,25 +11,12 @@ use egonav::frame::{
 };
 use proptest::prelude::*;
 
-// Counts allocations per thread, to check that `check` and `Display` do not allocate.
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+// Counts allocations per thread, to check the per-frame path does not allocate.
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: common::counting::ThreadCounting = common::counting::ThreadCounting;
 
 fn allocs() -> u64 {
-    ALLOCS.with(|c| c.get())
+    common::counting::thread_allocs()
 }
 
 fn pose() -> WearerPose {

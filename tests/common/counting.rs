@@ -79,3 +79,26 @@ pub fn drive<S: egonav::sink::CueSink>(
         frames,
     }
 }
+
+/// A global allocator that counts per thread, always on: for checks on one
+/// thread while the test harness's other threads allocate as they please.
+pub struct ThreadCounting;
+
+thread_local! {
+    static THREAD_ALLOCS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for ThreadCounting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        let _ = THREAD_ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+/// Allocations made so far on this thread (with `ThreadCounting` installed).
+pub fn thread_allocs() -> u64 {
+    THREAD_ALLOCS.with(|c| c.get())
+}
