@@ -10,6 +10,11 @@ fn egonav(args: &[&str]) -> Output {
         .expect("run egonav")
 }
 
+/// `egonav replay RECORDING --config CFG`.
+fn replay_with(recording: &str, cfg: &std::path::Path) -> Output {
+    egonav(&["replay", recording, "--config", cfg.to_str().unwrap()])
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -189,12 +194,7 @@ fn replay_runs_the_model_named_in_the_config_after_quantize() {
     assert!(q.status.success(), "{}", stderr(&q));
     assert!(stderr(&q).contains("int8"), "{}", stderr(&q));
     let cfg = dir.path().join("firmware-config/board.toml");
-    let o = egonav(&[
-        "replay",
-        "sim-inputs/corridor.egr",
-        "--config",
-        cfg.to_str().unwrap(),
-    ]);
+    let o = replay_with("sim-inputs/corridor.egr", &cfg);
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("predictor cxa-int8"), "{err}");
@@ -213,12 +213,7 @@ fn a_model_without_its_inputs_falls_back_to_constant_velocity_per_prediction() {
         2,
     )));
     let cfg = dir.path().join("firmware-config/board.toml");
-    let o = egonav(&[
-        "replay",
-        "sim-inputs/turn.egr",
-        "--config",
-        cfg.to_str().unwrap(),
-    ]);
+    let o = replay_with("sim-inputs/turn.egr", &cfg);
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     let line = err.lines().find(|l| l.starts_with("predictions:")).unwrap();
@@ -239,12 +234,7 @@ fn a_damaged_model_is_named_and_constant_velocity_takes_over() {
     bytes[n / 2] ^= 0x40;
     std::fs::write(&path, bytes).unwrap();
     let cfg = dir.path().join("firmware-config/board.toml");
-    let o = egonav(&[
-        "replay",
-        "sim-inputs/corridor.egr",
-        "--config",
-        cfg.to_str().unwrap(),
-    ]);
+    let o = replay_with("sim-inputs/corridor.egr", &cfg);
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(

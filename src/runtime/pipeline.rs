@@ -80,7 +80,7 @@ impl<S: CueSink> Pipeline<S> {
         }
         self.stats.frames += 1;
         self.sink.on_frame(frame);
-        self.guide.on_time(now, &mut self.events);
+        // on_frame runs the guide's timeouts up to `now` itself.
         self.guide.on_frame(now, frame, quality, &mut self.events);
         if self.window.push(frame, quality) {
             let input = self.window.input();
