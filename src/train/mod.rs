@@ -2,6 +2,7 @@
 //! backend, its training loop and the export to the model file the runtime
 //! loads. Nothing here is compiled into the runtime binary.
 
+pub mod baselines;
 pub mod export;
 pub mod features;
 pub mod cli;
