@@ -175,6 +175,7 @@ fn small_spec(modalities: Vec<egonav::model::Modality>) -> egonav::model::ModelS
         fusion: Fusion::Cxa,
         pos: PosEncoding::Sinusoidal,
         code_dim: 648,
+        output: egonav::model::Output::CvResidual,
     }
 }
 

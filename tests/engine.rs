@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use egonav::model::arch::sinusoid;
-use egonav::model::{Fusion, Modality, ModelFile, ModelSpec, Norm, PosEncoding, Tensor};
+use egonav::model::{Fusion, Modality, ModelFile, ModelSpec, Norm, Output, PosEncoding, Tensor};
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::{ModelInput, Path, Predictor};
 
@@ -22,6 +22,7 @@ fn small(fusion: Fusion, modalities: Vec<Modality>, pos: PosEncoding) -> ModelSp
         fusion,
         pos,
         code_dim: 40,
+        output: Output::Absolute,
     }
 }
 
@@ -279,7 +280,19 @@ impl Ref<'_> {
                 x = Self::add(&x, &self.ff(&l, &self.ln(&format!("{l}.ln3"), &x)));
             }
             let last = self.ln("dec.ln", &vec![x[step].clone()]);
-            let o = self.linear("dec.head", &last).remove(0);
+            let mut o = self.linear("dec.head", &last).remove(0);
+            if spec.output == Output::CvResidual {
+                // Previous token + the last observed step (positions) + head.
+                let prev = tokens[step].clone();
+                for j in 0..7 {
+                    let step_cv = if j < 3 {
+                        (input.y[t_obs - 1][j] - input.y[t_obs - 2][j]) / self.m.norm_y.std[j]
+                    } else {
+                        0.0
+                    };
+                    o[j] += prev[j] + step_cv;
+                }
+            }
             tokens.push(o.clone());
             let mut pose = [0f32; 7];
             for j in 0..7 {
@@ -305,7 +318,7 @@ fn max_rel_err(a: &Path, b: &[[f32; 7]]) -> f32 {
 }
 
 #[test]
-fn f32_engine_equals_the_reference_for_every_fusion_and_both_position_encodings() {
+fn f32_engine_equals_the_reference_for_every_fusion_position_encoding_and_output() {
     let cases = [
         (Fusion::Cxa, vec![Modality::Pose, Modality::Semantics]),
         (Fusion::Cxa, vec![Modality::Box, Modality::Depth]),
@@ -314,9 +327,10 @@ fn f32_engine_equals_the_reference_for_every_fusion_and_both_position_encodings(
         (Fusion::MaxPool, vec![Modality::Pose, Modality::Depth]),
         (Fusion::Linear, vec![Modality::Pose, Modality::Semantics]),
     ];
-    for pos in [PosEncoding::Sinusoidal, PosEncoding::Learned] {
+    let outputs = [Output::Absolute, Output::CvResidual];
+    for (pos, output) in [PosEncoding::Sinusoidal, PosEncoding::Learned].into_iter().zip(outputs) {
         for (fusion, mods) in &cases {
-            let spec = small(*fusion, mods.clone(), pos);
+            let spec = ModelSpec { output, ..small(*fusion, mods.clone(), pos) };
             let m = model(&spec, 5);
             let inp = input(&spec);
             let want = Ref { m: &m }.predict(&inp);
@@ -328,7 +342,7 @@ fn f32_engine_equals_the_reference_for_every_fusion_and_both_position_encodings(
                 let err = max_rel_err(&out, &want);
                 assert!(
                     err < 1e-4,
-                    "{fusion:?} {mods:?} {pos:?} kernels {}: relative error {err}",
+                    "{fusion:?} {mods:?} {pos:?} {output:?} kernels {}: relative error {err}",
                     ks.name
                 );
             }

@@ -34,6 +34,7 @@ fn engine_hot_path_allocates_nothing_for_1000_predictions() {
         fusion: Fusion::Cxa,
         pos: PosEncoding::Sinusoidal,
         code_dim: 648,
+        output: egonav::model::Output::CvResidual,
     };
     let model = ModelFile::random(&spec, 4).quantized();
     let engine = Engine::new(&model, Precision::Int8, kernels::detect()).unwrap();

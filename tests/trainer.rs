@@ -6,7 +6,7 @@
 use burn::tensor::{Tensor, TensorData};
 
 use egonav::data::synth::{GenConfig, generate};
-use egonav::model::{Fusion, Modality, ModelSpec, Norm, PosEncoding};
+use egonav::model::{Fusion, Modality, ModelSpec, Norm, Output, PosEncoding};
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::{ModelInput, Path as Forecast, Predictor};
 use egonav::train::Backend;
@@ -16,22 +16,25 @@ use egonav::train::fit::{Run, TrainConfig};
 use egonav::train::model::Cxa;
 
 fn spec(fusion: Fusion, modalities: Vec<Modality>, pos: PosEncoding) -> ModelSpec {
-    ModelSpec { d_model: 32, ff: 64, heads: 4, enc_layers: 2, dec_layers: 2, t_obs: 3, t_pred: 7, modalities, fusion, pos, code_dim: 24 }
+    ModelSpec { d_model: 32, ff: 64, heads: 4, enc_layers: 2, dec_layers: 2, t_obs: 3, t_pred: 7, modalities, fusion, pos, code_dim: 24, output: Output::Absolute }
 }
 
 #[test]
 fn burn_and_the_engine_agree_to_1e4_for_every_fusion() {
     let dev = burn::tensor::Device::<Backend>::default();
     let mut rng = egonav::model::random::SplitMix(3);
-    for (fusion, mods, pos) in [
-        (Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Sinusoidal),
-        (Fusion::Cxa, vec![Modality::Box], PosEncoding::Learned),
-        (Fusion::AvgPool, vec![Modality::Center, Modality::Depth], PosEncoding::Sinusoidal),
-        (Fusion::MaxPool, vec![Modality::Pose], PosEncoding::Sinusoidal),
-        (Fusion::Linear, vec![Modality::Box, Modality::Semantics], PosEncoding::Learned),
+    for (fusion, mods, pos, output) in [
+        (Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Sinusoidal, Output::Absolute),
+        (Fusion::Cxa, vec![Modality::Box], PosEncoding::Learned, Output::Absolute),
+        (Fusion::AvgPool, vec![Modality::Center, Modality::Depth], PosEncoding::Sinusoidal, Output::Absolute),
+        (Fusion::MaxPool, vec![Modality::Pose], PosEncoding::Sinusoidal, Output::Absolute),
+        (Fusion::Linear, vec![Modality::Box, Modality::Semantics], PosEncoding::Learned, Output::Absolute),
+        (Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal, Output::CvResidual),
     ] {
-        let sp = spec(fusion, mods.clone(), pos);
-        let model = Cxa::<Backend>::new(&sp, &dev);
+        let sp = ModelSpec { output, ..spec(fusion, mods.clone(), pos) };
+        let mut model = Cxa::<Backend>::new(&sp, &dev);
+        // A residual model starts with a zero head (exactly constant velocity); give it weights.
+        model.head = burn::nn::LinearConfig::new(32, 7).init(&dev);
         let norm_y = Norm { mean: vec![0.1, 0.0, 0.5, 0.0, 0.01, 0.0, 0.95], std: vec![0.3, 0.05, 1.2, 0.02, 0.1, 0.02, 0.05] };
         let norms: Vec<Norm> = mods
             .iter()
@@ -87,7 +90,7 @@ fn burn_and_the_engine_agree_to_1e4_for_every_fusion() {
         for (g, w) in got.poses().iter().zip(&want) {
             for j in 0..7 {
                 let rel = (g[j] - w[j]).abs() / w[j].abs().max(0.1);
-                assert!(rel < 1e-4, "{fusion:?} {mods:?} {pos:?}: engine {g:?} vs burn {w:?}");
+                assert!(rel < 1e-4, "{fusion:?} {mods:?} {pos:?} {output:?}: engine {g:?} vs burn {w:?}");
             }
         }
     }
@@ -105,7 +108,7 @@ fn training_lowers_the_loss_resumes_and_exports_a_runnable_model() {
     let ft = Features::new(&train, &sp.modalities, 648, 3, 7);
     let fe = Features::new(&test, &sp.modalities, 648, 3, 7);
     let run = Run { dir: dir.path().join("run") };
-    let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, seed: 1, data: "synthetic".into() };
+    let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, lr_final: Some(5e-4), seed: 1, data: "synthetic".into() };
     let mut losses = Vec::new();
     run.train(&cfg, &ft, Some(&fe), |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
     cfg.epochs = 8;
@@ -125,5 +128,31 @@ fn training_lowers_the_loss_resumes_and_exports_a_runnable_model() {
         let (s, failed) = egonav::train::eval::evaluate(&mut e, &test);
         assert_eq!(failed, 0);
         assert!(s.e_mse.is_finite() && s.n == test.len());
+    }
+}
+
+#[test]
+fn an_untrained_residual_model_is_exactly_constant_velocity() {
+    let dev = burn::tensor::Device::<Backend>::default();
+    let sp = ModelSpec { output: Output::CvResidual, ..spec(Fusion::Cxa, vec![Modality::Box], PosEncoding::Sinusoidal) };
+    let norm_y = Norm { mean: vec![0.1, 0.0, 0.5, 0.0, 0.01, 0.0, 0.95], std: vec![0.3, 0.05, 1.2, 0.02, 0.1, 0.02, 0.05] };
+    let file = export(&Cxa::<Backend>::new(&sp, &dev), &sp, norm_y, vec![Norm::identity(20)], "test".into()).unwrap();
+    let mut input = ModelInput::zeroed(3, 7, 0.5);
+    for t in 0..3 {
+        let a = 0.1 * t as f32;
+        input.y[t] = [0.2 * t as f32, 0.01, 0.5 * t as f32 + 0.05 * (t * t) as f32, 0.0, (a / 2.0).sin(), 0.0, (a / 2.0).cos()];
+    }
+    let (mut got, mut cv) = (Forecast::default(), Forecast::default());
+    Engine::new(&file, Precision::F32, kernels::detect()).unwrap().predict(&input, &mut got).unwrap();
+    egonav::predict::cv::ConstantVelocity.predict(&input, &mut cv).unwrap();
+    assert_eq!(got.len, 7);
+    for (g, c) in got.poses().iter().zip(cv.poses()) {
+        for j in 0..3 {
+            assert!((g[j] - c[j]).abs() < 1e-5, "engine {g:?} vs constant velocity {c:?}");
+        }
+        // Orientation held at the last observed one.
+        for j in 3..7 {
+            assert!((g[j] - input.y[2][j]).abs() < 1e-5, "engine {g:?} vs last pose {:?}", input.y[2]);
+        }
     }
 }

@@ -63,6 +63,18 @@ pub enum Fusion {
     Linear,
 }
 
+/// What the decoder's head predicts at each step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Output {
+    /// The next pose itself (the paper).
+    Absolute,
+    /// A correction to constant velocity: next = previous + last observed step
+    /// (positions; orientation held) + head. A head of zeros is exactly the
+    /// straight-line fallback, so training starts from the strongest simple
+    /// predictor instead of relearning it (see docs/model.md).
+    CvResidual,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PosEncoding {
     Sinusoidal,
@@ -84,6 +96,7 @@ pub struct ModelSpec {
     pub pos: PosEncoding,
     /// Floats per scene code (the paper's k = 648).
     pub code_dim: u32,
+    pub output: Output,
 }
 
 impl ModelSpec {
@@ -102,6 +115,7 @@ impl ModelSpec {
             fusion: Fusion::Cxa,
             pos: PosEncoding::Sinusoidal,
             code_dim: 648,
+            output: Output::Absolute,
         }
     }
 

@@ -15,10 +15,10 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-pub use arch::{Fusion, Modality, ModelSpec, PosEncoding};
+pub use arch::{Fusion, Modality, ModelSpec, Output, PosEncoding};
 
 pub const MAGIC: [u8; 8] = *b"EGONAVM\0";
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 
 /// One named weight tensor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

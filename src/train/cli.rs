@@ -10,7 +10,7 @@ use super::features::{Features, missing};
 use super::fit::{Run, TrainConfig};
 use crate::data::format::Manifest;
 use crate::data::{Sample, Split};
-use crate::model::{Fusion, Modality, ModelFile, ModelSpec, PosEncoding};
+use crate::model::{Fusion, Modality, ModelFile, ModelSpec, Output, PosEncoding};
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::engine::{Engine, Precision, kernels};
 
@@ -41,6 +41,10 @@ pub struct TrainArgs {
     /// sinusoidal or learned.
     #[arg(long, default_value = "sinusoidal")]
     pub pos: String,
+    /// What the head predicts: `residual` (a correction to constant velocity)
+    /// or `absolute` (the next pose, as in the paper).
+    #[arg(long, default_value = "residual")]
+    pub output: String,
     #[arg(long, default_value_t = 20)]
     pub epochs: usize,
     #[arg(long, default_value_t = 256)]
@@ -48,6 +52,9 @@ pub struct TrainArgs {
     /// The paper's 5e-5 is for 300 epochs; shorter budgets need more.
     #[arg(long, default_value_t = 5e-4)]
     pub lr: f64,
+    /// Decay the learning rate to this value over the run (cosine); unset: constant.
+    #[arg(long)]
+    pub lr_final: Option<f64>,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Use at most this many training samples (0: all).
@@ -120,6 +127,11 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
             p => return Err(format!("unknown --pos `{p}` (sinusoidal, learned)")),
         },
         code_dim: crate::data::CODE_DIM as u32,
+        output: match a.output.as_str() {
+            "residual" => Output::CvResidual,
+            "absolute" => Output::Absolute,
+            o => return Err(format!("unknown --output `{o}` (residual, absolute)")),
+        },
     };
     spec.validate()?;
     let keep = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none()).collect() };
@@ -148,7 +160,7 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
     let (t_obs, t_pred, k) = (spec.t_obs as usize, spec.t_pred as usize, spec.code_dim as usize);
     let ftrain = Features::new(&train, &modalities, k, t_obs, t_pred);
     let ftest = Features::new(&test, &modalities, k, t_obs, t_pred);
-    let cfg = TrainConfig { spec, epochs: a.epochs, batch: a.batch, lr: a.lr, seed: a.seed, data: a.data.display().to_string() };
+    let cfg = TrainConfig { spec, epochs: a.epochs, batch: a.batch, lr: a.lr, lr_final: a.lr_final, seed: a.seed, data: a.data.display().to_string() };
     let run = Run { dir: a.run.clone() };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(

@@ -28,9 +28,25 @@ pub struct TrainConfig {
     pub epochs: usize,
     pub batch: usize,
     pub lr: f64,
+    /// Cosine decay from `lr` to this over all the run's batches; None: constant.
+    #[serde(default)]
+    pub lr_final: Option<f64>,
     pub seed: u64,
     /// What the data was (for the model's provenance).
     pub data: String,
+}
+
+impl TrainConfig {
+    /// The learning rate at batch `i` of `n`.
+    pub fn lr_at(&self, i: usize, n: usize) -> f64 {
+        match self.lr_final {
+            Some(end) if n > 1 => {
+                let f = (i.min(n) as f64 / (n - 1) as f64).min(1.0);
+                end + (self.lr - end) * 0.5 * (1.0 + (std::f64::consts::PI * f).cos())
+            }
+            _ => self.lr,
+        }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -155,7 +171,7 @@ impl Run {
                 let loss = (model.forward(&x) - y).powf_scalar(2.0).mean();
                 let l: f64 = burn::tensor::ElementConversion::elem(loss.clone().into_scalar());
                 let grads = GradientsParams::from_grads(loss.backward(), &model);
-                model = optim.step(cfg.lr, model, grads);
+                model = optim.step(cfg.lr_at(epoch * batches + bi, cfg.epochs * batches), model, grads);
                 sum += l * idx.len() as f64;
                 seen += idx.len();
                 on_batch(bi + 1, batches);

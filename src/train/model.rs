@@ -11,7 +11,7 @@ use burn::tensor::backend::Backend;
 use burn::tensor::{Tensor, TensorData};
 
 use crate::model::arch::sinusoid;
-use crate::model::{Fusion, ModelSpec, PosEncoding};
+use crate::model::{Fusion, ModelSpec, Output, PosEncoding};
 
 #[derive(Module, Debug)]
 pub struct Attn<B: Backend> {
@@ -71,6 +71,8 @@ pub struct Cxa<B: Backend> {
     pub t_pred: usize,
     /// 0 CXA, 1 average pooling, 2 max pooling, 3 linear + ReLU.
     pub fusion: usize,
+    /// `Output::CvResidual`.
+    pub residual: bool,
 }
 
 fn lin<B: Backend>(i: usize, o: usize, dev: &burn::tensor::Device<B>) -> Linear<B> {
@@ -139,11 +141,20 @@ impl<B: Backend> Cxa<B> {
                 })
                 .collect(),
             dec_ln: ln(d, dev),
-            head: lin(d, 7, dev),
+            head: if spec.output == Output::CvResidual {
+                // Zero head: the untrained model is constant velocity.
+                let mut h = lin(d, 7, dev);
+                h.weight = Param::from_tensor(Tensor::zeros([d, 7], dev));
+                h.bias = Some(Param::from_tensor(Tensor::zeros([7], dev)));
+                h
+            } else {
+                lin(d, 7, dev)
+            },
             d,
             heads: spec.heads as usize,
             t_pred: spec.t_pred as usize,
             fusion: fusion_code(spec.fusion),
+            residual: spec.output == Output::CvResidual,
         }
     }
 
@@ -211,6 +222,11 @@ impl<B: Backend> Cxa<B> {
         };
         let y = &inputs[0];
         let mut tokens = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
+        // CvResidual: the last observed step, positions only (orientation held).
+        let step_cv = self.residual.then(|| {
+            let keep = Tensor::<B, 1>::from_data(TensorData::new(vec![1f32, 1., 1., 0., 0., 0., 0.], [7]), &dev).reshape([1, 1, 7]);
+            (tokens.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
+        });
         let mut outs = Vec::with_capacity(self.t_pred);
         for step in 0..self.t_pred {
             let n = step + 1;
@@ -223,7 +239,10 @@ impl<B: Backend> Cxa<B> {
                 x = x.clone() + Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x));
             }
             let last = self.dec_ln.forward(x.slice([0..b, step..n, 0..self.d]));
-            let o = self.head.forward(last);
+            let mut o = self.head.forward(last);
+            if let Some(cv) = &step_cv {
+                o = o + tokens.clone().slice([0..b, step..n, 0..7]) + cv.clone();
+            }
             tokens = Tensor::cat(vec![tokens, o.clone()], 1);
             outs.push(o);
         }

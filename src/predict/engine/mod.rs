@@ -11,7 +11,9 @@
 pub mod kernels;
 pub mod linear;
 
-use crate::model::{Fusion, Modality, ModelError, ModelFile, PosEncoding, Tensor, arch::sinusoid};
+use crate::model::{
+    Fusion, Modality, ModelError, ModelFile, Output, PosEncoding, Tensor, arch::sinusoid,
+};
 use crate::predict::{MAX_OBS, ModelInput, Path, PredictError, Predictor};
 use kernels::Kernels;
 use linear::{Linear, Scratch};
@@ -130,6 +132,8 @@ pub struct Engine {
     dec: Vec<DecLayer>,
     dec_ln: Ln,
     head: Linear,
+    /// `Output::CvResidual`: the head corrects constant velocity.
+    residual: bool,
     b: Buffers,
     weight_bytes: usize,
 }
@@ -289,6 +293,7 @@ impl Engine {
             dec,
             dec_ln: ln("dec.ln"),
             head: lin("dec.head"),
+            residual: s.output == Output::CvResidual,
             b,
             weight_bytes: 0,
         };
@@ -513,6 +518,13 @@ impl Engine {
         for j in 0..7 {
             self.b.out7[j] = (input.y[t_obs - 1][j] - my[j]) / sy[j];
         }
+        // CvResidual: the last observed step (normalised positions; orientation held).
+        let mut step_cv = [0f32; 7];
+        if self.residual {
+            for j in 0..3 {
+                step_cv[j] = (input.y[t_obs - 1][j] - input.y[t_obs - 2][j]) / sy[j];
+            }
+        }
         out.len = 0;
         for step in 0..t_pred {
             let b = &mut self.b;
@@ -588,8 +600,14 @@ impl Engine {
                 add(&mut b.tok, &b.proj[..d]);
             }
             layer_norm(&b.tok, d, &self.dec_ln, &mut b.h);
+            let prev = b.out7;
             self.head
                 .forward(&k, &b.h[..d], 1, &mut b.out7, &mut b.scratch);
+            if self.residual {
+                for j in 0..7 {
+                    b.out7[j] += prev[j] + step_cv[j];
+                }
+            }
             // The raw (normalised) output is the next step's input, as in greedy training.
             let mut pose = [0f32; 7];
             for j in 0..7 {
