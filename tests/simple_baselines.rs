@@ -1,0 +1,81 @@
+//! Constant velocity, random sampling and GPR on hand-made walks: CV on
+//! features is the runtime's fallback, random sampling stays inside the
+//! observed range, GPR learns curves that constant velocity cannot.
+#![cfg(feature = "train")]
+
+use egonav::model::random::SplitMix;
+use egonav::predict::{ModelInput, Path, Predictor};
+use egonav::train::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
+use egonav::train::baselines::{Baseline, FitOptions, score};
+use egonav::train::features::Features;
+
+/// Walks on circles of random curvature and speed, heading along the path.
+fn arcs(n: usize, seed: u64) -> Features {
+    let mut rng = SplitMix(seed);
+    let (t_obs, t_pred) = (3, 7);
+    let mut f = Features { n, t_obs, t_pred, y: vec![], mods: vec![], dims: vec![], target: vec![] };
+    for _ in 0..n {
+        let (speed, turn) = (0.6 + 0.2 * rng.unit(), 0.15 * rng.unit());
+        let (mut x, mut z, mut h) = (0f32, 0f32, 0f32);
+        for t in 0..t_obs + t_pred {
+            let pose = [x, 0.0, z, 0.0, (h / 2.0).sin(), 0.0, (h / 2.0).cos()];
+            if t < t_obs { f.y.extend_from_slice(&pose) } else { f.target.extend_from_slice(&pose) }
+            h += turn;
+            x += speed * h.sin();
+            z += speed * h.cos();
+        }
+    }
+    f
+}
+
+#[test]
+fn constant_velocity_on_features_is_the_runtime_fallback() {
+    let f = arcs(20, 1);
+    let pred = ConstantVelocity.predict(&f);
+    for i in 0..f.n {
+        let mut input = ModelInput::zeroed(3, 7, 0.5);
+        for t in 0..3 {
+            input.y[t] = f.y[(i * 3 + t) * 7..(i * 3 + t + 1) * 7].try_into().unwrap();
+        }
+        let mut out = Path::default();
+        egonav::predict::cv::ConstantVelocity.predict(&input, &mut out).unwrap();
+        for (k, p) in out.poses().iter().enumerate() {
+            for j in 0..7 {
+                assert!((p[j] - pred[(i * 7 + k) * 7 + j]).abs() < 1e-5, "sample {i} step {k}");
+            }
+        }
+    }
+}
+
+#[test]
+fn random_sampling_stays_in_the_observed_range_and_depends_on_the_seed() {
+    let f = arcs(50, 2);
+    let a = RandomSampling { seed: 1 }.predict(&f);
+    let b = RandomSampling { seed: 2 }.predict(&f);
+    assert_ne!(a, b);
+    assert_eq!(a, RandomSampling { seed: 1 }.predict(&f));
+    for i in 0..f.n {
+        let y = |t: usize, j: usize| f.y[(i * 3 + t) * 7 + j];
+        let last = |j: usize| y(2, j);
+        for j in 0..3 {
+            let (d1, d2) = (y(1, j) - y(0, j), y(2, j) - y(1, j));
+            let (lo, hi) = (d1.min(d2), d1.max(d2));
+            for k in 1..=7 {
+                let v = a[(i * 7 + k - 1) * 7 + j] - last(j);
+                assert!(v >= k as f32 * lo - 1e-3 && v <= k as f32 * hi + 1e-3, "sample {i} step {k} value {j}");
+            }
+        }
+    }
+}
+
+#[test]
+fn gpr_learns_curved_walks_that_constant_velocity_misses() {
+    let (train, test) = (arcs(400, 3), arcs(100, 4));
+    let mut gpr = Gpr::new(300);
+    gpr.fit(&train, &FitOptions::default(), &mut |_| {}).unwrap();
+    let g = score(&gpr.predict(&test), &test);
+    let cv = score(&ConstantVelocity.predict(&test), &test);
+    assert!(g.e_mse < 0.2 * cv.e_mse, "GPR E-MSE {} vs constant velocity {}", g.e_mse, cv.e_mse);
+    // Too few samples is an error, not a panic.
+    assert!(Gpr::new(10).fit(&arcs(3, 5), &FitOptions::default(), &mut |_| {}).is_err());
+}
