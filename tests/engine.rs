@@ -282,10 +282,10 @@ impl Ref<'_> {
             let last = self.ln("dec.ln", &vec![x[step].clone()]);
             let mut o = self.linear("dec.head", &last).remove(0);
             if spec.output == Output::CvResidual {
-                // Previous token + the last observed step (positions) + head.
+                // Previous token + the last observed step in x-z + head.
                 let prev = tokens[step].clone();
                 for j in 0..7 {
-                    let step_cv = if j < 3 {
+                    let step_cv = if j == 0 || j == 2 {
                         (input.y[t_obs - 1][j] - input.y[t_obs - 2][j]) / self.m.norm_y.std[j]
                     } else {
                         0.0

@@ -18,7 +18,7 @@ fn arcs(n: usize, seed: u64) -> Features {
         let (speed, turn) = (0.6 + 0.2 * rng.unit(), 0.15 * rng.unit());
         let (mut x, mut z, mut h) = (0f32, 0f32, 0f32);
         for t in 0..t_obs + t_pred {
-            let pose = [x, 0.0, z, 0.0, (h / 2.0).sin(), 0.0, (h / 2.0).cos()];
+            let pose = [x, 0.02 * (t % 2) as f32, z, 0.0, (h / 2.0).sin(), 0.0, (h / 2.0).cos()];
             if t < t_obs { f.y.extend_from_slice(&pose) } else { f.target.extend_from_slice(&pose) }
             h += turn;
             x += speed * h.sin();
@@ -57,7 +57,7 @@ fn random_sampling_stays_in_the_observed_range_and_depends_on_the_seed() {
     for i in 0..f.n {
         let y = |t: usize, j: usize| f.y[(i * 3 + t) * 7 + j];
         let last = |j: usize| y(2, j);
-        for j in 0..3 {
+        for j in 0..7 {
             let (d1, d2) = (y(1, j) - y(0, j), y(2, j) - y(1, j));
             let (lo, hi) = (d1.min(d2), d1.max(d2));
             for k in 1..=7 {

@@ -140,7 +140,7 @@ fn an_untrained_residual_model_is_exactly_constant_velocity() {
     let mut input = ModelInput::zeroed(3, 7, 0.5);
     for t in 0..3 {
         let a = 0.1 * t as f32;
-        input.y[t] = [0.2 * t as f32, 0.01, 0.5 * t as f32 + 0.05 * (t * t) as f32, 0.0, (a / 2.0).sin(), 0.0, (a / 2.0).cos()];
+        input.y[t] = [0.2 * t as f32, 0.01 * t as f32, 0.5 * t as f32 + 0.05 * (t * t) as f32, 0.0, (a / 2.0).sin(), 0.0, (a / 2.0).cos()];
     }
     let (mut got, mut cv) = (Forecast::default(), Forecast::default());
     Engine::new(&file, Precision::F32, kernels::detect()).unwrap().predict(&input, &mut got).unwrap();
@@ -150,7 +150,7 @@ fn an_untrained_residual_model_is_exactly_constant_velocity() {
         for j in 0..3 {
             assert!((g[j] - c[j]).abs() < 1e-5, "engine {g:?} vs constant velocity {c:?}");
         }
-        // Orientation held at the last observed one.
+        // Orientation held at the last observed one (as is the height, checked above).
         for j in 3..7 {
             assert!((g[j] - input.y[2][j]).abs() < 1e-5, "engine {g:?} vs last pose {:?}", input.y[2]);
         }

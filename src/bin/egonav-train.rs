@@ -1,6 +1,6 @@
 //! `egonav-train`: the trainer's side of the project (behind the `train`
-//! feature, so the runtime binary never builds it). For now: `gen` makes a
-//! synthetic dataset from the crowd world, `stats` checks one is plausible.
+//! feature, so the runtime binary never builds it): datasets (`gen`,
+//! `eth-ucy`, `stats`, `show`) and experiments (`train`, `eval`, `ablate`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -79,6 +79,8 @@ enum Cmd {
     Train(egonav::train::cli::TrainArgs),
     /// Evaluate model files and constant velocity on a dataset's test split.
     Eval(egonav::train::cli::EvalArgs),
+    /// The paper's Tables I-III (Markdown, CSV) and Figs. 6b/7 (SVG), resumable.
+    Ablate(egonav::train::ablate::AblateArgs),
     /// Egocentric ETH/UCY benchmark: every pedestrian as the camera wearer in
     /// turn; writes OUT/<scene>/{train,test}.egd and OUT/<scene>/val/val.egd,
     /// reports coverage and a constant-velocity check on each test split.
@@ -174,6 +176,7 @@ fn main() -> ExitCode {
         Cmd::Stats { dataset } => run_stats(&dataset).map_err(|e| e.to_string()),
         Cmd::Train(a) => egonav::train::cli::train(&a),
         Cmd::Eval(a) => egonav::train::cli::eval(&a),
+        Cmd::Ablate(a) => egonav::train::ablate::ablate(&a),
         Cmd::EthUcy {
             data,
             out,

@@ -69,8 +69,8 @@ pub enum Output {
     /// The next pose itself (the paper).
     Absolute,
     /// A correction to constant velocity: next = previous + last observed step
-    /// (positions; orientation held) + head. A head of zeros is exactly the
-    /// straight-line fallback, so training starts from the strongest simple
+    /// in the walking plane (height and orientation held) + head. A head of
+    /// zeros is exactly the straight-line fallback, so training starts from the strongest simple
     /// predictor instead of relearning it (see docs/model.md).
     CvResidual,
 }

@@ -28,6 +28,16 @@ pub struct TrainArgs {
     /// cxa, avg, max or linear.
     #[arg(long, default_value = "cxa")]
     pub fusion: String,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Use at most this many training samples (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
+}
+
+/// The CXA-Transformer's size and training, shared by `train` and `ablate`.
+#[derive(Args, Debug, Clone)]
+pub struct ModelArgs {
     #[arg(long, default_value_t = 64)]
     pub d_model: u32,
     #[arg(long, default_value_t = 128)]
@@ -57,9 +67,39 @@ pub struct TrainArgs {
     pub lr_final: Option<f64>,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Use at most this many training samples (0: all).
-    #[arg(long, default_value_t = 0)]
-    pub limit: usize,
+}
+
+impl ModelArgs {
+    pub fn spec(&self, modalities: Vec<Modality>, fusion: Fusion) -> Result<ModelSpec, String> {
+        let spec = ModelSpec {
+            d_model: self.d_model,
+            ff: self.ff,
+            heads: self.heads,
+            enc_layers: self.enc_layers,
+            dec_layers: self.dec_layers,
+            t_obs: crate::data::T_OBS as u32,
+            t_pred: crate::data::T_PRED as u32,
+            modalities,
+            fusion,
+            pos: match self.pos.as_str() {
+                "sinusoidal" => PosEncoding::Sinusoidal,
+                "learned" => PosEncoding::Learned,
+                p => return Err(format!("unknown --pos `{p}` (sinusoidal, learned)")),
+            },
+            code_dim: crate::data::CODE_DIM as u32,
+            output: match self.output.as_str() {
+                "residual" => Output::CvResidual,
+                "absolute" => Output::Absolute,
+                o => return Err(format!("unknown --output `{o}` (residual, absolute)")),
+            },
+        };
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    pub fn config(&self, spec: ModelSpec, data: &Path) -> TrainConfig {
+        TrainConfig { spec, epochs: self.epochs, batch: self.batch, lr: self.lr, lr_final: self.lr_final, seed: self.seed, data: data.display().to_string() }
+    }
 }
 
 #[derive(Args, Debug)]
@@ -85,7 +125,7 @@ pub fn modality(name: &str) -> Result<Modality, String> {
     })
 }
 
-fn fusion(name: &str) -> Result<Fusion, String> {
+pub fn fusion(name: &str) -> Result<Fusion, String> {
     Ok(match name {
         "cxa" => Fusion::Cxa,
         "avg" => Fusion::AvgPool,
@@ -111,29 +151,7 @@ pub fn load_split(dir: &Path, split: Split, limit: usize) -> Result<Vec<Sample>,
 
 pub fn train(a: &TrainArgs) -> Result<(), String> {
     let modalities = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
-    let spec = ModelSpec {
-        d_model: a.d_model,
-        ff: a.ff,
-        heads: a.heads,
-        enc_layers: a.enc_layers,
-        dec_layers: a.dec_layers,
-        t_obs: crate::data::T_OBS as u32,
-        t_pred: crate::data::T_PRED as u32,
-        modalities: modalities.clone(),
-        fusion: fusion(&a.fusion)?,
-        pos: match a.pos.as_str() {
-            "sinusoidal" => PosEncoding::Sinusoidal,
-            "learned" => PosEncoding::Learned,
-            p => return Err(format!("unknown --pos `{p}` (sinusoidal, learned)")),
-        },
-        code_dim: crate::data::CODE_DIM as u32,
-        output: match a.output.as_str() {
-            "residual" => Output::CvResidual,
-            "absolute" => Output::Absolute,
-            o => return Err(format!("unknown --output `{o}` (residual, absolute)")),
-        },
-    };
-    spec.validate()?;
+    let spec = a.model.spec(modalities.clone(), fusion(&a.fusion)?)?;
     let keep = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none()).collect() };
     let train = load_split(&a.data, Split::Train, a.limit)?;
     let n_all = train.len();
@@ -142,12 +160,19 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
         return Err(format!("{}: no training sample has the inputs {:?} need", a.data.display(), a.modalities));
     }
     let test = keep(load_split(&a.data, Split::Test, 0)?);
+    eprintln!("data {}: {} train samples ({} usable), {} test", a.data.display(), n_all, train.len(), test.len());
+    let model = fit_cxa(&a.run, &a.model.config(spec, &a.data), &train, &test)?;
+    report(&[("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)], &test);
+    Ok(())
+}
+
+/// Trains (or resumes) one CXA-Transformer in `run` with a progress bar and
+/// one line per epoch; returns the exported model.
+pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample]) -> Result<ModelFile, String> {
+    let spec = &cfg.spec;
     eprintln!(
-        "data {}: {} train samples ({} usable), {} test; spec d {} ff {} heads {} enc {} dec {} {:?} {:?}; {} parameters",
-        a.data.display(),
-        n_all,
-        train.len(),
-        test.len(),
+        "{}: spec d {} ff {} heads {} enc {} dec {} {:?} {:?} {:?}; {} parameters",
+        run.display(),
         spec.d_model,
         spec.ff,
         spec.heads,
@@ -155,13 +180,13 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
         spec.dec_layers,
         spec.modalities,
         spec.fusion,
+        spec.output,
         spec.parameters()
     );
     let (t_obs, t_pred, k) = (spec.t_obs as usize, spec.t_pred as usize, spec.code_dim as usize);
-    let ftrain = Features::new(&train, &modalities, k, t_obs, t_pred);
-    let ftest = Features::new(&test, &modalities, k, t_obs, t_pred);
-    let cfg = TrainConfig { spec, epochs: a.epochs, batch: a.batch, lr: a.lr, lr_final: a.lr_final, seed: a.seed, data: a.data.display().to_string() };
-    let run = Run { dir: a.run.clone() };
+    let ftrain = Features::new(train, &spec.modalities, k, t_obs, t_pred);
+    let ftest = Features::new(test, &spec.modalities, k, t_obs, t_pred);
+    let run = Run { dir: run.to_path_buf() };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
         indicatif::ProgressStyle::with_template("epoch {msg} [{bar:30}] {pos}/{len} batches, {elapsed} elapsed, ETA {eta}")
@@ -169,7 +194,7 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
     );
     let epoch_no = std::cell::Cell::new(0usize);
     let model = run.train(
-        &cfg,
+        cfg,
         &ftrain,
         Some(&ftest),
         |e, total| {
@@ -195,9 +220,8 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
         },
     )?;
     bar.finish_and_clear();
-    eprintln!("wrote {}", a.run.join("model.egm").display());
-    report(&[("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)], &test);
-    Ok(())
+    eprintln!("wrote {}", run.dir.join("model.egm").display());
+    Ok(model)
 }
 
 /// The evaluation table (Markdown) of models and constant velocity on the same samples.

@@ -20,7 +20,7 @@ pub struct Metrics {
 }
 
 /// One row of a results table.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Summary {
     pub n: usize,
     pub e_mse: f64,
@@ -88,6 +88,24 @@ impl Metrics {
 }
 
 impl Summary {
+    /// Field-wise mean of several runs' summaries.
+    pub fn mean(runs: &[Summary]) -> Summary {
+        let n = runs.len().max(1) as f64;
+        let avg = |f: fn(&Summary) -> f64| runs.iter().map(f).sum::<f64>() / n;
+        let k = runs.first().map_or(0, |r| r.mse_at.len());
+        Summary {
+            n: runs.first().map_or(0, |r| r.n),
+            e_mse: avg(|s| s.e_mse),
+            p_mse: avg(|s| s.p_mse),
+            o_mse: avg(|s| s.o_mse),
+            f_mse: avg(|s| s.f_mse),
+            mse_at: (0..k).map(|i| runs.iter().map(|r| r.mse_at[i]).sum::<f64>() / n).collect(),
+            ade_m: avg(|s| s.ade_m),
+            fde_m: avg(|s| s.fde_m),
+            heading_deg: avg(|s| s.heading_deg),
+        }
+    }
+
     pub const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
 
     pub fn row(&self, name: &str) -> String {

@@ -2,7 +2,9 @@
 //! backend, its training loop and the export to the model file the runtime
 //! loads. Nothing here is compiled into the runtime binary.
 
+pub mod ablate;
 pub mod baselines;
+pub mod charts;
 pub mod export;
 pub mod features;
 pub mod cli;

@@ -222,9 +222,9 @@ impl<B: Backend> Cxa<B> {
         };
         let y = &inputs[0];
         let mut tokens = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
-        // CvResidual: the last observed step, positions only (orientation held).
+        // CvResidual: the last observed step in the walking plane (x, z), as the fallback.
         let step_cv = self.residual.then(|| {
-            let keep = Tensor::<B, 1>::from_data(TensorData::new(vec![1f32, 1., 1., 0., 0., 0., 0.], [7]), &dev).reshape([1, 1, 7]);
+            let keep = Tensor::<B, 1>::from_data(TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]), &dev).reshape([1, 1, 7]);
             (tokens.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
         });
         let mut outs = Vec::with_capacity(self.t_pred);

@@ -518,10 +518,11 @@ impl Engine {
         for j in 0..7 {
             self.b.out7[j] = (input.y[t_obs - 1][j] - my[j]) / sy[j];
         }
-        // CvResidual: the last observed step (normalised positions; orientation held).
+        // CvResidual: the last observed step in the walking plane (x, z),
+        // normalised; height and orientation held, as the fallback does.
         let mut step_cv = [0f32; 7];
         if self.residual {
-            for j in 0..3 {
+            for j in [0, 2] {
                 step_cv[j] = (input.y[t_obs - 1][j] - input.y[t_obs - 2][j]) / sy[j];
             }
         }

@@ -8,8 +8,8 @@ use super::{Baseline, FitOptions};
 use crate::model::random::SplitMix;
 use crate::train::features::Features;
 
-/// Straight line from the last observed step, orientation held: exactly
-/// `predict::cv::ConstantVelocity` on the same sample.
+/// Straight line from the last observed step in the walking plane, height
+/// and orientation held: exactly `predict::cv::ConstantVelocity`.
 pub struct ConstantVelocity;
 
 impl Baseline for ConstantVelocity {
@@ -25,7 +25,7 @@ impl Baseline for ConstantVelocity {
             let (last, prev) = (pose(f, i, f.t_obs - 1), pose(f, i, f.t_obs - 2));
             for k in 1..=f.t_pred {
                 for j in 0..7 {
-                    let step = if j < 3 { last[j] - prev[j] } else { 0.0 };
+                    let step = if j == 0 || j == 2 { last[j] - prev[j] } else { 0.0 };
                     out.push(last[j] + k as f32 * step);
                 }
             }

@@ -1,0 +1,447 @@
+//! `egonav-train ablate`: the paper's experiments as one command. Table I
+//! (every method on the same samples), Table II (fusions), Table III
+//! (modality sets), each as Markdown and CSV, with the error-against-horizon
+//! chart (Fig. 6b), predicted against true paths (Fig. 7) and training
+//! curves. Several datasets (the ETH/UCY leave-one-scene-out folds) give a
+//! table each and one averaged over them.
+//!
+//! Every row is cached in `out/<dataset>/rows/<key>.toml` once done and every
+//! CXA run resumes from its run directory, so a stopped ablation picks up
+//! where it was; delete a row's file to redo it.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use serde::{Deserialize, Serialize};
+
+use super::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
+use super::baselines::{Baseline, FitOptions, canonical, score};
+use super::charts::{Series, lines};
+use super::cli::{ModelArgs, fit_cxa, load_split, modality};
+use super::eval::{evaluate, input_of};
+use super::features::{Features, missing};
+use super::metrics::Summary;
+use crate::data::{Sample, Split};
+use crate::model::{Fusion, Modality};
+use crate::predict::engine::{Engine, Precision, kernels};
+use crate::predict::{Path as Forecast, Pose7, Predictor};
+
+#[derive(Args, Debug)]
+pub struct AblateArgs {
+    /// Dataset directories; several (e.g. the ETH/UCY folds) also give an average.
+    #[arg(long, required = true)]
+    pub data: Vec<PathBuf>,
+    /// Output directory: tables, charts, cached rows and run directories.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Tables to make: 1 (methods), 2 (fusions), 3 (modalities).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    pub tables: Vec<u8>,
+    /// The full model's modalities besides Y (Table I's inputs, Table II's streams).
+    #[arg(long, value_delimiter = ',', default_value = "pose,semantics")]
+    pub modalities: Vec<String>,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Epochs of the learned baselines.
+    #[arg(long, default_value_t = 20)]
+    pub baseline_epochs: usize,
+    /// Training samples the GPR conditions on (exact GP: cubic cost).
+    #[arg(long, default_value_t = 2000)]
+    pub gpr_points: usize,
+    /// Methods to leave out, by key prefix (cv, random, gpr, convdeconv, triple, lip, cxa).
+    #[arg(long, value_delimiter = ',')]
+    pub skip: Vec<String>,
+    /// Use at most this many training / test samples (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
+    #[arg(long, default_value_t = 0)]
+    pub test_limit: usize,
+}
+
+/// What one row of a table runs.
+#[derive(Clone, Debug)]
+enum Method {
+    Baseline(&'static str),
+    Cxa(Fusion, Vec<Modality>),
+}
+
+#[derive(Clone, Debug)]
+struct Row {
+    table: u8,
+    key: String,
+    label: String,
+    method: Method,
+    modalities: Vec<Modality>,
+}
+
+/// A finished row as cached on disk.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RowResult {
+    pub label: String,
+    pub summary: Summary,
+    /// Random sampling: runs and the standard deviation of their E-MSE.
+    pub runs: usize,
+    pub e_mse_std: Option<f64>,
+    pub seconds: f64,
+    /// Predictions for the example samples of Fig. 7.
+    pub examples: Vec<Vec<Pose7>>,
+}
+
+fn short(ms: &[Modality]) -> String {
+    let mut s = String::from("Y");
+    for m in ms {
+        s.push('+');
+        s.push_str(&m.name().to_uppercase());
+    }
+    s
+}
+
+fn fusion_name(f: Fusion) -> &'static str {
+    match f {
+        Fusion::Cxa => "cxa",
+        Fusion::AvgPool => "avg",
+        Fusion::MaxPool => "max",
+        Fusion::Linear => "linear",
+    }
+}
+
+fn cxa_row(table: u8, f: Fusion, ms: Vec<Modality>, label: String) -> Row {
+    let key = format!("cxa-{}-{}", fusion_name(f), short(&ms).to_lowercase().replace('+', ""));
+    Row { table, key, label, method: Method::Cxa(f, ms.clone()), modalities: ms }
+}
+
+fn rows(tables: &[u8], full: &[Modality]) -> Vec<Row> {
+    let mut out = Vec::new();
+    let tag = short(full);
+    if tables.contains(&1) {
+        for (key, label, uses) in [
+            ("cv", "constant velocity".to_string(), false),
+            ("random", "random sampling (10 runs)".to_string(), false),
+            ("gpr", "Gaussian process regression".to_string(), false),
+        ] {
+            out.push(Row { table: 1, key: key.into(), label, method: Method::Baseline(key), modalities: if uses { full.to_vec() } else { vec![] } });
+        }
+        out.push(cxa_row(1, Fusion::Cxa, full.to_vec(), format!("CXA-Transformer {tag}")));
+    }
+    if tables.contains(&2) {
+        for f in [Fusion::Cxa, Fusion::AvgPool, Fusion::MaxPool, Fusion::Linear] {
+            let name = match f {
+                Fusion::Cxa => "cascaded cross-attention",
+                Fusion::AvgPool => "average pooling",
+                Fusion::MaxPool => "max pooling",
+                Fusion::Linear => "linear + ReLU",
+            };
+            out.push(cxa_row(2, f, full.to_vec(), format!("{name} {tag}")));
+        }
+    }
+    if tables.contains(&3) {
+        use Modality::*;
+        let mut sets: Vec<Vec<Modality>> = vec![vec![], vec![Center], vec![Box], vec![Pose], vec![Semantics], vec![Depth]];
+        for p in [Center, Box, Pose] {
+            for s in [Semantics, Depth] {
+                sets.push(vec![p, s]);
+            }
+        }
+        for ms in sets {
+            let label = short(&ms);
+            out.push(cxa_row(3, Fusion::Cxa, ms, label));
+        }
+    }
+    out
+}
+
+fn baseline(key: &str, a: &AblateArgs) -> Option<std::boxed::Box<dyn Baseline>> {
+    Some(match key {
+        "cv" => std::boxed::Box::new(ConstantVelocity),
+        "gpr" => std::boxed::Box::new(Gpr::new(a.gpr_points)),
+        _ => return None,
+    })
+}
+
+/// Test samples for Fig. 7: the median, 90th and 99th percentile of how far
+/// the true path leaves the straight line, so the examples include turns.
+fn example_indices(test: &[Sample]) -> Vec<usize> {
+    let mut off: Vec<(f32, usize)> = test
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let f = s.future();
+            (f.last().map_or(0.0, |p| p[0].abs()), i)
+        })
+        .collect();
+    off.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if off.is_empty() {
+        return vec![];
+    }
+    [0.5, 0.9, 0.99].iter().map(|q| off[((off.len() - 1) as f64 * q) as usize].1).collect()
+}
+
+fn rows_of(flat: &[f32], t_pred: usize) -> Vec<Pose7> {
+    flat.chunks_exact(7)
+        .take(t_pred)
+        .map(|c| {
+            let mut p: Pose7 = c.try_into().expect("7 values");
+            canonical(&mut p);
+            p
+        })
+        .collect()
+}
+
+struct Dataset {
+    name: String,
+    dir: PathBuf,
+    train: Vec<Sample>,
+    test: Vec<Sample>,
+    examples: Vec<usize>,
+}
+
+fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowResult, String> {
+    let t0 = Instant::now();
+    let k = crate::data::CODE_DIM;
+    let (t_obs, t_pred) = (crate::data::T_OBS, crate::data::T_PRED);
+    let opts = FitOptions { epochs: a.baseline_epochs, batch: a.model.batch, lr: 1e-3, seed: a.model.seed };
+    let ex_samples: Vec<Sample> = ds.examples.iter().map(|&i| ds.test[i].clone()).collect();
+    let mut res = RowResult { label: row.label.clone(), summary: Summary::default(), runs: 1, e_mse_std: None, seconds: 0.0, examples: vec![] };
+    match &row.method {
+        Method::Baseline("random") => {
+            let f = Features::new(&ds.test, &[], k, t_obs, t_pred);
+            let runs: Vec<Summary> = (0..10).map(|seed| score(&RandomSampling { seed }.predict(&f), &f)).collect();
+            let e: Vec<f64> = runs.iter().map(|s| s.e_mse).collect();
+            let mean = e.iter().sum::<f64>() / e.len() as f64;
+            res.e_mse_std = Some((e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (e.len() - 1) as f64).sqrt());
+            res.summary = Summary::mean(&runs);
+            res.runs = runs.len();
+            let fx = Features::new(&ex_samples, &[], k, t_obs, t_pred);
+            let p = RandomSampling { seed: 0 }.predict(&fx);
+            res.examples = p.chunks_exact(t_pred * 7).map(|c| rows_of(c, t_pred)).collect();
+        }
+        Method::Baseline(key) => {
+            let mut b = baseline(key, a).ok_or_else(|| format!("unknown baseline `{key}`"))?;
+            let ftrain = Features::new(&ds.train, &row.modalities, k, t_obs, t_pred);
+            b.fit(&ftrain, &opts, &mut |line| eprintln!("  {}: {line}", row.label))?;
+            let f = Features::new(&ds.test, &row.modalities, k, t_obs, t_pred);
+            res.summary = score(&b.predict(&f), &f);
+            let fx = Features::new(&ex_samples, &row.modalities, k, t_obs, t_pred);
+            res.examples = b.predict(&fx).chunks_exact(t_pred * 7).map(|c| rows_of(c, t_pred)).collect();
+        }
+        Method::Cxa(f, ms) => {
+            let spec = a.model.spec(ms.clone(), *f)?;
+            let cfg = a.model.config(spec, &ds.dir);
+            let model = fit_cxa(&out.join("runs").join(&row.key), &cfg, &ds.train, &ds.test)?;
+            let mut e = Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?;
+            let (s, failed) = evaluate(&mut e, &ds.test);
+            if failed > 0 {
+                return Err(format!("{}: {failed} test samples could not be predicted", row.label));
+            }
+            res.summary = s;
+            let mut path = Forecast::default();
+            for s in &ex_samples {
+                e.predict(&input_of(s), &mut path).map_err(|e| format!("{}: {e:?}", row.label))?;
+                res.examples.push(path.poses().to_vec());
+            }
+        }
+    }
+    res.seconds = t0.elapsed().as_secs_f64();
+    Ok(res)
+}
+
+pub fn ablate(a: &AblateArgs) -> Result<(), String> {
+    let full = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
+    let all_rows = rows(&a.tables, &full);
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let mut per_dataset = Vec::new();
+    for dir in &a.data {
+        let name = dir.file_name().map_or("data".into(), |n| n.to_string_lossy().into_owned());
+        let out = a.out.join(&name);
+        std::fs::create_dir_all(out.join("rows")).map_err(|e| format!("{}: {e}", out.display()))?;
+        let mut train = load_split(dir, Split::Train, a.limit)?;
+        let mut test = load_split(dir, Split::Test, a.test_limit)?;
+        // A modality is in play when the training set has it; rows needing
+        // another are reported as skipped. All rows then see the same samples.
+        let wanted: Vec<Modality> = {
+            let mut v: Vec<Modality> = all_rows.iter().flat_map(|r| r.modalities.clone()).collect();
+            v.sort_by_key(|m| m.name());
+            v.dedup();
+            v
+        };
+        let have: Vec<Modality> = wanted.iter().copied().filter(|m| train.iter().any(|s| missing(s, &[*m], crate::data::CODE_DIM).is_none())).collect();
+        train.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
+        test.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
+        if train.is_empty() || test.is_empty() {
+            return Err(format!("{}: no train or test samples with {have:?}", dir.display()));
+        }
+        eprintln!("{}: {} train, {} test samples; modalities available {have:?}", dir.display(), train.len(), test.len());
+        let examples = example_indices(&test);
+        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples };
+        let mut results: Vec<(Row, Option<RowResult>, String)> = Vec::new();
+        let mut done_keys: Vec<String> = Vec::new();
+        for row in &all_rows {
+            if a.skip.iter().any(|s| row.key.starts_with(s.as_str())) {
+                results.push((row.clone(), None, "skipped (--skip)".into()));
+                continue;
+            }
+            if let Some(m) = row.modalities.iter().find(|m| !have.contains(m)) {
+                results.push((row.clone(), None, format!("skipped: the data has no {m:?} input")));
+                continue;
+            }
+            let cache = out.join("rows").join(format!("{}.toml", row.key));
+            let res = match std::fs::read_to_string(&cache).ok().and_then(|t| toml::from_str::<RowResult>(&t).ok()) {
+                Some(r) => r,
+                None => {
+                    if done_keys.contains(&row.key) {
+                        continue;
+                    }
+                    eprintln!("{name}: {} ({})", row.label, row.key);
+                    let r = run_row(row, &ds, a, &out)?;
+                    std::fs::write(&cache, toml::to_string(&r).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", cache.display()))?;
+                    r
+                }
+            };
+            done_keys.push(row.key.clone());
+            results.push((row.clone(), Some(RowResult { label: row.label.clone(), ..res }), String::new()));
+        }
+        write_tables(&out, &name, &results)?;
+        write_charts(&out, &ds, &results)?;
+        per_dataset.push((name, results));
+    }
+    if per_dataset.len() > 1 {
+        write_average(&a.out, &per_dataset)?;
+    }
+    eprintln!("wrote {}", a.out.display());
+    Ok(())
+}
+
+const CSV_HEADER: &str = "table,method,n,p_mse,o_mse,e_mse,e_mse_std,f_mse,mse_1.0s,mse_1.5s,mse_2.0s,mse_2.5s,mse_3.0s,ade_m,fde_m,heading_deg,seconds";
+
+fn write_tables(out: &Path, name: &str, results: &[(Row, Option<RowResult>, String)]) -> Result<(), String> {
+    let titles = [(1, "Table I: methods"), (2, "Table II: fusion"), (3, "Table III: modalities")];
+    let mut csv = String::from(CSV_HEADER) + "\n";
+    for (t, title) in titles {
+        let rows: Vec<_> = results.iter().filter(|r| r.0.table == t).collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let mut md = format!("# {title} ({name})\n\n{}\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n", Summary::HEADER);
+        for (row, res, why) in rows {
+            match res {
+                Some(r) => {
+                    let label = match r.e_mse_std {
+                        Some(sd) => format!("{} (E-MSE ± {sd:.1e})", r.label),
+                        None => r.label.clone(),
+                    };
+                    md += &r.summary.row(&label);
+                    md.push('\n');
+                    let s = &r.summary;
+                    let _ = write!(csv, "{t},{},{},{:e},{:e},{:e},{},{:e}", r.label, s.n, s.p_mse, s.o_mse, s.e_mse, r.e_mse_std.map_or(String::new(), |v| format!("{v:e}")), s.f_mse);
+                    for v in &s.mse_at {
+                        let _ = write!(csv, ",{v:e}");
+                    }
+                    let _ = writeln!(csv, ",{:.4},{:.4},{:.2},{:.0}", s.ade_m, s.fde_m, s.heading_deg, r.seconds);
+                }
+                None => {
+                    let _ = writeln!(md, "| {} | {why} |||||||||||||", row.label);
+                }
+            }
+        }
+        let path = out.join(format!("table{t}.md"));
+        std::fs::write(&path, md).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    let path = out.join("tables.csv");
+    std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn write_charts(out: &Path, ds: &Dataset, results: &[(Row, Option<RowResult>, String)]) -> Result<(), String> {
+    let write = |name: &str, svg: String| {
+        let p = out.join(name);
+        std::fs::write(&p, svg).map_err(|e| format!("{}: {e}", p.display()))
+    };
+    let table1: Vec<&RowResult> = results.iter().filter(|r| r.0.table == 1).filter_map(|r| r.1.as_ref()).collect();
+    // Fig. 6b: error against the prediction horizon.
+    let series: Vec<Series> = table1
+        .iter()
+        .map(|r| Series { name: r.label.clone(), points: r.summary.mse_at.iter().enumerate().map(|(i, v)| (1.0 + 0.5 * i as f64, *v)).collect(), dots: true, dashed: false })
+        .collect();
+    write("fig6b-horizon.svg", lines(&format!("MSE against horizon ({})", ds.name), "horizon s", "MSE", &series, false))?;
+    // Fig. 7: observed, true and predicted paths, x-z (top view) and z-y (side view).
+    for (e, &i) in ds.examples.iter().enumerate() {
+        let s = &ds.test[i];
+        for (plane, (u, v), (xl, yl)) in [("xz", (0usize, 2usize), ("x m", "z m")), ("zy", (2, 1), ("z m", "y m"))] {
+            let pts = |ps: &[Pose7]| ps.iter().map(|p| (p[u] as f64, p[v] as f64)).collect::<Vec<_>>();
+            let last = s.observed()[s.t_obs() - 1];
+            let with_start = |ps: &[Pose7]| std::iter::once(last).chain(ps.iter().copied()).collect::<Vec<_>>();
+            let mut series = vec![
+                Series { name: "observed".into(), points: pts(s.observed()), dots: true, dashed: false },
+                Series { name: "ground truth".into(), points: pts(&with_start(s.future())), dots: true, dashed: true },
+            ];
+            for r in &table1 {
+                if let Some(p) = r.examples.get(e) {
+                    series.push(Series { name: r.label.clone(), points: pts(&with_start(p)), dots: false, dashed: false });
+                }
+            }
+            write(&format!("fig7-{e}-{plane}.svg"), lines(&format!("{} sample {} ({plane})", ds.name, s.meta.id), xl, yl, &series, plane == "xz"))?;
+        }
+    }
+    // Training curves of the CXA runs.
+    for (row, res, _) in results {
+        if res.is_none() || !matches!(row.method, Method::Cxa(..)) {
+            continue;
+        }
+        let log = out.join("runs").join(&row.key).join("log.csv");
+        let Ok(text) = std::fs::read_to_string(&log) else { continue };
+        let (mut tr, mut te) = (Vec::new(), Vec::new());
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            let (Some(ep), Some(a)) = (f.first().and_then(|v| v.parse::<f64>().ok()), f.get(1).and_then(|v| v.parse::<f64>().ok())) else { continue };
+            tr.push((ep, a));
+            if let Some(b) = f.get(2).and_then(|v| v.parse::<f64>().ok()) {
+                te.push((ep, b));
+            }
+        }
+        let series = vec![Series { name: "train".into(), points: tr, dots: false, dashed: false }, Series { name: "test".into(), points: te, dots: false, dashed: true }];
+        write(&format!("training-{}.svg", row.key), lines(&format!("{} ({})", row.label, ds.name), "epoch", "normalised MSE", &series, false))?;
+    }
+    Ok(())
+}
+
+/// Table I across datasets: ADE and E-MSE per dataset, their means, and each
+/// method's mean ADE against constant velocity's.
+fn write_average(out: &Path, per: &[(String, Vec<(Row, Option<RowResult>, String)>)]) -> Result<(), String> {
+    let mut md = String::from("# Table I averaged over the datasets\n\n| method |");
+    for (n, _) in per {
+        let _ = write!(md, " {n} ADE m | {n} E-MSE |");
+    }
+    md += " mean ADE m | mean E-MSE | ADE vs CV |\n|---|";
+    md += &"---|---|".repeat(per.len());
+    md += "---|---|---|\n";
+    let labels: Vec<String> = per[0].1.iter().filter(|r| r.0.table == 1).map(|r| r.0.key.clone()).collect();
+    let mean_of = |key: &str| -> Option<(f64, f64, Vec<(f64, f64)>)> {
+        let mut v = Vec::new();
+        for (_, rows) in per {
+            let r = rows.iter().find(|r| r.0.table == 1 && r.0.key == key)?.1.as_ref()?;
+            v.push((r.summary.ade_m, r.summary.e_mse));
+        }
+        let n = v.len() as f64;
+        Some((v.iter().map(|x| x.0).sum::<f64>() / n, v.iter().map(|x| x.1).sum::<f64>() / n, v))
+    };
+    let cv = mean_of("cv").map(|m| m.0);
+    for key in &labels {
+        let label = per[0].1.iter().find(|r| &r.0.key == key).map_or(key.clone(), |r| r.0.label.clone());
+        match mean_of(key) {
+            Some((ade, e, v)) => {
+                let _ = write!(md, "| {label} |");
+                for (a, e) in v {
+                    let _ = write!(md, " {a:.3} | {e:.3e} |");
+                }
+                let rel = cv.map_or("-".into(), |c| format!("{:+.1} %", 100.0 * (ade / c - 1.0)));
+                let _ = writeln!(md, " {ade:.3} | {e:.3e} | {rel} |");
+            }
+            None => {
+                let _ = writeln!(md, "| {label} | not on every dataset |");
+            }
+        }
+    }
+    let p = out.join("table1-average.md");
+    std::fs::write(&p, md).map_err(|e| format!("{}: {e}", p.display()))
+}

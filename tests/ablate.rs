@@ -1,0 +1,68 @@
+//! `ablate` end to end on a tiny synthetic set: the tables, CSV and charts
+//! are written, its constant-velocity row is the runtime fallback's error on
+//! the same samples, and a second run reuses the cached rows.
+#![cfg(feature = "train")]
+
+use egonav::data::Split;
+use egonav::data::synth::{GenConfig, generate};
+use egonav::predict::cv::ConstantVelocity;
+use egonav::train::ablate::{AblateArgs, ablate};
+use egonav::train::cli::{ModelArgs, load_split};
+
+#[test]
+fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("synth");
+    generate(&GenConfig { seed: 9, train: 120, test: 40, ..GenConfig::default() }, &data, &mut |_, _, _| {}).unwrap();
+    let out = dir.path().join("out");
+    let model = ModelArgs {
+        d_model: 16,
+        ff: 32,
+        heads: 2,
+        enc_layers: 1,
+        dec_layers: 1,
+        pos: "sinusoidal".into(),
+        output: "residual".into(),
+        epochs: 1,
+        batch: 32,
+        lr: 1e-3,
+        lr_final: None,
+        seed: 1,
+    };
+    let args = AblateArgs {
+        data: vec![data.clone()],
+        out: out.clone(),
+        tables: vec![1, 2],
+        modalities: vec!["pose".into()],
+        model,
+        baseline_epochs: 1,
+        gpr_points: 40,
+        skip: vec![],
+        limit: 0,
+        test_limit: 0,
+    };
+    ablate(&args).unwrap();
+    let o = out.join("synth");
+    for f in ["table1.md", "table2.md", "tables.csv", "fig6b-horizon.svg", "fig7-0-xz.svg", "fig7-2-zy.svg", "training-cxa-cxa-yp.svg"] {
+        let p = o.join(f);
+        assert!(p.exists() && std::fs::metadata(&p).unwrap().len() > 100, "{} missing or empty", p.display());
+    }
+    let t2 = std::fs::read_to_string(o.join("table2.md")).unwrap();
+    for name in ["cascaded cross-attention", "average pooling", "max pooling", "linear + ReLU"] {
+        assert!(t2.contains(name), "{t2}");
+    }
+    // The CV row equals the runtime fallback on the test split.
+    let test = load_split(&data, Split::Test, 0).unwrap();
+    let (cv, _) = egonav::train::eval::evaluate(&mut ConstantVelocity, &test);
+    let csv = std::fs::read_to_string(o.join("tables.csv")).unwrap();
+    let row: Vec<&str> = csv.lines().find(|l| l.starts_with("1,constant velocity,")).unwrap().split(',').collect();
+    let e: f64 = row[5].parse().unwrap();
+    assert!((e - cv.e_mse).abs() < 1e-6 * cv.e_mse, "CV row (f32 paths) {e} vs runtime {}", cv.e_mse);
+    assert_eq!(row[2].parse::<usize>().unwrap(), test.len());
+    // A second run reuses every cached row (none is rewritten).
+    let stamp = |k: &str| std::fs::metadata(o.join("rows").join(format!("{k}.toml"))).unwrap().modified().unwrap();
+    let before: Vec<_> = ["cv", "random", "gpr", "cxa-cxa-yp", "cxa-max-yp"].iter().map(|k| stamp(k)).collect();
+    ablate(&args).unwrap();
+    let after: Vec<_> = ["cv", "random", "gpr", "cxa-cxa-yp", "cxa-max-yp"].iter().map(|k| stamp(k)).collect();
+    assert_eq!(before, after);
+}
