@@ -169,6 +169,13 @@ fn heading_from_smoothed_velocity() {
     for h in headings(&zig, dt) {
         assert!((h - std::f32::consts::FRAC_PI_2).abs() < 0.2, "{h}");
     }
+    // Causal: from tick 2 on, a heading never sees a later position.
+    let base = headings(&zig, dt);
+    for k in 2..zig.len() - 1 {
+        let mut turned = zig.clone();
+        turned[k + 1..].iter_mut().for_each(|p| p[1] += 5.0);
+        assert_eq!(headings(&turned, dt)[..=k], base[..=k], "tick {k} saw the future");
+    }
 }
 
 fn temp_file(dir: &Path, name: &str, text: &str) -> PathBuf {

@@ -322,15 +322,18 @@ pub fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
 }
 
 /// Heading at every tick (radians, positive from +z towards +x) from the
-/// velocity over a two-tick span (±1 tick, one-sided at the ends); slower than [`MIN_HEADING_SPEED`] keeps
-/// the previous heading, and a track that starts standing takes its first
-/// walking heading.
+/// velocity over the two ticks up to it (the first two ticks use ticks 0–2);
+/// slower than [`MIN_HEADING_SPEED`] keeps the previous heading, and a track
+/// that starts standing takes its first walking heading.
+///
+/// Causal on purpose: a span centred on the tick would put the next
+/// position into the last observed pose's orientation, half a second of the
+/// future that a real camera's orientation does not carry.
 pub fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<f32> {
     let n = pos.len();
     let mut raw: Vec<Option<f32>> = Vec::with_capacity(n);
     for k in 0..n {
-        // A two-tick span centred where possible, shifted inwards at the ends.
-        let lo = k.saturating_sub(1).min(n.saturating_sub(3));
+        let lo = k.saturating_sub(2);
         let hi = (lo + 2).min(n.saturating_sub(1));
         if hi <= lo {
             raw.push(None);
