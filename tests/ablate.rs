@@ -27,6 +27,7 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
         batch: 32,
         lr: 1e-3,
         lr_final: None,
+        loss: "raw".into(),
         seed: 1,
     };
     let args = AblateArgs {

@@ -108,7 +108,7 @@ fn training_lowers_the_loss_resumes_and_exports_a_runnable_model() {
     let ft = Features::new(&train, &sp.modalities, 648, 3, 7);
     let fe = Features::new(&test, &sp.modalities, 648, 3, 7);
     let run = Run { dir: dir.path().join("run") };
-    let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, lr_final: Some(5e-4), seed: 1, data: "synthetic".into() };
+    let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, lr_final: Some(5e-4), loss: egonav::train::fit::Loss::Raw, seed: 1, data: "synthetic".into() };
     let mut losses = Vec::new();
     run.train(&cfg, &ft, Some(&fe), |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
     cfg.epochs = 8;

@@ -228,7 +228,7 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
         }
         Method::Cxa(f, ms) => {
             let spec = a.model.spec(ms.clone(), *f)?;
-            let cfg = a.model.config(spec, &ds.dir);
+            let cfg = a.model.config(spec, &ds.dir)?;
             let model = fit_cxa(&out.join("runs").join(&row.key), &cfg, &ds.train, &ds.test)?;
             let mut e = Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?;
             let (s, failed) = evaluate(&mut e, &ds.test);

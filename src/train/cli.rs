@@ -7,7 +7,7 @@ use clap::Args;
 
 use super::eval::evaluate;
 use super::features::{Features, missing};
-use super::fit::{Run, TrainConfig};
+use super::fit::{Loss, Run, TrainConfig};
 use crate::data::format::Manifest;
 use crate::data::{Sample, Split};
 use crate::model::{Fusion, Modality, ModelFile, ModelSpec, Output, PosEncoding};
@@ -65,6 +65,10 @@ pub struct ModelArgs {
     /// Decay the learning rate to this value over the run (cosine); unset: constant.
     #[arg(long)]
     pub lr_final: Option<f64>,
+    /// L2 loss on `normalised` outputs (each value over its training std) or
+    /// in `raw` units (metres and quaternion components, what E-MSE measures).
+    #[arg(long, default_value = "raw")]
+    pub loss: String,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
 }
@@ -97,8 +101,13 @@ impl ModelArgs {
         Ok(spec)
     }
 
-    pub fn config(&self, spec: ModelSpec, data: &Path) -> TrainConfig {
-        TrainConfig { spec, epochs: self.epochs, batch: self.batch, lr: self.lr, lr_final: self.lr_final, seed: self.seed, data: data.display().to_string() }
+    pub fn config(&self, spec: ModelSpec, data: &Path) -> Result<TrainConfig, String> {
+        let loss = match self.loss.as_str() {
+            "raw" => Loss::Raw,
+            "normalised" | "normalized" => Loss::Normalised,
+            l => return Err(format!("unknown --loss `{l}` (raw, normalised)")),
+        };
+        Ok(TrainConfig { spec, epochs: self.epochs, batch: self.batch, lr: self.lr, lr_final: self.lr_final, loss, seed: self.seed, data: data.display().to_string() })
     }
 }
 
@@ -161,7 +170,7 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
     }
     let test = keep(load_split(&a.data, Split::Test, 0)?);
     eprintln!("data {}: {} train samples ({} usable), {} test", a.data.display(), n_all, train.len(), test.len());
-    let model = fit_cxa(&a.run, &a.model.config(spec, &a.data), &train, &test)?;
+    let model = fit_cxa(&a.run, &a.model.config(spec, &a.data)?, &train, &test)?;
     report(&[("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)], &test);
     Ok(())
 }

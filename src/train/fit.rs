@@ -31,9 +31,25 @@ pub struct TrainConfig {
     /// Cosine decay from `lr` to this over all the run's batches; None: constant.
     #[serde(default)]
     pub lr_final: Option<f64>,
+    #[serde(default)]
+    pub loss: Loss,
     pub seed: u64,
     /// What the data was (for the model's provenance).
     pub data: String,
+}
+
+/// Where the L2 loss is measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Loss {
+    /// On the normalised outputs (each pose value divided by its training
+    /// std): a quaternion component that barely varies weighs as much as a
+    /// position in metres.
+    #[default]
+    Normalised,
+    /// In the outputs' own units (metres, quaternion components): the
+    /// quantity E-MSE measures, dominated by positions.
+    Raw,
 }
 
 impl TrainConfig {
@@ -56,7 +72,7 @@ struct State {
     norm: Vec<Norm>,
 }
 
-/// One epoch's figures (normalised MSE, as the loss).
+/// One epoch's figures (the training loss: L2 in `TrainConfig::loss` units).
 #[derive(Clone, Copy, Debug)]
 pub struct EpochLog {
     pub epoch: usize,
@@ -83,14 +99,28 @@ fn batch_tensors<B: burn::tensor::backend::Backend>(
     (inputs, target)
 }
 
-/// Mean squared error (normalised units) of a model on a whole feature set.
-pub fn loss_on<B: burn::tensor::backend::Backend>(m: &Cxa<B>, f: &Features, norm_y: &Norm, norm: &[Norm], batch: usize) -> f64 {
+/// The L2 loss of normalised predictions against normalised targets, in
+/// normalised or raw units.
+fn l2<B: burn::tensor::backend::Backend>(pred: Tensor<B, 3>, target: Tensor<B, 3>, loss: Loss, norm_y: &Norm) -> Tensor<B, 1> {
+    let d = pred - target;
+    let d = match loss {
+        Loss::Normalised => d,
+        Loss::Raw => {
+            let std = Tensor::<B, 1>::from_data(TensorData::new(norm_y.std.clone(), [7]), &d.device()).reshape([1, 1, 7]);
+            d * std
+        }
+    };
+    d.powf_scalar(2.0).mean()
+}
+
+/// Mean loss of a model on a whole feature set.
+pub fn loss_on<B: burn::tensor::backend::Backend>(m: &Cxa<B>, f: &Features, norm_y: &Norm, norm: &[Norm], batch: usize, loss: Loss) -> f64 {
     let dev = burn::tensor::Device::<B>::default();
     let (mut sum, mut n) = (0f64, 0usize);
     let all: Vec<usize> = (0..f.n).collect();
     for idx in all.chunks(batch.max(1)) {
         let (x, y) = batch_tensors::<B>(f, idx, norm_y, norm, &dev);
-        let e = (m.forward(&x) - y).powf_scalar(2.0).mean().into_scalar();
+        let e = l2(m.forward(&x), y, loss, norm_y).into_scalar();
         sum += burn::tensor::ElementConversion::elem::<f64>(e) * idx.len() as f64;
         n += idx.len();
     }
@@ -168,7 +198,7 @@ impl Run {
             let batches = order.len().div_ceil(cfg.batch.max(1));
             for (bi, idx) in order.chunks(cfg.batch.max(1)).enumerate() {
                 let (x, y) = batch_tensors::<AutodiffBackend>(train, idx, &state.norm_y, &state.norm, &dev);
-                let loss = (model.forward(&x) - y).powf_scalar(2.0).mean();
+                let loss = l2(model.forward(&x), y, cfg.loss, &state.norm_y);
                 let l: f64 = burn::tensor::ElementConversion::elem(loss.clone().into_scalar());
                 let grads = GradientsParams::from_grads(loss.backward(), &model);
                 model = optim.step(cfg.lr_at(epoch * batches + bi, cfg.epochs * batches), model, grads);
@@ -178,7 +208,7 @@ impl Run {
             }
             let secs = start.elapsed().as_secs_f64();
             let valid = model.valid();
-            let test_loss = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512));
+            let test_loss = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
             let e = EpochLog { epoch: epoch + 1, train_loss: sum / seen.max(1) as f64, test_loss, seconds: secs, samples_per_s: seen as f64 / secs };
             let _ = writeln!(log, "{},{:.6},{},{:.2},{:.1}", e.epoch, e.train_loss, e.test_loss.map_or(String::new(), |v| format!("{v:.6}")), e.seconds, e.samples_per_s);
             model.clone().save_file(self.path("checkpoint"), &recorder).map_err(|e| format!("checkpoint: {e}"))?;
@@ -188,14 +218,16 @@ impl Run {
             on_epoch(&e, cfg.epochs);
         }
         let valid = model.valid();
-        let final_test = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512));
+        let final_test = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
         let provenance = format!(
-            "egonav-train on {}: {} train samples, {} epochs, batch {}, Adam lr {}, seed {}; final normalised test MSE {}",
+            "egonav-train on {}: {} train samples, {} epochs, batch {}, Adam lr {}{}, {:?} L2 loss, seed {}; final test loss {}",
             cfg.data,
             train.n,
             state.epochs_done,
             cfg.batch,
             cfg.lr,
+            cfg.lr_final.map_or(String::new(), |e| format!(" (cosine to {e})")),
+            cfg.loss,
             cfg.seed,
             final_test.map_or("n/a".into(), |v| format!("{v:.5}"))
         );
