@@ -3,6 +3,10 @@
 //! CXA-Transformer. Each works on [`Features`] (raw units, the targets'
 //! frame) and returns poses the metrics can score directly.
 
+pub mod conv;
+pub mod learned;
+pub mod lstm;
+
 use super::features::Features;
 use super::metrics::{Metrics, Summary};
 use crate::predict::Pose7;
