@@ -3,6 +3,9 @@
 //! CXA-Transformer. Each works on [`Features`] (raw units, the targets'
 //! frame) and returns poses the metrics can score directly.
 
+pub mod conv;
+pub mod learned;
+pub mod lstm;
 pub mod simple;
 
 use super::features::Features;
