@@ -16,6 +16,8 @@ use std::time::Instant;
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
+use super::baselines::conv::ConvDeconv;
+use super::baselines::lstm::{LipLstm, TripleLstm};
 use super::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
 use super::baselines::{Baseline, FitOptions, canonical, score};
 use super::charts::{Series, lines};
@@ -63,7 +65,7 @@ pub struct AblateArgs {
 /// What one row of a table runs.
 #[derive(Clone, Debug)]
 enum Method {
-    Baseline(&'static str),
+    Baseline(String),
     Cxa(Fusion, Vec<Modality>),
 }
 
@@ -120,8 +122,13 @@ fn rows(tables: &[u8], full: &[Modality]) -> Vec<Row> {
             ("cv", "constant velocity".to_string(), false),
             ("random", "random sampling (10 runs)".to_string(), false),
             ("gpr", "Gaussian process regression".to_string(), false),
+            ("convdeconv", format!("1D Conv-DeConv {tag}"), true),
+            ("triple", format!("Triple-Stream LSTM {tag}"), true),
+            ("lip", format!("LIP-LSTM {tag}"), true),
         ] {
-            out.push(Row { table: 1, key: key.into(), label, method: Method::Baseline(key), modalities: if uses { full.to_vec() } else { vec![] } });
+            let key = if uses { format!("{key}-{}", tag.to_lowercase().replace('+', "")) } else { key.to_string() };
+            let name = key.split('-').next().unwrap_or_default().to_string();
+            out.push(Row { table: 1, key, label, method: Method::Baseline(name), modalities: if uses { full.to_vec() } else { vec![] } });
         }
         out.push(cxa_row(1, Fusion::Cxa, full.to_vec(), format!("CXA-Transformer {tag}")));
     }
@@ -156,6 +163,9 @@ fn baseline(key: &str, a: &AblateArgs) -> Option<std::boxed::Box<dyn Baseline>> 
     Some(match key {
         "cv" => std::boxed::Box::new(ConstantVelocity),
         "gpr" => std::boxed::Box::new(Gpr::new(a.gpr_points)),
+        "convdeconv" => std::boxed::Box::new(ConvDeconv::default()),
+        "triple" => std::boxed::Box::new(TripleLstm::default()),
+        "lip" => std::boxed::Box::new(LipLstm::default()),
         _ => return None,
     })
 }
@@ -205,7 +215,7 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
     let ex_samples: Vec<Sample> = ds.examples.iter().map(|&i| ds.test[i].clone()).collect();
     let mut res = RowResult { label: row.label.clone(), summary: Summary::default(), runs: 1, e_mse_std: None, seconds: 0.0, examples: vec![] };
     match &row.method {
-        Method::Baseline("random") => {
+        Method::Baseline(name) if name == "random" => {
             let f = Features::new(&ds.test, &[], k, t_obs, t_pred);
             let runs: Vec<Summary> = (0..10).map(|seed| score(&RandomSampling { seed }.predict(&f), &f)).collect();
             let e: Vec<f64> = runs.iter().map(|s| s.e_mse).collect();
