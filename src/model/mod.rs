@@ -8,6 +8,7 @@
 
 pub mod arch;
 pub mod random;
+pub mod scene;
 
 use std::collections::BTreeMap;
 use std::fmt;

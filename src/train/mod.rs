@@ -10,6 +10,7 @@ pub mod eval;
 pub mod fit;
 pub mod metrics;
 pub mod model;
+pub mod scene_ae;
 
 /// The training backend: burn's ndarray CPU backend.
 pub type Backend = burn::backend::NdArray<f32>;
