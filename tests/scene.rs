@@ -1,6 +1,8 @@
 //! The scene autoencoders: the runtime encoder computes what burn trained,
 //! refuses what it cannot encode, allocates nothing, and the codes carry the
-//! map (reconstruction beats a per-cell baseline).
+//! map (reconstruction beats a per-cell baseline by a margin: 3 points of
+//! pixel accuracy, 15% of depth error; measured 94.5% vs 82.0% and 0.42 m vs
+//! 0.79 m on the rendered maps).
 #![cfg(feature = "train")]
 
 mod common;
@@ -322,6 +324,7 @@ fn reconstruction_beats_the_per_cell_baseline() {
             batch: 32,
             ..small(kind)
         });
+        tr.set_prior(&train);
         for e in 0..6 {
             tr.epoch(&train, e).unwrap();
         }
@@ -333,8 +336,13 @@ fn reconstruction_beats_the_per_cell_baseline() {
             base.summary(kind)
         );
         match kind {
-            MapKind::Semantics => assert!(got.accuracy > base.accuracy, "{got:?} vs {base:?}"),
-            MapKind::Depth => assert!(got.depth_mae_m < base.depth_mae_m, "{got:?} vs {base:?}"),
+            MapKind::Semantics => {
+                assert!(got.accuracy > base.accuracy + 0.03, "{got:?} vs {base:?}")
+            }
+            MapKind::Depth => assert!(
+                got.depth_mae_m < 0.85 * base.depth_mae_m,
+                "{got:?} vs {base:?}"
+            ),
         }
     }
 }
@@ -363,6 +371,7 @@ fn reconstruction_beats_the_baseline_on_egd_full() {
             ..small(kind)
         });
         let fit = &tr_maps[..tr_maps.len().min(256)];
+        tr.set_prior(fit);
         for e in 0..6 {
             tr.epoch(fit, e).unwrap();
         }
@@ -374,8 +383,13 @@ fn reconstruction_beats_the_baseline_on_egd_full() {
             base.summary(kind)
         );
         match kind {
-            MapKind::Semantics => assert!(got.accuracy > base.accuracy, "{got:?} vs {base:?}"),
-            MapKind::Depth => assert!(got.depth_mae_m < base.depth_mae_m, "{got:?} vs {base:?}"),
+            MapKind::Semantics => {
+                assert!(got.accuracy > base.accuracy + 0.03, "{got:?} vs {base:?}")
+            }
+            MapKind::Depth => assert!(
+                got.depth_mae_m < 0.85 * base.depth_mae_m,
+                "{got:?} vs {base:?}"
+            ),
         }
         // And the dataset's samples take the runtime encoder's codes.
         let enc = tr.valid().export("test".into());

@@ -32,7 +32,8 @@ use crate::data::{Sample, SceneSeq};
 use crate::frame::{DEPTH_NONE, DEPTH_UNIT_M, SceneMap, SemanticClass};
 use crate::model::random::SplitMix;
 use crate::model::scene::{
-    DEFAULT_CHANNELS, DEFAULT_CODE_DIM, DEFAULT_DEPTH_SCALE, EncoderScratch, Input, Layer, MapKind, NoReturn, SceneEncoder, conv_out,
+    DEFAULT_CHANNELS, DEFAULT_CODE_DIM, DEFAULT_DEPTH_SCALE, EncoderScratch, Input, Layer, MapKind,
+    NoReturn, SceneEncoder, conv_out,
 };
 
 /// One autoencoder's shape and training settings.
@@ -54,10 +55,25 @@ pub struct AeConfig {
 impl AeConfig {
     pub fn new(kind: MapKind, width: u8, height: u8) -> AeConfig {
         let input = match kind {
-            MapKind::Semantics => Input::OneHot { classes: SemanticClass::COUNT },
-            MapKind::Depth => Input::Depth { scale: DEFAULT_DEPTH_SCALE, no_return: NoReturn::Channel },
+            MapKind::Semantics => Input::OneHot {
+                classes: SemanticClass::COUNT,
+            },
+            MapKind::Depth => Input::Depth {
+                scale: DEFAULT_DEPTH_SCALE,
+                no_return: NoReturn::Channel,
+            },
         };
-        AeConfig { input, width, height, channels: DEFAULT_CHANNELS.to_vec(), code_dim: DEFAULT_CODE_DIM, hidden: 512, batch: 64, lr: 2e-3, seed: 1 }
+        AeConfig {
+            input,
+            width,
+            height,
+            channels: DEFAULT_CHANNELS.to_vec(),
+            code_dim: DEFAULT_CODE_DIM,
+            hidden: 512,
+            batch: 64,
+            lr: 2e-3,
+            seed: 1,
+        }
     }
 
     pub fn kind(&self) -> MapKind {
@@ -107,7 +123,11 @@ fn patch_index(h: usize, w: usize) -> Vec<i64> {
             for ky in 0..3 {
                 for kx in 0..3 {
                     let (iy, ix) = ((oy * 2 + ky).wrapping_sub(1), (ox * 2 + kx).wrapping_sub(1));
-                    v.push(if iy < h && ix < w { (iy * w + ix) as i64 } else { (h * w) as i64 });
+                    v.push(if iy < h && ix < w {
+                        (iy * w + ix) as i64
+                    } else {
+                        (h * w) as i64
+                    });
                 }
             }
         }
@@ -121,7 +141,10 @@ impl<B: BackendT> AeNet<B> {
         let sizes = cfg.sizes();
         let mut chans = vec![cfg.input.channels()];
         chans.extend(cfg.channels.iter().map(|&c| c as usize));
-        let enc = chans.windows(2).map(|c| LinearConfig::new(9 * c[0], c[1]).init(dev)).collect();
+        let enc = chans
+            .windows(2)
+            .map(|c| LinearConfig::new(9 * c[0], c[1]).init(dev))
+            .collect();
         let [top_h, top_w] = *sizes.last().unwrap();
         let flat = top_h * top_w * chans.last().unwrap();
         let (in_h, in_w, out_c) = (cfg.height as usize, cfg.width as usize, cfg.out_channels());
@@ -143,7 +166,10 @@ impl<B: BackendT> AeNet<B> {
         for l in &self.enc {
             let [b, hw, c] = x.dims();
             let (oh, ow) = (conv_out(h, 3, 2, 1), conv_out(w, 3, 2, 1));
-            let idx = Tensor::<B, 1, burn::tensor::Int>::from_data(TensorData::new(patch_index(h, w), [oh * ow * 9]), &dev);
+            let idx = Tensor::<B, 1, burn::tensor::Int>::from_data(
+                TensorData::new(patch_index(h, w), [oh * ow * 9]),
+                &dev,
+            );
             let padded = Tensor::cat(vec![x, Tensor::zeros([b, 1, c], &dev)], 1);
             debug_assert_eq!(hw, h * w);
             // [b, oh·ow·9, c] row-major is [b, oh·ow, (ky, kx, c)].
@@ -158,7 +184,11 @@ impl<B: BackendT> AeNet<B> {
     /// Codes → `[batch, H·W, out_channels]` logits / values.
     pub fn decode(&self, code: Tensor<B, 2>) -> Tensor<B, 3> {
         let b = code.dims()[0];
-        self.out.forward(relu(self.hidden.forward(code))).reshape([b, self.in_h * self.in_w, self.out_c])
+        self.out.forward(relu(self.hidden.forward(code))).reshape([
+            b,
+            self.in_h * self.in_w,
+            self.out_c,
+        ])
     }
 }
 
@@ -173,7 +203,11 @@ pub struct Batch<B: BackendT> {
 }
 
 /// Builds a batch; maps must have the config's size and valid cells.
-pub fn batch<B: BackendT>(cfg: &AeConfig, maps: &[&SceneMap], dev: &burn::tensor::Device<B>) -> Result<Batch<B>, String> {
+pub fn batch<B: BackendT>(
+    cfg: &AeConfig,
+    maps: &[&SceneMap],
+    dev: &burn::tensor::Device<B>,
+) -> Result<Batch<B>, String> {
     let (h, w) = (cfg.height as usize, cfg.width as usize);
     let (hw, c, b) = (h * w, cfg.input.channels(), maps.len());
     let mut x = vec![0f32; b * hw * c];
@@ -182,7 +216,12 @@ pub fn batch<B: BackendT>(cfg: &AeConfig, maps: &[&SceneMap], dev: &burn::tensor
     let (mut val, mut none) = (vec![0f32; n], vec![0f32; n]);
     for (m, map) in maps.iter().enumerate() {
         if map.width != cfg.width || map.height != cfg.height || map.cells.len() != hw {
-            return Err(format!("{}x{} map, the {} autoencoder takes {w}x{h}", map.width, map.height, cfg.kind().name()));
+            return Err(format!(
+                "{}x{} map, the {} autoencoder takes {w}x{h}",
+                map.width,
+                map.height,
+                cfg.kind().name()
+            ));
         }
         for (i, &v) in map.cells.iter().enumerate() {
             let at = m * hw + i;
@@ -204,7 +243,11 @@ pub fn batch<B: BackendT>(cfg: &AeConfig, maps: &[&SceneMap], dev: &burn::tensor
             none: Some(Tensor::from_data(TensorData::new(none, [b, hw, 1]), dev)),
         }
     } else {
-        Batch { target: x.clone(), x, none: None }
+        Batch {
+            target: x.clone(),
+            x,
+            none: None,
+        }
     })
 }
 
@@ -213,7 +256,10 @@ pub fn loss<B: BackendT>(net: &AeNet<B>, bt: &Batch<B>) -> Tensor<B, 1> {
     let out = net.decode(net.encode(bt.x.clone()));
     let [b, hw, c] = out.dims();
     match &bt.none {
-        None => (bt.target.clone() * log_softmax(out, 2)).sum_dim(2).mean().neg(),
+        None => (bt.target.clone() * log_softmax(out, 2))
+            .sum_dim(2)
+            .mean()
+            .neg(),
         Some(none) => {
             let v = out.clone().slice([0..b, 0..hw, 0..1]);
             let z = out.slice([0..b, 0..hw, 1..c]);
@@ -242,8 +288,17 @@ impl Recon {
     /// One line for logs.
     pub fn summary(&self, kind: MapKind) -> String {
         match kind {
-            MapKind::Semantics => format!("pixel accuracy {:.2}% on {} maps", 100.0 * self.accuracy, self.maps),
-            MapKind::Depth => format!("depth MAE {:.3} m, no-return accuracy {:.2}% on {} maps", self.depth_mae_m, 100.0 * self.none_accuracy, self.maps),
+            MapKind::Semantics => format!(
+                "pixel accuracy {:.2}% on {} maps",
+                100.0 * self.accuracy,
+                self.maps
+            ),
+            MapKind::Depth => format!(
+                "depth MAE {:.3} m, no-return accuracy {:.2}% on {} maps",
+                self.depth_mae_m,
+                100.0 * self.none_accuracy,
+                self.maps
+            ),
         }
     }
 }
@@ -274,8 +329,17 @@ impl Tally {
     fn recon(&self, kind: MapKind, maps: usize) -> Recon {
         let acc = self.right as f64 / self.cells.max(1) as f64;
         match kind {
-            MapKind::Semantics => Recon { maps, accuracy: acc, ..Recon::default() },
-            MapKind::Depth => Recon { maps, none_accuracy: acc, depth_mae_m: self.err_m / self.hits.max(1) as f64, ..Recon::default() },
+            MapKind::Semantics => Recon {
+                maps,
+                accuracy: acc,
+                ..Recon::default()
+            },
+            MapKind::Depth => Recon {
+                maps,
+                none_accuracy: acc,
+                depth_mae_m: self.err_m / self.hits.max(1) as f64,
+                ..Recon::default()
+            },
         }
     }
 }
@@ -288,7 +352,10 @@ pub struct SceneAe<B: BackendT> {
 
 impl<B: BackendT> SceneAe<B> {
     pub fn new(cfg: AeConfig, dev: &burn::tensor::Device<B>) -> Self {
-        SceneAe { net: AeNet::new(&cfg, dev), cfg }
+        SceneAe {
+            net: AeNet::new(&cfg, dev),
+            cfg,
+        }
     }
 
     /// Codes of some maps, `[n][code_dim]` (the burn side of the runtime's `encode`).
@@ -333,8 +400,14 @@ impl<B: BackendT> SceneAe<B> {
                 let o = &out[m * oc * hw..(m + 1) * oc * hw];
                 for (i, &truth) in map.cells.iter().enumerate() {
                     let at = |ch: usize| o[i * oc + ch];
-                    let class = (0..oc).max_by(|&a, &b| at(a).total_cmp(&at(b))).unwrap_or(0) as u8;
-                    let (pred_none, pred_m) = if oc == 2 { (at(1) > 0.0, at(0) / scale) } else { (false, 0.0) };
+                    let class = (0..oc)
+                        .max_by(|&a, &b| at(a).total_cmp(&at(b)))
+                        .unwrap_or(0) as u8;
+                    let (pred_none, pred_m) = if oc == 2 {
+                        (at(1) > 0.0, at(0) / scale)
+                    } else {
+                        (false, 0.0)
+                    };
                     t.add(kind, truth, class, pred_none, pred_m);
                 }
             }
@@ -348,20 +421,53 @@ impl<B: BackendT> SceneAe<B> {
         for l in &self.net.enc {
             let w = l.weight.val();
             let [k, oc] = w.dims();
-            let bias = l.bias.as_ref().map_or_else(|| vec![0.0; oc], |b| values(b.val()));
+            let bias = l
+                .bias
+                .as_ref()
+                .map_or_else(|| vec![0.0; oc], |b| values(b.val()));
             // Already [ky][kx][in][out].
-            layers.push(Layer::Conv { in_ch: (k / 9) as u16, out_ch: oc as u16, kernel: 3, stride: 2, pad: 1, relu: true, weight: values(w), bias });
+            layers.push(Layer::Conv {
+                in_ch: (k / 9) as u16,
+                out_ch: oc as u16,
+                kernel: 3,
+                stride: 2,
+                pad: 1,
+                relu: true,
+                weight: values(w),
+                bias,
+            });
         }
         let w = self.net.code.weight.val();
         let [ni, no] = w.dims();
-        let bias = self.net.code.bias.as_ref().map_or_else(|| vec![0.0; no], |b| values(b.val()));
-        layers.push(Layer::Dense { inputs: ni as u32, outputs: no as u32, relu: false, weight: values(w), bias });
-        SceneEncoder { width: self.cfg.width, height: self.cfg.height, input: self.cfg.input, layers, code_dim: self.cfg.code_dim as u32, provenance }
+        let bias = self
+            .net
+            .code
+            .bias
+            .as_ref()
+            .map_or_else(|| vec![0.0; no], |b| values(b.val()));
+        layers.push(Layer::Dense {
+            inputs: ni as u32,
+            outputs: no as u32,
+            relu: false,
+            weight: values(w),
+            bias,
+        });
+        SceneEncoder {
+            width: self.cfg.width,
+            height: self.cfg.height,
+            input: self.cfg.input,
+            layers,
+            code_dim: self.cfg.code_dim as u32,
+            provenance,
+        }
     }
 }
 
 fn values<B: BackendT, const D: usize>(t: Tensor<B, D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default()
+    t.into_data()
+        .convert::<f32>()
+        .to_vec::<f32>()
+        .unwrap_or_default()
 }
 
 /// Adam on the reconstruction loss, a batch at a time.
@@ -376,7 +482,57 @@ impl AeTrainer {
         let dev = Default::default();
         AutodiffBackend::seed(&dev, cfg.seed);
         let ae = SceneAe::new(cfg, &dev);
-        AeTrainer { ae, optim: AdamConfig::new().init(), dev }
+        AeTrainer {
+            ae,
+            optim: AdamConfig::new().init(),
+            dev,
+        }
+    }
+
+    /// Starts the decoder's output bias at the per-cell prior of `maps` (class
+    /// log-frequencies; mean scaled metres and no-return log-odds), so training
+    /// begins at the per-cell baseline and spends its steps on what the code
+    /// adds. Call before the first step.
+    pub fn set_prior(&mut self, maps: &[&SceneMap]) {
+        let cfg = &self.ae.cfg;
+        let (hw, oc) = (cfg.width as usize * cfg.height as usize, cfg.out_channels());
+        let mut counts = vec![0f64; hw * oc];
+        let (mut sum_v, mut n_maps) = (vec![0f64; hw], 0f64);
+        for m in maps.iter().filter(|m| m.cells.len() == hw) {
+            n_maps += 1.0;
+            for (i, &c) in m.cells.iter().enumerate() {
+                match cfg.input {
+                    Input::OneHot { .. } if (c as usize) < oc => counts[i * oc + c as usize] += 1.0,
+                    Input::Depth { scale, .. } if c != DEPTH_NONE => {
+                        counts[i * oc] += 1.0;
+                        sum_v[i] += (c as f32 * DEPTH_UNIT_M * scale) as f64;
+                    }
+                    Input::Depth { .. } => counts[i * oc + 1] += 1.0,
+                    _ => {}
+                }
+            }
+        }
+        if n_maps == 0.0 {
+            return;
+        }
+        let mut bias = vec![0f32; hw * oc];
+        for i in 0..hw {
+            let c = &counts[i * oc..(i + 1) * oc];
+            match cfg.input {
+                Input::OneHot { .. } => {
+                    for k in 0..oc {
+                        bias[i * oc + k] = ((c[k] + 0.5) / (n_maps + 0.5 * oc as f64)).ln() as f32;
+                    }
+                }
+                Input::Depth { .. } => {
+                    bias[i * oc] = (sum_v[i] / c[0].max(1.0)) as f32;
+                    bias[i * oc + 1] = ((c[1] + 0.5) / (c[0] + 0.5)).ln() as f32;
+                }
+            }
+        }
+        let t =
+            Tensor::<AutodiffBackend, 1>::from_data(TensorData::new(bias, [hw * oc]), &self.dev);
+        self.ae.net.out.bias = Some(burn::module::Param::from_tensor(t));
     }
 
     /// One optimiser step on these maps; returns the batch loss before it.
@@ -391,7 +547,8 @@ impl AeTrainer {
 
     /// One pass over `maps` in a seeded shuffled order; mean batch loss.
     pub fn epoch(&mut self, maps: &[&SceneMap], epoch: usize) -> Result<f64, String> {
-        let mut rng = SplitMix(self.ae.cfg.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut rng =
+            SplitMix(self.ae.cfg.seed ^ (epoch as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
         let mut order: Vec<usize> = (0..maps.len()).collect();
         for i in (1..order.len()).rev() {
             order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
@@ -409,7 +566,10 @@ impl AeTrainer {
 
     /// The inference copy.
     pub fn valid(&self) -> SceneAe<Backend> {
-        SceneAe { cfg: self.ae.cfg.clone(), net: self.ae.net.valid() }
+        SceneAe {
+            cfg: self.ae.cfg.clone(),
+            net: self.ae.net.valid(),
+        }
     }
 }
 
@@ -417,7 +577,9 @@ impl AeTrainer {
 /// majority class (semantics), or majority return/no-return and mean metres
 /// over returns (depth), scored on `test`.
 pub fn per_cell_baseline(kind: MapKind, train: &[&SceneMap], test: &[&SceneMap]) -> Recon {
-    let Some(first) = train.first() else { return Recon::default() };
+    let Some(first) = train.first() else {
+        return Recon::default();
+    };
     let hw = first.cells.len();
     let mut counts = vec![[0u32; 256]; hw];
     let mut sum_m = vec![0f64; hw];
@@ -468,11 +630,17 @@ pub fn distinct_maps(samples: &[Sample], kind: MapKind) -> Vec<&SceneMap> {
 /// Replaces every `SceneSeq::Maps` of a kind that has an encoder by the
 /// runtime encoder's codes (so features are what the board computes). Uses
 /// up to two threads.
-pub fn encode_samples(samples: &mut [Sample], sem: Option<&SceneEncoder>, depth: Option<&SceneEncoder>) -> Result<(), String> {
+pub fn encode_samples(
+    samples: &mut [Sample],
+    sem: Option<&SceneEncoder>,
+    depth: Option<&SceneEncoder>,
+) -> Result<(), String> {
     for e in [sem, depth].into_iter().flatten() {
         e.validate()?;
     }
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(2);
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(2);
     let per = samples.len().div_ceil(threads).max(1);
     std::thread::scope(|s| {
         let jobs: Vec<_> = samples
@@ -481,13 +649,25 @@ pub fn encode_samples(samples: &mut [Sample], sem: Option<&SceneEncoder>, depth:
                 s.spawn(move || -> Result<(), String> {
                     let mut sc = [sem.map(EncoderScratch::new), depth.map(EncoderScratch::new)];
                     for smp in chunk.iter_mut() {
-                        for (slot, (enc, seq)) in [(sem, &mut smp.semantics), (depth, &mut smp.depth)].into_iter().enumerate() {
-                            let (Some(enc), SceneSeq::Maps(maps)) = (enc, &*seq) else { continue };
+                        for (slot, (enc, seq)) in
+                            [(sem, &mut smp.semantics), (depth, &mut smp.depth)]
+                                .into_iter()
+                                .enumerate()
+                        {
+                            let (Some(enc), SceneSeq::Maps(maps)) = (enc, &*seq) else {
+                                continue;
+                            };
                             let scratch = sc[slot].as_mut().expect("scratch per encoder");
                             let mut codes = Vec::with_capacity(maps.len());
                             for m in maps {
                                 let mut c = vec![0f32; enc.code_dim as usize];
-                                enc.encode(m, scratch, &mut c).map_err(|e| format!("sample {}: {} map: {e}", smp.meta.id, enc.kind().name()))?;
+                                enc.encode(m, scratch, &mut c).map_err(|e| {
+                                    format!(
+                                        "sample {}: {} map: {e}",
+                                        smp.meta.id,
+                                        enc.kind().name()
+                                    )
+                                })?;
                                 codes.push(c);
                             }
                             *seq = SceneSeq::Codes(codes);
@@ -497,7 +677,10 @@ pub fn encode_samples(samples: &mut [Sample], sem: Option<&SceneEncoder>, depth:
                 })
             })
             .collect();
-        jobs.into_iter().try_for_each(|j| j.join().map_err(|_| "scene encoding thread panicked".to_string())?)
+        jobs.into_iter().try_for_each(|j| {
+            j.join()
+                .map_err(|_| "scene encoding thread panicked".to_string())?
+        })
     })
 }
 
@@ -538,6 +721,7 @@ pub fn fit_autoencoder(
 ) -> Result<(SceneAe<Backend>, Recon), String> {
     let kind = cfg.kind();
     let mut tr = AeTrainer::new(cfg);
+    tr.set_prior(fit);
     let mut last = Recon::default();
     for e in 0..epochs {
         let start = Instant::now();
@@ -547,7 +731,14 @@ pub fn fit_autoencoder(
         if !held.is_empty() {
             last = valid.reconstruct(held)?;
         }
-        on_epoch(&AeEpoch { kind, epoch: e + 1, epochs, train_loss: l, held_out: last, seconds });
+        on_epoch(&AeEpoch {
+            kind,
+            epoch: e + 1,
+            epochs,
+            train_loss: l,
+            held_out: last,
+            seconds,
+        });
     }
     Ok((tr.valid(), last))
 }
@@ -578,9 +769,14 @@ pub fn train_scene_encoders(
         if max_maps > 0 {
             maps.truncate(max_maps);
         }
-        let hold = (maps.len() / 20).clamp(1, 1000).min(maps.len().saturating_sub(1));
+        let hold = (maps.len() / 20)
+            .clamp(1, 1000)
+            .min(maps.len().saturating_sub(1));
         let (held, fit) = maps.split_at(hold);
-        let cfg = AeConfig { code_dim, ..AeConfig::new(kind, w, h) };
+        let cfg = AeConfig {
+            code_dim,
+            ..AeConfig::new(kind, w, h)
+        };
         let (ae, last) = fit_autoencoder(cfg, fit, held, epochs, &mut on_epoch)?;
         let base = per_cell_baseline(kind, fit, held);
         let prov = format!(
