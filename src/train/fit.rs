@@ -127,7 +127,8 @@ pub fn loss_on<B: burn::tensor::backend::Backend>(m: &Cxa<B>, f: &Features, norm
     if n == 0 { f64::NAN } else { sum / n as f64 }
 }
 
-fn shuffled(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
+/// `0..n` in a seeded random order, different for every epoch.
+pub(crate) fn shuffled(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
     let mut rng = SplitMix(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let mut v: Vec<usize> = (0..n).collect();
     for i in (1..n).rev() {

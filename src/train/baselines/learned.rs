@@ -14,7 +14,7 @@ use burn::tensor::{ElementConversion, Tensor, TensorData};
 
 use super::FitOptions;
 use crate::model::Norm;
-use crate::model::random::SplitMix;
+use crate::train::fit::shuffled;
 use crate::train::features::Features;
 use crate::train::{AutodiffBackend, Backend};
 
@@ -102,15 +102,6 @@ fn targets<B: BackendT>(f: &Features, idx: &[usize], s: &Stats, dev: &B::Device)
     Tensor::from_data(TensorData::new(d, [idx.len(), f.t_pred, 7]), dev)
 }
 
-fn shuffled(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
-    let mut rng = SplitMix(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    let mut v: Vec<usize> = (0..n).collect();
-    for i in (1..n).rev() {
-        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
-        v.swap(i, j);
-    }
-    v
-}
 
 /// Adam on the mean squared error of the normalised displacements, seeded
 /// shuffled mini-batches, one `progress` line per epoch. Returns the

@@ -138,11 +138,7 @@ impl Baseline for Gpr {
         if train.n < 4 {
             return Err(format!("GPR needs at least 4 training samples, got {}", train.n));
         }
-        let mut order: Vec<usize> = (0..train.n).collect();
-        let mut rng = SplitMix(opts.seed);
-        for i in (1..order.len()).rev() {
-            order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
-        }
+        let order = crate::train::fit::shuffled(train.n, opts.seed, 0);
         // Held-out quarter (at most 500) for the hyper-parameters; m fit points.
         let n_val = (train.n / 4).min(500);
         let (val, rest) = order.split_at(n_val);
