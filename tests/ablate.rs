@@ -39,6 +39,7 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
         baseline_epochs: 1,
         gpr_points: 40,
         skip: vec![],
+        scene_epochs: 1,
         limit: 0,
         test_limit: 0,
     };
@@ -66,4 +67,12 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
     ablate(&args).unwrap();
     let after: Vec<_> = ["cv", "random", "gpr", "cxa-cxa-yp", "cxa-max-yp"].iter().map(|k| stamp(k)).collect();
     assert_eq!(before, after);
+    // Scene rows: maps become codes through autoencoders trained on the set.
+    let scene = AblateArgs { out: dir.path().join("scene"), tables: vec![2], modalities: vec!["semantics".into()], ..args };
+    ablate(&scene).unwrap();
+    let o = dir.path().join("scene").join("synth");
+    assert!(o.join("scene-encoders.postcard").exists());
+    let t2 = std::fs::read_to_string(o.join("table2.md")).unwrap();
+    assert_eq!(t2.lines().filter(|l| l.contains("Y+S |")).count(), 4, "{t2}");
+    assert!(!t2.contains("skipped"), "{t2}");
 }

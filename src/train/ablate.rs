@@ -55,6 +55,10 @@ pub struct AblateArgs {
     /// Methods to leave out, by key prefix (cv, random, gpr, convdeconv, triple, lip, cxa).
     #[arg(long, value_delimiter = ',')]
     pub skip: Vec<String>,
+    /// Epochs of the scene autoencoders (trained once per dataset when a row
+    /// needs semantics or depth and the data carries maps).
+    #[arg(long, default_value_t = 8)]
+    pub scene_epochs: usize,
     /// Use at most this many training / test samples (0: all).
     #[arg(long, default_value_t = 0)]
     pub limit: usize,
@@ -268,6 +272,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         std::fs::create_dir_all(out.join("rows")).map_err(|e| format!("{}: {e}", out.display()))?;
         let mut train = load_split(dir, Split::Train, a.limit)?;
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
+        scene_codes(&out, &mut train, &mut test, &all_rows, a.scene_epochs)?;
         // A modality is in play when the training set has it; rows needing
         // another are reported as skipped. All rows then see the same samples.
         let wanted: Vec<Modality> = {
@@ -320,6 +325,33 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         write_average(&a.out, &per_dataset)?;
     }
     eprintln!("wrote {}", a.out.display());
+    Ok(())
+}
+
+/// Maps become codes through scene encoders trained on this dataset's
+/// training maps (cached in `out/scene-encoders.postcard`), encoded by the
+/// runtime's own encoder so the rows see what a board would compute.
+fn scene_codes(out: &Path, train: &mut [Sample], test: &mut [Sample], rows: &[Row], epochs: usize) -> Result<(), String> {
+    use crate::data::SceneSeq;
+    use crate::model::scene::SceneEncoder;
+    let needs = rows.iter().flat_map(|r| &r.modalities).any(|m| !m.is_people());
+    let has_maps = train.iter().any(|s| matches!(s.semantics, SceneSeq::Maps(_)) || matches!(s.depth, SceneSeq::Maps(_)));
+    if !needs || !has_maps {
+        return Ok(());
+    }
+    let cache = out.join("scene-encoders.postcard");
+    let encoders: (Option<SceneEncoder>, Option<SceneEncoder>) = match std::fs::read(&cache).ok().and_then(|b| postcard::from_bytes(&b).ok()) {
+        Some(e) => e,
+        None => {
+            eprintln!("{}: training the scene autoencoders ({epochs} epochs)", out.display());
+            let e = super::scene_ae::train_scene_encoders(train, crate::data::CODE_DIM, epochs, 0, |ep| eprintln!("  {}", ep.line()))?;
+            std::fs::write(&cache, postcard::to_stdvec(&e).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", cache.display()))?;
+            e
+        }
+    };
+    for set in [train, test] {
+        super::scene_ae::encode_samples(set, encoders.0.as_ref(), encoders.1.as_ref())?;
+    }
     Ok(())
 }
 
