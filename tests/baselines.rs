@@ -173,36 +173,6 @@ fn fitting_nothing_is_an_error() {
     );
 }
 
-/// Seconds per epoch of the default-size baselines on the paper's Y+P+S
-/// inputs (keypoints 260, scene codes 648), for sizing a run:
-/// `cargo test --release --features train --test baselines -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn epoch_time() {
-    let f = walks(512, &[260, 648], 5);
-    let opts = FitOptions {
-        epochs: 1,
-        batch: 256,
-        ..FitOptions::default()
-    };
-    let models: Vec<Box<dyn Baseline>> = vec![
-        Box::new(ConvDeconv::default()),
-        Box::new(TripleLstm::default()),
-        Box::new(LipLstm::default()),
-    ];
-    for mut b in models {
-        let t = std::time::Instant::now();
-        b.fit(&f, &opts, &mut |_| {}).unwrap();
-        let s = t.elapsed().as_secs_f64();
-        eprintln!(
-            "{}: {s:.1} s per epoch of {} samples ({:.0} samples/s)",
-            b.name(),
-            f.n,
-            f.n as f64 / s
-        );
-    }
-}
-
 #[test]
 #[should_panic(expected = "other streams")]
 fn predicting_on_other_streams_panics() {
