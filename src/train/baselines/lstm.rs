@@ -147,94 +147,64 @@ fn stream_dims(f: &Features) -> Vec<usize> {
     d
 }
 
-/// The Triple-Stream LSTM baseline.
-pub struct TripleLstm {
-    pub hidden: usize,
-    fitted: Option<(TripleNet<Backend>, Stats)>,
-}
-
-impl TripleLstm {
-    pub fn new(hidden: usize) -> Self {
-        TripleLstm {
-            hidden,
-            fitted: None,
+/// A baseline around one of the LSTM nets: the same fit and predict, only
+/// the network differs.
+macro_rules! lstm_baseline {
+    ($(#[$doc:meta])* $name:ident, $net:ident, $label:literal) => {
+        $(#[$doc])*
+        pub struct $name {
+            pub hidden: usize,
+            fitted: Option<($net<Backend>, Stats)>,
         }
-    }
-}
 
-impl Default for TripleLstm {
-    fn default() -> Self {
-        TripleLstm::new(128)
-    }
-}
-
-impl Baseline for TripleLstm {
-    fn name(&self) -> String {
-        "Triple-Stream LSTM".into()
-    }
-
-    fn fit(
-        &mut self,
-        train: &Features,
-        opts: &FitOptions,
-        progress: &mut dyn FnMut(&str),
-    ) -> Result<(), String> {
-        let dev = Default::default();
-        <AutodiffBackend as BackendT>::seed(&dev, opts.seed);
-        let stats = Stats::of(train);
-        let net = TripleNet::<AutodiffBackend>::new(&stream_dims(train), self.hidden, &stats, &dev);
-        let net = learned::train(net, train, &stats, opts, &self.name(), progress)?;
-        self.fitted = Some((net, stats));
-        Ok(())
-    }
-
-    fn predict(&self, f: &Features) -> Vec<f32> {
-        learned::predict(self.fitted.as_ref(), f)
-    }
-}
-
-/// The LIP-LSTM baseline.
-pub struct LipLstm {
-    pub hidden: usize,
-    fitted: Option<(LipNet<Backend>, Stats)>,
-}
-
-impl LipLstm {
-    pub fn new(hidden: usize) -> Self {
-        LipLstm {
-            hidden,
-            fitted: None,
+        impl $name {
+            pub fn new(hidden: usize) -> Self {
+                $name { hidden, fitted: None }
+            }
         }
-    }
+
+        impl Default for $name {
+            fn default() -> Self {
+                $name::new(128)
+            }
+        }
+
+        impl Baseline for $name {
+            fn name(&self) -> String {
+                $label.into()
+            }
+
+            fn fit(
+                &mut self,
+                train: &Features,
+                opts: &FitOptions,
+                progress: &mut dyn FnMut(&str),
+            ) -> Result<(), String> {
+                let dev = Default::default();
+                <AutodiffBackend as BackendT>::seed(&dev, opts.seed);
+                let stats = Stats::of(train);
+                let net = $net::<AutodiffBackend>::new(&stream_dims(train), self.hidden, &stats, &dev);
+                let net = learned::train(net, train, &stats, opts, &self.name(), progress)?;
+                self.fitted = Some((net, stats));
+                Ok(())
+            }
+
+            fn predict(&self, f: &Features) -> Vec<f32> {
+                learned::predict(self.fitted.as_ref(), f)
+            }
+        }
+    };
 }
 
-impl Default for LipLstm {
-    fn default() -> Self {
-        LipLstm::new(128)
-    }
-}
-
-impl Baseline for LipLstm {
-    fn name(&self) -> String {
-        "LIP-LSTM".into()
-    }
-
-    fn fit(
-        &mut self,
-        train: &Features,
-        opts: &FitOptions,
-        progress: &mut dyn FnMut(&str),
-    ) -> Result<(), String> {
-        let dev = Default::default();
-        <AutodiffBackend as BackendT>::seed(&dev, opts.seed);
-        let stats = Stats::of(train);
-        let net = LipNet::<AutodiffBackend>::new(&stream_dims(train), self.hidden, &stats, &dev);
-        let net = learned::train(net, train, &stats, opts, &self.name(), progress)?;
-        self.fitted = Some((net, stats));
-        Ok(())
-    }
-
-    fn predict(&self, f: &Features) -> Vec<f32> {
-        learned::predict(self.fitted.as_ref(), f)
-    }
-}
+lstm_baseline!(
+    /// The Triple-Stream LSTM baseline.
+    TripleLstm,
+    TripleNet,
+    "Triple-Stream LSTM"
+);
+lstm_baseline!(
+    /// The LIP-LSTM baseline.
+    LipLstm,
+    LipNet,
+    "LIP-LSTM"
+);
