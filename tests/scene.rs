@@ -15,6 +15,7 @@ use egonav::model::random::SplitMix;
 use egonav::model::scene::{EncoderScratch, Input, Layer, MapKind, NoReturn, SceneEncoder};
 use egonav::sim::camera::{Agent, Layout, MAP_H, MAP_W, Wearer, render_maps};
 use egonav::train::scene_ae::{
+    Recon,
     AeConfig, AeTrainer, distinct_maps, encode_samples, per_cell_baseline,
 };
 
@@ -335,15 +336,7 @@ fn reconstruction_beats_the_per_cell_baseline() {
             got.summary(kind),
             base.summary(kind)
         );
-        match kind {
-            MapKind::Semantics => {
-                assert!(got.accuracy > base.accuracy + 0.03, "{got:?} vs {base:?}")
-            }
-            MapKind::Depth => assert!(
-                got.depth_mae_m < 0.85 * base.depth_mae_m,
-                "{got:?} vs {base:?}"
-            ),
-        }
+        assert_beats_baseline(kind, &got, &base);
     }
 }
 
@@ -355,11 +348,7 @@ fn reconstruction_beats_the_baseline_on_egd_full() {
         eprintln!("skipped: no /tmp/egd-full");
         return;
     }
-    let load = |split, n| -> Vec<egonav::data::Sample> {
-        let manifest = egonav::data::format::Manifest::load(dir).unwrap();
-        let (reader, _) = manifest.open_split(dir, split).unwrap();
-        reader.take(n).map(|s| s.unwrap()).collect()
-    };
+    let load = |split, n| egonav::train::cli::load_split(dir, split, n).unwrap();
     let (train, test) = (load(Split::Train, 200), load(Split::Test, 40));
     for kind in [MapKind::Semantics, MapKind::Depth] {
         let (tr_maps, te_maps) = (distinct_maps(&train, kind), distinct_maps(&test, kind));
@@ -382,15 +371,7 @@ fn reconstruction_beats_the_baseline_on_egd_full() {
             got.summary(kind),
             base.summary(kind)
         );
-        match kind {
-            MapKind::Semantics => {
-                assert!(got.accuracy > base.accuracy + 0.03, "{got:?} vs {base:?}")
-            }
-            MapKind::Depth => assert!(
-                got.depth_mae_m < 0.85 * base.depth_mae_m,
-                "{got:?} vs {base:?}"
-            ),
-        }
+        assert_beats_baseline(kind, &got, &base);
         // And the dataset's samples take the runtime encoder's codes.
         let enc = tr.valid().export("test".into());
         let mut some = test[..4].to_vec();
@@ -490,4 +471,13 @@ fn encode_samples_swaps_maps_for_the_runtime_codes() {
             .unwrap_err()
             .contains("s0")
     );
+}
+
+/// Semantics: 3 points of pixel accuracy over the per-cell baseline; depth:
+/// at most 0.85× its error.
+fn assert_beats_baseline(kind: MapKind, got: &Recon, base: &Recon) {
+    match kind {
+        MapKind::Semantics => assert!(got.accuracy > base.accuracy + 0.03, "{got:?} vs {base:?}"),
+        MapKind::Depth => assert!(got.depth_mae_m < 0.85 * base.depth_mae_m, "{got:?} vs {base:?}"),
+    }
 }

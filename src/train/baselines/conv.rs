@@ -206,10 +206,13 @@ impl Baseline for ConvDeconv {
     ) -> Result<(), String> {
         let dev = Default::default();
         <AutodiffBackend as BackendT>::seed(&dev, opts.seed);
-        let mut dims = vec![7];
-        dims.extend_from_slice(&train.dims);
-        let net =
-            ConvNet::<AutodiffBackend>::new(&dims, &self.channels, train.t_obs, train.t_pred, &dev);
+        let net = ConvNet::<AutodiffBackend>::new(
+            &learned::stream_dims(train),
+            &self.channels,
+            train.t_obs,
+            train.t_pred,
+            &dev,
+        );
         let stats = Stats::of(train);
         let net = learned::train(net, train, &stats, opts, &self.name(), progress)?;
         self.fitted = Some((net, stats));

@@ -14,13 +14,20 @@ use burn::tensor::{ElementConversion, Tensor, TensorData};
 
 use super::FitOptions;
 use crate::model::Norm;
-use crate::train::fit::shuffled;
 use crate::train::features::Features;
+use crate::train::fit::shuffled;
 use crate::train::{AutodiffBackend, Backend};
 
 /// A network from normalised inputs to normalised displacements.
 pub trait Net<B: BackendT> {
     fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3>;
+}
+
+/// Input widths of the streams: Y, then each modality.
+pub fn stream_dims(f: &Features) -> Vec<usize> {
+    let mut d = vec![7];
+    d.extend_from_slice(&f.dims);
+    d
 }
 
 /// Training-set normalisation, kept for prediction.
@@ -101,7 +108,6 @@ fn targets<B: BackendT>(f: &Features, idx: &[usize], s: &Stats, dev: &B::Device)
         .collect();
     Tensor::from_data(TensorData::new(d, [idx.len(), f.t_pred, 7]), dev)
 }
-
 
 /// Adam on the mean squared error of the normalised displacements, seeded
 /// shuffled mini-batches, one `progress` line per epoch. Returns the

@@ -23,7 +23,7 @@ use burn::nn::{Linear, LinearConfig, Lstm, LstmConfig, LstmState};
 use burn::tensor::backend::Backend as BackendT;
 use burn::tensor::{Tensor, TensorData};
 
-use super::learned::{self, Net, Stats};
+use super::learned::{self, Net, Stats, stream_dims};
 use super::{Baseline, FitOptions};
 use crate::train::features::Features;
 use crate::train::{AutodiffBackend, Backend};
@@ -139,12 +139,6 @@ impl<B: BackendT> Net<B> for LipNet<B> {
         let (_, st) = self.enc.forward(Tensor::cat(inputs.to_vec(), 2), None);
         self.dec.forward(st)
     }
-}
-
-fn stream_dims(f: &Features) -> Vec<usize> {
-    let mut d = vec![7];
-    d.extend_from_slice(&f.dims);
-    d
 }
 
 /// A baseline around one of the LSTM nets: the same fit and predict, only
