@@ -438,6 +438,55 @@ fn model_file_round_trips_and_checks_itself() {
     assert!(err(&v).contains("version 9"));
 }
 
+/// Version 3 carries the scene encoders; a version 2 file (the same payload
+/// without that last field) still loads, with none.
+#[test]
+fn model_file_carries_scene_encoders_and_reads_version_2() {
+    use egonav::model::scene::{Input, MapKind, SceneEncoder};
+    let spec = small(Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Sinusoidal);
+    let mut m = model(&spec, 3);
+    let enc = SceneEncoder::random(Input::OneHot { classes: 5 }, 4, 2, &[4], 40, 1);
+    m.scene = vec![enc.clone()];
+    let back = ModelFile::from_bytes(&m.to_bytes().unwrap(), "m.egm").unwrap();
+    assert_eq!(back.encoder(MapKind::Semantics), Some(&enc));
+    assert_eq!(back.encoder(MapKind::Depth), None);
+
+    m.scene.clear();
+    let v3 = m.to_bytes().unwrap();
+    // v2: version 2, payload without the trailing empty Vec (one 0 byte).
+    let payload = &v3[18..v3.len() - 4];
+    assert_eq!(payload.last(), Some(&0));
+    let payload = &payload[..payload.len() - 1];
+    let mut v2 = v3[..8].to_vec();
+    v2.extend_from_slice(&2u16.to_le_bytes());
+    v2.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    v2.extend_from_slice(payload);
+    v2.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    assert_eq!(ModelFile::from_bytes(&v2, "old.egm").unwrap(), m);
+
+    // Checked against the model: a stream it has, its code width, one per kind.
+    let with = |scene: Vec<SceneEncoder>| {
+        let mut x = m.clone();
+        x.scene = scene;
+        invalid(&x)
+    };
+    let depth = SceneEncoder::random(
+        Input::Depth { scale: 0.2, no_return: egonav::model::scene::NoReturn::Channel },
+        4,
+        2,
+        &[4],
+        40,
+        2,
+    );
+    assert!(with(vec![depth]).contains("no depth stream"));
+    let narrow = SceneEncoder::random(Input::OneHot { classes: 5 }, 4, 2, &[4], 32, 1);
+    assert!(with(vec![narrow]).contains("32-dim codes, the model reads 40"));
+    assert!(with(vec![enc.clone(), enc.clone()]).contains("second semantics"));
+    let mut broken = enc.clone();
+    broken.code_dim = 41;
+    assert!(with(vec![broken]).contains("scene[0]: semantics scene encoder"));
+}
+
 fn invalid(m: &ModelFile) -> String {
     ModelFile::from_bytes(&m.to_bytes().unwrap(), "x.egm")
         .unwrap_err()

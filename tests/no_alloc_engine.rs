@@ -1,6 +1,7 @@
 //! The learned model on the hot path allocates nothing either: 1,000+
 //! predictions of an int8 CXA engine (behind its constant-velocity fallback)
-//! through decode → validate → window → predict → cues.
+//! through decode → validate → window (scene encoders included) → predict →
+//! cues.
 
 mod common;
 
@@ -9,7 +10,9 @@ use std::time::Duration;
 use common::counting::{Counting, drive};
 use egonav::config::Config;
 use egonav::guide::Guide;
-use egonav::model::{Fusion, Modality, ModelFile, ModelSpec, PosEncoding};
+use egonav::model::scene::{DEFAULT_CHANNELS, DEFAULT_DEPTH_SCALE, Input, NoReturn};
+use egonav::model::{Fusion, Modality, ModelFile, ModelSpec, PosEncoding, SceneEncoder};
+use egonav::predict::Predictor;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{Deadline, Pipeline};
@@ -19,10 +22,8 @@ use egonav::window::Window;
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-#[test]
-fn engine_hot_path_allocates_nothing_for_1000_predictions() {
-    let cfg = Config::load(std::path::Path::new("firmware-config/default.toml")).unwrap();
-    let spec = ModelSpec {
+fn spec(modalities: Vec<Modality>) -> ModelSpec {
+    ModelSpec {
         d_model: 64,
         ff: 128,
         heads: 4,
@@ -30,20 +31,30 @@ fn engine_hot_path_allocates_nothing_for_1000_predictions() {
         dec_layers: 2,
         t_obs: 3,
         t_pred: 7,
-        modalities: vec![Modality::Pose, Modality::Box],
+        modalities,
         fusion: Fusion::Cxa,
         pos: PosEncoding::Sinusoidal,
         code_dim: 648,
         output: egonav::model::Output::CvResidual,
-    };
-    let model = ModelFile::random(&spec, 4).quantized();
+    }
+}
+
+/// 1,000+ predictions of `model` on a recorded walk (whose frames carry
+/// 48×27 maps) behind the fallback: every one by the model, nothing allocated.
+fn assert_model_path_allocates_nothing(model: ModelFile) {
+    // The counter is global: one test at a time counts.
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = Config::load(std::path::Path::new("firmware-config/default.toml")).unwrap();
     let engine = Engine::new(&model, Precision::Int8, kernels::detect()).unwrap();
     let predictor = Fallback::new(Box::new(engine), Duration::from_secs(1));
     let frames = common::long_walk(540.0, 10);
     let bytes = common::encode(&common::header("engine walk"), &frames);
     drop(frames);
+    let window = Window::new(&cfg.window, egonav::frame::MAX_CODE)
+        .with_scene_encoders(predictor.scene_encoders());
     let mut p = Pipeline::new(
-        Window::new(&cfg.window, egonav::frame::MAX_CODE),
+        window,
         Box::new(predictor),
         Guide::with_camera(&cfg.cues, &cfg.camera),
         JsonLines::new(std::io::sink()),
@@ -64,4 +75,35 @@ fn engine_hot_path_allocates_nothing_for_1000_predictions() {
         (0, 0),
         "allocations / frees on the engine's hot path"
     );
+}
+
+#[test]
+fn engine_hot_path_allocates_nothing_for_1000_predictions() {
+    let model = ModelFile::random(&spec(vec![Modality::Pose, Modality::Box]), 4).quantized();
+    assert_model_path_allocates_nothing(model);
+}
+
+/// The scene streams from maps: the window encodes the frames' maps with the
+/// model file's encoders (the model cannot predict without the codes: with
+/// no encoders every prediction falls back).
+#[test]
+fn scene_encoders_on_the_hot_path_allocate_nothing() {
+    let mut model =
+        ModelFile::random(&spec(vec![Modality::Pose, Modality::Semantics, Modality::Depth]), 5)
+            .quantized();
+    let (w, h, ch) = (48, 27, &DEFAULT_CHANNELS);
+    let classes = egonav::frame::SemanticClass::COUNT;
+    model.scene = vec![
+        SceneEncoder::random(Input::OneHot { classes }, w, h, ch, 648, 6),
+        SceneEncoder::random(
+            Input::Depth { scale: DEFAULT_DEPTH_SCALE, no_return: NoReturn::Channel },
+            w,
+            h,
+            ch,
+            648,
+            7,
+        ),
+    ];
+    model.validate().unwrap();
+    assert_model_path_allocates_nothing(model);
 }

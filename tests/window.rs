@@ -586,3 +586,79 @@ fn never_panics_on_odd_input() {
         "only {observed} observations: the run tests too little"
     );
 }
+
+/// With the model's scene encoders, each tick's code is the encoder's code of
+/// the map of the frame the tick takes its context from (the nearer
+/// bracketing frame, ties to the later), whether frames are faster than the
+/// ticks or slower (a frame crossing two ticks); a map the encoder refuses
+/// leaves the ticks without codes.
+#[test]
+fn scene_maps_become_codes_of_the_nearest_frame() {
+    use egonav::frame::SemanticClass;
+    use egonav::model::scene::{EncoderScratch, Input, SceneEncoder};
+    let enc = SceneEncoder::random(
+        Input::OneHot { classes: SemanticClass::COUNT },
+        4,
+        2,
+        &[4],
+        8,
+        3,
+    );
+    enc.validate().unwrap();
+    let map_of = |i: usize, width: u8| SceneMap {
+        width,
+        height: 2,
+        cells: (0..width as usize * 2)
+            .map(|j| ((i * 7 + j * 3) % SemanticClass::COUNT as usize) as u8)
+            .collect(),
+    };
+    let code_of = |m: &SceneMap| {
+        let mut out = vec![0.0; 8];
+        enc.encode(m, &mut EncoderScratch::new(&enc), &mut out).unwrap();
+        out
+    };
+    // 10 Hz frames 70 ms before the ticks (the later frame is nearer), 10 Hz
+    // 30 ms before (the earlier), then 1.3 s apart (a frame crosses two ticks).
+    let mut times: Vec<u64> = (0..30).map(|i| 30_000 + i * 100_000).collect();
+    times.extend((0..30).map(|i| 3_070_000 + i * 100_000));
+    times.extend((1..8).map(|i| 5_970_000 + i * 1_300_000));
+    let mut w = Window::new(&cfg(3), 0).with_scene_encoders(std::slice::from_ref(&enc));
+    let mut checked = [0usize; 2];
+    for (i, &t) in times.iter().enumerate() {
+        let mut f = frame_at(t, &motion(t as f64 * 1e-6));
+        f.semantics = Scene::Map(map_of(i, 4));
+        if !w.push(&f, GOOD) {
+            continue;
+        }
+        let m = w.input();
+        assert_eq!(m.code_dim, 8);
+        let s = m.semantics.as_ref().expect("codes from maps on every tick");
+        assert!(m.depth.is_none(), "no depth maps, no depth codes");
+        for (row, tick) in s[..3].iter().enumerate() {
+            let t_k = m.t0_us - (2 - row) as u64 * 500_000;
+            let after = times.iter().position(|&x| x >= t_k).unwrap();
+            let nearest = if after > 0 && t_k - times[after - 1] < times[after] - t_k {
+                checked[0] += 1;
+                after - 1
+            } else {
+                checked[1] += 1;
+                after
+            };
+            assert_eq!(&tick[..8], &code_of(&map_of(nearest, 4))[..], "tick at {t_k} µs");
+            assert!(tick[8..].iter().all(|v| *v == 0.0));
+        }
+    }
+    assert!(checked[0] > 10 && checked[1] > 10, "both sides exercised: {checked:?}");
+
+    let mut w = Window::new(&cfg(3), 0).with_scene_encoders(std::slice::from_ref(&enc));
+    let mut predicted = 0;
+    for (i, &t) in times.iter().enumerate() {
+        let mut f = frame_at(t, &motion(t as f64 * 1e-6));
+        f.semantics = Scene::Map(map_of(i, 3));
+        if w.push(&f, GOOD) {
+            predicted += 1;
+            assert!(w.input().semantics.is_none(), "a 3×2 map for a 4×2 encoder");
+        }
+    }
+    assert!(predicted > 0);
+}

@@ -366,12 +366,18 @@ fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Se
     };
     match Engine::new(&model, precision, kernels::detect()) {
         Ok(e) => {
+            let maps: Vec<&str> = model.scene.iter().map(|s| s.kind().name()).collect();
             let note = format!(
-                "model {} ({:?}, {} kernels, {:.1} MB of weights; {})",
+                "model {} ({:?}, {} kernels, {:.1} MB of weights{}; {})",
                 path.display(),
                 precision,
                 e.kernels(),
                 e.weight_bytes() as f64 / 1e6,
+                if maps.is_empty() {
+                    String::new()
+                } else {
+                    format!(", encodes {} maps", maps.join(" and "))
+                },
                 model.provenance
             );
             let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);

@@ -29,6 +29,15 @@ pub enum Modality {
 }
 
 impl Modality {
+    /// The map kind whose codes feed this stream (S, D), if any.
+    pub fn map(self) -> Option<super::scene::MapKind> {
+        match self {
+            Modality::Semantics => Some(super::scene::MapKind::Semantics),
+            Modality::Depth => Some(super::scene::MapKind::Depth),
+            _ => None,
+        }
+    }
+
     pub fn dim(self, code_dim: usize) -> usize {
         match self {
             Modality::Center => C_DIM,

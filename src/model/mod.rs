@@ -5,6 +5,9 @@
 //! Layout: `MAGIC`, u16 LE version, u64 LE payload length, postcard payload
 //! (`ModelFile`), u32 LE CRC32 of the payload. Linear weights are stored
 //! `[out][in]` (PyTorch's layout; burn's `[in][out]` is transposed on export).
+//!
+//! Version 3 added the scene encoders as the payload's last field; a version 2
+//! payload is the same bytes without it, so it is read as having none.
 
 pub mod arch;
 pub mod random;
@@ -17,9 +20,12 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 pub use arch::{Fusion, Modality, ModelSpec, Output, PosEncoding};
+pub use scene::{MapKind, SceneEncoder};
 
 pub const MAGIC: [u8; 8] = *b"EGONAVM\0";
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
+/// Oldest version this build still reads (no scene encoders).
+const VERSION_NO_SCENE: u16 = 2;
 
 /// One named weight tensor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,6 +84,10 @@ pub struct ModelFile {
     pub tensors: BTreeMap<String, Tensor>,
     /// What the model was trained on and how (free text for `models/README.md`).
     pub provenance: String,
+    /// Encoders that turn a recording's semantic / depth maps into the codes
+    /// of the S / D streams (at most one per map kind, only for streams the
+    /// model has). Without one, that stream needs precomputed codes.
+    pub scene: Vec<SceneEncoder>,
 }
 
 /// Symmetric int8 per row of a `[rows][cols]` matrix: values in [-127, 127]
@@ -138,9 +148,9 @@ impl ModelFile {
             return Err(err("not an egonav model file (bad magic)".into()));
         }
         let version = u16::from_le_bytes([bytes[8], bytes[9]]);
-        if version != VERSION {
+        if version != VERSION && version != VERSION_NO_SCENE {
             return Err(err(format!(
-                "model format version {version}, this build reads version {VERSION}"
+                "model format version {version}, this build reads versions {VERSION_NO_SCENE} and {VERSION}"
             )));
         }
         let len = u64::from_le_bytes(bytes[10..18].try_into().unwrap_or([0; 8]));
@@ -157,8 +167,16 @@ impl ModelFile {
         if crc32fast::hash(payload) != crc {
             return Err(err("CRC mismatch (file damaged)".into()));
         }
-        let m: ModelFile =
-            postcard::from_bytes(payload).map_err(|e| err(format!("cannot decode: {e}")))?;
+        let decoded = if version == VERSION_NO_SCENE {
+            // The missing last field: an empty Vec is one zero length byte.
+            let mut p = Vec::with_capacity(len + 1);
+            p.extend_from_slice(payload);
+            p.push(0);
+            postcard::from_bytes::<ModelFile>(&p)
+        } else {
+            postcard::from_bytes(payload)
+        };
+        let m = decoded.map_err(|e| err(format!("cannot decode: {e}")))?;
         m.validate().map_err(err)?;
         Ok(m)
     }
@@ -265,7 +283,34 @@ impl ModelFile {
         if let Some(extra) = self.tensors.keys().find(|k| !want.contains_key(*k)) {
             return Err(format!("tensor `{extra}` is not part of this architecture"));
         }
+        for (i, enc) in self.scene.iter().enumerate() {
+            enc.validate().map_err(|e| format!("scene[{i}]: {e}"))?;
+            let kind = enc.kind();
+            if !self.spec.modalities.iter().any(|m| m.map() == Some(kind)) {
+                return Err(format!(
+                    "scene[{i}]: a {} encoder, but the model has no {} stream",
+                    kind.name(),
+                    kind.name()
+                ));
+            }
+            if enc.code_dim != self.spec.code_dim {
+                return Err(format!(
+                    "scene[{i}]: {} encoder gives {}-dim codes, the model reads {}",
+                    kind.name(),
+                    enc.code_dim,
+                    self.spec.code_dim
+                ));
+            }
+            if self.scene[..i].iter().any(|e| e.kind() == kind) {
+                return Err(format!("scene[{i}]: a second {} encoder", kind.name()));
+            }
+        }
         Ok(())
+    }
+
+    /// The encoder for one map kind, if the file has it.
+    pub fn encoder(&self, kind: MapKind) -> Option<&SceneEncoder> {
+        self.scene.iter().find(|e| e.kind() == kind)
     }
 
     /// Bytes of weights (as stored).

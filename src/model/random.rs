@@ -51,6 +51,7 @@ impl ModelFile {
             norm,
             tensors,
             provenance: format!("random weights, seed {seed} (not trained)"),
+            scene: Vec::new(),
         }
     }
 }

@@ -48,6 +48,10 @@ impl Predictor for Fallback {
         self.primary.name()
     }
 
+    fn scene_encoders(&self) -> &[crate::model::SceneEncoder] {
+        self.primary.scene_encoders()
+    }
+
     fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {
         if self.benched > 0 {
             self.benched -= 1;

@@ -125,4 +125,9 @@ pub trait Predictor {
     fn describe(&self) -> String {
         self.name().to_string()
     }
+    /// The encoders that turn frames' scene maps into the codes this
+    /// predictor reads (the model file's); the window runs them.
+    fn scene_encoders(&self) -> &[crate::model::SceneEncoder] {
+        &[]
+    }
 }

@@ -25,8 +25,9 @@ use super::cli::{ModelArgs, fit_cxa, load_split, modality};
 use super::eval::{evaluate, input_of};
 use super::features::{Features, missing};
 use super::metrics::Summary;
+use super::scene_ae::codes_from_maps;
 use crate::data::{Sample, Split};
-use crate::model::{Fusion, Modality};
+use crate::model::{Fusion, Modality, SceneEncoder};
 use crate::predict::engine::{Engine, Precision, kernels};
 use crate::predict::{Path as Forecast, Pose7, Predictor};
 
@@ -209,6 +210,8 @@ struct Dataset {
     train: Vec<Sample>,
     test: Vec<Sample>,
     examples: Vec<usize>,
+    /// The scene encoders that made the codes (embedded in the CXA rows' models).
+    scene: Vec<SceneEncoder>,
 }
 
 fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowResult, String> {
@@ -243,7 +246,8 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
         Method::Cxa(f, ms) => {
             let spec = a.model.spec(ms.clone(), *f)?;
             let cfg = a.model.config(spec, &ds.dir)?;
-            let model = fit_cxa(&out.join("runs").join(&row.key), &cfg, &ds.train, &ds.test)?;
+            let scene = ds.scene.iter().filter(|e| ms.iter().any(|m| m.map() == Some(e.kind()))).cloned().collect();
+            let model = fit_cxa(&out.join("runs").join(&row.key), &cfg, &ds.train, &ds.test, scene)?;
             let mut e = Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?;
             let (s, failed) = evaluate(&mut e, &ds.test);
             if failed > 0 {
@@ -272,7 +276,8 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         std::fs::create_dir_all(out.join("rows")).map_err(|e| format!("{}: {e}", out.display()))?;
         let mut train = load_split(dir, Split::Train, a.limit)?;
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
-        scene_codes(&out, &mut train, &mut test, &all_rows, a.scene_epochs)?;
+        let ms: Vec<Modality> = all_rows.iter().flat_map(|r| r.modalities.iter().copied()).collect();
+        let scene = codes_from_maps(&out.join("scene-encoders.postcard"), &mut train, &mut test, &ms, a.scene_epochs)?;
         // A modality is in play when the training set has it; rows needing
         // another are reported as skipped. All rows then see the same samples.
         let wanted: Vec<Modality> = {
@@ -289,7 +294,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         }
         eprintln!("{}: {} train, {} test samples; modalities available {have:?}", dir.display(), train.len(), test.len());
         let examples = example_indices(&test);
-        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples };
+        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples, scene };
         let mut results: Vec<(Row, Option<RowResult>, String)> = Vec::new();
         let mut done_keys: Vec<String> = Vec::new();
         for row in &all_rows {
@@ -325,33 +330,6 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         write_average(&a.out, &per_dataset)?;
     }
     eprintln!("wrote {}", a.out.display());
-    Ok(())
-}
-
-/// Maps become codes through scene encoders trained on this dataset's
-/// training maps (cached in `out/scene-encoders.postcard`), encoded by the
-/// runtime's own encoder so the rows see what a board would compute.
-fn scene_codes(out: &Path, train: &mut [Sample], test: &mut [Sample], rows: &[Row], epochs: usize) -> Result<(), String> {
-    use crate::data::SceneSeq;
-    use crate::model::scene::SceneEncoder;
-    let needs = rows.iter().flat_map(|r| &r.modalities).any(|m| !m.is_people());
-    let has_maps = train.iter().any(|s| matches!(s.semantics, SceneSeq::Maps(_)) || matches!(s.depth, SceneSeq::Maps(_)));
-    if !needs || !has_maps {
-        return Ok(());
-    }
-    let cache = out.join("scene-encoders.postcard");
-    let encoders: (Option<SceneEncoder>, Option<SceneEncoder>) = match std::fs::read(&cache).ok().and_then(|b| postcard::from_bytes(&b).ok()) {
-        Some(e) => e,
-        None => {
-            eprintln!("{}: training the scene autoencoders ({epochs} epochs)", out.display());
-            let e = super::scene_ae::train_scene_encoders(train, crate::data::CODE_DIM, epochs, 0, |ep| eprintln!("  {}", ep.line()))?;
-            std::fs::write(&cache, postcard::to_stdvec(&e).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", cache.display()))?;
-            e
-        }
-    };
-    for set in [train, test] {
-        super::scene_ae::encode_samples(set, encoders.0.as_ref(), encoders.1.as_ref())?;
-    }
     Ok(())
 }
 

@@ -8,9 +8,11 @@ use clap::Args;
 use super::eval::evaluate;
 use super::features::{Features, missing};
 use super::fit::{Loss, Run, TrainConfig};
+use super::scene_ae::codes_from_maps;
 use crate::data::format::Manifest;
 use crate::data::{Sample, Split};
-use crate::model::{Fusion, Modality, ModelFile, ModelSpec, Output, PosEncoding};
+use crate::model::{Fusion, Modality, ModelFile, ModelSpec, Output, PosEncoding, SceneEncoder};
+use crate::model::scene::MapKind;
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::engine::{Engine, Precision, kernels};
 
@@ -33,6 +35,11 @@ pub struct TrainArgs {
     /// Use at most this many training samples (0: all).
     #[arg(long, default_value_t = 0)]
     pub limit: usize,
+    /// Epochs of the scene autoencoders, trained first (and kept in the run
+    /// directory) when a semantics or depth stream is asked for and the data
+    /// carries maps; the model file embeds their encoders.
+    #[arg(long, default_value_t = 8)]
+    pub scene_epochs: usize,
 }
 
 /// The CXA-Transformer's size and training, shared by `train` and `ablate`.
@@ -162,22 +169,25 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
     let modalities = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
     let spec = a.model.spec(modalities.clone(), fusion(&a.fusion)?)?;
     let keep = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none()).collect() };
-    let train = load_split(&a.data, Split::Train, a.limit)?;
+    let mut train = load_split(&a.data, Split::Train, a.limit)?;
+    let mut test = load_split(&a.data, Split::Test, 0)?;
+    std::fs::create_dir_all(&a.run).map_err(|e| format!("{}: {e}", a.run.display()))?;
+    let scene = codes_from_maps(&a.run.join("scene-encoders.postcard"), &mut train, &mut test, &modalities, a.scene_epochs)?;
     let n_all = train.len();
     let train = keep(train);
     if train.is_empty() {
         return Err(format!("{}: no training sample has the inputs {:?} need", a.data.display(), a.modalities));
     }
-    let test = keep(load_split(&a.data, Split::Test, 0)?);
+    let test = keep(test);
     eprintln!("data {}: {} train samples ({} usable), {} test", a.data.display(), n_all, train.len(), test.len());
-    let model = fit_cxa(&a.run, &a.model.config(spec, &a.data)?, &train, &test)?;
-    report(&[("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)], &test);
-    Ok(())
+    let model = fit_cxa(&a.run, &a.model.config(spec, &a.data)?, &train, &test, scene)?;
+    report(&[("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)], &test)
 }
 
 /// Trains (or resumes) one CXA-Transformer in `run` with a progress bar and
-/// one line per epoch; returns the exported model.
-pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample]) -> Result<ModelFile, String> {
+/// one line per epoch; returns the exported model, `scene` (the encoders that
+/// made the samples' codes) embedded.
+pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample], scene: Vec<SceneEncoder>) -> Result<ModelFile, String> {
     let spec = &cfg.spec;
     eprintln!(
         "{}: spec d {} ff {} heads {} enc {} dec {} {:?} {:?} {:?}; {} parameters",
@@ -229,20 +239,43 @@ pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample])
         },
     )?;
     bar.finish_and_clear();
+    let mut model = model;
+    if !scene.is_empty() {
+        model.scene = scene;
+        model.validate()?;
+        model.save(&run.dir.join("model.egm")).map_err(|e| e.to_string())?;
+    }
     eprintln!("wrote {}", run.dir.join("model.egm").display());
     Ok(model)
 }
 
-/// The evaluation table (Markdown) of models and constant velocity on the same samples.
-fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) {
+/// The evaluation table (Markdown) of models and constant velocity on the
+/// same samples; each model sees them through its own scene encoders.
+fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) -> Result<(), String> {
+    let mut sets = Vec::with_capacity(models.len());
+    for (name, m, _) in models {
+        let mut set = samples.to_vec();
+        if !m.scene.is_empty() {
+            let enc = |k| m.encoder(k);
+            super::scene_ae::encode_samples(&mut set, enc(MapKind::Semantics), enc(MapKind::Depth)).map_err(|e| format!("{name}: {e}"))?;
+        }
+        sets.push(set);
+    }
+    // Only samples every model can take, so all rows are over the same ones.
+    let usable: Vec<bool> = (0..samples.len())
+        .map(|i| models.iter().zip(&sets).all(|((_, m, _), set)| missing(&set[i], &m.spec.modalities, m.spec.code_dim as usize).is_none()))
+        .collect();
+    let pick = |set: &[Sample]| -> Vec<Sample> { set.iter().zip(&usable).filter(|(_, u)| **u).map(|(s, _)| s.clone()).collect() };
+    let base = pick(samples);
+    eprintln!("{} of {} test samples usable by every model", base.len(), samples.len());
     println!("{}", super::metrics::Summary::HEADER);
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let (cv, _) = evaluate(&mut ConstantVelocity, samples);
+    let (cv, _) = evaluate(&mut ConstantVelocity, &base);
     println!("{}", cv.row("constant velocity"));
-    for (name, m, prec) in models {
+    for ((name, m, prec), set) in models.iter().zip(&sets) {
         match Engine::new(m, *prec, kernels::detect()) {
             Ok(mut e) => {
-                let (s, failed) = evaluate(&mut e, samples);
+                let (s, failed) = evaluate(&mut e, &pick(set));
                 println!("{}", s.row(name));
                 if failed > 0 {
                     eprintln!("{name}: {failed} samples could not be predicted");
@@ -251,6 +284,7 @@ fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) {
             Err(e) => eprintln!("{name}: {e}"),
         }
     }
+    Ok(())
 }
 
 pub fn eval(a: &EvalArgs) -> Result<(), String> {
@@ -269,8 +303,6 @@ pub fn eval(a: &EvalArgs) -> Result<(), String> {
         rows.push((format!("{name} int8"), m, Precision::Int8));
     }
     let refs: Vec<(&str, &ModelFile, Precision)> = rows.iter().map(|(n, m, p)| (n.as_str(), *m, *p)).collect();
-    let test: Vec<Sample> = test.into_iter().filter(|s| files.iter().all(|(_, m, _)| missing(s, &m.spec.modalities, m.spec.code_dim as usize).is_none())).collect();
     eprintln!("{}: {} test samples", a.data.display(), test.len());
-    report(&refs, &test);
-    Ok(())
+    report(&refs, &test)
 }

@@ -87,7 +87,7 @@ pub fn export<B: Backend>(m: &Cxa<B>, spec: &ModelSpec, norm_y: Norm, norm: Vec<
     }
     out.ln("dec.ln", &m.dec_ln);
     out.lin("dec.head", &m.head);
-    let file = ModelFile { spec: spec.clone(), norm_y, norm, tensors: out.0, provenance };
+    let file = ModelFile { spec: spec.clone(), norm_y, norm, tensors: out.0, provenance, scene: Vec::new() };
     file.validate()?;
     Ok(file)
 }

@@ -743,11 +743,12 @@ pub fn fit_autoencoder(
     Ok((tr.valid(), last))
 }
 
-/// Trains one autoencoder per map kind the training samples carry maps of
-/// (on their distinct maps, at most `max_maps` of them, 5% held out for the
-/// progress figures), and returns the runtime encoders.
+/// Trains one autoencoder per map kind in `kinds` the training samples carry
+/// maps of (on their distinct maps, at most `max_maps` of them, 5% held out
+/// for the progress figures), and returns the runtime encoders.
 pub fn train_scene_encoders(
     train: &[Sample],
+    kinds: &[MapKind],
     code_dim: usize,
     epochs: usize,
     max_maps: usize,
@@ -755,6 +756,9 @@ pub fn train_scene_encoders(
 ) -> Result<(Option<SceneEncoder>, Option<SceneEncoder>), String> {
     let mut out = [None, None];
     for (slot, kind) in [MapKind::Semantics, MapKind::Depth].into_iter().enumerate() {
+        if !kinds.contains(&kind) {
+            continue;
+        }
         let mut maps = distinct_maps(train, kind);
         if maps.is_empty() {
             continue;
@@ -794,4 +798,61 @@ pub fn train_scene_encoders(
     }
     let [s, d] = out;
     Ok((s, d))
+}
+
+/// Scene codes for a trajectory model: encoders for the map streams among
+/// `modalities`, trained on
+/// `train`'s maps with [`train_scene_encoders`] (or read back from `cache`,
+/// written on the first call, so a resumed run or the next ablation row reuses
+/// them), then every map of `train` and `test` replaced by its code. Returns
+/// the encoders, for the model file. Samples without maps are left as they are.
+pub fn codes_from_maps(
+    cache: &std::path::Path,
+    train: &mut [Sample],
+    test: &mut [Sample],
+    modalities: &[crate::model::Modality],
+    epochs: usize,
+) -> Result<Vec<SceneEncoder>, String> {
+    let has_maps = |k: MapKind| !distinct_maps(&train[..train.len().min(64)], k).is_empty();
+    let kinds: Vec<MapKind> = [MapKind::Semantics, MapKind::Depth]
+        .into_iter()
+        .filter(|&k| modalities.iter().any(|m| m.map() == Some(k)) && has_maps(k))
+        .collect();
+    if kinds.is_empty() {
+        return Ok(Vec::new());
+    }
+    type Pair = (Option<SceneEncoder>, Option<SceneEncoder>);
+    let covers = |p: &Pair| {
+        kinds.iter().all(|k| match k {
+            MapKind::Semantics => p.0.is_some(),
+            MapKind::Depth => p.1.is_some(),
+        })
+    };
+    let cached: Option<Pair> = std::fs::read(cache)
+        .ok()
+        .and_then(|b| postcard::from_bytes(&b).ok())
+        .filter(covers);
+    let (sem, depth) = match cached {
+        Some(p) => p,
+        None => {
+            let names: Vec<_> = kinds.iter().map(|k| k.name()).collect();
+            eprintln!(
+                "{}: training the {} autoencoder(s), {epochs} epochs",
+                cache.display(),
+                names.join(" and ")
+            );
+            let p = train_scene_encoders(train, &kinds, crate::data::CODE_DIM, epochs, 0, |ep| {
+                eprintln!("  {}", ep.line())
+            })?;
+            let bytes = postcard::to_stdvec(&p).map_err(|e| e.to_string())?;
+            std::fs::write(cache, bytes).map_err(|e| format!("{}: {e}", cache.display()))?;
+            p
+        }
+    };
+    let keep = |e: Option<SceneEncoder>| e.filter(|e| kinds.contains(&e.kind()));
+    let (sem, depth) = (keep(sem), keep(depth));
+    for set in [train, test] {
+        encode_samples(set, sem.as_ref(), depth.as_ref())?;
+    }
+    Ok(sem.into_iter().chain(depth).collect())
 }

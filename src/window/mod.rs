@@ -28,8 +28,14 @@
 //! A time jump or an unusable pose restarts the history, because an
 //! observation spanning a jump would show a teleport that no walker makes.
 //!
-//! Everything is allocated in [`Window::new`]; `push` copies into fixed
-//! buffers only.
+//! Scene maps (a board with a segmentation network sends maps, not codes)
+//! become codes through the model file's scene encoders
+//! ([`Window::with_scene_encoders`]). A frame's map is kept, not encoded, until
+//! a tick takes its context from that frame: at 2 Hz ticks and 15–30 Hz frames
+//! most maps are never needed, and each encode costs about 0.1 ms.
+//!
+//! Everything is allocated in [`Window::new`] and `with_scene_encoders`;
+//! `push` copies into fixed buffers only.
 
 mod build;
 pub(crate) mod interp;
@@ -39,7 +45,8 @@ use serde::Deserialize;
 
 use crate::config::Invalid;
 use crate::frame::validate::Quality;
-use crate::frame::{Frame, MAX_CODE, MAX_PEOPLE, Person, Scene};
+use crate::frame::{Frame, MAX_CODE, MAX_PEOPLE, Person, Scene, SceneMap};
+use crate::model::scene::{EncoderScratch, MapKind, SceneEncoder};
 use crate::predict::{MAX_OBS, MAX_PRED, ModelInput};
 
 /// `[window]` section.
@@ -78,31 +85,75 @@ impl WindowConfig {
 #[derive(Clone)]
 struct Code {
     present: bool,
+    /// A frame's map waits in its sample to be encoded (frames only).
+    pending: bool,
     v: [f32; MAX_CODE],
 }
 
 impl Code {
     const NONE: Code = Code {
         present: false,
+        pending: false,
         v: [0.0; MAX_CODE],
     };
 
-    fn load(&mut self, scene: &Scene, dim: usize) {
-        // A `Scene::Map` needs the scene encoder (not in the runtime yet), and
-        // a code of another width belongs to another model: both count as absent.
+    /// A code of the model's width is taken as it is; a map is kept in `map`
+    /// for the encoder when there is one. Anything else (no encoder, a code
+    /// of another width, which belongs to another model) counts as absent.
+    fn load(&mut self, scene: &Scene, dim: usize, encodes: bool, map: &mut SceneMap) {
+        self.present = false;
+        self.pending = false;
         match scene {
             Scene::Code(c) if dim > 0 && c.len() == dim => {
                 self.v[..dim].copy_from_slice(c);
                 self.present = true;
             }
-            _ => self.present = false,
+            Scene::Map(m) if encodes => {
+                map.clone_from(m);
+                self.pending = true;
+            }
+            _ => {}
         }
     }
 
     fn copy_from(&mut self, other: &Code, dim: usize) {
         self.present = other.present;
+        self.pending = false;
         if other.present {
             self.v[..dim].copy_from_slice(&other.v[..dim]);
+        }
+    }
+}
+
+/// The model's scene encoders, each with its working memory, by map kind
+/// (semantics, depth).
+struct Encoders([Option<(SceneEncoder, EncoderScratch)>; 2]);
+
+impl Encoders {
+    fn slot(kind: MapKind) -> usize {
+        match kind {
+            MapKind::Semantics => 0,
+            MapKind::Depth => 1,
+        }
+    }
+
+    fn has(&self, slot: usize) -> bool {
+        self.0[slot].is_some()
+    }
+
+    /// Encodes a sample's waiting maps. A map the encoder refuses (another
+    /// size, an unknown class) leaves the code absent.
+    fn resolve(&mut self, s: &mut Sample, dim: usize) {
+        let codes = [&mut s.ctx.semantics, &mut s.ctx.depth];
+        for ((code, map), enc) in codes.into_iter().zip(&s.maps).zip(&mut self.0) {
+            if !code.pending {
+                continue;
+            }
+            code.pending = false;
+            code.present = match enc {
+                Some((e, scratch)) => e.encode(map, scratch, &mut code.v[..dim]).is_ok(),
+                None => false,
+            };
         }
     }
 }
@@ -138,6 +189,8 @@ struct Sample {
     /// link to a forgotten history are masked out).
     degraded: bool,
     ctx: Context,
+    /// The frame's semantic and depth maps while their codes are pending.
+    maps: [SceneMap; 2],
 }
 
 /// A completed tick.
@@ -189,6 +242,7 @@ pub struct Window {
     last_t_us: Option<u64>,
     hist: Box<History>,
     input: ModelInput,
+    encoders: Box<Encoders>,
 }
 
 impl Window {
@@ -207,11 +261,17 @@ impl Window {
         // dt from the rounded period, so it is the spacing the ticks really have.
         let dt = (period_us as f64 * 1e-6) as f32;
         let code_dim = code_dim.min(MAX_CODE);
+        let map = SceneMap {
+            width: 0,
+            height: 0,
+            cells: heapless::Vec::new(),
+        };
         let sample = Sample {
             t_us: 0,
             pose: Isometry3::identity(),
             degraded: false,
             ctx: Context::EMPTY,
+            maps: [map.clone(), map],
         };
         let tick = Tick {
             pose: Isometry3::identity(),
@@ -239,7 +299,22 @@ impl Window {
             last_t_us: None,
             hist,
             input,
+            encoders: Box::new(Encoders([None, None])),
         }
+    }
+
+    /// Encodes the frames' scene maps with these encoders (the model file's,
+    /// already validated) into codes of their width, which becomes the
+    /// window's code width. Frames that carry codes still use them when they
+    /// have that width.
+    pub fn with_scene_encoders(mut self, encoders: &[SceneEncoder]) -> Self {
+        for e in encoders {
+            let dim = (e.code_dim as usize).min(MAX_CODE);
+            self.shape.code_dim = dim;
+            self.input.code_dim = dim;
+            self.encoders.0[Encoders::slot(e.kind())] = Some((e.clone(), EncoderScratch::new(e)));
+        }
+        self
     }
 
     /// Adds an accepted frame. Returns true when a new tick completed and
@@ -282,6 +357,7 @@ impl Window {
         let shape = self.shape;
         let dim = shape.code_dim;
         let h = &mut *self.hist;
+        let enc = &mut *self.encoders;
         let cur = h.prev.map_or(0, |p| 1 - p);
         {
             let s = &mut h.samples[cur];
@@ -289,8 +365,9 @@ impl Window {
             s.pose = pose;
             s.degraded = !effective.is_good();
             s.ctx.people.clone_from(&frame.people);
-            s.ctx.semantics.load(&frame.semantics, dim);
-            s.ctx.depth.load(&frame.depth, dim);
+            let [sem, depth] = &mut s.maps;
+            s.ctx.semantics.load(&frame.semantics, dim, enc.has(0), sem);
+            s.ctx.depth.load(&frame.depth, dim, enc.has(1), depth);
         }
 
         let period = shape.period_us;
@@ -300,6 +377,7 @@ impl Window {
                 // Only a tick exactly on the first frame can be built from it alone.
                 let on_tick = frame.t_us.is_multiple_of(period);
                 if on_tick {
+                    enc.resolve(&mut h.samples[cur], dim);
                     let s = &h.samples[cur];
                     let t = &mut h.ticks[(last_k % MAX_OBS as u64) as usize];
                     t.pose = s.pose;
@@ -317,16 +395,25 @@ impl Window {
                 let first = h
                     .next_k
                     .max(last_k.saturating_add(1).saturating_sub(shape.t_obs as u64));
+                let (t_prev, t_cur) = (h.samples[p].t_us, h.samples[cur].t_us);
+                // The nearer frame gives a tick its context (ties: the later).
+                let prev_nearer = |k: u64| k * period - t_prev < t_cur - k * period;
+                // Encode only the maps a tick takes.
+                if prev_nearer(first) {
+                    enc.resolve(&mut h.samples[p], dim);
+                }
+                if !prev_nearer(last_k) {
+                    enc.resolve(&mut h.samples[cur], dim);
+                }
                 let (prev, curs) = (&h.samples[p], &h.samples[cur]);
                 for k in first..=last_k {
                     let t_k = k * period;
                     let t = &mut h.ticks[(k % MAX_OBS as u64) as usize];
                     let before = t_k - prev.t_us;
-                    let after = curs.t_us - t_k;
                     let alpha = before as f64 / (curs.t_us - prev.t_us) as f64;
                     t.pose = interp::interpolate(&prev.pose, &curs.pose, alpha);
                     t.degraded = prev.degraded || curs.degraded;
-                    let nearest = if before < after { prev } else { curs };
+                    let nearest = if prev_nearer(k) { prev } else { curs };
                     t.ctx.copy_from(&nearest.ctx, dim);
                 }
                 h.filled = (h.filled as u64)

@@ -134,6 +134,8 @@ pub struct Engine {
     head: Linear,
     /// `Output::CvResidual`: the head corrects constant velocity.
     residual: bool,
+    /// The model file's scene encoders, for the window.
+    scene: Vec<crate::model::SceneEncoder>,
     b: Buffers,
     weight_bytes: usize,
 }
@@ -294,6 +296,7 @@ impl Engine {
             dec_ln: ln("dec.ln"),
             head: lin("dec.head"),
             residual: s.output == Output::CvResidual,
+            scene: m.scene.clone(),
             b,
             weight_bytes: 0,
         };
@@ -641,6 +644,9 @@ impl Predictor for Engine {
             out.len = 0;
         }
         r
+    }
+    fn scene_encoders(&self) -> &[crate::model::SceneEncoder] {
+        &self.scene
     }
 }
 
