@@ -268,6 +268,7 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
 pub fn ablate(a: &AblateArgs) -> Result<(), String> {
     let full = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
     let all_rows = rows(&a.tables, &full);
+    let skipped = |r: &Row| a.skip.iter().any(|s| r.key.starts_with(s.as_str()));
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let mut per_dataset = Vec::new();
     for dir in &a.data {
@@ -276,7 +277,8 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         std::fs::create_dir_all(out.join("rows")).map_err(|e| format!("{}: {e}", out.display()))?;
         let mut train = load_split(dir, Split::Train, a.limit)?;
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
-        let ms: Vec<Modality> = all_rows.iter().flat_map(|r| r.modalities.iter().copied()).collect();
+        // Autoencoders only for the map streams of rows that will run.
+        let ms: Vec<Modality> = all_rows.iter().filter(|r| !skipped(r)).flat_map(|r| r.modalities.iter().copied()).collect();
         let scene = codes_from_maps(&out.join("scene-encoders.postcard"), &mut train, &mut test, &ms, a.scene_epochs)?;
         // A modality is in play when the training set has it; rows needing
         // another are reported as skipped. All rows then see the same samples.
@@ -298,7 +300,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         let mut results: Vec<(Row, Option<RowResult>, String)> = Vec::new();
         let mut done_keys: Vec<String> = Vec::new();
         for row in &all_rows {
-            if a.skip.iter().any(|s| row.key.starts_with(s.as_str())) {
+            if skipped(row) {
                 results.push((row.clone(), None, "skipped (--skip)".into()));
                 continue;
             }
