@@ -29,6 +29,8 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
         lr_final: None,
         loss: "raw".into(),
         seed: 1,
+        mirror: false,
+        select: false,
     };
     let args = AblateArgs {
         data: vec![data.clone()],

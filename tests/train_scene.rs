@@ -58,6 +58,8 @@ fn a_semantics_model_embeds_its_encoder_and_runs_on_maps() {
             lr_final: None,
             loss: "raw".into(),
             seed: 1,
+            mirror: false,
+            select: false,
         },
         limit: 0,
         scene_epochs: 1,

@@ -110,16 +110,16 @@ fn training_lowers_the_loss_resumes_and_exports_a_runnable_model() {
     let run = Run { dir: dir.path().join("run") };
     let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, lr_final: Some(5e-4), loss: egonav::train::fit::Loss::Raw, seed: 1, data: "synthetic".into() };
     let mut losses = Vec::new();
-    run.train(&cfg, &ft, Some(&fe), |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
+    run.train(&cfg, &ft, Some(&fe), None, |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
     cfg.epochs = 8;
-    let model = run.train(&cfg, &ft, Some(&fe), |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
+    let model = run.train(&cfg, &ft, Some(&fe), None, |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
     assert_eq!(losses.len(), 8, "the second call resumes after epoch 2: {losses:?}");
     assert!(losses[7] < 0.8 * losses[0], "loss did not fall: {losses:?}");
     let log = std::fs::read_to_string(run.dir.join("log.csv")).unwrap();
     assert_eq!(log.lines().count(), 9, "{log}");
     // A different run in the same directory is refused.
     let other = TrainConfig { lr: 1.0, ..cfg.clone() };
-    assert!(run.train(&other, &ft, None, |_, _| {}, |_, _| {}).is_err());
+    assert!(run.train(&other, &ft, None, None, |_, _| {}, |_, _| {}).is_err());
     // The export loads from disk and runs in the runtime engine, f32 and int8.
     let on_disk = egonav::model::ModelFile::load(&run.dir.join("model.egm")).unwrap();
     assert_eq!(on_disk, model);
@@ -129,6 +129,31 @@ fn training_lowers_the_loss_resumes_and_exports_a_runnable_model() {
         assert_eq!(failed, 0);
         assert!(s.e_mse.is_finite() && s.n == test.len());
     }
+}
+
+/// With a validation set the export is the epoch of lowest validation loss,
+/// which the log and the provenance name.
+#[test]
+fn a_validation_set_selects_the_exported_epoch() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&GenConfig { seed: 6, train: 160, test: 40, ..GenConfig::default() }, &data, &mut |_, _, _| {}).unwrap();
+    let train = egonav::train::cli::load_split(&data, egonav::data::Split::Train, 0).unwrap();
+    let val = egonav::train::cli::load_split(&data, egonav::data::Split::Test, 0).unwrap();
+    let sp = ModelSpec { d_model: 16, ff: 32, enc_layers: 1, dec_layers: 1, ..spec(Fusion::Cxa, vec![], PosEncoding::Sinusoidal) };
+    let ft = Features::new(&train, &sp.modalities, 648, 3, 7);
+    let fv = Features::new(&val, &sp.modalities, 648, 3, 7);
+    let run = Run { dir: dir.path().join("run") };
+    // A large constant rate, so the validation loss does not simply fall.
+    let cfg = TrainConfig { spec: sp, epochs: 5, batch: 16, lr: 2e-2, lr_final: None, loss: egonav::train::fit::Loss::Raw, seed: 2, data: "synthetic".into() };
+    let mut vals = Vec::new();
+    let model = run.train(&cfg, &ft, None, Some(&fv), |e, _| vals.push(e.val_loss.unwrap()), |_, _| {}).unwrap();
+    let log = std::fs::read_to_string(run.dir.join("log.csv")).unwrap();
+    let logged: Vec<f64> = log.lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(logged.len(), 5, "{log}");
+    let best = (0..5).min_by(|&a, &b| vals[a].total_cmp(&vals[b])).unwrap() + 1;
+    assert!(model.provenance.contains(&format!("epoch {best} kept")), "{} (val losses {vals:?})", model.provenance);
+    assert!(run.dir.join("best.bin").exists());
 }
 
 #[test]

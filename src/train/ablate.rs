@@ -27,6 +27,7 @@ use super::features::{Features, missing};
 use super::metrics::Summary;
 use super::scene_ae::codes_from_maps;
 use crate::data::{Sample, Split};
+use crate::model::scene::MapKind;
 use crate::model::{Fusion, Modality, SceneEncoder};
 use crate::predict::engine::{Engine, Precision, kernels};
 use crate::predict::{Path as Forecast, Pose7, Predictor};
@@ -212,6 +213,8 @@ struct Dataset {
     examples: Vec<usize>,
     /// The scene encoders that made the codes (embedded in the CXA rows' models).
     scene: Vec<SceneEncoder>,
+    /// Validation samples for `--select` (empty without it).
+    val: Vec<Sample>,
 }
 
 fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowResult, String> {
@@ -247,7 +250,7 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
             let spec = a.model.spec(ms.clone(), *f)?;
             let cfg = a.model.config(spec, &ds.dir)?;
             let scene = ds.scene.iter().filter(|e| ms.iter().any(|m| m.map() == Some(e.kind()))).cloned().collect();
-            let model = fit_cxa(&out.join("runs").join(&row.key), &cfg, &ds.train, &ds.test, scene)?;
+            let model = fit_cxa(&out.join("runs").join(&row.key), &cfg, &ds.train, &ds.test, &ds.val, scene)?;
             let mut e = Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?;
             let (s, failed) = evaluate(&mut e, &ds.test);
             if failed > 0 {
@@ -276,6 +279,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         let out = a.out.join(&name);
         std::fs::create_dir_all(out.join("rows")).map_err(|e| format!("{}: {e}", out.display()))?;
         let mut train = load_split(dir, Split::Train, a.limit)?;
+        a.model.augment(&mut train)?;
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
         // Autoencoders only for the map streams of rows that will run.
         let ms: Vec<Modality> = all_rows.iter().filter(|r| !skipped(r)).flat_map(|r| r.modalities.iter().copied()).collect();
@@ -290,13 +294,17 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         };
         let have: Vec<Modality> = wanted.iter().copied().filter(|m| train.iter().any(|s| missing(s, &[*m], crate::data::CODE_DIM).is_none())).collect();
         train.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
+        let mut val = a.model.val_set(dir)?;
+        let enc = |k| scene.iter().find(|e| e.kind() == k);
+        super::scene_ae::encode_samples(&mut val, enc(MapKind::Semantics), enc(MapKind::Depth))?;
+        val.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         test.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         if train.is_empty() || test.is_empty() {
             return Err(format!("{}: no train or test samples with {have:?}", dir.display()));
         }
         eprintln!("{}: {} train, {} test samples; modalities available {have:?}", dir.display(), train.len(), test.len());
         let examples = example_indices(&test);
-        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples, scene };
+        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples, scene, val };
         let mut results: Vec<(Row, Option<RowResult>, String)> = Vec::new();
         let mut done_keys: Vec<String> = Vec::new();
         for row in &all_rows {

@@ -78,6 +78,39 @@ pub struct ModelArgs {
     pub loss: String,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Add the left-right mirror image of every training sample
+    /// (`data::mirror`; needs maps, not precomputed codes).
+    #[arg(long)]
+    pub mirror: bool,
+    /// Export the epoch with the lowest loss on the dataset's validation set
+    /// (DATA/val, which `eth-ucy` writes from the training scenes' own
+    /// validation files) instead of the last epoch.
+    #[arg(long)]
+    pub select: bool,
+}
+
+impl ModelArgs {
+    /// The training samples, with their mirror images when `--mirror` is on
+    /// (about the default camera's principal point, the camera of the
+    /// synthetic and ETH/UCY sets).
+    pub fn augment(&self, train: &mut Vec<Sample>) -> Result<(), String> {
+        if self.mirror {
+            crate::data::mirror::add_mirrors(train, crate::frame::Camera::default().cx)?;
+        }
+        Ok(())
+    }
+
+    /// The validation samples for `--select` (none without it).
+    pub fn val_set(&self, data: &Path) -> Result<Vec<Sample>, String> {
+        if !self.select {
+            return Ok(Vec::new());
+        }
+        let dir = data.join("val");
+        if !dir.join("manifest.toml").exists() {
+            return Err(format!("--select: no validation set in {} (egonav-train eth-ucy writes one)", dir.display()));
+        }
+        load_split(&dir, Split::Train, 0)
+    }
 }
 
 impl ModelArgs {
@@ -170,9 +203,14 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
     let spec = a.model.spec(modalities.clone(), fusion(&a.fusion)?)?;
     let keep = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none()).collect() };
     let mut train = load_split(&a.data, Split::Train, a.limit)?;
+    a.model.augment(&mut train)?;
     let mut test = load_split(&a.data, Split::Test, 0)?;
     std::fs::create_dir_all(&a.run).map_err(|e| format!("{}: {e}", a.run.display()))?;
     let scene = codes_from_maps(&a.run.join("scene-encoders.postcard"), &mut train, &mut test, &modalities, a.scene_epochs)?;
+    let mut val = a.model.val_set(&a.data)?;
+    let enc = |k| scene.iter().find(|e| e.kind() == k);
+    super::scene_ae::encode_samples(&mut val, enc(MapKind::Semantics), enc(MapKind::Depth))?;
+    let val = keep(val);
     let n_all = train.len();
     let train = keep(train);
     if train.is_empty() {
@@ -180,14 +218,15 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
     }
     let test = keep(test);
     eprintln!("data {}: {} train samples ({} usable), {} test", a.data.display(), n_all, train.len(), test.len());
-    let model = fit_cxa(&a.run, &a.model.config(spec, &a.data)?, &train, &test, scene)?;
+    let model = fit_cxa(&a.run, &a.model.config(spec, &a.data)?, &train, &test, &val, scene)?;
     report(&[("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)], &test)
 }
 
 /// Trains (or resumes) one CXA-Transformer in `run` with a progress bar and
-/// one line per epoch; returns the exported model, `scene` (the encoders that
-/// made the samples' codes) embedded.
-pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample], scene: Vec<SceneEncoder>) -> Result<ModelFile, String> {
+/// one line per epoch; returns the exported model (the epoch with the lowest
+/// loss on `val` when it is not empty), `scene` (the encoders that made the
+/// samples' codes) embedded.
+pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample], val: &[Sample], scene: Vec<SceneEncoder>) -> Result<ModelFile, String> {
     let spec = &cfg.spec;
     eprintln!(
         "{}: spec d {} ff {} heads {} enc {} dec {} {:?} {:?} {:?}; {} parameters",
@@ -205,6 +244,7 @@ pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample],
     let (t_obs, t_pred, k) = (spec.t_obs as usize, spec.t_pred as usize, spec.code_dim as usize);
     let ftrain = Features::new(train, &spec.modalities, k, t_obs, t_pred);
     let ftest = Features::new(test, &spec.modalities, k, t_obs, t_pred);
+    let fval = (!val.is_empty()).then(|| Features::new(val, &spec.modalities, k, t_obs, t_pred));
     let run = Run { dir: run.to_path_buf() };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
@@ -216,13 +256,15 @@ pub fn fit_cxa(run: &Path, cfg: &TrainConfig, train: &[Sample], test: &[Sample],
         cfg,
         &ftrain,
         Some(&ftest),
+        fval.as_ref(),
         |e, total| {
             bar.suspend(|| {
                 eprintln!(
-                    "epoch {:>3}/{total}: train {:.5}  test {}  {:.1} s ({:.0} samples/s)",
+                    "epoch {:>3}/{total}: train {:.5}  test {}{}  {:.1} s ({:.0} samples/s)",
                     e.epoch,
                     e.train_loss,
                     e.test_loss.map_or("-".into(), |v| format!("{v:.5}")),
+                    e.val_loss.map_or(String::new(), |v| format!("  val {v:.5}")),
                     e.seconds,
                     e.samples_per_s
                 )

@@ -1,6 +1,9 @@
 //! The training loop: Adam on the L2 loss of the greedy 7-step decode, a run
 //! directory (config, CSV log, checkpoint) that a stopped run resumes from,
-//! and the export of the result.
+//! and the export of the result: the last epoch's model, or, given a
+//! validation set, the epoch's with the lowest validation loss (on ETH/UCY
+//! the held-out scene's loss bottoms out after a few epochs and then rises as
+//! the model fits the training scenes).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -70,6 +73,10 @@ struct State {
     epochs_done: usize,
     norm_y: Norm,
     norm: Vec<Norm>,
+    /// The epoch with the lowest validation loss so far, and that loss (its
+    /// weights are the `best` checkpoint).
+    #[serde(default)]
+    best: Option<(usize, f64)>,
 }
 
 /// One epoch's figures (the training loss: L2 in `TrainConfig::loss` units).
@@ -78,6 +85,7 @@ pub struct EpochLog {
     pub epoch: usize,
     pub train_loss: f64,
     pub test_loss: Option<f64>,
+    pub val_loss: Option<f64>,
     pub seconds: f64,
     pub samples_per_s: f64,
 }
@@ -147,12 +155,14 @@ impl Run {
         self.dir.join(name)
     }
 
-    /// Trains (or resumes) in the run directory; returns the exported model file.
+    /// Trains (or resumes) in the run directory; returns the exported model
+    /// file (with `val`, the epoch with the lowest loss on it).
     pub fn train(
         &self,
         cfg: &TrainConfig,
         train: &Features,
         test: Option<&Features>,
+        val: Option<&Features>,
         mut on_epoch: impl FnMut(&EpochLog, usize),
         mut on_batch: impl FnMut(usize, usize),
     ) -> Result<ModelFile, String> {
@@ -185,12 +195,12 @@ impl Run {
             }
             Err(_) => {
                 let (norm_y, norm) = train.norms();
-                (State { epochs_done: 0, norm_y, norm }, false)
+                (State { epochs_done: 0, norm_y, norm, best: None }, false)
             }
         };
         let mut log = std::fs::OpenOptions::new().create(true).append(true).open(self.path("log.csv")).map_err(|e| format!("log: {e}"))?;
         if !resumed {
-            let _ = writeln!(log, "epoch,train_loss,test_loss,seconds,samples_per_s");
+            let _ = writeln!(log, "epoch,train_loss,test_loss,seconds,samples_per_s,val_loss");
         }
         for epoch in state.epochs_done..cfg.epochs {
             let start = Instant::now();
@@ -210,18 +220,33 @@ impl Run {
             let secs = start.elapsed().as_secs_f64();
             let valid = model.valid();
             let test_loss = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
-            let e = EpochLog { epoch: epoch + 1, train_loss: sum / seen.max(1) as f64, test_loss, seconds: secs, samples_per_s: seen as f64 / secs };
-            let _ = writeln!(log, "{},{:.6},{},{:.2},{:.1}", e.epoch, e.train_loss, e.test_loss.map_or(String::new(), |v| format!("{v:.6}")), e.seconds, e.samples_per_s);
+            let val_loss = val.map(|v| loss_on::<Backend>(&valid, v, &state.norm_y, &state.norm, 512, cfg.loss));
+            let e = EpochLog { epoch: epoch + 1, train_loss: sum / seen.max(1) as f64, test_loss, val_loss, seconds: secs, samples_per_s: seen as f64 / secs };
+            let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
+            let _ = writeln!(log, "{},{:.6},{},{:.2},{:.1},{}", e.epoch, e.train_loss, opt(e.test_loss), e.seconds, e.samples_per_s, opt(e.val_loss));
+            if let Some(v) = val_loss
+                && state.best.is_none_or(|(_, b)| v < b)
+            {
+                valid.clone().save_file(self.path("best"), &recorder).map_err(|e| format!("best checkpoint: {e}"))?;
+                state.best = Some((epoch + 1, v));
+            }
             model.clone().save_file(self.path("checkpoint"), &recorder).map_err(|e| format!("checkpoint: {e}"))?;
             recorder.record(optim.to_record(), self.path("optimizer")).map_err(|e| format!("optimizer state: {e}"))?;
             state.epochs_done = epoch + 1;
             std::fs::write(&state_path, toml::to_string(&state).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", state_path.display()))?;
             on_epoch(&e, cfg.epochs);
         }
-        let valid = model.valid();
+        let (valid, chosen) = match (val, state.best) {
+            (Some(_), Some((epoch, v))) => {
+                let dev = burn::tensor::Device::<Backend>::default();
+                let best = Cxa::<Backend>::new(&cfg.spec, &dev).load_file(self.path("best"), &recorder, &dev).map_err(|e| format!("best checkpoint: {e}"))?;
+                (best, format!(" (epoch {epoch} kept: lowest validation loss, {v:.5})"))
+            }
+            _ => (model.valid(), String::new()),
+        };
         let final_test = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
         let provenance = format!(
-            "egonav-train on {}: {} train samples, {} epochs, batch {}, Adam lr {}{}, {:?} L2 loss, seed {}; final test loss {}",
+            "egonav-train on {}: {} train samples, {} epochs{chosen}, batch {}, Adam lr {}{}, {:?} L2 loss, seed {}; final test loss {}",
             cfg.data,
             train.n,
             state.epochs_done,
