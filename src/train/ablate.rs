@@ -25,9 +25,8 @@ use super::cli::{ModelArgs, fit_cxa, load_split, modality};
 use super::eval::{evaluate, input_of};
 use super::features::{Features, missing};
 use super::metrics::Summary;
-use super::scene_ae::codes_from_maps;
+use super::scene_ae::{codes_from_maps, encode_with};
 use crate::data::{Sample, Split};
-use crate::model::scene::MapKind;
 use crate::model::{Fusion, Modality, SceneEncoder};
 use crate::predict::engine::{Engine, Precision, kernels};
 use crate::predict::{Path as Forecast, Pose7, Predictor};
@@ -295,8 +294,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         let have: Vec<Modality> = wanted.iter().copied().filter(|m| train.iter().any(|s| missing(s, &[*m], crate::data::CODE_DIM).is_none())).collect();
         train.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         let mut val = a.model.val_set(dir)?;
-        let enc = |k| scene.iter().find(|e| e.kind() == k);
-        super::scene_ae::encode_samples(&mut val, enc(MapKind::Semantics), enc(MapKind::Depth))?;
+        encode_with(&mut val, &scene)?;
         val.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         test.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         if train.is_empty() || test.is_empty() {

@@ -8,11 +8,10 @@ use clap::Args;
 use super::eval::evaluate;
 use super::features::{Features, missing};
 use super::fit::{Loss, Run, TrainConfig};
-use super::scene_ae::codes_from_maps;
+use super::scene_ae::{codes_from_maps, encode_with};
 use crate::data::format::Manifest;
 use crate::data::{Sample, Split};
 use crate::model::{Fusion, Modality, ModelFile, ModelSpec, Output, PosEncoding, SceneEncoder};
-use crate::model::scene::MapKind;
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::engine::{Engine, Precision, kernels};
 
@@ -111,9 +110,7 @@ impl ModelArgs {
         }
         load_split(&dir, Split::Train, 0)
     }
-}
 
-impl ModelArgs {
     pub fn spec(&self, modalities: Vec<Modality>, fusion: Fusion) -> Result<ModelSpec, String> {
         let spec = ModelSpec {
             d_model: self.d_model,
@@ -208,8 +205,7 @@ pub fn train(a: &TrainArgs) -> Result<(), String> {
     std::fs::create_dir_all(&a.run).map_err(|e| format!("{}: {e}", a.run.display()))?;
     let scene = codes_from_maps(&a.run.join("scene-encoders.postcard"), &mut train, &mut test, &modalities, a.scene_epochs)?;
     let mut val = a.model.val_set(&a.data)?;
-    let enc = |k| scene.iter().find(|e| e.kind() == k);
-    super::scene_ae::encode_samples(&mut val, enc(MapKind::Semantics), enc(MapKind::Depth))?;
+    encode_with(&mut val, &scene)?;
     let val = keep(val);
     let n_all = train.len();
     let train = keep(train);
@@ -297,10 +293,7 @@ fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) -> Resul
     let mut sets = Vec::with_capacity(models.len());
     for (name, m, _) in models {
         let mut set = samples.to_vec();
-        if !m.scene.is_empty() {
-            let enc = |k| m.encoder(k);
-            super::scene_ae::encode_samples(&mut set, enc(MapKind::Semantics), enc(MapKind::Depth)).map_err(|e| format!("{name}: {e}"))?;
-        }
+        encode_with(&mut set, &m.scene).map_err(|e| format!("{name}: {e}"))?;
         sets.push(set);
     }
     // Only samples every model can take, so all rows are over the same ones.

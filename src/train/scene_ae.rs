@@ -684,6 +684,12 @@ pub fn encode_samples(
     })
 }
 
+/// [`encode_samples`] with whichever of `encoders` there are (a model file's).
+pub fn encode_with(samples: &mut [Sample], encoders: &[SceneEncoder]) -> Result<(), String> {
+    let find = |k| encoders.iter().find(|e: &&SceneEncoder| e.kind() == k);
+    encode_samples(samples, find(MapKind::Semantics), find(MapKind::Depth))
+}
+
 /// Progress of [`train_scene_encoders`], once per epoch.
 #[derive(Clone, Debug)]
 pub struct AeEpoch {
@@ -849,10 +855,9 @@ pub fn codes_from_maps(
             p
         }
     };
-    let keep = |e: Option<SceneEncoder>| e.filter(|e| kinds.contains(&e.kind()));
-    let (sem, depth) = (keep(sem), keep(depth));
+    let encoders: Vec<SceneEncoder> = sem.into_iter().chain(depth).filter(|e| kinds.contains(&e.kind())).collect();
     for set in [train, test] {
-        encode_samples(set, sem.as_ref(), depth.as_ref())?;
+        encode_with(set, &encoders)?;
     }
-    Ok(sem.into_iter().chain(depth).collect())
+    Ok(encoders)
 }

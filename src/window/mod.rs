@@ -137,8 +137,8 @@ impl Encoders {
         }
     }
 
-    fn has(&self, slot: usize) -> bool {
-        self.0[slot].is_some()
+    fn has(&self, kind: MapKind) -> bool {
+        self.0[Self::slot(kind)].is_some()
     }
 
     /// Encodes a sample's waiting maps. A map the encoder refuses (another
@@ -242,7 +242,7 @@ pub struct Window {
     last_t_us: Option<u64>,
     hist: Box<History>,
     input: ModelInput,
-    encoders: Box<Encoders>,
+    encoders: Encoders,
 }
 
 impl Window {
@@ -299,7 +299,7 @@ impl Window {
             last_t_us: None,
             hist,
             input,
-            encoders: Box::new(Encoders([None, None])),
+            encoders: Encoders([None, None]),
         }
     }
 
@@ -357,7 +357,7 @@ impl Window {
         let shape = self.shape;
         let dim = shape.code_dim;
         let h = &mut *self.hist;
-        let enc = &mut *self.encoders;
+        let enc = &mut self.encoders;
         let cur = h.prev.map_or(0, |p| 1 - p);
         {
             let s = &mut h.samples[cur];
@@ -366,8 +366,8 @@ impl Window {
             s.degraded = !effective.is_good();
             s.ctx.people.clone_from(&frame.people);
             let [sem, depth] = &mut s.maps;
-            s.ctx.semantics.load(&frame.semantics, dim, enc.has(0), sem);
-            s.ctx.depth.load(&frame.depth, dim, enc.has(1), depth);
+            s.ctx.semantics.load(&frame.semantics, dim, enc.has(MapKind::Semantics), sem);
+            s.ctx.depth.load(&frame.depth, dim, enc.has(MapKind::Depth), depth);
         }
 
         let period = shape.period_us;
