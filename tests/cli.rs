@@ -30,6 +30,10 @@ fn replay_of_a_shipped_recording_prints_cues_and_summaries() {
     // The default profile names the shipped int8 model, and the runtime says how it fared.
     assert!(err.contains("predictor cxa-int8"), "{err}");
     assert!(err.contains("predictions by the model"), "{err}");
+    // It reads the recording's semantic maps through its own encoder, and
+    // every forecast is the model's.
+    assert!(err.contains("encodes semantics maps"), "{err}");
+    assert!(err.contains(" 0 by constant velocity (0 model failures"), "{err}");
     let out = String::from_utf8(o.stdout).unwrap();
     assert!(out.lines().count() > 2, "{out}");
     assert!(

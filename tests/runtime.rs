@@ -140,10 +140,11 @@ fn live_stream_going_silent_raises_fail_one_second_after_the_last_frame() {
         )
     });
     sent_rx.recv().unwrap();
-    // Let the predict thread drain the queue, then let 1.5 s pass on its clock.
-    std::thread::sleep(Duration::from_millis(500));
+    // Let the predict thread drain the queue, then let 1.5 s pass on its
+    // clock (wall-clock waits generous enough for a loaded machine).
+    std::thread::sleep(Duration::from_millis(1500));
     clock.advance(Duration::from_millis(1500));
-    std::thread::sleep(Duration::from_millis(500));
+    std::thread::sleep(Duration::from_millis(1000));
     done_tx.send(()).unwrap();
     feeder.join().unwrap();
     let (report, sink) = runner.join().unwrap();
