@@ -3,11 +3,13 @@
 //! the same samples, and a second run reuses the cached rows.
 #![cfg(feature = "train")]
 
+mod common;
+
 use egonav::data::Split;
 use egonav::data::synth::{GenConfig, generate};
 use egonav::predict::cv::ConstantVelocity;
 use egonav::train::ablate::{AblateArgs, ablate};
-use egonav::train::cli::{ModelArgs, load_split};
+use egonav::train::cli::load_split;
 
 #[test]
 fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
@@ -15,23 +17,7 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
     let data = dir.path().join("synth");
     generate(&GenConfig { seed: 9, train: 120, test: 40, ..GenConfig::default() }, &data, &mut |_, _, _| {}).unwrap();
     let out = dir.path().join("out");
-    let model = ModelArgs {
-        d_model: 16,
-        ff: 32,
-        heads: 2,
-        enc_layers: 1,
-        dec_layers: 1,
-        pos: "sinusoidal".into(),
-        output: "residual".into(),
-        epochs: 1,
-        batch: 32,
-        lr: 1e-3,
-        lr_final: None,
-        loss: "raw".into(),
-        seed: 1,
-        mirror: false,
-        select: false,
-    };
+    let model = common::tiny_model_args();
     let args = AblateArgs {
         data: vec![data.clone()],
         out: out.clone(),

@@ -4,6 +4,8 @@
 //! the encoder the same model cannot predict and every forecast falls back).
 #![cfg(feature = "train")]
 
+mod common;
+
 use std::io::Cursor;
 use std::path::Path;
 use std::sync::Arc;
@@ -18,7 +20,7 @@ use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, VirtualClock};
 use egonav::sink::JsonLines;
-use egonav::train::cli::{ModelArgs, TrainArgs, train};
+use egonav::train::cli::{TrainArgs, train};
 
 /// Predictions by the model in a replay of `recording` (panics if any failed).
 fn by_model(model: &ModelFile, recording: &[u8]) -> (u64, String) {
@@ -44,23 +46,7 @@ fn a_semantics_model_embeds_its_encoder_and_runs_on_maps() {
         run: run.clone(),
         modalities: vec!["pose".into(), "semantics".into()],
         fusion: "cxa".into(),
-        model: ModelArgs {
-            d_model: 16,
-            ff: 32,
-            heads: 2,
-            enc_layers: 1,
-            dec_layers: 1,
-            pos: "sinusoidal".into(),
-            output: "residual".into(),
-            epochs: 1,
-            batch: 32,
-            lr: 1e-3,
-            lr_final: None,
-            loss: "raw".into(),
-            seed: 1,
-            mirror: false,
-            select: false,
-        },
+        model: common::tiny_model_args(),
         limit: 0,
         scene_epochs: 1,
     };

@@ -77,3 +77,26 @@ pub fn encode(header: &Header, frames: &[Frame]) -> Vec<u8> {
     }
     w.finish().expect("finish")
 }
+
+/// The trainer's model options at test size (d 16, one layer each, one
+/// epoch, raw loss, residual output).
+#[cfg(feature = "train")]
+pub fn tiny_model_args() -> egonav::train::cli::ModelArgs {
+    egonav::train::cli::ModelArgs {
+        d_model: 16,
+        ff: 32,
+        heads: 2,
+        enc_layers: 1,
+        dec_layers: 1,
+        pos: "sinusoidal".into(),
+        output: "residual".into(),
+        epochs: 1,
+        batch: 32,
+        lr: 1e-3,
+        lr_final: None,
+        loss: "raw".into(),
+        seed: 1,
+        mirror: false,
+        select: false,
+    }
+}
