@@ -649,6 +649,10 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
         }
     }
     assert!(checked[0] > 10 && checked[1] > 10, "both sides exercised: {checked:?}");
+    // Only the maps ticks took were encoded: about one per tick, not one per frame.
+    let note = w.scene_note().unwrap();
+    let encoded: usize = note.split(": ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+    assert!(encoded < times.len() / 2 && !note.contains("refused"), "{note} ({} frames)", times.len());
 
     let mut w = Window::new(&cfg(3), 0).with_scene_encoders(std::slice::from_ref(&enc));
     let mut predicted = 0;
@@ -661,4 +665,7 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
         }
     }
     assert!(predicted > 0);
+    let note = w.scene_note().unwrap();
+    assert!(note.contains("0 encoded") && note.contains("refused") && note.contains("the last was 3×2, the encoder takes 4×2"), "{note}");
+    assert_eq!(Window::new(&cfg(3), 0).scene_note(), None);
 }

@@ -221,7 +221,7 @@ where
             warm_up_receiver(&rx, &empty_done);
             full_done.wait();
             predict_loop(&mut pipeline, &rx, mode, &*predict_clock);
-            let summary = pipeline.predictor_summary();
+            let summary = (pipeline.predictor_summary(), pipeline.scene_note());
             (pipeline.finish(), summary, pinned)
         })
         .expect("spawning the predict thread");
@@ -229,7 +229,7 @@ where
     let (ingest_stats, rejected, damage, pin_a) = ingest
         .join()
         .unwrap_or_else(|_| (IngestStats::default(), heapless::Vec::new(), None, false));
-    let ((predict_stats, sink, sink_error), predictor_summary, pin_b) = match predict.join() {
+    let ((predict_stats, sink, sink_error), (predictor_summary, scene_note), pin_b) = match predict.join() {
         Ok(v) => v,
         Err(_) => panic!("the predict thread panicked"),
     };
@@ -237,7 +237,7 @@ where
         source,
         mode,
         predictor: predictor_name,
-        notes: Vec::new(),
+        notes: scene_note.into_iter().collect(),
         predictor_summary,
         budget_ms: cfg.board.frame_budget_ms,
         ingest: ingest_stats,

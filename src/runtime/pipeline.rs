@@ -70,6 +70,11 @@ impl<S: CueSink> Pipeline<S> {
         self.predictor.describe()
     }
 
+    /// The window's account of the scene maps (see `Window::scene_note`).
+    pub fn scene_note(&self) -> Option<String> {
+        self.window.scene_note()
+    }
+
     /// One accepted frame. `arrival` is when ingest received it.
     pub fn on_frame(&mut self, frame: &Frame, quality: Quality, arrival: Instant) {
         let start = Instant::now();

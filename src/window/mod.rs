@@ -126,8 +126,14 @@ impl Code {
 }
 
 /// The model's scene encoders, each with its working memory, by map kind
-/// (semantics, depth).
-struct Encoders([Option<(SceneEncoder, EncoderScratch)>; 2]);
+/// (semantics, depth), and what became of the maps they were given.
+struct Encoders {
+    enc: [Option<(SceneEncoder, EncoderScratch)>; 2],
+    encoded: [u32; 2],
+    refused: [u32; 2],
+    /// The last refusal: why, and the map's width and height.
+    last_refusal: [Option<(&'static str, u8, u8)>; 2],
+}
 
 impl Encoders {
     fn slot(kind: MapKind) -> usize {
@@ -137,24 +143,59 @@ impl Encoders {
         }
     }
 
+    const NONE: Encoders = Encoders {
+        enc: [None, None],
+        encoded: [0; 2],
+        refused: [0; 2],
+        last_refusal: [None; 2],
+    };
+
     fn has(&self, kind: MapKind) -> bool {
-        self.0[Self::slot(kind)].is_some()
+        self.enc[Self::slot(kind)].is_some()
     }
 
     /// Encodes a sample's waiting maps. A map the encoder refuses (another
     /// size, an unknown class) leaves the code absent.
     fn resolve(&mut self, s: &mut Sample, dim: usize) {
         let codes = [&mut s.ctx.semantics, &mut s.ctx.depth];
-        for ((code, map), enc) in codes.into_iter().zip(&s.maps).zip(&mut self.0) {
+        for (slot, (code, map)) in codes.into_iter().zip(&s.maps).enumerate() {
             if !code.pending {
                 continue;
             }
             code.pending = false;
-            code.present = match enc {
-                Some((e, scratch)) => e.encode(map, scratch, &mut code.v[..dim]).is_ok(),
-                None => false,
+            let Some((e, scratch)) = &mut self.enc[slot] else {
+                code.present = false;
+                continue;
             };
+            match e.encode(map, scratch, &mut code.v[..dim]) {
+                Ok(()) => {
+                    code.present = true;
+                    self.encoded[slot] += 1;
+                }
+                Err(why) => {
+                    code.present = false;
+                    self.refused[slot] += 1;
+                    self.last_refusal[slot] = Some((why, map.width, map.height));
+                }
+            }
         }
+    }
+
+    /// One line per encoder: maps encoded, and refused with the last reason.
+    fn note(&self) -> Option<String> {
+        let mut lines = Vec::new();
+        for (slot, kind) in [MapKind::Semantics, MapKind::Depth].into_iter().enumerate() {
+            let Some((e, _)) = &self.enc[slot] else { continue };
+            let mut line = format!("{} maps: {} encoded", kind.name(), self.encoded[slot]);
+            if let Some((why, w, h)) = self.last_refusal[slot] {
+                line += &format!(
+                    ", {} refused ({why}: the last was {w}×{h}, the encoder takes {}×{}); ticks without a code fall back to constant velocity",
+                    self.refused[slot], e.width, e.height
+                );
+            }
+            lines.push(line);
+        }
+        (!lines.is_empty()).then(|| lines.join("; "))
     }
 }
 
@@ -299,7 +340,7 @@ impl Window {
             last_t_us: None,
             hist,
             input,
-            encoders: Encoders([None, None]),
+            encoders: Encoders::NONE,
         }
     }
 
@@ -312,7 +353,7 @@ impl Window {
             let dim = (e.code_dim as usize).min(MAX_CODE);
             self.shape.code_dim = dim;
             self.input.code_dim = dim;
-            self.encoders.0[Encoders::slot(e.kind())] = Some((e.clone(), EncoderScratch::new(e)));
+            self.encoders.enc[Encoders::slot(e.kind())] = Some((e.clone(), EncoderScratch::new(e)));
         }
         self
     }
@@ -437,6 +478,12 @@ impl Window {
 
     pub fn input(&self) -> &ModelInput {
         &self.input
+    }
+
+    /// What the scene encoders did with the frames' maps (None without
+    /// encoders), for the end-of-run summary; not for the hot path.
+    pub fn scene_note(&self) -> Option<String> {
+        self.encoders.note()
     }
 
     /// Forgets the history (after a time or pose jump). `push` already
