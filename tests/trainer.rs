@@ -156,6 +156,23 @@ fn a_validation_set_selects_the_exported_epoch() {
     assert!(run.dir.join("best.bin").exists());
 }
 
+/// `--loss distance` is in metres on the walking plane: for a model that is
+/// exactly constant velocity (an untrained residual one) it is constant
+/// velocity's ADE plus the small height and orientation terms.
+#[test]
+fn the_distance_loss_of_constant_velocity_is_its_ade() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&GenConfig { seed: 7, train: 40, test: 60, ..GenConfig::default() }, dir.path(), &mut |_, _, _| {}).unwrap();
+    let test = egonav::train::cli::load_split(dir.path(), egonav::data::Split::Test, 0).unwrap();
+    let sp = ModelSpec { output: Output::CvResidual, ..spec(Fusion::Cxa, vec![], PosEncoding::Sinusoidal) };
+    let f = Features::new(&test, &sp.modalities, 648, 3, 7);
+    let (norm_y, norm) = f.norms();
+    let model = Cxa::<Backend>::new(&sp, &burn::tensor::Device::<Backend>::default());
+    let loss = egonav::train::fit::loss_on(&model, &f, &norm_y, &norm, 64, egonav::train::fit::Loss::Distance);
+    let (cv, _) = egonav::train::eval::evaluate(&mut egonav::predict::cv::ConstantVelocity, &test);
+    assert!(loss >= cv.ade_m * 0.999 && loss < cv.ade_m + 0.02, "distance loss {loss} vs CV ADE {}", cv.ade_m);
+}
+
 #[test]
 fn an_untrained_residual_model_is_exactly_constant_velocity() {
     let dev = burn::tensor::Device::<Backend>::default();

@@ -72,7 +72,9 @@ pub struct ModelArgs {
     #[arg(long)]
     pub lr_final: Option<f64>,
     /// L2 loss on `normalised` outputs (each value over its training std) or
-    /// in `raw` units (metres and quaternion components, what E-MSE measures).
+    /// in `raw` units (metres and quaternion components, what E-MSE
+    /// measures), or `distance`: the walking-plane distance (what ADE
+    /// measures) plus the raw L2 of height and orientation.
     #[arg(long, default_value = "raw")]
     pub loss: String,
     #[arg(long, default_value_t = 1)]
@@ -142,7 +144,8 @@ impl ModelArgs {
         let loss = match self.loss.as_str() {
             "raw" => Loss::Raw,
             "normalised" | "normalized" => Loss::Normalised,
-            l => return Err(format!("unknown --loss `{l}` (raw, normalised)")),
+            "distance" => Loss::Distance,
+            l => return Err(format!("unknown --loss `{l}` (raw, normalised, distance)")),
         };
         Ok(TrainConfig { spec, epochs: self.epochs, batch: self.batch, lr: self.lr, lr_final: self.lr_final, loss, seed: self.seed, data: data.display().to_string() })
     }

@@ -53,6 +53,10 @@ pub enum Loss {
     /// In the outputs' own units (metres, quaternion components): the
     /// quantity E-MSE measures, dominated by positions.
     Raw,
+    /// The walking-plane distance (metres, what ADE measures) plus the raw
+    /// L2 of height and orientation: L2 spends the model on the few large
+    /// errors (turns), ADE weighs every step alike.
+    Distance,
 }
 
 impl TrainConfig {
@@ -111,14 +115,23 @@ fn batch_tensors<B: burn::tensor::backend::Backend>(
 /// normalised or raw units.
 fn l2<B: burn::tensor::backend::Backend>(pred: Tensor<B, 3>, target: Tensor<B, 3>, loss: Loss, norm_y: &Norm) -> Tensor<B, 1> {
     let d = pred - target;
-    let d = match loss {
-        Loss::Normalised => d,
-        Loss::Raw => {
-            let std = Tensor::<B, 1>::from_data(TensorData::new(norm_y.std.clone(), [7]), &d.device()).reshape([1, 1, 7]);
-            d * std
-        }
+    let raw = |d: Tensor<B, 3>| {
+        let std = Tensor::<B, 1>::from_data(TensorData::new(norm_y.std.clone(), [7]), &d.device()).reshape([1, 1, 7]);
+        d * std
     };
-    d.powf_scalar(2.0).mean()
+    match loss {
+        Loss::Normalised => d.powf_scalar(2.0).mean(),
+        Loss::Raw => raw(d).powf_scalar(2.0).mean(),
+        Loss::Distance => {
+            let d = raw(d);
+            let [b, t, _] = d.dims();
+            let sq = d.powf_scalar(2.0);
+            let xz = sq.clone().slice([0..b, 0..t, 0..1]) + sq.clone().slice([0..b, 0..t, 2..3]);
+            // The ε keeps the gradient finite at a perfect prediction.
+            let dist = (xz + 1e-6).sqrt().mean();
+            dist + sq.clone().slice([0..b, 0..t, 1..2]).mean() * (1.0 / 7.0) + sq.slice([0..b, 0..t, 3..7]).mean() * (4.0 / 7.0)
+        }
+    }
 }
 
 /// Mean loss of a model on a whole feature set.
