@@ -47,12 +47,12 @@ fn assert_model_path_allocates_nothing(model: ModelFile) {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let cfg = Config::load(std::path::Path::new("firmware-config/default.toml")).unwrap();
     let engine = Engine::new(&model, Precision::Int8, kernels::detect()).unwrap();
-    let predictor = Fallback::new(Box::new(engine), Duration::from_secs(1));
+    let mut predictor = Fallback::new(Box::new(engine), Duration::from_secs(1));
     let frames = common::long_walk(540.0, 10);
     let bytes = common::encode(&common::header("engine walk"), &frames);
     drop(frames);
     let window = Window::new(&cfg.window, egonav::frame::MAX_CODE)
-        .with_scene_encoders(predictor.scene_encoders());
+        .with_scene_encoders(predictor.take_scene_encoders());
     let mut p = Pipeline::new(
         window,
         Box::new(predictor),

@@ -622,7 +622,7 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
     let mut times: Vec<u64> = (0..30).map(|i| 30_000 + i * 100_000).collect();
     times.extend((0..30).map(|i| 3_070_000 + i * 100_000));
     times.extend((1..8).map(|i| 5_970_000 + i * 1_300_000));
-    let mut w = Window::new(&cfg(3), 0).with_scene_encoders(std::slice::from_ref(&enc));
+    let mut w = Window::new(&cfg(3), 0).with_scene_encoders(vec![enc.clone()]);
     let mut checked = [0usize; 2];
     for (i, &t) in times.iter().enumerate() {
         let mut f = frame_at(t, &motion(t as f64 * 1e-6));
@@ -654,7 +654,7 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
     let encoded: usize = note.split(": ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
     assert!(encoded < times.len() / 2 && !note.contains("refused"), "{note} ({} frames)", times.len());
 
-    let mut w = Window::new(&cfg(3), 0).with_scene_encoders(std::slice::from_ref(&enc));
+    let mut w = Window::new(&cfg(3), 0).with_scene_encoders(vec![enc.clone()]);
     let mut predicted = 0;
     for (i, &t) in times.iter().enumerate() {
         let mut f = frame_at(t, &motion(t as f64 * 1e-6));

@@ -48,8 +48,8 @@ impl Predictor for Fallback {
         self.primary.name()
     }
 
-    fn scene_encoders(&self) -> &[crate::model::SceneEncoder] {
-        self.primary.scene_encoders()
+    fn take_scene_encoders(&mut self) -> Vec<crate::model::SceneEncoder> {
+        self.primary.take_scene_encoders()
     }
 
     fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {

@@ -125,9 +125,10 @@ pub trait Predictor {
     fn describe(&self) -> String {
         self.name().to_string()
     }
-    /// The encoders that turn frames' scene maps into the codes this
-    /// predictor reads (the model file's); the window runs them.
-    fn scene_encoders(&self) -> &[crate::model::SceneEncoder] {
-        &[]
+    /// Hands over the encoders that turn frames' scene maps into the codes
+    /// this predictor reads (the model file's): the window runs them, so the
+    /// predictor keeps no copy. Empty on a second call.
+    fn take_scene_encoders(&mut self) -> Vec<crate::model::SceneEncoder> {
+        Vec::new()
     }
 }

@@ -1,9 +1,8 @@
 //! The training loop: Adam on the L2 loss of the greedy 7-step decode, a run
 //! directory (config, CSV log, checkpoint) that a stopped run resumes from,
 //! and the export of the result: the last epoch's model, or, given a
-//! validation set, the epoch's with the lowest validation loss (on ETH/UCY
-//! the held-out scene's loss bottoms out after a few epochs and then rises as
-//! the model fits the training scenes).
+//! validation set, the epoch's with the lowest validation loss (early
+//! stopping; it only guards against what the validation set can see).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -348,12 +348,13 @@ impl Window {
     /// already validated) into codes of their width, which becomes the
     /// window's code width. Frames that carry codes still use them when they
     /// have that width.
-    pub fn with_scene_encoders(mut self, encoders: &[SceneEncoder]) -> Self {
+    pub fn with_scene_encoders(mut self, encoders: Vec<SceneEncoder>) -> Self {
         for e in encoders {
             let dim = (e.code_dim as usize).min(MAX_CODE);
             self.shape.code_dim = dim;
             self.input.code_dim = dim;
-            self.encoders.enc[Encoders::slot(e.kind())] = Some((e.clone(), EncoderScratch::new(e)));
+            let (slot, scratch) = (Encoders::slot(e.kind()), EncoderScratch::new(&e));
+            self.encoders.enc[slot] = Some((e, scratch));
         }
         self
     }

@@ -134,7 +134,7 @@ pub struct Engine {
     head: Linear,
     /// `Output::CvResidual`: the head corrects constant velocity.
     residual: bool,
-    /// The model file's scene encoders, for the window.
+    /// The model file's scene encoders, until the window takes them.
     scene: Vec<crate::model::SceneEncoder>,
     b: Buffers,
     weight_bytes: usize,
@@ -645,8 +645,8 @@ impl Predictor for Engine {
         }
         r
     }
-    fn scene_encoders(&self) -> &[crate::model::SceneEncoder] {
-        &self.scene
+    fn take_scene_encoders(&mut self) -> Vec<crate::model::SceneEncoder> {
+        std::mem::take(&mut self.scene)
     }
 }
 
