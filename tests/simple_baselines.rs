@@ -79,3 +79,37 @@ fn gpr_learns_curved_walks_that_constant_velocity_misses() {
     // Too few samples is an error, not a panic.
     assert!(Gpr::new(10).fit(&arcs(3, 5), &FitOptions::default(), &mut |_| {}).is_err());
 }
+
+/// A predictor that always says the same path (or fails).
+struct Fixed(Option<Path>);
+
+impl Predictor for Fixed {
+    fn name(&self) -> &'static str {
+        "fixed"
+    }
+    fn predict(&mut self, _: &ModelInput, out: &mut Path) -> Result<(), egonav::predict::PredictError> {
+        *out = self.0.ok_or(egonav::predict::PredictError::BadInput("no path"))?;
+        Ok(())
+    }
+}
+
+#[test]
+fn an_ensemble_averages_positions_and_orientations_and_fails_with_any_member() {
+    use egonav::train::eval::Mean;
+    let (h, q) = (std::f32::consts::FRAC_1_SQRT_2, 0.5f32.sqrt());
+    let mut a = Path { len: 2, ..Path::default() };
+    a.poses[0] = [1.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0];
+    a.poses[1] = [2.0, 0.0, 4.0, 0.0, h, 0.0, h];
+    let mut b = a;
+    b.poses[0][..3].copy_from_slice(&[3.0, 0.2, 0.0]);
+    // The same rotation as a's second pose, written on the other hemisphere.
+    b.poses[1] = [0.0, 0.0, 0.0, 0.0, -q, 0.0, -q];
+    let input = ModelInput::zeroed(3, 2, 0.5);
+    let mut out = Path::default();
+    Mean(vec![Fixed(Some(a)), Fixed(Some(b))]).predict(&input, &mut out).unwrap();
+    assert_eq!(out.len, 2);
+    let near = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(p, q)| (p - q).abs() < 1e-6);
+    assert!(near(&out.poses[0], &[2.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1.0]), "{:?}", out.poses[0]);
+    assert!(near(&out.poses[1], &[1.0, 0.0, 2.0, 0.0, h, 0.0, h]), "{:?}", out.poses[1]);
+    assert!(Mean(vec![Fixed(Some(a)), Fixed(None)]).predict(&input, &mut out).is_err());
+}

@@ -108,7 +108,7 @@ fn training_lowers_the_loss_resumes_and_exports_a_runnable_model() {
     let ft = Features::new(&train, &sp.modalities, 648, 3, 7);
     let fe = Features::new(&test, &sp.modalities, 648, 3, 7);
     let run = Run { dir: dir.path().join("run") };
-    let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, lr_final: Some(5e-4), loss: egonav::train::fit::Loss::Raw, seed: 1, data: "synthetic".into() };
+    let mut cfg = TrainConfig { spec: sp.clone(), epochs: 2, batch: 32, lr: 2e-3, lr_final: Some(5e-4), loss: egonav::train::fit::Loss::Raw, seed: 1, dropout: 0.0, data: "synthetic".into() };
     let mut losses = Vec::new();
     run.train(&cfg, &ft, Some(&fe), None, |e, _| losses.push(e.train_loss), |_, _| {}).unwrap();
     cfg.epochs = 8;
@@ -145,7 +145,7 @@ fn a_validation_set_selects_the_exported_epoch() {
     let fv = Features::new(&val, &sp.modalities, 648, 3, 7);
     let run = Run { dir: dir.path().join("run") };
     // A large constant rate, so the validation loss does not simply fall.
-    let cfg = TrainConfig { spec: sp, epochs: 5, batch: 16, lr: 2e-2, lr_final: None, loss: egonav::train::fit::Loss::Raw, seed: 2, data: "synthetic".into() };
+    let cfg = TrainConfig { spec: sp, epochs: 5, batch: 16, lr: 2e-2, lr_final: None, loss: egonav::train::fit::Loss::Raw, seed: 2, dropout: 0.0, data: "synthetic".into() };
     let mut vals = Vec::new();
     let model = run.train(&cfg, &ft, None, Some(&fv), |e, _| vals.push(e.val_loss.unwrap()), |_, _| {}).unwrap();
     let log = std::fs::read_to_string(run.dir.join("log.csv")).unwrap();
@@ -197,4 +197,27 @@ fn an_untrained_residual_model_is_exactly_constant_velocity() {
             assert!((g[j] - input.y[2][j]).abs() < 1e-5, "engine {g:?} vs last pose {:?}", input.y[2]);
         }
     }
+}
+
+/// Dropout thins the activations while training (two forwards differ) and
+/// is off for inference, where the model is exactly the one without it.
+#[test]
+fn dropout_acts_in_training_only() {
+    use burn::module::AutodiffModule;
+    type Ad = egonav::train::AutodiffBackend;
+    let dev = burn::tensor::Device::<Ad>::default();
+    let sp = spec(Fusion::Cxa, vec![Modality::Center], PosEncoding::Sinusoidal);
+    let dim = Modality::Center.dim(24);
+    let x = |d: usize, k: f32| Tensor::<Ad, 3>::from_data(TensorData::new((0..3 * d).map(|i| (i as f32 * k).sin()).collect::<Vec<_>>(), [1, 3, d]), &dev);
+    let inputs = [x(7, 0.3), x(dim, 0.7)];
+    let inner = [inputs[0].clone().inner(), inputs[1].clone().inner()];
+    let plain = Cxa::<Ad>::new(&sp, &dev);
+    // (burn initialises parameters lazily: run once before cloning.)
+    let p: Vec<f32> = plain.valid().forward(&inner).into_data().to_vec().unwrap();
+    let dropped = plain.clone().with_dropout(0.5);
+    let a: Vec<f32> = dropped.forward(&inputs).into_data().to_vec().unwrap();
+    let b: Vec<f32> = dropped.forward(&inputs).into_data().to_vec().unwrap();
+    assert!(a.iter().zip(&b).any(|(p, q)| (p - q).abs() > 1e-4), "training forwards with dropout 0.5 were identical");
+    let q: Vec<f32> = dropped.valid().forward(&inner).into_data().to_vec().unwrap();
+    assert_eq!(p, q);
 }

@@ -22,7 +22,7 @@ use super::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
 use super::baselines::{Baseline, FitOptions, canonical, score};
 use super::charts::{Series, lines};
 use super::cli::{ModelArgs, fit_cxa, load_split, modality};
-use super::eval::{evaluate, input_of};
+use super::eval::{Mean, evaluate, input_of};
 use super::features::{Features, missing};
 use super::metrics::Summary;
 use super::scene_ae::{codes_from_maps, encode_with};
@@ -65,6 +65,10 @@ pub struct AblateArgs {
     pub limit: usize,
     #[arg(long, default_value_t = 0)]
     pub test_limit: usize,
+    /// Train each CXA row with this many seeds (`--seed` and the next ones;
+    /// run directories `<key>`, `<key>-s<seed>`) and score their mean forecast.
+    #[arg(long, default_value_t = 1)]
+    pub ensemble: u64,
 }
 
 /// What one row of a table runs.
@@ -247,10 +251,15 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
         }
         Method::Cxa(f, ms) => {
             let spec = a.model.spec(ms.clone(), *f)?;
-            let cfg = a.model.config(spec, &ds.dir)?;
-            let scene = ds.scene.iter().filter(|e| ms.iter().any(|m| m.map() == Some(e.kind()))).cloned().collect();
-            let model = fit_cxa(&out.join("runs").join(&row.key), &cfg, &ds.train, &ds.test, &ds.val, scene)?;
-            let mut e = Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?;
+            let scene: Vec<SceneEncoder> = ds.scene.iter().filter(|e| ms.iter().any(|m| m.map() == Some(e.kind()))).cloned().collect();
+            let mut members = Vec::new();
+            for seed in a.model.seed..a.model.seed + a.ensemble.max(1) {
+                let cfg = ModelArgs { seed, ..a.model.clone() }.config(spec.clone(), &ds.dir)?;
+                let dir = if seed == a.model.seed { row.key.clone() } else { format!("{}-s{seed}", row.key) };
+                let model = fit_cxa(&out.join("runs").join(dir), &cfg, &ds.train, &ds.test, &ds.val, scene.clone())?;
+                members.push(Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?);
+            }
+            let mut e = Mean(members);
             let (s, failed) = evaluate(&mut e, &ds.test);
             if failed > 0 {
                 return Err(format!("{}: {failed} test samples could not be predicted", row.label));
@@ -269,7 +278,12 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
 
 pub fn ablate(a: &AblateArgs) -> Result<(), String> {
     let full = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
-    let all_rows = rows(&a.tables, &full);
+    let mut all_rows = rows(&a.tables, &full);
+    if a.ensemble > 1 {
+        for r in all_rows.iter_mut().filter(|r| matches!(r.method, Method::Cxa(..))) {
+            r.label = format!("{} (mean of {} seeds)", r.label, a.ensemble);
+        }
+    }
     let skipped = |r: &Row| a.skip.iter().any(|s| r.key.starts_with(s.as_str()));
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let mut per_dataset = Vec::new();

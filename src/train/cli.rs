@@ -79,6 +79,9 @@ pub struct ModelArgs {
     pub loss: String,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Dropout probability on the residual branches and embeddings (training only).
+    #[arg(long, default_value_t = 0.0)]
+    pub dropout: f64,
     /// Add the left-right mirror image of every training sample
     /// (`data::mirror`; needs maps, not precomputed codes).
     #[arg(long)]
@@ -147,7 +150,7 @@ impl ModelArgs {
             "distance" => Loss::Distance,
             l => return Err(format!("unknown --loss `{l}` (raw, normalised, distance)")),
         };
-        Ok(TrainConfig { spec, epochs: self.epochs, batch: self.batch, lr: self.lr, lr_final: self.lr_final, loss, seed: self.seed, data: data.display().to_string() })
+        Ok(TrainConfig { spec, epochs: self.epochs, batch: self.batch, lr: self.lr, lr_final: self.lr_final, loss, seed: self.seed, dropout: self.dropout, data: data.display().to_string() })
     }
 }
 

@@ -56,3 +56,37 @@ pub fn evaluate(p: &mut dyn Predictor, samples: &[Sample]) -> (Summary, usize) {
     }
     (m.summary(), failed)
 }
+
+/// The mean forecast of several predictors (an ensemble of seeds): positions
+/// averaged, quaternions summed on one hemisphere and normalised. Fails
+/// when any member fails, so it never predicts from fewer than all.
+pub struct Mean<P>(pub Vec<P>);
+
+impl<P: Predictor> Predictor for Mean<P> {
+    fn name(&self) -> &'static str {
+        "mean"
+    }
+
+    fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), crate::predict::PredictError> {
+        let mut sum = [[0f32; 7]; crate::predict::MAX_PRED];
+        let mut one = Path::default();
+        for p in &mut self.0 {
+            p.predict(input, &mut one)?;
+            for (acc, q) in sum.iter_mut().zip(one.poses()) {
+                let sign = if acc[3..].iter().zip(&q[3..]).map(|(a, b)| a * b).sum::<f32>() < 0.0 { -1.0 } else { 1.0 };
+                for i in 0..7 {
+                    acc[i] += if i < 3 { q[i] } else { sign * q[i] };
+                }
+            }
+        }
+        let n = self.0.len().max(1) as f32;
+        let k = one.poses().len();
+        for p in &mut sum[..k] {
+            p[..3].iter_mut().for_each(|v| *v /= n);
+            super::baselines::canonical(p);
+        }
+        out.poses[..k].copy_from_slice(&sum[..k]);
+        out.len = k;
+        Ok(())
+    }
+}

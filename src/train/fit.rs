@@ -36,6 +36,9 @@ pub struct TrainConfig {
     #[serde(default)]
     pub loss: Loss,
     pub seed: u64,
+    /// Dropout on every residual branch and the embeddings, in training only.
+    #[serde(default)]
+    pub dropout: f64,
     /// What the data was (for the model's provenance).
     pub data: String,
 }
@@ -195,7 +198,7 @@ impl Run {
         AutodiffBackend::seed(&dev, cfg.seed);
         let recorder = BinFileRecorder::<FullPrecisionSettings>::new();
         let state_path = self.path("state.toml");
-        let mut model = Cxa::<AutodiffBackend>::new(&cfg.spec, &dev);
+        let mut model = Cxa::<AutodiffBackend>::new(&cfg.spec, &dev).with_dropout(cfg.dropout);
         let mut optim = AdamConfig::new().init::<AutodiffBackend, Cxa<AutodiffBackend>>();
         let (mut state, resumed) = match std::fs::read_to_string(&state_path) {
             Ok(text) => {

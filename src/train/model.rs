@@ -5,7 +5,7 @@
 //! the previous step's raw output back, and gradients flow through it.
 
 use burn::module::{Module, Param};
-use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::backend::Backend;
 use burn::tensor::{Tensor, TensorData};
@@ -73,6 +73,9 @@ pub struct Cxa<B: Backend> {
     pub fusion: usize,
     /// `Output::CvResidual`.
     pub residual: bool,
+    /// Active only on an autodiff backend (training); no parameters, so the
+    /// export is unchanged.
+    pub drop: Dropout,
 }
 
 fn lin<B: Backend>(i: usize, o: usize, dev: &burn::tensor::Device<B>) -> Linear<B> {
@@ -155,7 +158,13 @@ impl<B: Backend> Cxa<B> {
             t_pred: spec.t_pred as usize,
             fusion: fusion_code(spec.fusion),
             residual: spec.output == Output::CvResidual,
+            drop: DropoutConfig::new(0.0).init(),
         }
+    }
+
+    pub fn with_dropout(mut self, p: f64) -> Self {
+        self.drop = DropoutConfig::new(p).init();
+        self
     }
 
     fn positions(&self, learned: &Option<Param<Tensor<B, 2>>>, n: usize, dev: &burn::tensor::Device<B>) -> Tensor<B, 3> {
@@ -199,11 +208,11 @@ impl<B: Backend> Cxa<B> {
         let [b, t_obs, _] = inputs[0].dims();
         let mut enc = Vec::with_capacity(self.streams.len());
         for (s, x) in self.streams.iter().zip(inputs) {
-            let mut e = s.embed.forward(x.clone()) + self.positions(&s.pos, t_obs, &dev);
+            let mut e = self.drop.forward(s.embed.forward(x.clone()) + self.positions(&s.pos, t_obs, &dev));
             for l in &s.layers {
                 let h = l.ln1.forward(e.clone());
-                e = e + self.mha(&l.attn, h.clone(), h, false);
-                e = e.clone() + Self::ff(&l.ff1, &l.ff2, l.ln2.forward(e));
+                e = e + self.drop.forward(self.mha(&l.attn, h.clone(), h, false));
+                e = e.clone() + self.drop.forward(Self::ff(&l.ff1, &l.ff2, l.ln2.forward(e)));
             }
             enc.push(s.ln.forward(e));
         }
@@ -212,7 +221,7 @@ impl<B: Backend> Cxa<B> {
                 let mut f = enc[0].clone();
                 for (blk, e) in self.fuse.iter().zip(&enc[1..]) {
                     let q = blk.ln.forward(f.clone());
-                    f = f + self.mha(&blk.attn, q, e.clone(), false);
+                    f = f + self.drop.forward(self.mha(&blk.attn, q, e.clone(), false));
                 }
                 f
             }
@@ -230,13 +239,13 @@ impl<B: Backend> Cxa<B> {
         let mut outs = Vec::with_capacity(self.t_pred);
         for step in 0..self.t_pred {
             let n = step + 1;
-            let mut x = self.dec_embed.forward(tokens.clone()) + self.positions(&self.dec_pos, n, &dev);
+            let mut x = self.drop.forward(self.dec_embed.forward(tokens.clone()) + self.positions(&self.dec_pos, n, &dev));
             for l in &self.dec {
                 let h = l.ln1.forward(x.clone());
-                x = x + self.mha(&l.self_attn, h.clone(), h, true);
+                x = x + self.drop.forward(self.mha(&l.self_attn, h.clone(), h, true));
                 let h = l.ln2.forward(x.clone());
-                x = x + self.mha(&l.cross, h, fused.clone(), false);
-                x = x.clone() + Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x));
+                x = x + self.drop.forward(self.mha(&l.cross, h, fused.clone(), false));
+                x = x.clone() + self.drop.forward(Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x)));
             }
             let last = self.dec_ln.forward(x.slice([0..b, step..n, 0..self.d]));
             let mut o = self.head.forward(last);
