@@ -1,5 +1,6 @@
 //! `cargo bench --bench scene`: one scene map through the runtime encoder
-//! (default architecture, k = 648), semantics and depth.
+//! (default architecture, k = 648), semantics and depth, with the dense
+//! layer in f32 and in int8 (what `egonav quantize` ships).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use egonav::frame::{SceneMap, SemanticClass, TrackState};
@@ -60,13 +61,14 @@ fn bench(c: &mut Criterion) {
         ),
     ];
     for (name, input, map) in inputs {
-        let enc = SceneEncoder::random(input, MAP_W, MAP_H, &DEFAULT_CHANNELS, DEFAULT_CODE_DIM, 1);
-        enc.validate().unwrap();
-        let mut scratch = EncoderScratch::new(&enc);
-        let mut out = vec![0f32; DEFAULT_CODE_DIM];
-        c.bench_function(&format!("scene encode {name} ({} MACs)", enc.macs()), |b| {
-            b.iter(|| enc.encode(&map, &mut scratch, &mut out).unwrap())
-        });
+        let f32_enc = SceneEncoder::random(input, MAP_W, MAP_H, &DEFAULT_CHANNELS, DEFAULT_CODE_DIM, 1);
+        for (precision, enc) in [("f32", f32_enc.clone()), ("int8 dense", f32_enc.quantized())] {
+            enc.validate().unwrap();
+            let mut scratch = EncoderScratch::new(&enc);
+            let mut out = vec![0f32; DEFAULT_CODE_DIM];
+            let label = format!("scene encode {name} {precision} ({} MACs, {} kB)", enc.macs(), enc.weight_bytes() / 1000);
+            c.bench_function(&label, |b| b.iter(|| enc.encode(&map, &mut scratch, &mut out).unwrap()));
+        }
     }
 }
 

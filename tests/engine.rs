@@ -441,7 +441,7 @@ fn model_file_round_trips_and_checks_itself() {
 /// Version 3 carries the scene encoders; a version 2 file (the same payload
 /// without that last field) still loads, with none.
 #[test]
-fn model_file_carries_scene_encoders_and_reads_version_2() {
+fn model_file_carries_scene_encoders_and_reads_versions_2_and_3() {
     use egonav::model::scene::{Input, MapKind, SceneEncoder};
     let spec = small(Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Sinusoidal);
     let mut m = model(&spec, 3);
@@ -450,6 +450,15 @@ fn model_file_carries_scene_encoders_and_reads_version_2() {
     let back = ModelFile::from_bytes(&m.to_bytes().unwrap(), "m.egm").unwrap();
     assert_eq!(back.encoder(MapKind::Semantics), Some(&enc));
     assert_eq!(back.encoder(MapKind::Depth), None);
+
+    // Version 4 adds the int8 dense layer (what `quantized` writes); a
+    // version 3 file, with f32 encoders only, reads unchanged.
+    let q = m.quantized();
+    assert!(matches!(q.scene[0].layers.last(), Some(egonav::model::scene::Layer::DenseI8 { .. })));
+    assert_eq!(ModelFile::from_bytes(&q.to_bytes().unwrap(), "q.egm").unwrap(), q);
+    let mut v3 = m.to_bytes().unwrap();
+    v3[8..10].copy_from_slice(&3u16.to_le_bytes());
+    assert_eq!(ModelFile::from_bytes(&v3, "v3.egm").unwrap(), m);
 
     m.scene.clear();
     let v3 = m.to_bytes().unwrap();

@@ -265,6 +265,48 @@ fn encode_refuses_wrong_maps_and_bad_encoders_without_panicking() {
     assert!(postcard::from_bytes::<SceneEncoder>(&[1, 2, 3, 250, 250]).is_err());
 }
 
+/// The int8 dense layer: a third of the bytes or less, codes within 1 % of
+/// the f32 encoder's (relative L2), and its own shape faults are named.
+#[test]
+fn an_int8_dense_layer_encodes_like_f32_in_a_third_of_the_bytes() {
+    let (sem, dep) = rendered(8, 5);
+    let inputs = [
+        Input::OneHot { classes: SemanticClass::COUNT },
+        Input::Depth { scale: 0.2, no_return: NoReturn::Channel },
+    ];
+    for (input, maps) in inputs.into_iter().zip([&sem, &dep]) {
+        let f = SceneEncoder::random(input, MAP_W, MAP_H, &[16, 32, 32], 648, 9);
+        let q = f.quantized();
+        q.validate().unwrap();
+        assert!(matches!(q.layers.last(), Some(Layer::DenseI8 { .. })));
+        assert!(q.weight_bytes() * 3 < f.weight_bytes(), "{} vs {} bytes", q.weight_bytes(), f.weight_bytes());
+        let back: SceneEncoder = postcard::from_bytes(&postcard::to_allocvec(&q).unwrap()).unwrap();
+        assert_eq!(back, q);
+        let (mut sf, mut sq) = (EncoderScratch::new(&f), EncoderScratch::new(&q));
+        let (mut a, mut b) = (vec![0f32; 648], vec![0f32; 648]);
+        for m in maps {
+            f.encode(m, &mut sf, &mut a).unwrap();
+            q.encode(m, &mut sq, &mut b).unwrap();
+            let err: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).powi(2)).sum::<f32>().sqrt();
+            let mag: f32 = a.iter().map(|x| x * x).sum::<f32>().sqrt();
+            assert!(mag > 0.0 && err < 0.01 * mag, "int8 code off by {err} (norm {mag})");
+            assert_ne!(a, b, "quantisation changed nothing: is the int8 layer used?");
+        }
+        let mut bad = q.clone();
+        if let Some(Layer::DenseI8 { scales, .. }) = bad.layers.last_mut() {
+            scales.pop();
+        }
+        assert!(bad.validate().unwrap_err().contains("scales"));
+        let mut out = vec![0f32; 648];
+        assert!(bad.encode(&maps[0], &mut EncoderScratch::new(&bad), &mut out).is_err());
+        let mut bad = q.clone();
+        if let Some(Layer::DenseI8 { scales, .. }) = bad.layers.last_mut() {
+            scales[3] = f32::INFINITY;
+        }
+        assert!(bad.validate().unwrap_err().contains("non-finite"));
+    }
+}
+
 #[test]
 fn encode_allocates_nothing() {
     let (sem, dep) = rendered(4, 3);
@@ -291,7 +333,8 @@ fn encode_allocates_nothing() {
             2,
         ),
     ];
-    for (enc, maps) in encs.iter().zip([&sem, &dep]) {
+    let encs = [encs[0].clone(), encs[1].clone(), encs[0].quantized(), encs[1].quantized()];
+    for (enc, maps) in encs.iter().zip([&sem, &dep, &sem, &dep]) {
         enc.validate().unwrap();
         let mut scratch = EncoderScratch::new(enc);
         let mut out = vec![0f32; 648];

@@ -8,6 +8,10 @@
 //!
 //! Version 3 added the scene encoders as the payload's last field; a version 2
 //! payload is the same bytes without it, so it is read as having none.
+//! Version 4 added the int8 dense layer to the scene encoders
+//! (`scene::Layer::DenseI8`, a new last variant): a version 3 payload reads
+//! unchanged, and a build that reads only version 3 refuses a version 4 file
+//! by its version, not halfway through decoding.
 
 pub mod arch;
 pub mod random;
@@ -23,7 +27,7 @@ pub use arch::{Fusion, Modality, ModelSpec, Output, PosEncoding};
 pub use scene::{MapKind, SceneEncoder};
 
 pub const MAGIC: [u8; 8] = *b"EGONAVM\0";
-pub const VERSION: u16 = 3;
+pub const VERSION: u16 = 4;
 /// Oldest version this build still reads (no scene encoders).
 const VERSION_NO_SCENE: u16 = 2;
 
@@ -148,9 +152,9 @@ impl ModelFile {
             return Err(err("not an egonav model file (bad magic)".into()));
         }
         let version = u16::from_le_bytes([bytes[8], bytes[9]]);
-        if version != VERSION && version != VERSION_NO_SCENE {
+        if !(VERSION_NO_SCENE..=VERSION).contains(&version) {
             return Err(err(format!(
-                "model format version {version}, this build reads versions {VERSION_NO_SCENE} and {VERSION}"
+                "model format version {version}, this build reads versions {VERSION_NO_SCENE} to {VERSION}"
             )));
         }
         let len = u64::from_le_bytes(bytes[10..18].try_into().unwrap_or([0; 8]));
@@ -313,16 +317,20 @@ impl ModelFile {
         self.scene.iter().find(|e| e.kind() == kind)
     }
 
-    /// Bytes of weights (as stored).
+    /// Bytes of weights as stored, the scene encoders' included.
     pub fn weight_bytes(&self) -> usize {
-        self.tensors.values().map(Tensor::bytes).sum()
+        self.tensors.values().map(Tensor::bytes).sum::<usize>()
+            + self.scene.iter().map(SceneEncoder::weight_bytes).sum::<usize>()
     }
 
     /// Quantises the linear weight matrices to int8 per output channel (see
-    /// `arch::is_quantised`); biases, LayerNorm parameters, positional tables,
-    /// input embeddings and the output head stay f32.
+    /// `arch::is_quantised`) and the scene encoders' dense layers
+    /// (`SceneEncoder::quantized`); biases, LayerNorm parameters, positional
+    /// tables, input embeddings, the output head and the encoders'
+    /// convolutions stay f32.
     pub fn quantized(&self) -> ModelFile {
         let mut m = self.clone();
+        m.scene = m.scene.iter().map(SceneEncoder::quantized).collect();
         for (name, t) in m.tensors.iter_mut() {
             if !arch::is_quantised(name) {
                 continue;

@@ -147,6 +147,17 @@ pub enum Layer {
         weight: Vec<f32>,
         bias: Vec<f32>,
     },
+    /// `Dense` with int8 weights, one scale per output (`w ≈ q · scale`):
+    /// a quarter of the memory of the layer that holds most of an encoder's
+    /// parameters. Activations stay f32.
+    DenseI8 {
+        inputs: u32,
+        outputs: u32,
+        relu: bool,
+        weight: Vec<i8>,
+        scales: Vec<f32>,
+        bias: Vec<f32>,
+    },
 }
 
 /// The encoder half of a scene autoencoder. Validate once after loading
@@ -281,21 +292,25 @@ impl SceneEncoder {
                     }
                     (h, w, c) = (conv_out(h, k, s, p), conv_out(w, k, s, p), oc);
                 }
-                Layer::Dense {
-                    inputs,
-                    outputs,
-                    weight,
-                    bias,
-                    ..
-                } => {
+                Layer::Dense { inputs, outputs, .. } | Layer::DenseI8 { inputs, outputs, .. } => {
                     let (ni, no) = (*inputs as usize, *outputs as usize);
+                    let (weights, bias) = match l {
+                        Layer::Dense { weight, bias, .. } => (weight.len(), bias),
+                        Layer::DenseI8 { weight, scales, bias, .. } => {
+                            if scales.len() != no {
+                                return Err(e("dense scales are not outputs long"));
+                            }
+                            (weight.len(), bias)
+                        }
+                        Layer::Conv { .. } => unreachable!(),
+                    };
                     if ni != h * w * c {
                         return Err(e("dense inputs differ from the values it receives"));
                     }
                     if no == 0 || no > MAX_ACTIVATION {
                         return Err(e("dense outputs out of range"));
                     }
-                    if ni.checked_mul(no).is_none_or(|n| n != weight.len()) {
+                    if ni.checked_mul(no).is_none_or(|n| n != weights) {
                         return Err(e("dense weight is not inputs × outputs long"));
                     }
                     if bias.len() != no {
@@ -344,10 +359,11 @@ impl SceneEncoder {
             _ => {}
         }
         for (i, l) in self.layers.iter().enumerate() {
-            let (w, b) = match l {
+            let (w, b): (&[f32], &[f32]) = match l {
                 Layer::Conv { weight, bias, .. } | Layer::Dense { weight, bias, .. } => {
                     (weight, bias)
                 }
+                Layer::DenseI8 { scales, bias, .. } => (scales, bias),
             };
             if w.iter().chain(b).any(|v| !v.is_finite()) {
                 return Err(format!(
@@ -379,6 +395,9 @@ impl SceneEncoder {
                 }
                 Layer::Dense {
                     inputs, outputs, ..
+                }
+                | Layer::DenseI8 {
+                    inputs, outputs, ..
                 } => n += *inputs as usize * *outputs as usize,
             }
         }
@@ -393,8 +412,73 @@ impl SceneEncoder {
                 Layer::Conv { weight, bias, .. } | Layer::Dense { weight, bias, .. } => {
                     weight.len() + bias.len()
                 }
+                Layer::DenseI8 { weight, bias, .. } => weight.len() + bias.len(),
             })
             .sum()
+    }
+
+    /// Bytes of weights, scales and biases as stored.
+    pub fn weight_bytes(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|l| match l {
+                Layer::Conv { weight, bias, .. } | Layer::Dense { weight, bias, .. } => {
+                    4 * (weight.len() + bias.len())
+                }
+                Layer::DenseI8 {
+                    weight,
+                    scales,
+                    bias,
+                    ..
+                } => weight.len() + 4 * (scales.len() + bias.len()),
+            })
+            .sum()
+    }
+
+    /// The same encoder with its dense layers in int8 (symmetric, one scale
+    /// per output); convolutions stay f32 (a twentieth of the weights).
+    pub fn quantized(&self) -> SceneEncoder {
+        let mut e = self.clone();
+        for l in &mut e.layers {
+            if let Layer::Dense {
+                inputs,
+                outputs,
+                relu,
+                weight,
+                bias,
+            } = l
+            {
+                let no = *outputs as usize;
+                let mut scales = vec![0f32; no];
+                for row in weight.chunks_exact(no) {
+                    for (s, v) in scales.iter_mut().zip(row) {
+                        *s = s.max(v.abs());
+                    }
+                }
+                scales.iter_mut().for_each(|s| *s /= 127.0);
+                let q = weight
+                    .chunks_exact(no)
+                    .flat_map(|row| {
+                        row.iter().zip(&scales).map(|(v, s)| {
+                            if *s > 0.0 {
+                                (v / s).round().clamp(-127.0, 127.0) as i8
+                            } else {
+                                0
+                            }
+                        })
+                    })
+                    .collect();
+                *l = Layer::DenseI8 {
+                    inputs: *inputs,
+                    outputs: *outputs,
+                    relu: *relu,
+                    weight: q,
+                    scales,
+                    bias: std::mem::take(bias),
+                };
+            }
+        }
+        e
     }
 
     /// Encodes one map into `out` (`code_dim` long). Refuses a map of another
@@ -468,6 +552,21 @@ impl SceneEncoder {
                 } => {
                     let (ni, no) = (*inputs as usize, *outputs as usize);
                     dense(&src[..ni], weight, bias, &mut dst[..no]);
+                    if *relu {
+                        relu_in_place(&mut dst[..no]);
+                    }
+                    (h, w, c) = (1, 1, no);
+                }
+                Layer::DenseI8 {
+                    inputs,
+                    outputs,
+                    relu,
+                    weight,
+                    scales,
+                    bias,
+                } => {
+                    let (ni, no) = (*inputs as usize, *outputs as usize);
+                    dense_i8(&src[..ni], weight, scales, bias, &mut dst[..no]);
                     if *relu {
                         relu_in_place(&mut dst[..no]);
                     }
@@ -601,6 +700,20 @@ fn dense(x: &[f32], weight: &[f32], bias: &[f32], o: &mut [f32]) {
         if xv != 0.0 {
             axpy(xv, wr, o);
         }
+    }
+}
+
+fn dense_i8(x: &[f32], weight: &[i8], scales: &[f32], bias: &[f32], o: &mut [f32]) {
+    o.fill(0.0);
+    for (&xv, wr) in x.iter().zip(weight.chunks_exact(o.len())) {
+        if xv != 0.0 {
+            for (y, &q) in o.iter_mut().zip(wr) {
+                *y += xv * q as f32;
+            }
+        }
+    }
+    for ((y, s), b) in o.iter_mut().zip(scales).zip(bias) {
+        *y = *y * s + b;
     }
 }
 

@@ -96,6 +96,7 @@ pub fn tiny_model_args() -> egonav::train::cli::ModelArgs {
         lr_final: None,
         loss: "raw".into(),
         seed: 1,
+        dropout: 0.0,
         mirror: false,
         select: false,
     }
