@@ -112,4 +112,5 @@ fn an_ensemble_averages_positions_and_orientations_and_fails_with_any_member() {
     assert!(near(&out.poses[0], &[2.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1.0]), "{:?}", out.poses[0]);
     assert!(near(&out.poses[1], &[1.0, 0.0, 2.0, 0.0, h, 0.0, h]), "{:?}", out.poses[1]);
     assert!(Mean(vec![Fixed(Some(a)), Fixed(None)]).predict(&input, &mut out).is_err());
+    assert!(Mean(Vec::<Fixed>::new()).predict(&input, &mut out).is_err());
 }

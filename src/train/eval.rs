@@ -59,7 +59,8 @@ pub fn evaluate(p: &mut dyn Predictor, samples: &[Sample]) -> (Summary, usize) {
 
 /// The mean forecast of several predictors (an ensemble of seeds): positions
 /// averaged, quaternions summed on one hemisphere and normalised. Fails
-/// when any member fails, so it never predicts from fewer than all.
+/// when any member fails (or there is none), so it never predicts from fewer
+/// than all.
 pub struct Mean<P>(pub Vec<P>);
 
 impl<P: Predictor> Predictor for Mean<P> {
@@ -68,6 +69,9 @@ impl<P: Predictor> Predictor for Mean<P> {
     }
 
     fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), crate::predict::PredictError> {
+        if self.0.is_empty() {
+            return Err(crate::predict::PredictError::BadInput("an ensemble of no predictors"));
+        }
         let mut sum = [[0f32; 7]; crate::predict::MAX_PRED];
         let mut one = Path::default();
         for p in &mut self.0 {
@@ -79,7 +83,7 @@ impl<P: Predictor> Predictor for Mean<P> {
                 }
             }
         }
-        let n = self.0.len().max(1) as f32;
+        let n = self.0.len() as f32;
         let k = one.poses().len();
         for p in &mut sum[..k] {
             p[..3].iter_mut().for_each(|v| *v /= n);
