@@ -60,9 +60,14 @@ pub struct AblateArgs {
     /// needs semantics or depth and the data carries maps).
     #[arg(long, default_value_t = 8)]
     pub scene_epochs: usize,
-    /// Use at most this many training / test samples (0: all).
+    /// Use at most this many training / test samples (0: all; the first ones).
     #[arg(long, default_value_t = 0)]
     pub limit: usize,
+    /// Keep every k-th training sample (before mirroring): a smaller budget
+    /// that still spans every training scene, where `--limit` would take the
+    /// first scenes only.
+    #[arg(long, default_value_t = 1)]
+    pub train_stride: usize,
     #[arg(long, default_value_t = 0)]
     pub test_limit: usize,
     /// Train each CXA row with this many seeds (`--seed` and the next ones;
@@ -292,6 +297,9 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         let out = a.out.join(&name);
         std::fs::create_dir_all(out.join("rows")).map_err(|e| format!("{}: {e}", out.display()))?;
         let mut train = load_split(dir, Split::Train, a.limit)?;
+        if a.train_stride > 1 {
+            train = train.into_iter().step_by(a.train_stride).collect();
+        }
         a.model.augment(&mut train)?;
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
         // Autoencoders only for the map streams of rows that will run.
