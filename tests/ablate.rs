@@ -30,6 +30,8 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
         scene_epochs: 1,
         limit: 0,
         test_limit: 0,
+        train_stride: 1,
+        ensemble: 1,
     };
     ablate(&args).unwrap();
     let o = out.join("synth");
@@ -55,12 +57,22 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
     ablate(&args).unwrap();
     let after: Vec<_> = ["cv", "random", "gpr", "cxa-cxa-yp", "cxa-max-yp"].iter().map(|k| stamp(k)).collect();
     assert_eq!(before, after);
-    // Scene rows: maps become codes through autoencoders trained on the set.
-    let scene = AblateArgs { out: dir.path().join("scene"), tables: vec![2], modalities: vec!["semantics".into()], ..args };
+    // Scene rows: maps become codes through autoencoders trained on the set;
+    // two seeds per row, scored by their mean forecast; two datasets (the
+    // same files under a second name) give the averaged table.
+    let second = dir.path().join("again");
+    std::os::unix::fs::symlink(&data, &second).unwrap();
+    let scene = AblateArgs { data: vec![data.clone(), second], out: dir.path().join("scene"), tables: vec![2], modalities: vec!["semantics".into()], ensemble: 2, ..args };
     ablate(&scene).unwrap();
     let o = dir.path().join("scene").join("synth");
     assert!(o.join("scene-encoders.postcard").exists());
+    assert!(o.join("runs/cxa-max-ys-s2/model.egm").exists());
     let t2 = std::fs::read_to_string(o.join("table2.md")).unwrap();
-    assert_eq!(t2.lines().filter(|l| l.contains("Y+S |")).count(), 4, "{t2}");
+    assert_eq!(t2.lines().filter(|l| l.contains("Y+S (mean of 2 seeds) |")).count(), 4, "{t2}");
     assert!(!t2.contains("skipped"), "{t2}");
+    let avg = std::fs::read_to_string(dir.path().join("scene/table2-average.md")).unwrap();
+    assert!(avg.contains("| synth ADE m | synth E-MSE | again ADE m |"), "{avg}");
+    assert_eq!(avg.lines().filter(|l| l.contains("(mean of 2 seeds) |")).count(), 4, "{avg}");
+    assert!(avg.lines().any(|l| l.starts_with("| cascaded cross-attention Y+S") && l.ends_with("| +0.0 % | +0.0 % |")), "{avg}");
+    assert!(!dir.path().join("scene/table1-average.md").exists());
 }

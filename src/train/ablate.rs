@@ -457,41 +457,56 @@ fn write_charts(out: &Path, ds: &Dataset, results: &[(Row, Option<RowResult>, St
 
 /// Table I across datasets: ADE and E-MSE per dataset, their means, and each
 /// method's mean ADE against constant velocity's.
+/// `OUT/table<t>-average.md` for each table made: per dataset and mean ADE
+/// and E-MSE, and the mean's change against the table's reference row
+/// (constant velocity, CXA fusion, Y alone). Rows that ran nowhere are left out.
 fn write_average(out: &Path, per: &[(String, Vec<(Row, Option<RowResult>, String)>)]) -> Result<(), String> {
-    let mut md = String::from("# Table I averaged over the datasets\n\n| method |");
-    for (n, _) in per {
-        let _ = write!(md, " {n} ADE m | {n} E-MSE |");
-    }
-    md += " mean ADE m | mean E-MSE | ADE vs CV |\n|---|";
-    md += &"---|---|".repeat(per.len());
-    md += "---|---|---|\n";
-    let labels: Vec<String> = per[0].1.iter().filter(|r| r.0.table == 1).map(|r| r.0.key.clone()).collect();
-    let mean_of = |key: &str| -> Option<(f64, f64, Vec<(f64, f64)>)> {
-        let mut v = Vec::new();
-        for (_, rows) in per {
-            let r = rows.iter().find(|r| r.0.table == 1 && r.0.key == key)?.1.as_ref()?;
-            v.push((r.summary.ade_m, r.summary.e_mse));
+    for (table, title, first, first_key) in [(1u8, "I", "CV", "cv"), (2, "II", "CXA", "cxa-cxa-"), (3, "III", "Y", "cxa-cxa-y")] {
+        let keys: Vec<(String, String)> = per[0]
+            .1
+            .iter()
+            .filter(|r| r.0.table == table && per.iter().any(|(_, rows)| rows.iter().any(|x| x.0.table == table && x.0.key == r.0.key && x.1.is_some())))
+            .map(|r| (r.0.key.clone(), r.0.label.clone()))
+            .collect();
+        if keys.is_empty() {
+            continue;
         }
-        let n = v.len() as f64;
-        Some((v.iter().map(|x| x.0).sum::<f64>() / n, v.iter().map(|x| x.1).sum::<f64>() / n, v))
-    };
-    let cv = mean_of("cv").map(|m| m.0);
-    for key in &labels {
-        let label = per[0].1.iter().find(|r| &r.0.key == key).map_or(key.clone(), |r| r.0.label.clone());
-        match mean_of(key) {
-            Some((ade, e, v)) => {
-                let _ = write!(md, "| {label} |");
-                for (a, e) in v {
-                    let _ = write!(md, " {a:.3} | {e:.3e} |");
+        let mean_of = |key: &str| -> Option<(f64, f64, Vec<(f64, f64)>)> {
+            let mut v = Vec::new();
+            for (_, rows) in per {
+                let r = rows.iter().find(|r| r.0.table == table && r.0.key == key)?.1.as_ref()?;
+                v.push((r.summary.ade_m, r.summary.e_mse));
+            }
+            let n = v.len() as f64;
+            Some((v.iter().map(|x| x.0).sum::<f64>() / n, v.iter().map(|x| x.1).sum::<f64>() / n, v))
+        };
+        let mut md = format!("# Table {title} averaged over the datasets\n\n| method |");
+        for (n, _) in per {
+            let _ = write!(md, " {n} ADE m | {n} E-MSE |");
+        }
+        let _ = writeln!(md, " mean ADE m | mean E-MSE | ADE vs {first} | E-MSE vs {first} |");
+        md += "|---|";
+        md += &"---|---|".repeat(per.len());
+        md += "---|---|---|---|\n";
+        // The reference row: CV, the CXA fusion, Y alone (none when skipped).
+        let reference = keys.iter().find(|(k, _)| if table == 2 { k.starts_with(first_key) } else { k == first_key }).and_then(|(k, _)| mean_of(k));
+        for (key, label) in &keys {
+            match mean_of(key) {
+                Some((ade, e, v)) => {
+                    let _ = write!(md, "| {label} |");
+                    for (a, e) in v {
+                        let _ = write!(md, " {a:.3} | {e:.3e} |");
+                    }
+                    let rel = |x: f64, r: Option<f64>| r.map_or("-".into(), |r| format!("{:+.1} %", 100.0 * (x / r - 1.0)));
+                    let _ = writeln!(md, " {ade:.3} | {e:.3e} | {} | {} |", rel(ade, reference.as_ref().map(|r| r.0)), rel(e, reference.as_ref().map(|r| r.1)));
                 }
-                let rel = cv.map_or("-".into(), |c| format!("{:+.1} %", 100.0 * (ade / c - 1.0)));
-                let _ = writeln!(md, " {ade:.3} | {e:.3e} | {rel} |");
-            }
-            None => {
-                let _ = writeln!(md, "| {label} | not on every dataset |");
+                None => {
+                    let _ = writeln!(md, "| {label} | not on every dataset |");
+                }
             }
         }
+        let p = out.join(format!("table{table}-average.md"));
+        std::fs::write(&p, md).map_err(|e| format!("{}: {e}", p.display()))?;
     }
-    let p = out.join("table1-average.md");
-    std::fs::write(&p, md).map_err(|e| format!("{}: {e}", p.display()))
+    Ok(())
 }
