@@ -221,3 +221,25 @@ fn dropout_acts_in_training_only() {
     let q: Vec<f32> = dropped.valid().forward(&inner).into_data().to_vec().unwrap();
     assert_eq!(p, q);
 }
+
+/// `eval` scores the shipped model on either split (`--on-train`: the
+/// training windows), every row over the same samples.
+#[test]
+fn eval_scores_the_shipped_model_on_the_split_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&GenConfig { seed: 11, train: 30, test: 20, ..GenConfig::default() }, dir.path(), &mut |_, _, _| {}).unwrap();
+    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cxa-int8.egm");
+    for (flag, n) in [(None, 20), (Some("--on-train"), 30)] {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"));
+        cmd.arg("eval").arg("--data").arg(dir.path()).arg("--model").arg(&model);
+        cmd.args(flag);
+        let o = cmd.output().unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+        let rows: Vec<&str> = out.lines().filter(|l| l.starts_with("| constant velocity |") || l.contains("cxa-int8.egm int8 |")).collect();
+        assert_eq!(rows.len(), 2, "{out}");
+        for r in rows {
+            assert!(r.contains(&format!("| {n} |")), "{flag:?}: {r}");
+        }
+    }
+}

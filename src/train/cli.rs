@@ -164,6 +164,10 @@ pub struct EvalArgs {
     /// Use at most this many test samples (0: all).
     #[arg(long, default_value_t = 0)]
     pub limit: usize,
+    /// Score on the `train` split instead of `test` (how well the model fits
+    /// what it saw, against how well constant velocity does there).
+    #[arg(long)]
+    pub on_train: bool,
 }
 
 pub fn modality(name: &str) -> Result<Modality, String> {
@@ -329,7 +333,8 @@ fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) -> Resul
 }
 
 pub fn eval(a: &EvalArgs) -> Result<(), String> {
-    let test = load_split(&a.data, Split::Test, a.limit)?;
+    let split = if a.on_train { Split::Train } else { Split::Test };
+    let test = load_split(&a.data, split, a.limit)?;
     let mut files = Vec::new();
     for p in &a.model {
         let m = ModelFile::load(p).map_err(|e| e.to_string())?;
@@ -344,6 +349,6 @@ pub fn eval(a: &EvalArgs) -> Result<(), String> {
         rows.push((format!("{name} int8"), m, Precision::Int8));
     }
     let refs: Vec<(&str, &ModelFile, Precision)> = rows.iter().map(|(n, m, p)| (n.as_str(), *m, *p)).collect();
-    eprintln!("{}: {} test samples", a.data.display(), test.len());
+    eprintln!("{}: {} {} samples", a.data.display(), test.len(), split.name());
     report(&refs, &test)
 }
