@@ -223,6 +223,27 @@ struct Walk {
     max: usize,
 }
 
+/// A dense layer's lengths (`[weights, biases, scales]`, scales = outputs
+/// for an f32 layer) against the values it receives.
+fn dense_shape(ni: usize, no: usize, [weights, biases, scales]: [usize; 3], receives: usize) -> Result<(), &'static str> {
+    if ni != receives {
+        return Err("dense inputs differ from the values it receives");
+    }
+    if no == 0 || no > MAX_ACTIVATION {
+        return Err("dense outputs out of range");
+    }
+    if ni.checked_mul(no).is_none_or(|n| n != weights) {
+        return Err("dense weight is not inputs × outputs long");
+    }
+    if biases != no {
+        return Err("dense bias is not outputs long");
+    }
+    if scales != no {
+        return Err("dense scales are not outputs long");
+    }
+    Ok(())
+}
+
 /// Output size of a convolution along one axis.
 pub fn conv_out(n: usize, kernel: usize, stride: usize, pad: usize) -> usize {
     (n + 2 * pad - kernel) / stride + 1
@@ -292,30 +313,29 @@ impl SceneEncoder {
                     }
                     (h, w, c) = (conv_out(h, k, s, p), conv_out(w, k, s, p), oc);
                 }
-                Layer::Dense { inputs, outputs, .. } | Layer::DenseI8 { inputs, outputs, .. } => {
-                    let (ni, no) = (*inputs as usize, *outputs as usize);
-                    let (weights, bias) = match l {
-                        Layer::Dense { weight, bias, .. } => (weight.len(), bias),
-                        Layer::DenseI8 { weight, scales, bias, .. } => {
-                            if scales.len() != no {
-                                return Err(e("dense scales are not outputs long"));
-                            }
-                            (weight.len(), bias)
-                        }
-                        Layer::Conv { .. } => unreachable!(),
-                    };
-                    if ni != h * w * c {
-                        return Err(e("dense inputs differ from the values it receives"));
-                    }
-                    if no == 0 || no > MAX_ACTIVATION {
-                        return Err(e("dense outputs out of range"));
-                    }
-                    if ni.checked_mul(no).is_none_or(|n| n != weights) {
-                        return Err(e("dense weight is not inputs × outputs long"));
-                    }
-                    if bias.len() != no {
-                        return Err(e("dense bias is not outputs long"));
-                    }
+                Layer::Dense {
+                    inputs,
+                    outputs,
+                    weight,
+                    bias,
+                    ..
+                } => {
+                    let no = *outputs as usize;
+                    let n = [weight.len(), bias.len(), no];
+                    dense_shape(*inputs as usize, no, n, h * w * c).map_err(e)?;
+                    (h, w, c, flat) = (1, 1, no, true);
+                }
+                Layer::DenseI8 {
+                    inputs,
+                    outputs,
+                    weight,
+                    scales,
+                    bias,
+                    ..
+                } => {
+                    let no = *outputs as usize;
+                    let n = [weight.len(), bias.len(), scales.len()];
+                    dense_shape(*inputs as usize, no, n, h * w * c).map_err(e)?;
                     (h, w, c, flat) = (1, 1, no, true);
                 }
             }
@@ -436,7 +456,7 @@ impl SceneEncoder {
     }
 
     /// The same encoder with its dense layers in int8 (symmetric, one scale
-    /// per output); convolutions stay f32 (a twentieth of the weights).
+    /// per output); convolutions stay f32 (3 % of the default encoder's weights).
     pub fn quantized(&self) -> SceneEncoder {
         let mut e = self.clone();
         for l in &mut e.layers {
