@@ -105,14 +105,19 @@ pub fn quantize_rows(data: &[f32], rows: usize, cols: usize) -> (Vec<i8>, Vec<f3
         let s = if amax > 0.0 { amax / 127.0 } else { 0.0 };
         scales[r] = s;
         for c in 0..cols {
-            q[r * cols + c] = if s > 0.0 {
-                (row[c] / s).round().clamp(-127.0, 127.0) as i8
-            } else {
-                0
-            };
+            q[r * cols + c] = quantize_value(row[c], s);
         }
     }
     (q, scales)
+}
+
+/// One value on a symmetric int8 grid of step `scale` (0 for a zero scale).
+pub fn quantize_value(v: f32, scale: f32) -> i8 {
+    if scale > 0.0 {
+        (v / scale).round().clamp(-127.0, 127.0) as i8
+    } else {
+        0
+    }
 }
 
 /// A model file that cannot be used: which file, and what is wrong.

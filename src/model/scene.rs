@@ -479,13 +479,9 @@ impl SceneEncoder {
                 let q = weight
                     .chunks_exact(no)
                     .flat_map(|row| {
-                        row.iter().zip(&scales).map(|(v, s)| {
-                            if *s > 0.0 {
-                                (v / s).round().clamp(-127.0, 127.0) as i8
-                            } else {
-                                0
-                            }
-                        })
+                        row.iter()
+                            .zip(&scales)
+                            .map(|(v, s)| super::quantize_value(*v, *s))
                     })
                     .collect();
                 *l = Layer::DenseI8 {

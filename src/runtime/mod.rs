@@ -109,7 +109,7 @@ pub fn run<R, S>(
     mut reader: RecordingReader<R>,
     source: String,
     cfg: &Config,
-    predictor: Box<dyn Predictor + Send>,
+    mut predictor: Box<dyn Predictor + Send>,
     sink: S,
     clock: Arc<dyn Clock>,
     mode: Mode,
@@ -120,7 +120,6 @@ where
 {
     let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
     let code_dim = reader.header().code_dim as usize;
-    let mut predictor = predictor;
     let window = Window::new(&cfg.window, code_dim).with_scene_encoders(predictor.take_scene_encoders());
     let guide = Guide::with_camera(&cfg.cues, &cfg.camera);
     let deadline = if mode == Mode::Replay {
