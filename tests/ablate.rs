@@ -32,6 +32,7 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
         test_limit: 0,
         train_stride: 1,
         ensemble: 1,
+        mirror_test: false,
     };
     ablate(&args).unwrap();
     let o = out.join("synth");
@@ -57,6 +58,15 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
     ablate(&args).unwrap();
     let after: Vec<_> = ["cv", "random", "gpr", "cxa-cxa-yp", "cxa-max-yp"].iter().map(|k| stamp(k)).collect();
     assert_eq!(before, after);
+    // Test-time mirroring changes the CXA rows' labels, so those rows (and
+    // only those) are scored again, from the trained models.
+    let mirrored = AblateArgs { mirror_test: true, ..args.clone() };
+    ablate(&mirrored).unwrap();
+    let again: Vec<_> = ["cv", "random", "gpr", "cxa-cxa-yp", "cxa-max-yp"].iter().map(|k| stamp(k)).collect();
+    assert_eq!(again[..3], after[..3]);
+    assert!(again[3] != after[3] && again[4] != after[4]);
+    let t1 = std::fs::read_to_string(o.join("table1.md")).unwrap();
+    assert!(t1.contains("CXA-Transformer Y+P (test-time mirroring) |"), "{t1}");
     // Scene rows: maps become codes through autoencoders trained on the set;
     // two seeds per row, scored by their mean forecast; two datasets (the
     // same files under a second name) give the averaged table.

@@ -84,3 +84,46 @@ fn mirror_is_an_involution_and_commutes_with_constant_velocity() {
     coded.semantics = SceneSeq::Codes(vec![vec![0.0; 4]; 3]);
     assert!(mirrored(&coded, cx).unwrap_err().contains("cannot be mirrored"));
 }
+
+/// Constant velocity plus a fixed step to the right: a predictor with a
+/// left-right bias for test-time mirroring to cancel.
+#[cfg(feature = "train")]
+struct RightBiased;
+
+#[cfg(feature = "train")]
+impl Predictor for RightBiased {
+    fn name(&self) -> &'static str {
+        "right-biased"
+    }
+    fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), egonav::predict::PredictError> {
+        ConstantVelocity.predict(input, out)?;
+        out.poses[..out.len].iter_mut().for_each(|p| p[0] += 0.3);
+        Ok(())
+    }
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn test_time_mirroring_cancels_a_left_right_bias_and_keeps_symmetric_forecasts() {
+    use egonav::train::eval::{evaluate, evaluate_mirrored, predict_mirrored};
+    let cx = 240.0;
+    let all = samples();
+    let mirrors: Vec<_> = all.iter().map(|s| mirrored(s, cx).unwrap()).collect();
+    let mut out = Path::default();
+    for (s, m) in all.iter().zip(&mirrors) {
+        let want = cv(s);
+        for p in [&mut ConstantVelocity as &mut dyn Predictor, &mut RightBiased] {
+            predict_mirrored(p, s, m, &mut out).unwrap();
+            assert_eq!(out.len, want.len());
+            for (a, b) in out.poses().iter().zip(&want) {
+                assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5), "{} {}: {a:?} vs {b:?}", p.name(), s.meta.id);
+            }
+        }
+    }
+    let (plain, _) = evaluate(&mut RightBiased, &all);
+    let (cv_plain, _) = evaluate(&mut ConstantVelocity, &all);
+    let (tta, failed) = evaluate_mirrored(&mut RightBiased, &all, &mirrors);
+    assert_eq!(failed, 0);
+    assert!(plain.ade_m > cv_plain.ade_m + 0.05, "the bias costs: {} vs {}", plain.ade_m, cv_plain.ade_m);
+    assert!((tta.ade_m - cv_plain.ade_m).abs() < 1e-5, "{} vs {}", tta.ade_m, cv_plain.ade_m);
+}

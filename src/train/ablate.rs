@@ -22,7 +22,8 @@ use super::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
 use super::baselines::{Baseline, FitOptions, canonical, score};
 use super::charts::{Series, lines};
 use super::cli::{ModelArgs, fit_cxa, load_split, modality};
-use super::eval::{Mean, evaluate, input_of};
+use super::eval::{Mean, evaluate, evaluate_mirrored, input_of, predict_mirrored};
+use crate::data::mirror::mirrored;
 use super::features::{Features, missing};
 use super::metrics::Summary;
 use super::scene_ae::{codes_from_maps, encode_with};
@@ -31,7 +32,7 @@ use crate::model::{Fusion, Modality, SceneEncoder};
 use crate::predict::engine::{Engine, Precision, kernels};
 use crate::predict::{Path as Forecast, Pose7, Predictor};
 
-#[derive(Args, Debug)]
+#[derive(Args, Clone, Debug)]
 pub struct AblateArgs {
     /// Dataset directories; several (e.g. the ETH/UCY folds) also give an average.
     #[arg(long, required = true)]
@@ -74,6 +75,10 @@ pub struct AblateArgs {
     /// run directories `<key>`, `<key>-s<seed>`) and score their mean forecast.
     #[arg(long, default_value_t = 1)]
     pub ensemble: u64,
+    /// Score each CXA row by test-time mirroring: the mean of its forecast for
+    /// a test sample and the mirrored forecast for the sample's mirror image.
+    #[arg(long)]
+    pub mirror_test: bool,
 }
 
 /// What one row of a table runs.
@@ -103,6 +108,23 @@ pub struct RowResult {
     pub seconds: f64,
     /// Predictions for the example samples of Fig. 7.
     pub examples: Vec<Vec<Pose7>>,
+    /// How a CXA row was scored (see [`scoring`]); empty for one model, plain.
+    #[serde(default)]
+    pub scoring: String,
+}
+
+/// The scoring options a row's result depends on besides its key.
+fn scoring(a: &AblateArgs, row: &Row) -> String {
+    let mut s = Vec::new();
+    if matches!(row.method, Method::Cxa(..)) {
+        if a.ensemble > 1 {
+            s.push(format!("mean of {} seeds", a.ensemble));
+        }
+        if a.mirror_test {
+            s.push("test-time mirroring".to_string());
+        }
+    }
+    s.join(", ")
 }
 
 fn short(ms: &[Modality]) -> String {
@@ -223,6 +245,8 @@ struct Dataset {
     scene: Vec<SceneEncoder>,
     /// Validation samples for `--select` (empty without it).
     val: Vec<Sample>,
+    /// With `--mirror-test`, the mirror image of each test sample (else empty).
+    test_mirror: Vec<Sample>,
 }
 
 fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowResult, String> {
@@ -231,7 +255,7 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
     let (t_obs, t_pred) = (crate::data::T_OBS, crate::data::T_PRED);
     let opts = FitOptions { epochs: a.baseline_epochs, batch: a.model.batch, lr: 1e-3, seed: a.model.seed };
     let ex_samples: Vec<Sample> = ds.examples.iter().map(|&i| ds.test[i].clone()).collect();
-    let mut res = RowResult { label: row.label.clone(), summary: Summary::default(), runs: 1, e_mse_std: None, seconds: 0.0, examples: vec![] };
+    let mut res = RowResult { label: row.label.clone(), summary: Summary::default(), runs: 1, e_mse_std: None, seconds: 0.0, examples: vec![], scoring: scoring(a, row) };
     match &row.method {
         Method::Baseline(name) if name == "random" => {
             let f = Features::new(&ds.test, &[], k, t_obs, t_pred);
@@ -265,14 +289,21 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
                 members.push(Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?);
             }
             let mut e = Mean(members);
-            let (s, failed) = evaluate(&mut e, &ds.test);
+            let mirrored = !ds.test_mirror.is_empty();
+            let (s, failed) = if mirrored { evaluate_mirrored(&mut e, &ds.test, &ds.test_mirror) } else { evaluate(&mut e, &ds.test) };
             if failed > 0 {
                 return Err(format!("{}: {failed} test samples could not be predicted", row.label));
             }
             res.summary = s;
             let mut path = Forecast::default();
-            for s in &ex_samples {
-                e.predict(&input_of(s), &mut path).map_err(|e| format!("{}: {e:?}", row.label))?;
+            for &i in &ds.examples {
+                let s = &ds.test[i];
+                if mirrored {
+                    predict_mirrored(&mut e, s, &ds.test_mirror[i], &mut path)
+                } else {
+                    e.predict(&input_of(s), &mut path)
+                }
+                .map_err(|e| format!("{}: {e:?}", row.label))?;
                 res.examples.push(path.poses().to_vec());
             }
         }
@@ -284,9 +315,10 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
 pub fn ablate(a: &AblateArgs) -> Result<(), String> {
     let full = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
     let mut all_rows = rows(&a.tables, &full);
-    if a.ensemble > 1 {
-        for r in all_rows.iter_mut().filter(|r| matches!(r.method, Method::Cxa(..))) {
-            r.label = format!("{} (mean of {} seeds)", r.label, a.ensemble);
+    for r in all_rows.iter_mut() {
+        let s = scoring(a, r);
+        if !s.is_empty() {
+            r.label = format!("{} ({s})", r.label);
         }
     }
     let skipped = |r: &Row| a.skip.iter().any(|s| r.key.starts_with(s.as_str()));
@@ -302,6 +334,10 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         }
         a.model.augment(&mut train)?;
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
+        let mut test_mirror = match a.mirror_test {
+            true => test.iter().map(|s| mirrored(s, crate::frame::Camera::default().cx)).collect::<Result<Vec<_>, _>>()?,
+            false => Vec::new(),
+        };
         // Autoencoders only for the map streams of rows that will run.
         let ms: Vec<Modality> = all_rows.iter().filter(|r| !skipped(r)).flat_map(|r| r.modalities.iter().copied()).collect();
         let scene = codes_from_maps(&out.join("scene-encoders.postcard"), &mut train, &mut test, &ms, a.scene_epochs)?;
@@ -318,13 +354,17 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         let mut val = a.model.val_set(dir)?;
         encode_with(&mut val, &scene)?;
         val.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
-        test.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
+        encode_with(&mut test_mirror, &scene)?;
+        let keep: Vec<bool> = test.iter().map(|s| missing(s, &have, crate::data::CODE_DIM).is_none()).collect();
+        let kept = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().zip(&keep).filter(|(_, k)| **k).map(|(s, _)| s).collect() };
+        let test = kept(test);
+        let test_mirror = if test_mirror.is_empty() { test_mirror } else { kept(test_mirror) };
         if train.is_empty() || test.is_empty() {
             return Err(format!("{}: no train or test samples with {have:?}", dir.display()));
         }
         eprintln!("{}: {} train, {} test samples; modalities available {have:?}", dir.display(), train.len(), test.len());
         let examples = example_indices(&test);
-        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples, scene, val };
+        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples, scene, val, test_mirror };
         let mut results: Vec<(Row, Option<RowResult>, String)> = Vec::new();
         let mut done_keys: Vec<String> = Vec::new();
         for row in &all_rows {
@@ -337,7 +377,9 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
                 continue;
             }
             let cache = out.join("rows").join(format!("{}.toml", row.key));
-            let res = match std::fs::read_to_string(&cache).ok().and_then(|t| toml::from_str::<RowResult>(&t).ok()) {
+            // A cached row counts only if it was scored the same way.
+            let cached = std::fs::read_to_string(&cache).ok().and_then(|t| toml::from_str::<RowResult>(&t).ok());
+            let res = match cached.filter(|r| r.scoring == scoring(a, row)) {
                 Some(r) => r,
                 None => {
                     if done_keys.contains(&row.key) {

@@ -3,7 +3,7 @@
 
 use crate::data::{Sample, SceneSeq};
 use crate::frame::MAX_CODE;
-use crate::predict::{MAX_OBS, ModelInput, Path, Predictor};
+use crate::predict::{MAX_OBS, MAX_PRED, ModelInput, Path, PredictError, Predictor};
 
 use super::metrics::{Metrics, Summary};
 
@@ -68,29 +68,84 @@ impl<P: Predictor> Predictor for Mean<P> {
         "mean"
     }
 
-    fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), crate::predict::PredictError> {
+    fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {
         if self.0.is_empty() {
-            return Err(crate::predict::PredictError::BadInput("an ensemble of no predictors"));
+            return Err(PredictError::BadInput("an ensemble of no predictors"));
         }
-        let mut sum = [[0f32; 7]; crate::predict::MAX_PRED];
+        let mut sum = PoseSum::default();
         let mut one = Path::default();
         for p in &mut self.0 {
             p.predict(input, &mut one)?;
-            for (acc, q) in sum.iter_mut().zip(one.poses()) {
-                let sign = if acc[3..].iter().zip(&q[3..]).map(|(a, b)| a * b).sum::<f32>() < 0.0 { -1.0 } else { 1.0 };
-                for i in 0..7 {
-                    acc[i] += if i < 3 { q[i] } else { sign * q[i] };
-                }
-            }
+            sum.add(one.poses());
         }
-        let n = self.0.len() as f32;
-        let k = one.poses().len();
-        for p in &mut sum[..k] {
-            p[..3].iter_mut().for_each(|v| *v /= n);
-            super::baselines::canonical(p);
-        }
-        out.poses[..k].copy_from_slice(&sum[..k]);
-        out.len = k;
+        sum.mean_into(out);
         Ok(())
     }
+}
+
+/// Running sum of forecasts pose by pose: positions averaged, quaternions
+/// summed on one hemisphere and normalised.
+#[derive(Default)]
+struct PoseSum {
+    sum: [[f32; 7]; MAX_PRED],
+    len: usize,
+    n: usize,
+}
+
+impl PoseSum {
+    fn add(&mut self, poses: &[[f32; 7]]) {
+        for (acc, q) in self.sum.iter_mut().zip(poses) {
+            let sign = if acc[3..].iter().zip(&q[3..]).map(|(a, b)| a * b).sum::<f32>() < 0.0 { -1.0 } else { 1.0 };
+            for i in 0..7 {
+                acc[i] += if i < 3 { q[i] } else { sign * q[i] };
+            }
+        }
+        self.len = poses.len();
+        self.n += 1;
+    }
+
+    fn mean_into(&self, out: &mut Path) {
+        let k = self.len;
+        out.poses[..k].copy_from_slice(&self.sum[..k]);
+        for p in &mut out.poses[..k] {
+            p[..3].iter_mut().for_each(|v| *v /= self.n as f32);
+            super::baselines::canonical(p);
+        }
+        out.len = k;
+    }
+}
+
+/// Test-time mirroring: the mean of `p`'s forecast for sample `s` and the
+/// mirror image of its forecast for `m`, the mirror of `s`
+/// ([`crate::data::mirror::mirrored`], encoded like `s`). A model trained on
+/// mirrored data should be left-right symmetric; the average makes it so.
+pub fn predict_mirrored(p: &mut dyn Predictor, s: &Sample, m: &Sample, out: &mut Path) -> Result<(), PredictError> {
+    let mut sum = PoseSum::default();
+    p.predict(&input_of(s), out)?;
+    sum.add(out.poses());
+    p.predict(&input_of(m), out)?;
+    for q in &mut out.poses[..out.len] {
+        // The reflection of data::mirror: x, qy and qz change sign.
+        for i in [0, 4, 5] {
+            q[i] = -q[i];
+        }
+    }
+    sum.add(out.poses());
+    sum.mean_into(out);
+    Ok(())
+}
+
+/// [`evaluate`] with test-time mirroring; `mirrors[i]` is the mirror of `samples[i]`.
+pub fn evaluate_mirrored(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> (Summary, usize) {
+    assert_eq!(samples.len(), mirrors.len(), "one mirror per sample");
+    let mut m = Metrics::default();
+    let mut out = Path::default();
+    let mut failed = 0;
+    for (s, r) in samples.iter().zip(mirrors) {
+        match predict_mirrored(p, s, r, &mut out) {
+            Ok(()) => m.add(out.poses(), s.future()),
+            Err(_) => failed += 1,
+        }
+    }
+    (m.summary(), failed)
 }
