@@ -76,7 +76,7 @@ fn noise(kind: MapKind, n: usize, seed: u64) -> Vec<SceneMap> {
                 let v = rng.next_u64();
                 let c = match kind {
                     MapKind::Semantics => (v % SemanticClass::COUNT as u64) as u8,
-                    MapKind::Depth if v % 5 == 0 => DEPTH_NONE,
+                    MapKind::Depth if v.is_multiple_of(5) => DEPTH_NONE,
                     MapKind::Depth => (v % 255) as u8,
                 };
                 cells.push(c).unwrap();

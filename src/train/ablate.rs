@@ -113,6 +113,9 @@ pub struct RowResult {
     pub scoring: String,
 }
 
+/// A row of a table: its result, or none and why.
+type Outcome = (Row, Option<RowResult>, String);
+
 /// The scoring options a row's result depends on besides its key.
 fn scoring(a: &AblateArgs, row: &Row) -> String {
     let mut s = Vec::new();
@@ -365,7 +368,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         eprintln!("{}: {} train, {} test samples; modalities available {have:?}", dir.display(), train.len(), test.len());
         let examples = example_indices(&test);
         let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples, scene, val, test_mirror };
-        let mut results: Vec<(Row, Option<RowResult>, String)> = Vec::new();
+        let mut results: Vec<Outcome> = Vec::new();
         let mut done_keys: Vec<String> = Vec::new();
         for row in &all_rows {
             if skipped(row) {
@@ -407,7 +410,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
 
 const CSV_HEADER: &str = "table,method,n,p_mse,o_mse,e_mse,e_mse_std,f_mse,mse_1.0s,mse_1.5s,mse_2.0s,mse_2.5s,mse_3.0s,ade_m,fde_m,heading_deg,seconds";
 
-fn write_tables(out: &Path, name: &str, results: &[(Row, Option<RowResult>, String)]) -> Result<(), String> {
+fn write_tables(out: &Path, name: &str, results: &[Outcome]) -> Result<(), String> {
     let titles = [(1, "Table I: methods"), (2, "Table II: fusion"), (3, "Table III: modalities")];
     let mut csv = String::from(CSV_HEADER) + "\n";
     for (t, title) in titles {
@@ -444,7 +447,7 @@ fn write_tables(out: &Path, name: &str, results: &[(Row, Option<RowResult>, Stri
     std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-fn write_charts(out: &Path, ds: &Dataset, results: &[(Row, Option<RowResult>, String)]) -> Result<(), String> {
+fn write_charts(out: &Path, ds: &Dataset, results: &[Outcome]) -> Result<(), String> {
     let write = |name: &str, svg: String| {
         let p = out.join(name);
         std::fs::write(&p, svg).map_err(|e| format!("{}: {e}", p.display()))
@@ -502,7 +505,7 @@ fn write_charts(out: &Path, ds: &Dataset, results: &[(Row, Option<RowResult>, St
 /// `OUT/table<t>-average.md` for each table made: per dataset and mean ADE
 /// and E-MSE, and the mean's change against the table's reference row
 /// (constant velocity, CXA fusion, Y alone). Rows that ran nowhere are left out.
-fn write_average(out: &Path, per: &[(String, Vec<(Row, Option<RowResult>, String)>)]) -> Result<(), String> {
+fn write_average(out: &Path, per: &[(String, Vec<Outcome>)]) -> Result<(), String> {
     for (table, title, first, first_key) in [(1u8, "I", "CV", "cv"), (2, "II", "CXA", "cxa-cxa-"), (3, "III", "Y", "cxa-cxa-y")] {
         let keys: Vec<(String, String)> = per[0]
             .1
@@ -513,7 +516,9 @@ fn write_average(out: &Path, per: &[(String, Vec<(Row, Option<RowResult>, String
         if keys.is_empty() {
             continue;
         }
-        let mean_of = |key: &str| -> Option<(f64, f64, Vec<(f64, f64)>)> {
+        // (mean ADE, mean E-MSE, each dataset's (ADE, E-MSE))
+        type Means = (f64, f64, Vec<(f64, f64)>);
+        let mean_of = |key: &str| -> Option<Means> {
             let mut v = Vec::new();
             for (_, rows) in per {
                 let r = rows.iter().find(|r| r.0.table == table && r.0.key == key)?.1.as_ref()?;
