@@ -46,11 +46,7 @@ pub fn mirrored(s: &Sample, cx: f32) -> Result<Sample, String> {
             }
         }
     }
-    for p in &mut m.poses {
-        p[0] = -p[0];
-        p[4] = -p[4];
-        p[5] = -p[5];
-    }
+    m.poses.iter_mut().for_each(mirror_pose);
     for t in &mut m.people {
         for o in t.obs.iter_mut().flatten() {
             mirror_person(o, cx);
@@ -76,6 +72,13 @@ pub fn mirrored(s: &Sample, cx: f32) -> Result<Sample, String> {
     }
     m.meta.id = format!("{}/mirror", s.meta.id);
     Ok(m)
+}
+
+/// A pose `[x, y, z, qx, qy, qz, qw]` in the mirror: x, qy and qz negate.
+pub fn mirror_pose(p: &mut [f32; 7]) {
+    for i in [0, 4, 5] {
+        p[i] = -p[i];
+    }
 }
 
 fn mirror_person(o: &mut Observation, cx: f32) {

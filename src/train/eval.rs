@@ -44,12 +44,16 @@ pub fn input_of(s: &Sample) -> ModelInput {
 
 /// Errors of a predictor over samples; samples it cannot predict are counted apart.
 pub fn evaluate(p: &mut dyn Predictor, samples: &[Sample]) -> (Summary, usize) {
+    score_each(samples, |i, out| p.predict(&input_of(&samples[i]), out))
+}
+
+/// Errors of `forecast(i, ..)` against sample i's future; failures counted apart.
+fn score_each(samples: &[Sample], mut forecast: impl FnMut(usize, &mut Path) -> Result<(), PredictError>) -> (Summary, usize) {
     let mut m = Metrics::default();
     let mut out = Path::default();
     let mut failed = 0;
-    for s in samples {
-        let input = input_of(s);
-        match p.predict(&input, &mut out) {
+    for (i, s) in samples.iter().enumerate() {
+        match forecast(i, &mut out) {
             Ok(()) => m.add(out.poses(), s.future()),
             Err(_) => failed += 1,
         }
@@ -124,12 +128,7 @@ pub fn predict_mirrored(p: &mut dyn Predictor, s: &Sample, m: &Sample, out: &mut
     p.predict(&input_of(s), out)?;
     sum.add(out.poses());
     p.predict(&input_of(m), out)?;
-    for q in &mut out.poses[..out.len] {
-        // The reflection of data::mirror: x, qy and qz change sign.
-        for i in [0, 4, 5] {
-            q[i] = -q[i];
-        }
-    }
+    out.poses[..out.len].iter_mut().for_each(crate::data::mirror::mirror_pose);
     sum.add(out.poses());
     sum.mean_into(out);
     Ok(())
@@ -138,14 +137,5 @@ pub fn predict_mirrored(p: &mut dyn Predictor, s: &Sample, m: &Sample, out: &mut
 /// [`evaluate`] with test-time mirroring; `mirrors[i]` is the mirror of `samples[i]`.
 pub fn evaluate_mirrored(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> (Summary, usize) {
     assert_eq!(samples.len(), mirrors.len(), "one mirror per sample");
-    let mut m = Metrics::default();
-    let mut out = Path::default();
-    let mut failed = 0;
-    for (s, r) in samples.iter().zip(mirrors) {
-        match predict_mirrored(p, s, r, &mut out) {
-            Ok(()) => m.add(out.poses(), s.future()),
-            Err(_) => failed += 1,
-        }
-    }
-    (m.summary(), failed)
+    score_each(samples, |i, out| predict_mirrored(p, &samples[i], &mirrors[i], out))
 }
