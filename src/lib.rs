@@ -14,6 +14,7 @@
 
 pub mod config;
 pub mod data;
+pub mod file;
 pub mod frame;
 pub mod geom;
 pub mod guide;

@@ -11,17 +11,19 @@ use std::time::Duration;
 use clap::{Parser, Subcommand};
 
 use egonav::config::{AudioConfig, Config};
-use egonav::frame::codec::RecordingReader;
+use egonav::frame::codec::{RecordingReader, RecordingWriter};
 use egonav::frame::validate::Validator;
 use egonav::frame::{Frame, TrackState, WearerPose};
 use egonav::model::{ModelFile, Tensor};
 use egonav::plot::PlotRecorder;
 use egonav::predict::Predictor;
+use egonav::render::MotorOut;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::render::speech::Limits;
 use egonav::render::{AudioRenderer, HapticRenderer, Speaker};
+use egonav::runtime::faults::Faults;
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
 #[cfg(feature = "alsa")]
 use egonav::sink::alsa::AlsaSink;
@@ -30,7 +32,8 @@ use egonav::sink::player::PipePlayer;
 use egonav::sink::pwm::SysfsPwm;
 use egonav::sink::speech::SpeechCommand;
 use egonav::sink::wav::WavWriter;
-use egonav::sink::{JsonLines, Outputs};
+use egonav::sink::outputs::Channel;
+use egonav::sink::{CueSink, JsonLines, Outputs, find_program};
 
 #[derive(Parser)]
 #[command(
@@ -62,6 +65,10 @@ enum Cmd {
         /// Draw the walk top-down with predicted paths, cue states and latency (SVG).
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Inject faults, e.g. `stall@5+2,nan@9+1:position,reset@12,overrun@15+1:80`
+        /// (kinds and arguments: docs/faults.md).
+        #[arg(long)]
+        faults: Option<String>,
     },
     /// Run on live frames: `-` (stdin), a Unix socket path, or a serial device path.
     Run {
@@ -92,7 +99,12 @@ fn main() -> ExitCode {
             cues_out,
             audio_out,
             plot,
+            faults,
         } => {
+            let faults = match faults.as_deref().map(Faults::parse).transpose() {
+                Ok(f) => f,
+                Err(e) => return fail(2, &e),
+            };
             let mode = if realtime {
                 Mode::RealtimeReplay
             } else {
@@ -102,6 +114,7 @@ fn main() -> ExitCode {
             let extras = Extras {
                 audio_out: audio_out.as_deref(),
                 plot: plot.as_deref(),
+                faults: faults.as_ref(),
             };
             go(
                 &config,
@@ -142,6 +155,7 @@ fn fail(code: u8, line: &str) -> ExitCode {
 struct Extras<'a> {
     audio_out: Option<&'a Path>,
     plot: Option<&'a Path>,
+    faults: Option<&'a Faults>,
 }
 
 /// The wearer's outputs the config and flags ask for: audio to a WAV file
@@ -150,11 +164,15 @@ struct Extras<'a> {
 fn outputs(
     cfg: &Config,
     mode: Mode,
-    events: JsonLines<Box<dyn Write + Send>>,
+    events: impl CueSink + Send + 'static,
+    log_name: &str,
     extras: &Extras,
 ) -> Result<Outputs, String> {
     let u = &cfg.user;
-    let mut out = Outputs::new().with_events(events).paused(u.paused);
+    let mut out = Outputs::new()
+        .with_events(events)
+        .named(Channel::Log, format!("cue log {log_name}"))
+        .paused(u.paused);
     if let Some(p) = extras.audio_out {
         let (rate, volume) = cfg
             .output
@@ -163,7 +181,9 @@ fn outputs(
             .map_or((16_000, 0.7), |a| (a.sample_rate, a.volume));
         let wav = WavWriter::create(p, rate)
             .map_err(|e| format!("{}: cannot create: {e}", p.display()))?;
-        out = out.with_audio(AudioRenderer::new(rate, volume * u.intensity), wav);
+        out = out
+            .with_audio(AudioRenderer::new(rate, volume * u.intensity), wav)
+            .named(Channel::Audio, format!("audio {}", p.display()));
     }
     if mode == Mode::Live {
         if let Some(a) = cfg.output.audio.as_ref().filter(|_| u.audio) {
@@ -175,7 +195,9 @@ fn outputs(
             let dev = SysfsPwm::open(pwm).map_err(|e| format!("haptics: {e}"))?;
             let mut r = HapticRenderer::new(h);
             r.set_intensity(h.intensity * u.intensity);
-            out = out.with_haptic(r, dev);
+            out = out
+                .with_haptic(r, dev)
+                .named(Channel::Haptic, format!("haptics {}", pwm.root.display()));
         }
         if let Some(sp) = cfg.output.speech.as_ref().filter(|_| u.speech) {
             let limits = Limits {
@@ -184,10 +206,15 @@ fn outputs(
             };
             let speaker = Speaker::new(u.verbosity, limits);
             out = match &sp.command {
+                Some(cmd) if !find_program(cmd) => {
+                    eprintln!("egonav: speech: `{cmd}` not found; running without speech");
+                    out.off(format!("speech (`{cmd}` not found)"))
+                }
                 Some(cmd) => {
                     let tts = SpeechCommand::spawn(cmd, &sp.args)
                         .map_err(|e| format!("speech: {cmd}: {e}"))?;
                     out.with_speech(speaker, tts)
+                        .named(Channel::Speech, format!("speech {cmd}"))
                 }
                 // No program: the phrases are logged on stderr.
                 None => out.with_speech(speaker, SpeechLog::new(io::stderr())),
@@ -240,10 +267,16 @@ fn live_audio(out: Outputs, a: &AudioConfig, volume: f32) -> Result<Outputs, Str
             }
         );
     }
-    match &a.player {
+    match a.player.as_deref() {
+        Some([prog, ..]) if !find_program(prog) => {
+            eprintln!("egonav: audio: player `{prog}` not found; running without sound");
+            Ok(out.off(format!("audio (player `{prog}` not found)")))
+        }
         Some(argv) => {
             let dev = PipePlayer::spawn(argv).map_err(|e| format!("audio: {e}"))?;
-            Ok(out.with_audio(renderer, dev))
+            Ok(out
+                .with_audio(renderer, dev)
+                .named(Channel::Audio, format!("audio player {}", argv.join(" "))))
         }
         None => Ok(out),
     }
@@ -261,20 +294,52 @@ fn go(
         Ok(c) => c,
         Err(e) => return fail(2, &e.to_string()),
     };
-    let input = match source.open() {
-        Ok(r) => r,
-        Err(e) => return fail(2, &format!("{name}: cannot open: {e}")),
-    };
-    let reader = match RecordingReader::open(input) {
-        Ok(r) => r,
-        Err(e) => return fail(2, &format!("{name}: {e}")),
-    };
     let mut notes = Vec::new();
+    let mut t0_us = 0;
+    // A live socket or serial device is waited for, and opened again
+    // whenever it closes; a file or stdin is read once.
+    let mut reopen: Option<runtime::Reopen<Box<dyn Read + Send>>> = match source {
+        Source::Socket(_) | Source::Serial(_) if mode == Mode::Live => {
+            let s = source.clone();
+            Some(Box::new(move || s.open()))
+        }
+        _ => None,
+    };
+    let reader = if reopen.is_some() {
+        let clock = MonotonicClock::default();
+        match runtime::connect(reopen.as_mut(), &cfg.input, None, false, &clock, name, &mut notes) {
+            Some(r) => r,
+            None => return fail(2, &format!("{name}: no connection; gave up")),
+        }
+    } else {
+        let input = match source.open() {
+            Ok(r) => r,
+            Err(e) => return fail(2, &format!("{name}: cannot open: {e}")),
+        };
+        let reader = match RecordingReader::open(input) {
+            Ok(r) => r,
+            Err(e) => return fail(2, &format!("{name}: {e}")),
+        };
+        match extras.faults {
+            Some(f) => match with_faults(reader, f) {
+                Ok((r, t0, note)) => {
+                    t0_us = t0;
+                    notes.push(note);
+                    r
+                }
+                Err(e) => return fail(3, &format!("{name}: {e}")),
+            },
+            None => reader,
+        }
+    };
     if reader.header().camera != cfg.camera {
         notes.push(format!("{name}: recording camera {:?} differs from the config's [camera]; validating against the config", reader.header().camera));
     }
-    let (predictor, note) = choose_predictor(&cfg, config);
+    let (mut predictor, note) = choose_predictor(&cfg, config);
     notes.push(note);
+    if let Some(f) = extras.faults {
+        predictor = f.wrap_predictor(predictor, t0_us);
+    }
     let sink: Box<dyn Write + Send> = match cues_out {
         Some(p) => match File::create(p) {
             Ok(f) if mode == Mode::Live => Box::new(LineWriter::new(f)),
@@ -284,13 +349,44 @@ fn go(
         None if mode == Mode::Live => Box::new(LineWriter::new(io::stdout())),
         None => Box::new(BufWriter::new(io::stdout())),
     };
-    let outs = match outputs(&cfg, mode, JsonLines::new(sink), &extras) {
+    let log_name = cues_out.map_or("stdout".to_string(), |p| p.display().to_string());
+    let log = JsonLines::new(sink);
+    let outs = match extras.faults {
+        Some(f) => outputs(&cfg, mode, f.wrap_log(log, t0_us), &log_name, &extras),
+        None => outputs(&cfg, mode, log, &log_name, &extras),
+    };
+    let outs = match outs {
         Ok(o) => o,
         Err(e) => return fail(2, &e),
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
-    let (mut report, outs) = runtime::run(
+    // The watchdog's own handle on the motors: a stuck predict thread cannot
+    // stop a direction it left on, this thread can.
+    let mut motors = match &cfg.output.haptic {
+        Some(h) if mode == Mode::Live && cfg.user.haptic => h.pwm.as_ref().and_then(|p| SysfsPwm::open(p).ok()),
+        _ => None,
+    };
+    let mut said = 0u32;
+    let on_stall: runtime::OnStall = Box::new(move |stage, busy| {
+        if let Some(m) = motors.as_mut() {
+            let _ = m.set(0, &[0.0; 16]);
+        }
+        said += 1;
+        if said <= 3 {
+            eprintln!(
+                "egonav: watchdog: the {stage} stage was busy {:.0} ms, past the frame budget; motors off, cues to FAIL{}",
+                busy.as_secs_f64() * 1e3,
+                if said == 3 { " (further stalls are counted in the summary)" } else { "" }
+            );
+        }
+    });
+    let hooks = runtime::Hooks {
+        reopen,
+        on_stall: Some(on_stall),
+    };
+    let (mut report, outs) = runtime::run_with(
         reader,
+        hooks,
         source.describe(),
         &cfg,
         predictor,
@@ -306,7 +402,7 @@ fn go(
         eprintln!("audio: {}", p.display());
     }
     if let (Some(path), Some(plot)) = (extras.plot, plot) {
-        if let Err(e) = std::fs::write(path, plot.svg(name)) {
+        if let Err(e) = egonav::file::write_atomic(path, plot.svg(name).as_bytes()) {
             return fail(1, &format!("{}: cannot write: {e}", path.display()));
         }
         eprintln!(
@@ -317,11 +413,50 @@ fn go(
     }
     if report.damage.is_some() {
         ExitCode::from(3)
+    } else if report.ingest.gave_up {
+        fail(2, &format!("{name}: the source was lost and did not come back"))
     } else if report.sink_error.is_some() {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
     }
+}
+
+/// The recording as the camera would have sent it under `faults`, in memory,
+/// with its first frame's time and a note for the summary.
+fn with_faults(
+    mut reader: RecordingReader<Box<dyn Read + Send>>,
+    faults: &Faults,
+) -> Result<(RecordingReader<Box<dyn Read + Send>>, u64, String), String> {
+    let header = reader.header().clone();
+    let mut frames = Vec::new();
+    let mut frame = Frame::bare(
+        0,
+        WearerPose {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            state: TrackState::Lost,
+        },
+    );
+    while reader.next_frame(&mut frame).map_err(|e| e.to_string())? {
+        frames.push(frame.clone());
+    }
+    let t0 = frames.first().map_or(0, |f| f.t_us);
+    let before = frames.len();
+    faults.apply_to_frames(&mut frames);
+    let mut w = RecordingWriter::new(Vec::new(), &header).map_err(|e| e.to_string())?;
+    for f in &frames {
+        w.write_frame(f).map_err(|e| e.to_string())?;
+    }
+    let bytes = w.finish().map_err(|e| e.to_string())?;
+    let r = RecordingReader::open(Box::new(io::Cursor::new(bytes)) as Box<dyn Read + Send>)
+        .map_err(|e| e.to_string())?;
+    let note = format!(
+        "faults injected: {} ({} of {before} frames sent)",
+        faults.faults.len(),
+        frames.len()
+    );
+    Ok((r, t0, note))
 }
 
 /// The model named in the config (constant velocity behind it), or constant
@@ -388,6 +523,12 @@ fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Se
 }
 
 fn quantize(input: &Path, output: &Path) -> ExitCode {
+    if input == output || egonav::file::same_file(input, output) {
+        return fail(
+            2,
+            &format!("{}: the output must not be the input (it is written whole, then renamed)", output.display()),
+        );
+    }
     let m = match ModelFile::load(input) {
         Ok(m) => m,
         Err(e) => return fail(2, &e.to_string()),

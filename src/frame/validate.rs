@@ -25,6 +25,12 @@ pub struct InputConfig {
     pub max_speed_mps: f32,
     /// |‖q‖ − 1| above this is an error; below it the quaternion is renormalised.
     pub quaternion_tolerance: f32,
+    /// A live socket or serial device that closes or refuses is tried again
+    /// after this, the wait doubling up to `reconnect_max_ms`.
+    pub reconnect_ms: u32,
+    pub reconnect_max_ms: u32,
+    /// Give up reconnecting after this long without a connection (0: never).
+    pub reconnect_give_up_s: f32,
 }
 
 impl Default for InputConfig {
@@ -33,6 +39,9 @@ impl Default for InputConfig {
             max_gap_ms: 500,
             max_speed_mps: 5.0,
             quaternion_tolerance: 0.01,
+            reconnect_ms: 100,
+            reconnect_max_ms: 2000,
+            reconnect_give_up_s: 0.0,
         }
     }
 }
@@ -42,6 +51,9 @@ impl InputConfig {
         crate::config::in_range("max_gap_ms", self.max_gap_ms, 50, 10_000)?;
         crate::config::in_range("max_speed_mps", self.max_speed_mps, 0.5, 50.0)?;
         crate::config::in_range("quaternion_tolerance", self.quaternion_tolerance, 1e-6, 0.5)?;
+        crate::config::in_range("reconnect_ms", self.reconnect_ms, 10, 10_000)?;
+        crate::config::in_range("reconnect_max_ms", self.reconnect_max_ms, self.reconnect_ms, 60_000)?;
+        crate::config::in_range("reconnect_give_up_s", self.reconnect_give_up_s, 0.0, 86_400.0)?;
         Ok(())
     }
 }
@@ -58,6 +70,20 @@ impl Quality {
     pub const POSE_JUMP: u8 = 1 << 3;
     pub const KEYPOINTS_CLIPPED: u8 = 1 << 4;
     pub const QUATERNION_RENORMALISED: u8 = 1 << 5;
+    /// The camera clock was reset (jumped back or far forward and stayed
+    /// consistent); the frame's time was rebased onto the stream's timeline.
+    pub const CLOCK_RESET: u8 = 1 << 6;
+
+    /// Every flag with its name, in bit order.
+    pub const FLAGS: [(u8, &'static str); 7] = [
+        (Quality::RELOCALISING, "relocalising"),
+        (Quality::LOST, "tracker lost"),
+        (Quality::TIME_JUMP, "time jump"),
+        (Quality::POSE_JUMP, "pose jump"),
+        (Quality::KEYPOINTS_CLIPPED, "keypoints clipped"),
+        (Quality::QUATERNION_RENORMALISED, "quaternion renormalised"),
+        (Quality::CLOCK_RESET, "clock reset"),
+    ];
 
     pub fn has(self, flag: u8) -> bool {
         self.0 & flag != 0
@@ -155,6 +181,10 @@ pub enum ErrorKind {
         prev_us: Micros,
     },
     TimeRepeated,
+    /// Further ahead of the previous frame than any stall (`FAR_JUMP_US`).
+    TimeFarAhead {
+        prev_us: Micros,
+    },
     DuplicateTrackId {
         id: u32,
     },
@@ -198,6 +228,11 @@ impl fmt::Display for FrameError {
                 write!(f, "time went backwards (previous frame at {prev_us} us)")
             }
             ErrorKind::TimeRepeated => f.write_str("same timestamp as the previous frame"),
+            ErrorKind::TimeFarAhead { prev_us } => write!(
+                f,
+                "more than {} s after the previous frame (at {prev_us} us)",
+                FAR_JUMP_US / 1_000_000
+            ),
             ErrorKind::DuplicateTrackId { id } => write!(f, "track id {id} appears twice"),
             ErrorKind::TooManyPeople { count } => {
                 write!(f, "{count} people, more than {MAX_PEOPLE}")
@@ -233,6 +268,25 @@ impl fmt::Display for FrameError {
 
 impl std::error::Error for FrameError {}
 
+impl FrameError {
+    /// The frame's timestamp is what is wrong (its time says nothing).
+    pub fn is_time(&self) -> bool {
+        matches!(
+            self.kind,
+            ErrorKind::TimeBackwards { .. } | ErrorKind::TimeRepeated | ErrorKind::TimeFarAhead { .. }
+        )
+    }
+}
+
+/// A forward jump beyond this is not a stall but a clock that cannot be
+/// trusted: it becomes the reference only once `RESET_FRAMES` frames agree.
+pub const FAR_JUMP_US: Micros = 60_000_000;
+/// Consistent frames on a new timeline before it is taken as a clock reset.
+pub const RESET_FRAMES: u32 = 3;
+/// Where a reset's new timeline is placed after the old one: longer than any
+/// `fail_after_s`, so the guide raises FAIL and the window starts over.
+pub const RESET_GAP_US: Micros = 10_000_001;
+
 /// Below this |‖q‖ − 1| a quaternion counts as unit and is left alone, so
 /// quaternions rounded to ~6 digits in a text log do not flag every frame.
 const UNIT_EPS: f64 = 1e-5;
@@ -242,8 +296,14 @@ pub struct Validator {
     camera: Camera,
     cfg: InputConfig,
     code_dim: Option<usize>,
-    /// Time and position of the last accepted frame.
+    /// Time (on the camera clock) and position of the last accepted frame.
     prev: Option<(Micros, [f32; 3])>,
+    /// A timeline that disagrees with `prev`: its first and newest camera
+    /// times and how many frames in a row have followed it.
+    candidate: Option<(Micros, Micros, u32)>,
+    /// Added to the camera clock to give the stream's timeline (changes at a reset).
+    offset: i128,
+    resets: u32,
 }
 
 impl Validator {
@@ -253,7 +313,20 @@ impl Validator {
             cfg: cfg.clone(),
             code_dim: None,
             prev: None,
+            candidate: None,
+            offset: 0,
+            resets: 0,
         }
+    }
+
+    /// `t` (camera clock) on the stream's timeline.
+    pub fn on_timeline(&self, t: Micros) -> Micros {
+        (t as i128 + self.offset).clamp(0, Micros::MAX as i128) as Micros
+    }
+
+    /// Clock resets taken so far.
+    pub fn resets(&self) -> u32 {
+        self.resets
     }
 
     /// Also require every scene code to have exactly `k` floats (the
@@ -261,11 +334,6 @@ impl Validator {
     pub fn with_code_dim(mut self, k: usize) -> Self {
         self.code_dim = Some(k);
         self
-    }
-
-    /// Forgets the previous frame (e.g. when a new stream starts).
-    pub fn reset(&mut self) {
-        self.prev = None;
     }
 
     /// Checks (and, for repairable problems, repairs) frame number `index`.
@@ -276,17 +344,39 @@ impl Validator {
         let err = |field: Field, kind: ErrorKind| Err(FrameError::new(index, field, kind));
         let mut q = Quality::GOOD;
 
-        // Time.
+        // Time. A frame off the timeline is rejected; `RESET_FRAMES` of them
+        // in a row that agree with each other are a clock reset, and the
+        // newest becomes the reference (so one absurd timestamp never does).
         let t = frame.t_us;
+        let max_gap = u64::from(self.cfg.max_gap_ms) * 1000;
+        let mut reset = false;
         if let Some((prev_us, _)) = self.prev {
-            if t < prev_us {
-                return err(Field::frame("t_us"), ErrorKind::TimeBackwards { prev_us });
-            }
-            if t == prev_us {
+            let off = if t < prev_us {
+                Some(ErrorKind::TimeBackwards { prev_us })
+            } else if t == prev_us {
                 return err(Field::frame("t_us"), ErrorKind::TimeRepeated);
-            }
-            if t - prev_us > u64::from(self.cfg.max_gap_ms) * 1000 {
-                q.set(Quality::TIME_JUMP);
+            } else if t - prev_us > FAR_JUMP_US {
+                Some(ErrorKind::TimeFarAhead { prev_us })
+            } else {
+                None
+            };
+            match off {
+                None => {
+                    if t - prev_us > max_gap {
+                        q.set(Quality::TIME_JUMP);
+                    }
+                }
+                Some(kind) => {
+                    let run = match self.candidate {
+                        Some((first, last, n)) if t > last && t - last <= max_gap => (first, t, n + 1),
+                        _ => (t, t, 1),
+                    };
+                    if run.2 < RESET_FRAMES {
+                        self.candidate = Some(run);
+                        return err(Field::frame("t_us"), kind);
+                    }
+                    reset = true;
+                }
             }
         }
 
@@ -420,7 +510,14 @@ impl Validator {
             TrackState::Lost => q.set(Quality::LOST),
         }
         let pos = frame.pose.position;
-        if let Some((prev_us, prev_pos)) = self.prev {
+        if reset {
+            // The new timeline continues `RESET_GAP_US` after the old one.
+            let (prev_us, _) = self.prev.expect("a reset needs a previous frame");
+            let prev_stream = prev_us as i128 + self.offset;
+            self.offset = prev_stream + RESET_GAP_US as i128 - t as i128;
+            self.resets += 1;
+            q.set(Quality::CLOCK_RESET | Quality::TIME_JUMP);
+        } else if let Some((prev_us, prev_pos)) = self.prev {
             let dt_s = (t - prev_us) as f64 * 1e-6;
             let dist = pos
                 .iter()
@@ -436,6 +533,9 @@ impl Validator {
             }
         }
         self.prev = Some((t, pos));
+        self.candidate = None;
+        // Downstream sees one timeline that never runs backwards.
+        frame.t_us = self.on_timeline(t);
         Ok(q)
     }
 }
@@ -518,19 +618,11 @@ fn check_scene(
 
 impl fmt::Display for Quality {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        const NAMES: [(u8, &str); 6] = [
-            (Quality::RELOCALISING, "relocalising"),
-            (Quality::LOST, "tracker lost"),
-            (Quality::TIME_JUMP, "time jump"),
-            (Quality::POSE_JUMP, "pose jump"),
-            (Quality::KEYPOINTS_CLIPPED, "keypoints clipped"),
-            (Quality::QUATERNION_RENORMALISED, "quaternion renormalised"),
-        ];
         if self.is_good() {
             return write!(f, "good");
         }
         let mut sep = "";
-        for (flag, name) in NAMES {
+        for (flag, name) in Quality::FLAGS {
             if self.has(flag) {
                 write!(f, "{sep}{name}")?;
                 sep = ", ";

@@ -547,6 +547,17 @@ impl Guide {
         !gap.is_finite() || gap <= self.cfg.max_cv_gap_m
     }
 
+    /// The pipeline stalled (the watchdog saw a stage busy past its budget):
+    /// FAIL at once, left as any FAIL is, after `fail_recover_s` of input.
+    pub fn on_stall(&mut self, now: Micros, out: &mut Events) {
+        let now = self.advance(now, out);
+        self.failing = true;
+        self.recover_since = None;
+        self.fail_reason = "pipeline stalled";
+        self.heading.forget();
+        self.settle(now, out);
+    }
+
     /// Time passing, with or without input (timeouts such as FAIL).
     pub fn on_time(&mut self, now: Micros, out: &mut Events) {
         self.advance(now, out);

@@ -30,6 +30,8 @@ pub const MAGIC: [u8; 8] = *b"EGONAVM\0";
 pub const VERSION: u16 = 4;
 /// Oldest version this build still reads (no scene encoders).
 const VERSION_NO_SCENE: u16 = 2;
+/// The largest model file read (the paper-size f32 model is about 440 MB).
+pub const MAX_MODEL_BYTES: u64 = 1 << 30;
 
 /// One named weight tensor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -190,9 +192,10 @@ impl ModelFile {
         Ok(m)
     }
 
+    /// Reads a model file: a regular file of at most `MAX_MODEL_BYTES`.
     pub fn load(path: &Path) -> Result<ModelFile, ModelError> {
         let name = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| ModelError {
+        let bytes = crate::file::read_regular(path, MAX_MODEL_BYTES).map_err(|e| ModelError {
             file: name.clone(),
             msg: format!("cannot read: {e}"),
         })?;
@@ -205,7 +208,7 @@ impl ModelFile {
             file: name.clone(),
             msg: e,
         })?;
-        std::fs::write(path, bytes).map_err(|e| ModelError {
+        crate::file::write_atomic(path, &bytes).map_err(|e| ModelError {
             file: name,
             msg: format!("cannot write: {e}"),
         })

@@ -7,12 +7,14 @@
 //! output identical run after run.
 
 pub mod clock;
+pub mod faults;
 pub mod pipeline;
 pub mod source;
 pub mod stats;
+pub mod watchdog;
 
 use std::fmt::{self, Write as _};
-use std::io::Read;
+use std::io::{self, Read};
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
@@ -31,6 +33,7 @@ pub use clock::{Clock, MonotonicClock, VirtualClock};
 pub use pipeline::{Deadline, Pipeline};
 pub use source::Source;
 pub use stats::{Histogram, IngestStats, PredictStats};
+pub use watchdog::{Heartbeat, OnStall, Stage, Watchdog};
 
 /// How a run treats time and overload.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -60,7 +63,8 @@ enum Msg {
         quality: Quality,
         arrival: Instant,
     },
-    Rejected,
+    /// A rejected frame; its time on the stream's timeline when the time itself was sound.
+    Rejected { t_us: Option<Micros> },
     /// Start-up only: exercises the channel's blocking paths (see `warm_up_receiver`).
     Warm,
     End,
@@ -102,11 +106,55 @@ pub struct Report {
     pub sink_error: Option<std::io::Error>,
     /// Threads that could not be pinned to their configured core.
     pub pin_failures: u32,
+    /// Stalls the watchdog saw, ingest and predict (paced runs only).
+    pub stalls: [u32; 2],
 }
+
+/// Opens the live source again after it closed or failed.
+pub type Reopen<R> = Box<dyn FnMut() -> io::Result<R> + Send>;
 
 /// Runs a whole stream through the pipeline; returns when the input ends.
 pub fn run<R, S>(
-    mut reader: RecordingReader<R>,
+    reader: RecordingReader<R>,
+    source: String,
+    cfg: &Config,
+    predictor: Box<dyn Predictor + Send>,
+    sink: S,
+    clock: Arc<dyn Clock>,
+    mode: Mode,
+) -> (Report, S)
+where
+    R: Read + Send + 'static,
+    S: CueSink + Send + 'static,
+{
+    run_with(reader, Hooks::default(), source, cfg, predictor, sink, clock, mode)
+}
+
+/// What a live caller adds to a run.
+pub struct Hooks<R> {
+    /// Opens the source again after it closed, failed or refused.
+    pub reopen: Option<Reopen<R>>,
+    /// Told at once when a stage stalls (see `watchdog`).
+    pub on_stall: Option<OnStall>,
+}
+
+impl<R> Default for Hooks<R> {
+    fn default() -> Self {
+        Hooks {
+            reopen: None,
+            on_stall: None,
+        }
+    }
+}
+
+/// `run` with `hooks`. On live input with `reopen`: when the source closes,
+/// fails or refuses, it is opened again with backoff (`[input] reconnect_*`)
+/// while the guide, seeing no frames, raises FAIL; frames flowing again
+/// resume guidance.
+#[allow(clippy::too_many_arguments)]
+pub fn run_with<R, S>(
+    reader: RecordingReader<R>,
+    hooks: Hooks<R>,
     source: String,
     cfg: &Config,
     mut predictor: Box<dyn Predictor + Send>,
@@ -118,6 +166,17 @@ where
     R: Read + Send + 'static,
     S: CueSink + Send + 'static,
 {
+    let Hooks { mut reopen, on_stall } = hooks;
+    if mode != Mode::Live {
+        reopen = None;
+    }
+    let beat = Arc::new(Heartbeat::default());
+    let watchdog = (mode != Mode::Replay).then(|| {
+        let limit = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
+        Watchdog::start(beat.clone(), limit, clock.clone(), on_stall)
+    });
+    let (ingest_beat, predict_beat) = (beat.clone(), beat.clone());
+    let input_cfg = cfg.input.clone();
     let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
     let code_dim = reader.header().code_dim as usize;
     let window = Window::new(&cfg.window, code_dim).with_scene_encoders(predictor.take_scene_encoders());
@@ -136,6 +195,7 @@ where
     let (tx, rx) = crossbeam_channel::bounded::<Msg>(QUEUE);
     let rx_drop = rx.clone();
     let ingest_clock = clock.clone();
+    let source_name = source.clone();
     // First: the receiver blocks on the empty channel; second: the sender on the full one.
     let (empty_done, full_done) = (Arc::new(Barrier::new(2)), Arc::new(Barrier::new(2)));
     let (empty_a, full_a) = (empty_done.clone(), full_done.clone());
@@ -149,6 +209,7 @@ where
             let mut st = IngestStats::default();
             let mut rejected = heapless::Vec::<ErrorLine, KEEP_ERRORS>::new();
             let mut damage = None;
+            let mut notes: Vec<String> = Vec::new();
             let mut frame = Frame::bare(
                 0,
                 crate::frame::WearerPose {
@@ -159,14 +220,49 @@ where
             );
             let mut index = 0u64;
             let mut pace: Option<(Micros, Micros)> = None;
-            loop {
+            let mut reader = Some(reader);
+            'read: loop {
+                ingest_beat.idle(Stage::Ingest, ingest_clock.now());
+                let Some(r) = reader.as_mut() else {
+                    // Live source lost: open it again with backoff.
+                    st.disconnects += 1;
+                    let down = ingest_clock.now();
+                    reader = connect(
+                        reopen.as_mut(),
+                        &input_cfg,
+                        Some(code_dim),
+                        true,
+                        &*ingest_clock,
+                        &source_name,
+                        &mut notes,
+                    );
+                    st.disconnected_us += ingest_clock.now().saturating_sub(down);
+                    if reader.is_none() {
+                        st.gave_up = true;
+                        break;
+                    }
+                    continue;
+                };
                 let t0 = Instant::now();
-                match reader.next_frame(&mut frame) {
+                let read = r.next_frame(&mut frame);
+                ingest_beat.busy(Stage::Ingest, ingest_clock.now());
+                match read {
                     Ok(true) => {}
+                    Ok(false) if reopen.is_some() => {
+                        eprintln!("egonav: {source_name}: closed; reconnecting");
+                        reader = None;
+                        continue;
+                    }
                     Ok(false) => break,
                     Err(e) => {
                         let fatal = mode != Mode::Live
                             || matches!(e.kind, CodecErrorKind::Io(_) | CodecErrorKind::Truncated);
+                        if fatal && reopen.is_some() {
+                            eprintln!("egonav: {source_name}: {e}; reconnecting");
+                            keep_note(&mut notes, format_args!("{source_name}: {e}"));
+                            reader = None;
+                            continue;
+                        }
                         if fatal {
                             damage = Some(e);
                             break;
@@ -175,23 +271,37 @@ where
                         continue;
                     }
                 }
-                let decode = t0.elapsed();
                 st.frames_read += 1;
                 let this = index;
                 index += 1;
-                if mode == Mode::RealtimeReplay {
-                    let (rec0, run0) = *pace.get_or_insert((frame.t_us, ingest_clock.now()));
-                    ingest_clock.sleep_until(run0 + frame.t_us.saturating_sub(rec0));
+                let raw_t = frame.t_us;
+                let checked = validator.check(this, &mut frame);
+                let decode = t0.elapsed();
+                ingest_beat.idle(Stage::Ingest, ingest_clock.now());
+                // Paced replay: wait for the frame's time on the stream's
+                // timeline (a frame whose time is wrong is not waited for).
+                let on_time = match &checked {
+                    Ok(_) => Some(frame.t_us),
+                    Err(e) if !e.is_time() => Some(validator.on_timeline(raw_t)),
+                    Err(_) => None,
+                };
+                if mode == Mode::RealtimeReplay
+                    && let Some(t) = on_time
+                {
+                    let (rec0, run0) = *pace.get_or_insert((t, ingest_clock.now()));
+                    ingest_clock.sleep_until(run0 + t.saturating_sub(rec0));
                 }
                 let arrival = Instant::now();
-                let t1 = arrival;
-                let msg = match validator.check(this, &mut frame) {
+                let msg = match checked {
                     Ok(quality) => {
                         st.accepted += 1;
                         if !quality.is_good() {
                             st.degraded += 1;
+                            for (k, (flag, _)) in Quality::FLAGS.iter().enumerate() {
+                                st.flagged[k] += quality.has(*flag) as u64;
+                            }
                         }
-                        st.decode.record(decode + t1.elapsed());
+                        st.decode.record(decode);
                         Msg::Frame {
                             frame: frame.clone(),
                             quality,
@@ -201,15 +311,16 @@ where
                     Err(e) => {
                         st.rejected += 1;
                         keep_error(&mut rejected, &e);
-                        Msg::Rejected
+                        Msg::Rejected { t_us: on_time }
                     }
                 };
                 if !send(&tx, &rx_drop, msg, mode, &mut st) {
-                    break;
+                    break 'read;
                 }
             }
+            st.clock_resets = validator.resets();
             let _ = tx.send(Msg::End);
-            (st, rejected, damage, pinned)
+            (st, rejected, damage, pinned, notes)
         })
         .expect("spawning the ingest thread");
 
@@ -220,24 +331,32 @@ where
             let pinned = pin_to(predict_core);
             warm_up_receiver(&rx, &empty_done);
             full_done.wait();
-            predict_loop(&mut pipeline, &rx, mode, &*predict_clock);
+            predict_loop(&mut pipeline, &rx, mode, &*predict_clock, &predict_beat);
             let summary = (pipeline.predictor_summary(), pipeline.scene_note());
             (pipeline.finish(), summary, pinned)
         })
         .expect("spawning the predict thread");
 
-    let (ingest_stats, rejected, damage, pin_a) = ingest
-        .join()
-        .unwrap_or_else(|_| (IngestStats::default(), heapless::Vec::new(), None, false));
+    let (ingest_stats, rejected, damage, pin_a, ingest_notes) = ingest.join().unwrap_or_else(|_| {
+        (
+            IngestStats::default(),
+            heapless::Vec::new(),
+            None,
+            false,
+            vec!["the ingest thread panicked".into()],
+        )
+    });
     let ((predict_stats, sink, sink_error), (predictor_summary, scene_note), pin_b) = match predict.join() {
         Ok(v) => v,
         Err(_) => panic!("the predict thread panicked"),
     };
+    drop(watchdog);
+    let stalls = [beat.stalls(Stage::Ingest), beat.stalls(Stage::Predict)];
     let report = Report {
         source,
         mode,
         predictor: predictor_name,
-        notes: scene_note.into_iter().collect(),
+        notes: scene_note.into_iter().chain(ingest_notes).collect(),
         predictor_summary,
         budget_ms: cfg.board.frame_budget_ms,
         ingest: ingest_stats,
@@ -246,6 +365,7 @@ where
         damage,
         sink_error,
         pin_failures: (!pin_a) as u32 + (!pin_b) as u32,
+        stalls,
     };
     (report, sink)
 }
@@ -255,40 +375,122 @@ fn predict_loop<S: CueSink>(
     rx: &Receiver<Msg>,
     mode: Mode,
     clock: &dyn Clock,
+    beat: &Heartbeat,
 ) {
-    // On live input, map the local clock onto the frame clock at the newest frame,
-    // so timeouts (FAIL) fire when frames stop arriving.
+    // Live, time moves with the local clock, not with arrivals: every
+    // `IDLE_POLL` the frame clock, mapped onto the local clock at the newest
+    // accepted frame, is run forward, whatever arrives (or not) meanwhile, so
+    // FAIL comes on time even under a stream of rejected frames. A replay
+    // has only the recorded clock: an accepted frame or a rejected one whose
+    // time is sound moves it.
     let mut anchor: Option<(Micros, Micros)> = None;
+    let poll = IDLE_POLL.as_micros() as Micros;
+    let mut next_tick = clock.now() + poll;
     loop {
         let msg = if mode == Mode::Live {
-            match rx.recv_timeout(IDLE_POLL) {
-                Ok(m) => m,
-                Err(RecvTimeoutError::Timeout) => {
-                    if let Some((frame_t, local_t)) = anchor {
-                        p.on_time(frame_t + clock.now().saturating_sub(local_t));
-                    }
-                    continue;
-                }
+            let wait = next_tick.saturating_sub(clock.now()).min(poll);
+            match rx.recv_timeout(Duration::from_micros(wait)) {
+                Ok(m) => Some(m),
+                Err(RecvTimeoutError::Timeout) => None,
                 Err(RecvTimeoutError::Disconnected) => return,
             }
         } else {
             match rx.recv() {
-                Ok(m) => m,
+                Ok(m) => Some(m),
                 Err(_) => return,
             }
         };
+        beat.busy(Stage::Predict, clock.now());
+        if beat.take_stall() {
+            let now = anchor.map_or(p.last_time(), |(f, l)| f + clock.now().saturating_sub(l));
+            p.on_stall(now);
+        }
         match msg {
-            Msg::Frame {
+            Some(Msg::Frame {
                 frame,
                 quality,
                 arrival,
-            } => {
+            }) => {
                 anchor = Some((frame.t_us, clock.now()));
                 p.on_frame(&frame, quality, arrival);
             }
-            Msg::Rejected | Msg::Warm => {}
-            Msg::End => return,
+            Some(Msg::Rejected { t_us: Some(t) }) if mode != Mode::Live => p.on_time(t),
+            Some(Msg::End) => return,
+            _ => {}
         }
+        if mode == Mode::Live {
+            let now = clock.now();
+            if now >= next_tick {
+                if let Some((frame_t, local_t)) = anchor {
+                    p.on_time(frame_t + now.saturating_sub(local_t));
+                }
+                next_tick = now + poll;
+            }
+        }
+        beat.idle(Stage::Predict, clock.now());
+    }
+}
+
+/// Opens a live source, trying again after `reconnect_ms` doubling to
+/// `reconnect_max_ms` (the first try after one wait when `wait_first`);
+/// None when there is nothing to open or `reconnect_give_up_s` passed. With
+/// `code_dim`, a stream whose header changes the scene code size is refused
+/// like a failed connection. The first failure is said at once on stderr,
+/// naming `source`, and kept in `notes`.
+#[allow(clippy::too_many_arguments)]
+pub fn connect<R: Read>(
+    reopen: Option<&mut Reopen<R>>,
+    cfg: &crate::frame::validate::InputConfig,
+    code_dim: Option<usize>,
+    wait_first: bool,
+    clock: &dyn Clock,
+    source: &str,
+    notes: &mut Vec<String>,
+) -> Option<RecordingReader<R>> {
+    let reopen = reopen?;
+    let start = clock.now();
+    let mut wait = u64::from(cfg.reconnect_ms) * 1000;
+    let mut said = false;
+    let mut first = true;
+    loop {
+        if wait_first || !first {
+            clock.sleep_until(clock.now() + wait);
+        }
+        first = false;
+        let opened = match reopen() {
+            Ok(r) => RecordingReader::open(r).map_err(|e| e.to_string()),
+            Err(e) => Err(e.to_string()),
+        };
+        let why = match opened {
+            Ok(r) if code_dim.is_none_or(|k| r.header().code_dim as usize == k) => return Some(r),
+            Ok(r) => format!(
+                "scene code dim {} instead of {}",
+                r.header().code_dim,
+                code_dim.unwrap_or(0)
+            ),
+            Err(e) => e,
+        };
+        if !said {
+            eprintln!("egonav: {source}: cannot connect ({why}); retrying");
+            keep_note(notes, format_args!("{source}: cannot connect ({why}); retried"));
+            said = true;
+        }
+        let give_up = (cfg.reconnect_give_up_s as f64 * 1e6) as u64;
+        if give_up > 0 && clock.now().saturating_sub(start) >= give_up {
+            keep_note(
+                notes,
+                format_args!("{source}: gave up reconnecting after {} s", cfg.reconnect_give_up_s),
+            );
+            return None;
+        }
+        wait = (wait * 2).min(u64::from(cfg.reconnect_max_ms) * 1000);
+    }
+}
+
+/// Notes from the ingest thread for the summary (a few; a flapping link must not grow them).
+fn keep_note(notes: &mut Vec<String>, line: fmt::Arguments) {
+    if notes.len() < 16 {
+        notes.push(line.to_string());
     }
 }
 
@@ -335,6 +537,37 @@ pub fn pin_to(core: usize) -> bool {
     }
 }
 
+impl Report {
+    /// Why a run made no prediction, from what ingest saw.
+    pub fn why_no_prediction(&self) -> String {
+        let i = &self.ingest;
+        let flag = |name: &str| {
+            Quality::FLAGS
+                .iter()
+                .position(|(_, n)| *n == name)
+                .map_or(0, |k| i.flagged[k])
+        };
+        let unusable = flag("pose jump").max(flag("tracker lost"));
+        if i.accepted == 0 {
+            "no frame was accepted (see the rejected frames above)".into()
+        } else if unusable * 2 >= i.accepted {
+            format!(
+                "{} of {} accepted frames had an unusable pose (pose jump {}, tracker lost {}); \
+                 the window needs consecutive usable poses (positions far from the origin, \
+                 or faster than [input] max_speed_mps, count as jumps)",
+                unusable,
+                i.accepted,
+                flag("pose jump"),
+                flag("tracker lost")
+            )
+        } else if flag("time jump") * 2 >= i.accepted {
+            "most frames came after a gap longer than [input] max_gap_ms, which restarts the window".into()
+        } else {
+            "the stream was shorter than the window's observed history".into()
+        }
+    }
+}
+
 impl fmt::Display for Report {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let i = &self.ingest;
@@ -355,6 +588,29 @@ impl fmt::Display for Report {
         for e in &self.rejected {
             writeln!(f, "  rejected: {e}")?;
         }
+        if i.degraded > 0 {
+            write!(f, "  degraded:")?;
+            let mut sep = " ";
+            for (k, (_, name)) in Quality::FLAGS.iter().enumerate() {
+                if i.flagged[k] > 0 {
+                    write!(f, "{sep}{name} {}", i.flagged[k])?;
+                    sep = ", ";
+                }
+            }
+            writeln!(f)?;
+        }
+        if i.clock_resets > 0 {
+            writeln!(f, "  camera clock reset {} time(s); the window restarted each time", i.clock_resets)?;
+        }
+        if i.disconnects > 0 {
+            writeln!(
+                f,
+                "  source lost {} time(s), {:.3} s without it{}",
+                i.disconnects,
+                i.disconnected_us as f64 / 1e6,
+                if i.gave_up { "; gave up" } else { "" }
+            )?;
+        }
         if let Some(d) = &self.damage {
             writeln!(f, "  input damaged: {d}")?;
         }
@@ -363,6 +619,9 @@ impl fmt::Display for Report {
             "predictions: {} ({} failed): {}",
             p.predictions, p.predict_failures, self.predictor_summary
         )?;
+        if p.predictions == 0 {
+            writeln!(f, "  no prediction made: {}", self.why_no_prediction())?;
+        }
         writeln!(f, "cue timeline ({} events):", p.cues.events)?;
         write!(f, "{}", p.cues)?;
         writeln!(f, "latency:")?;
@@ -379,6 +638,13 @@ impl fmt::Display for Report {
             "deadline: {} of {} predictions over the {:.1} ms budget ({which})",
             p.deadline_misses, p.predictions, self.budget_ms
         )?;
+        if self.stalls.iter().any(|&n| n > 0) {
+            writeln!(
+                f,
+                "  watchdog: {} ingest and {} predict stall(s) past the budget; FAIL each time",
+                self.stalls[0], self.stalls[1]
+            )?;
+        }
         if self.pin_failures > 0 {
             writeln!(
                 f,

@@ -129,6 +129,15 @@ impl<S: CueSink> Pipeline<S> {
         self.render(now);
     }
 
+    /// The watchdog saw a stall: FAIL now (`now` on the frame clock).
+    pub fn on_stall(&mut self, now: Micros) {
+        let now = now.max(self.last_t);
+        self.last_t = now;
+        self.guide.on_stall(now, &mut self.events);
+        self.drain();
+        self.render(now);
+    }
+
     pub fn stats(&self) -> &PredictStats {
         &self.stats
     }
@@ -141,10 +150,9 @@ impl<S: CueSink> Pipeline<S> {
     fn drain(&mut self) {
         for ev in self.events.iter() {
             self.stats.cues.on_event(ev.state, ev.t_us);
-            if self.sink_error.is_none()
-                && let Err(e) = self.sink.emit(ev) {
-                    self.sink_error = Some(e);
-                }
+            if let Err(e) = self.sink.emit(ev) {
+                self.sink_error.get_or_insert(e);
+            }
         }
         self.events.clear();
     }
@@ -152,21 +160,19 @@ impl<S: CueSink> Pipeline<S> {
     /// Lets the sink's renderers play on to `now` (the frame clock, so a
     /// replay renders the same patterns whatever its pace).
     fn render(&mut self, now: Micros) {
-        if self.sink_error.is_some() {
-            return;
-        }
         if let Err(e) = self.sink.advance(now, &self.guide) {
-            self.sink_error = Some(e);
+            self.sink_error.get_or_insert(e);
         }
     }
 
-    /// Flushes the sink and hands back the statistics, the sink and its first error.
+    /// Flushes the sink and hands back the statistics, the sink and its first
+    /// error. A sink that fails is still called: `Outputs` keeps each of its
+    /// channels' errors apart, so one failing output silences no other.
     pub fn finish(mut self) -> (PredictStats, S, Option<io::Error>) {
         self.stats.cues.close(self.last_t);
-        if self.sink_error.is_none()
-            && let Err(e) = self.sink.flush() {
-                self.sink_error = Some(e);
-            }
+        if let Err(e) = self.sink.flush() {
+            self.sink_error.get_or_insert(e);
+        }
         (self.stats, self.sink, self.sink_error)
     }
 }

@@ -115,6 +115,15 @@ pub struct IngestStats {
     pub dropped: u64,
     /// Damaged stretches skipped on a live stream (resynchronised).
     pub resyncs: u64,
+    /// Accepted frames per quality flag (`Quality::FLAGS` order).
+    pub flagged: [u64; 7],
+    /// Camera clock resets taken (see `Validator`).
+    pub clock_resets: u32,
+    /// Live source lost (closed, failed or refused) and time without it.
+    pub disconnects: u32,
+    pub disconnected_us: u64,
+    /// Reconnecting was given up (`input.reconnect_give_up_s`).
+    pub gave_up: bool,
     /// Decode + validate, per frame.
     pub decode: Histogram,
 }

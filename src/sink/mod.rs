@@ -51,6 +51,21 @@ pub trait CueSink {
     }
 }
 
+/// Whether `program` can be started: a path to an executable file, or a
+/// name found on `PATH`. Checked at start, so a missing helper is one
+/// warning and its channel is off, instead of errors during the walk.
+pub fn find_program(program: &str) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    let runnable = |p: &std::path::Path| {
+        std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+    };
+    if program.contains('/') {
+        return runnable(std::path::Path::new(program));
+    }
+    std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|d| runnable(&d.join(program))))
+}
+
 /// Discards cues.
 pub struct NullSink;
 

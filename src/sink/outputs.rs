@@ -49,6 +49,10 @@ pub struct OutputSummary {
     /// What speech said, and when.
     pub phrases: heapless::Vec<(Micros, &'static str), PHRASES>,
     pub phrases_dropped: u32,
+    /// Outputs that failed during the run (name: error), and outputs that
+    /// were off from the start (a helper program missing).
+    pub failed: Vec<String>,
+    pub off: Vec<String>,
 }
 
 impl fmt::Display for OutputSummary {
@@ -83,6 +87,12 @@ impl fmt::Display for OutputSummary {
         if self.stops_dropped > 0 {
             writeln!(f, "  ({} more STOPs not listed)", self.stops_dropped)?;
         }
+        for o in &self.off {
+            writeln!(f, "output off: {o}")?;
+        }
+        for o in &self.failed {
+            writeln!(f, "output failed: {o}")?;
+        }
         if !self.phrases.is_empty() {
             write!(f, "speech ({} phrases):", self.phrases.len())?;
             for (t, p) in &self.phrases {
@@ -94,6 +104,9 @@ impl fmt::Display for OutputSummary {
     }
 }
 
+/// The outputs, each with its own error state: one that fails is named
+/// once on stderr, counted, and left alone; the others keep running, and the
+/// safety outputs (haptics, audio) never wait on the log.
 #[derive(Default)]
 pub struct Outputs {
     events: Option<Box<dyn CueSink + Send>>,
@@ -102,9 +115,26 @@ pub struct Outputs {
     speech: Option<(Speaker, Box<dyn SpeechOut + Send>)>,
     plot: Option<PlotRecorder>,
     paused: bool,
+    /// Per channel (`Channel` order): its name for the user, and whether it failed.
+    names: [Option<String>; 4],
+    failed: [bool; 4],
+    first_failure: Option<io::Error>,
     summary: OutputSummary,
     /// STOP records still waiting for the hazard view.
     unfilled: usize,
+}
+
+/// The outputs that can fail, for `Outputs::named`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    Log = 0,
+    Haptic = 1,
+    Audio = 2,
+    Speech = 3,
+}
+
+impl Channel {
+    const DEFAULT_NAMES: [&'static str; 4] = ["cue log", "haptics", "audio", "speech"];
 }
 
 fn index_of(s: CueState) -> usize {
@@ -135,6 +165,43 @@ impl Outputs {
         self.plot = Some(p);
         self
     }
+    /// Names a channel for the user, e.g. `cue log out.jsonl` or `haptics /sys/class/pwm/pwmchip0`.
+    pub fn named(mut self, ch: Channel, name: impl Into<String>) -> Self {
+        self.names[ch as usize] = Some(name.into());
+        self
+    }
+    /// A channel the config asks for that cannot run (a helper program is
+    /// missing): said once at start by the caller, and listed in the summary.
+    pub fn off(mut self, what: impl Into<String>) -> Self {
+        self.summary.off.push(what.into());
+        self
+    }
+
+    fn name(&self, ch: Channel) -> &str {
+        self.names[ch as usize]
+            .as_deref()
+            .unwrap_or(Channel::DEFAULT_NAMES[ch as usize])
+    }
+
+    /// Records a channel's result: its first error is said at once, once, and
+    /// the channel is not used again.
+    fn note(&mut self, ch: Channel, r: io::Result<()>) {
+        if let Err(e) = r
+            && !self.failed[ch as usize]
+        {
+            self.failed[ch as usize] = true;
+            let line = format!("{}: {e}", self.name(ch));
+            eprintln!("egonav: output failed: {line}; the other outputs go on");
+            self.first_failure
+                .get_or_insert_with(|| io::Error::new(e.kind(), line.clone()));
+            self.summary.failed.push(line);
+        }
+    }
+
+    fn live(&self, ch: Channel) -> bool {
+        !self.failed[ch as usize]
+    }
+
     /// Paused (user setting): events are still logged, nothing is played.
     pub fn paused(mut self, paused: bool) -> Self {
         self.paused = paused;
@@ -164,14 +231,11 @@ impl Outputs {
 
 impl CueSink for Outputs {
     fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
-        let mut first_err = None;
-        let mut note = |r: io::Result<()>| {
-            if let Err(e) = r {
-                first_err.get_or_insert(e);
-            }
-        };
-        if let Some(s) = &mut self.events {
-            note(s.emit(ev));
+        if self.live(Channel::Log)
+            && let Some(s) = &mut self.events
+        {
+            let r = s.emit(ev);
+            self.note(Channel::Log, r);
         }
         self.summary.entries[index_of(ev.state)] += 1;
         if ev.state == CueState::Stop {
@@ -190,17 +254,23 @@ impl CueSink for Outputs {
             p.on_event(ev.t_us, ev.state);
         }
         if !self.paused {
-            if let Some((r, out)) = &mut self.haptic {
-                note(r.on_event(ev.t_us, ev.state, ev.bearing_deg, out.as_mut()));
+            if self.live(Channel::Haptic)
+                && let Some((r, out)) = &mut self.haptic
+            {
+                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out.as_mut());
+                self.note(Channel::Haptic, res);
             }
-            if let Some((r, out)) = &mut self.audio {
-                note(r.on_event(ev.t_us, ev.state, ev.bearing_deg, out.as_mut()));
+            if self.live(Channel::Audio)
+                && let Some((r, out)) = &mut self.audio
+            {
+                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out.as_mut());
+                self.note(Channel::Audio, res);
             }
             if let Some((s, _)) = &mut self.speech {
                 s.on_event(ev.t_us, ev.state, ev.bearing_deg);
             }
         }
-        first_err.map_or(Ok(()), Err)
+        Ok(())
     }
 
     fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
@@ -211,25 +281,41 @@ impl CueSink for Outputs {
             }
             self.unfilled = 0;
         }
-        if let Some(s) = &mut self.events {
-            s.advance(now, guide)?;
+        if self.live(Channel::Log)
+            && let Some(s) = &mut self.events
+        {
+            let r = s.advance(now, guide);
+            self.note(Channel::Log, r);
         }
         if self.paused {
             return Ok(());
         }
         let bearing = guide.bearing_deg();
         let last = guide.last_frame_us();
-        if let Some((r, out)) = &mut self.haptic {
-            r.advance(now, bearing, last, out.as_mut())?;
-        }
-        if let Some((r, out)) = &mut self.audio {
-            r.advance(now, bearing, last, out.as_mut())?;
-        }
-        if let Some((s, out)) = &mut self.speech
-            && let Some(said) = s.advance(now, out.as_mut())?
-            && self.summary.phrases.push(said).is_err()
+        if self.live(Channel::Haptic)
+            && let Some((r, out)) = &mut self.haptic
         {
-            self.summary.phrases_dropped += 1;
+            let res = r.advance(now, bearing, last, out.as_mut());
+            self.note(Channel::Haptic, res);
+        }
+        if self.live(Channel::Audio)
+            && let Some((r, out)) = &mut self.audio
+        {
+            let res = r.advance(now, bearing, last, out.as_mut());
+            self.note(Channel::Audio, res);
+        }
+        if self.live(Channel::Speech)
+            && let Some((s, out)) = &mut self.speech
+        {
+            match s.advance(now, out.as_mut()) {
+                Ok(Some(said)) => {
+                    if self.summary.phrases.push(said).is_err() {
+                        self.summary.phrases_dropped += 1;
+                    }
+                }
+                Ok(None) => {}
+                Err(e) => self.note(Channel::Speech, Err(e)),
+            }
         }
         Ok(())
     }
@@ -264,25 +350,35 @@ impl CueSink for Outputs {
         }
     }
 
+    /// Flushes every live channel; the first failure of the run, if any.
     fn flush(&mut self) -> io::Result<()> {
-        let mut first_err = None;
-        let mut note = |r: io::Result<()>| {
-            if let Err(e) = r {
-                first_err.get_or_insert(e);
-            }
-        };
-        if let Some(s) = &mut self.events {
-            note(s.flush());
+        if self.live(Channel::Log)
+            && let Some(s) = &mut self.events
+        {
+            let r = s.flush();
+            self.note(Channel::Log, r);
         }
-        if let Some((_, out)) = &mut self.haptic {
-            note(out.flush());
+        if self.live(Channel::Haptic)
+            && let Some((_, out)) = &mut self.haptic
+        {
+            let r = out.flush();
+            self.note(Channel::Haptic, r);
         }
-        if let Some((_, out)) = &mut self.audio {
-            note(out.flush());
+        if self.live(Channel::Audio)
+            && let Some((_, out)) = &mut self.audio
+        {
+            let r = out.flush();
+            self.note(Channel::Audio, r);
         }
-        if let Some((_, out)) = &mut self.speech {
-            note(out.flush());
+        if self.live(Channel::Speech)
+            && let Some((_, out)) = &mut self.speech
+        {
+            let r = out.flush();
+            self.note(Channel::Speech, r);
         }
-        first_err.map_or(Ok(()), Err)
+        match &self.first_failure {
+            Some(e) => Err(io::Error::new(e.kind(), e.to_string())),
+            None => Ok(()),
+        }
     }
 }
