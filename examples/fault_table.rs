@@ -9,7 +9,7 @@ use std::path::Path;
 
 use egonav::config::Config;
 use egonav::frame::codec::RecordingReader;
-use egonav::frame::{Frame, TrackState, WearerPose};
+use egonav::frame::Frame;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::faults::{TABLE, outcome};
 
@@ -44,7 +44,7 @@ fn main() {
 
 fn read(path: &Path) -> (egonav::frame::codec::Header, Vec<Frame>) {
     let mut r = RecordingReader::open(std::fs::File::open(path).expect("recording")).expect("header");
-    let mut f = Frame::bare(0, WearerPose { position: [0.0; 3], orientation: [0.0, 0.0, 0.0, 1.0], state: TrackState::Lost });
+    let mut f = Frame::empty();
     let mut frames = Vec::new();
     while r.next_frame(&mut f).expect("frame") {
         frames.push(f.clone());

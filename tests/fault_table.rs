@@ -8,7 +8,7 @@ use std::path::Path;
 
 use egonav::config::Config;
 use egonav::frame::codec::RecordingReader;
-use egonav::frame::{Frame, TrackState, WearerPose};
+use egonav::frame::Frame;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::faults::{TABLE, outcome};
 
@@ -20,14 +20,7 @@ fn every_fault_class_on_every_shipped_recording() {
     for name in ["corridor.egr", "turn.egr", "crowd-plaza.egr", "crowd-mall-corridor.egr"] {
         let path = Path::new("sim-inputs").join(name);
         let mut r = RecordingReader::open(std::fs::File::open(&path).unwrap()).unwrap();
-        let mut f = Frame::bare(
-            0,
-            WearerPose {
-                position: [0.0; 3],
-                orientation: [0.0, 0.0, 0.0, 1.0],
-                state: TrackState::Lost,
-            },
-        );
+        let mut f = Frame::empty();
         let mut frames = Vec::new();
         while r.next_frame(&mut f).unwrap() {
             frames.push(f.clone());

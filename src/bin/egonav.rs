@@ -11,9 +11,9 @@ use std::time::Duration;
 use clap::{Parser, Subcommand};
 
 use egonav::config::{AudioConfig, Config};
-use egonav::frame::codec::{RecordingReader, RecordingWriter};
+use egonav::frame::codec::RecordingReader;
 use egonav::frame::validate::Validator;
-use egonav::frame::{Frame, TrackState, WearerPose};
+use egonav::frame::Frame;
 use egonav::model::{ModelFile, Tensor};
 use egonav::plot::PlotRecorder;
 use egonav::predict::Predictor;
@@ -294,6 +294,13 @@ fn go(
         Ok(c) => c,
         Err(e) => return fail(2, &e.to_string()),
     };
+    // The plot is written at the end: a folder that is not there is said now.
+    if let Some(p) = extras.plot {
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return fail(2, &format!("{}: no folder {}", p.display(), dir.display()));
+        }
+    }
     let mut notes = Vec::new();
     let mut t0_us = 0;
     // A live socket or serial device is waited for, and opened again
@@ -321,7 +328,7 @@ fn go(
             Err(e) => return fail(2, &format!("{name}: {e}")),
         };
         match extras.faults {
-            Some(f) => match with_faults(reader, f) {
+            Some(f) => match f.apply_to_recording(reader) {
                 Ok((r, t0, note)) => {
                     t0_us = t0;
                     notes.push(note);
@@ -420,43 +427,6 @@ fn go(
     } else {
         ExitCode::SUCCESS
     }
-}
-
-/// The recording as the camera would have sent it under `faults`, in memory,
-/// with its first frame's time and a note for the summary.
-fn with_faults(
-    mut reader: RecordingReader<Box<dyn Read + Send>>,
-    faults: &Faults,
-) -> Result<(RecordingReader<Box<dyn Read + Send>>, u64, String), String> {
-    let header = reader.header().clone();
-    let mut frames = Vec::new();
-    let mut frame = Frame::bare(
-        0,
-        WearerPose {
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            state: TrackState::Lost,
-        },
-    );
-    while reader.next_frame(&mut frame).map_err(|e| e.to_string())? {
-        frames.push(frame.clone());
-    }
-    let t0 = frames.first().map_or(0, |f| f.t_us);
-    let before = frames.len();
-    faults.apply_to_frames(&mut frames);
-    let mut w = RecordingWriter::new(Vec::new(), &header).map_err(|e| e.to_string())?;
-    for f in &frames {
-        w.write_frame(f).map_err(|e| e.to_string())?;
-    }
-    let bytes = w.finish().map_err(|e| e.to_string())?;
-    let r = RecordingReader::open(Box::new(io::Cursor::new(bytes)) as Box<dyn Read + Send>)
-        .map_err(|e| e.to_string())?;
-    let note = format!(
-        "faults injected: {} ({} of {before} frames sent)",
-        faults.faults.len(),
-        frames.len()
-    );
-    Ok((r, t0, note))
 }
 
 /// The model named in the config (constant velocity behind it), or constant
@@ -562,14 +532,7 @@ fn inspect(recording: &Path, config: &Path) -> ExitCode {
     };
     let h = reader.header().clone();
     let mut validator = Validator::new(&cfg.camera, &cfg.input).with_code_dim(h.code_dim as usize);
-    let mut frame = Frame::bare(
-        0,
-        WearerPose {
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            state: TrackState::Lost,
-        },
-    );
+    let mut frame = Frame::empty();
     let (mut n, mut first, mut last, mut rejected, mut degraded) = (0u64, None, 0u64, 0u64, 0u64);
     let mut problems = Vec::new();
     let mut damage = None;

@@ -114,6 +114,18 @@ pub struct Frame {
 }
 
 impl Frame {
+    /// A frame to decode into: time 0, tracker lost, nothing seen.
+    pub fn empty() -> Self {
+        Frame::bare(
+            0,
+            WearerPose {
+                position: [0.0; 3],
+                orientation: [0.0, 0.0, 0.0, 1.0],
+                state: TrackState::Lost,
+            },
+        )
+    }
+
     /// A frame with a pose and nothing else.
     pub fn bare(t_us: Micros, pose: WearerPose) -> Self {
         Frame {

@@ -24,9 +24,10 @@
 //! Disconnects of the live source are made by the feeder, not here (see
 //! `docs/faults.md`).
 
-use std::io;
+use std::io::{self, Read};
 use std::time::{Duration, Instant};
 
+use crate::frame::codec::{Header, RecordingReader, RecordingWriter};
 use crate::frame::{Frame, Micros, TrackState};
 use crate::guide::{CueEvent, Guide};
 use crate::predict::{ModelInput, Path, PredictError, Predictor};
@@ -154,6 +155,29 @@ impl Faults {
         original
     }
 
+    /// A recording as the camera would have sent it under the frame faults,
+    /// in memory, with its first frame's time and a note for the summary.
+    #[allow(clippy::type_complexity)]
+    pub fn apply_to_recording(
+        &self,
+        mut reader: RecordingReader<Box<dyn Read + Send>>,
+    ) -> Result<(RecordingReader<Box<dyn Read + Send>>, Micros, String), String> {
+        let header = reader.header().clone();
+        let mut frames = Vec::new();
+        let mut frame = Frame::empty();
+        while reader.next_frame(&mut frame).map_err(|e| e.to_string())? {
+            frames.push(frame.clone());
+        }
+        let t0 = frames.first().map_or(0, |f| f.t_us);
+        let before = frames.len();
+        self.apply_to_frames(&mut frames);
+        let bytes = encode(&header, &frames)?;
+        let r = RecordingReader::open(Box::new(io::Cursor::new(bytes)) as Box<dyn Read + Send>)
+            .map_err(|e| e.to_string())?;
+        let note = format!("faults injected: {} ({} of {before} frames sent)", self.faults.len(), frames.len());
+        Ok((r, t0, note))
+    }
+
     /// The predictor under the overrun faults (times from `t0_us`, the first frame).
     pub fn wrap_predictor(&self, inner: Box<dyn Predictor + Send>, t0_us: Micros) -> Box<dyn Predictor + Send> {
         let spans: Vec<_> = self
@@ -183,6 +207,14 @@ impl Faults {
             t0_us,
         }
     }
+}
+
+fn encode(header: &Header, frames: &[Frame]) -> Result<Vec<u8>, String> {
+    let mut w = RecordingWriter::new(Vec::new(), header).map_err(|e| e.to_string())?;
+    for f in frames {
+        w.write_frame(f).map_err(|e| e.to_string())?;
+    }
+    w.finish().map_err(|e| e.to_string())
 }
 
 fn parse_one(item: &str) -> Result<Fault, String> {
@@ -346,13 +378,12 @@ impl CueSink for Collect {
 /// on the recorded clock, and measures what the wearer would have got.
 pub fn outcome(
     recording: &str,
-    header: &crate::frame::codec::Header,
+    header: &Header,
     frames: &[Frame],
     spec: &str,
     cfg: &crate::config::Config,
     predictor: Box<dyn Predictor + Send>,
 ) -> Result<Outcome, String> {
-    use crate::frame::codec::{RecordingReader, RecordingWriter};
     use crate::frame::validate::Validator;
     use crate::sink::Outputs;
 
@@ -360,12 +391,7 @@ pub fn outcome(
     let t0 = frames.first().map_or(0, |f| f.t_us);
     let mut sent = frames.to_vec();
     let original = faults.apply_to_frames(&mut sent);
-    let mut w = RecordingWriter::new(Vec::new(), header).map_err(|e| e.to_string())?;
-    for f in &sent {
-        w.write_frame(f).map_err(|e| e.to_string())?;
-    }
-    let bytes = w.finish().map_err(|e| e.to_string())?;
-    let reader = RecordingReader::open(io::Cursor::new(bytes)).map_err(|e| e.to_string())?;
+    let reader = RecordingReader::open(io::Cursor::new(encode(header, &sent)?)).map_err(|e| e.to_string())?;
     // The accepted frames' times on the stream's timeline, as the runtime's validator sees them.
     let mut v = Validator::new(&cfg.camera, &cfg.input).with_code_dim(header.code_dim as usize);
     let on_timeline: Vec<Option<Micros>> = sent
@@ -421,7 +447,12 @@ pub fn outcome(
         .zip(&on_timeline)
         .filter(|(o, _)| **o >= end_raw)
         .find_map(|(_, t)| *t);
+    // Zero when a direction was still (or again) on at the fault's end.
     let resumed_after_s = end_on_timeline.and_then(|e| {
+        let on_at_end = events.iter().rev().find(|ev| ev.t_us <= e).is_some_and(|ev| ev.state.is_directional());
+        if on_at_end {
+            return Some(0.0);
+        }
         events
             .iter()
             .find(|ev| ev.t_us >= e && ev.state.is_directional())
@@ -458,9 +489,10 @@ pub fn outcome(
 }
 
 /// The fault table of `docs/faults.md`: every fault class at 8 s into a
-/// recording, and whether FAIL must come (`Some(true)`), must not
-/// (`Some(false)`), or depends on the scene (`None`: e.g. a NaN keypoint
-/// only hurts a frame with a person in it).
+/// recording, and whether FAIL must come (`Some(true)`: no accepted frame,
+/// or no prediction, for `fail_after_s`; a lost tracker makes frames that
+/// cannot be predicted from), must not (`Some(false)`), or depends on the
+/// scene (`None`: a NaN keypoint only hurts a frame with a person in it).
 pub const TABLE: [(&str, Option<bool>); 17] = [
     ("drop@8+0.3", Some(false)),
     ("drop@8+3:2", Some(false)),
@@ -471,7 +503,7 @@ pub const TABLE: [(&str, Option<bool>); 17] = [
     ("inf@8+2:orientation", Some(true)),
     ("nan@8+2:keypoint", None),
     ("inf@8+2:bbox", None),
-    ("lost@8+2:3", Some(false)),
+    ("lost@8+2:3", Some(true)),
     ("back@8:1", Some(false)),
     ("repeat@8", Some(false)),
     ("jump@8:3", Some(true)),

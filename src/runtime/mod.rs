@@ -210,14 +210,7 @@ where
             let mut rejected = heapless::Vec::<ErrorLine, KEEP_ERRORS>::new();
             let mut damage = None;
             let mut notes: Vec<String> = Vec::new();
-            let mut frame = Frame::bare(
-                0,
-                crate::frame::WearerPose {
-                    position: [0.0; 3],
-                    orientation: [0.0, 0.0, 0.0, 1.0],
-                    state: crate::frame::TrackState::Lost,
-                },
-            );
+            let mut frame = Frame::empty();
             let mut index = 0u64;
             let mut pace: Option<(Micros, Micros)> = None;
             let mut reader = Some(reader);

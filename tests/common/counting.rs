@@ -48,11 +48,11 @@ pub fn drive<S: egonav::sink::CueSink>(
     cfg: &egonav::config::Config,
     warm: u64,
 ) -> Counted {
-    use egonav::frame::{Frame, TrackState, WearerPose};
+    use egonav::frame::Frame;
     let mut reader = egonav::frame::codec::RecordingReader::open(std::io::Cursor::new(bytes)).unwrap();
     let code_dim = reader.header().code_dim as usize;
     let mut validator = egonav::frame::validate::Validator::new(&cfg.camera, &cfg.input).with_code_dim(code_dim);
-    let mut frame = Frame::bare(0, WearerPose { position: [0.0; 3], orientation: [0.0, 0.0, 0.0, 1.0], state: TrackState::Lost });
+    let mut frame = Frame::empty();
     let (mut index, mut start, mut frames) = (0u64, None, 0u64);
     while reader.next_frame(&mut frame).expect("valid recording") {
         let q = validator.check(index, &mut frame).expect("valid frame");
