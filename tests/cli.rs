@@ -204,9 +204,13 @@ fn replay_runs_the_model_named_in_the_config_after_quantize() {
     assert!(o.status.success(), "{err}");
     assert!(err.contains("predictor cxa-int8"), "{err}");
     assert!(err.contains("Int8, "), "{err}");
-    // Every prediction came from the model (the recording has what it needs).
+    // The model ran for every prediction (the recording has what it needs);
+    // being random, it predicts far worse than constant velocity, and the
+    // arbiter sets it aside.
     let line = err.lines().find(|l| l.starts_with("predictions:")).unwrap();
-    assert!(line.contains(" 0 by constant velocity"), "{line}");
+    assert!(line.contains("(0 model failures, 0 over"), "{line}");
+    assert!(line.contains("arbitration: constant-velocity chosen over the model"), "{line}");
+    assert!(line.contains(" 1 switches"), "{line}");
 }
 
 #[test]

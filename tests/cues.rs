@@ -851,6 +851,7 @@ fn json_lines_format_exactly() {
             state: CueState::Bear,
             bearing_deg: Some(-31.23),
             reason: "bearing zone changed",
+            by: None,
         })
         .unwrap();
         sink.emit(&CueEvent {
@@ -858,6 +859,7 @@ fn json_lines_format_exactly() {
             state: CueState::Stop,
             bearing_deg: None,
             reason: "say \"stop\"",
+            by: None,
         })
         .unwrap();
         sink.emit(&CueEvent {
@@ -865,6 +867,7 @@ fn json_lines_format_exactly() {
             state: CueState::On,
             bearing_deg: Some(-0.01),
             reason: "direction",
+            by: None,
         })
         .unwrap();
         sink.flush().unwrap();

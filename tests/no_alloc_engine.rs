@@ -1,7 +1,8 @@
 //! The learned model on the hot path allocates nothing either: 1,000+
-//! predictions of an int8 CXA engine (behind its constant-velocity fallback)
-//! through decode → validate → window (scene encoders included) → predict →
-//! cues.
+//! predictions of an int8 CXA engine (behind its constant-velocity fallback,
+//! with online arbitration scoring every prediction against the walk's
+//! future) through decode → validate → window (scene encoders included) →
+//! predict → cues.
 
 mod common;
 
@@ -63,13 +64,15 @@ fn assert_model_path_allocates_nothing(model: ModelFile) {
     );
     let c = drive(&mut p, bytes, &cfg, 20);
     let summary = p.predictor_summary();
+    let scored = p.predictor_score().map_or(0, |s| s.n);
     let counted = c.predictions;
     let (allocs, frees) = (c.allocs, c.frees);
     assert!(counted >= 1000, "{counted} predictions counted");
     assert!(
-        summary.contains(" 0 by constant velocity"),
+        summary.contains("(0 model failures, 0 over"),
         "the model must have made every prediction: {summary}"
     );
+    assert!(scored >= 1000, "the arbiter scored {scored} predictions");
     assert_eq!(
         (allocs, frees),
         (0, 0),

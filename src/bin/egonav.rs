@@ -69,6 +69,13 @@ enum Cmd {
         /// (kinds and arguments: docs/faults.md).
         #[arg(long)]
         faults: Option<String>,
+        /// Score every prediction against the recorded future: ADE, FDE and
+        /// final heading error of the path used, the model alone and constant velocity.
+        #[arg(long)]
+        score: bool,
+        /// The same scores as JSON, for scripts.
+        #[arg(long)]
+        score_json: Option<PathBuf>,
     },
     /// Run on live frames: `-` (stdin), a Unix socket path, or a serial device path.
     Run {
@@ -100,6 +107,8 @@ fn main() -> ExitCode {
             audio_out,
             plot,
             faults,
+            score,
+            score_json,
         } => {
             let faults = match faults.as_deref().map(Faults::parse).transpose() {
                 Ok(f) => f,
@@ -115,6 +124,8 @@ fn main() -> ExitCode {
                 audio_out: audio_out.as_deref(),
                 plot: plot.as_deref(),
                 faults: faults.as_ref(),
+                score,
+                score_json: score_json.as_deref(),
             };
             go(
                 &config,
@@ -156,6 +167,8 @@ struct Extras<'a> {
     audio_out: Option<&'a Path>,
     plot: Option<&'a Path>,
     faults: Option<&'a Faults>,
+    score: bool,
+    score_json: Option<&'a Path>,
 }
 
 /// The wearer's outputs the config and flags ask for: audio to a WAV file
@@ -408,6 +421,18 @@ fn go(
     if let Some(p) = extras.audio_out {
         eprintln!("audio: {}", p.display());
     }
+    if extras.score || extras.score_json.is_some() {
+        match &report.score {
+            Some(s) if extras.score => eprint!("{s}"),
+            Some(_) => {}
+            None => eprintln!("score: no model in use, nothing to compare with constant velocity"),
+        }
+        if let (Some(path), Some(s)) = (extras.score_json, &report.score) {
+            if let Err(e) = egonav::file::write_atomic(path, score_json(name, s).as_bytes()) {
+                return fail(1, &format!("{}: cannot write: {e}", path.display()));
+            }
+        }
+    }
     if let (Some(path), Some(plot)) = (extras.plot, plot) {
         if let Err(e) = egonav::file::write_atomic(path, plot.svg(name).as_bytes()) {
             return fail(1, &format!("{}: cannot write: {e}", path.display()));
@@ -427,6 +452,28 @@ fn go(
     } else {
         ExitCode::SUCCESS
     }
+}
+
+/// `replay --score-json`: one object, the three rows with their means.
+fn score_json(name: &str, s: &egonav::predict::arbiter::Score) -> String {
+    use egonav::predict::arbiter::{CV, MODEL, USED};
+    let row = |r: usize| {
+        let v = |sums: &[f64; 3]| s.mean(sums, r).map_or("null".to_string(), |m| format!("{m:.6}"));
+        format!(
+            "{{\"ade_m\":{},\"fde_m\":{},\"final_heading_deg\":{}}}",
+            v(&s.ade_m),
+            v(&s.fde_m),
+            v(&s.heading_deg)
+        )
+    };
+    format!(
+        "{{\"recording\":\"{}\",\"predictions\":{},\"used\":{},\"model\":{},\"constant_velocity\":{}}}\n",
+        name.replace('\\', "\\\\").replace('"', "\\\""),
+        s.n,
+        row(USED),
+        row(MODEL),
+        row(CV)
+    )
 }
 
 /// The model named in the config (constant velocity behind it), or constant
@@ -486,7 +533,7 @@ fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Se
                 model.provenance
             );
             let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
-            (Box::new(Fallback::new(Box::new(e), budget)), note)
+            (Box::new(Fallback::new(Box::new(e), budget).with_arbiter(&cfg.arbiter)), note)
         }
         Err(e) => cv(format!("model {}: {e}", path.display())),
     }

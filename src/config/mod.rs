@@ -62,6 +62,8 @@ pub struct Config {
     #[serde(default)]
     pub model: ModelConfig,
     #[serde(default)]
+    pub arbiter: crate::predict::arbiter::ArbiterConfig,
+    #[serde(default)]
     pub cues: CueConfig,
     #[serde(default)]
     pub output: OutputConfig,
@@ -324,6 +326,7 @@ impl Config {
         cam(in_range("cy", c.cy, 0.0, c.height as f32))?;
         self.input.validate().map_err(|i| ("input", i))?;
         self.window.validate().map_err(|i| ("window", i))?;
+        self.arbiter.validate().map_err(|i| ("arbiter", i))?;
         self.cues.validate().map_err(|i| ("cues", i))?;
         if let Some(h) = &self.output.haptic {
             let hap = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic", i));

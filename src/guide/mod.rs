@@ -249,6 +249,8 @@ pub struct CueEvent {
     /// Degrees, positive to the right; `None` for non-directional states.
     pub bearing_deg: Option<f32>,
     pub reason: &'static str,
+    /// The predictor whose path gave a directional cue (set by the pipeline).
+    pub by: Option<&'static str>,
 }
 
 /// Events produced by one call. Should one call ever produce more (a very
@@ -694,6 +696,7 @@ impl Guide {
                                 state: self.state,
                                 bearing_deg: Some(b),
                                 reason: why,
+                                by: None,
                             },
                         );
                         return;
@@ -711,6 +714,7 @@ impl Guide {
                     state,
                     bearing_deg: b,
                     reason,
+                    by: None,
                 },
             );
         }

@@ -1,9 +1,12 @@
 //! The learned model with constant velocity behind it: a failed prediction is
-//! replaced by constant velocity at once, and a model that keeps missing its
-//! compute budget is benched for a while, so the wearer always gets a path.
+//! replaced by constant velocity at once, a model that keeps missing its
+//! compute budget is benched for a while, so the wearer always gets a path,
+//! and while the model predicts worse than constant velocity on the walk so
+//! far, constant velocity is used (`arbiter`).
 
 use std::time::{Duration, Instant};
 
+use super::arbiter::{Arbiter, ArbiterConfig, Score, Source};
 use super::cv::ConstantVelocity;
 use super::{ModelInput, Path, PredictError, Predictor};
 
@@ -18,6 +21,8 @@ pub struct FallbackStats {
     pub model_failed: u64,
     pub model_late: u64,
     pub by_backup: u64,
+    /// Of `by_backup`: the model had a path, the arbiter chose constant velocity.
+    pub by_arbiter: u64,
 }
 
 pub struct Fallback {
@@ -26,6 +31,10 @@ pub struct Fallback {
     budget: Duration,
     late_run: u32,
     benched: u32,
+    arbiter: Arbiter,
+    model_path: Path,
+    cv_path: Path,
+    last: Source,
     pub stats: FallbackStats,
 }
 
@@ -38,8 +47,18 @@ impl Fallback {
             budget,
             late_run: 0,
             benched: 0,
+            arbiter: Arbiter::new(&ArbiterConfig::default()),
+            model_path: Path::default(),
+            cv_path: Path::default(),
+            last: Source::Model,
             stats: FallbackStats::default(),
         }
+    }
+
+    /// Arbitration as the config's `[model]` section sets it.
+    pub fn with_arbiter(mut self, cfg: &ArbiterConfig) -> Self {
+        self.arbiter = Arbiter::new(cfg);
+        self
     }
 }
 
@@ -53,11 +72,12 @@ impl Predictor for Fallback {
     }
 
     fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {
+        let mut model_ok = false;
         if self.benched > 0 {
             self.benched -= 1;
         } else {
             let start = Instant::now();
-            let r = self.primary.predict(input, out);
+            let r = self.primary.predict(input, &mut self.model_path);
             if start.elapsed() > self.budget {
                 self.stats.model_late += 1;
                 self.late_run += 1;
@@ -68,16 +88,49 @@ impl Predictor for Fallback {
             } else {
                 self.late_run = 0;
             }
-            match r {
-                Ok(()) => {
-                    self.stats.by_model += 1;
-                    return Ok(());
-                }
-                Err(_) => self.stats.model_failed += 1,
+            model_ok = r.is_ok();
+            if !model_ok {
+                self.stats.model_failed += 1;
             }
         }
-        self.stats.by_backup += 1;
-        self.backup.predict(input, out)
+        let cv = self.backup.predict(input, &mut self.cv_path);
+        let source = if model_ok && (cv.is_err() || self.arbiter.preferred() == Source::Model) {
+            Source::Model
+        } else {
+            Source::ConstantVelocity
+        };
+        self.arbiter.on_prediction(
+            input,
+            source,
+            model_ok.then_some(&self.model_path),
+            cv.is_ok().then_some(&self.cv_path),
+        );
+        self.last = source;
+        match source {
+            Source::Model => {
+                self.stats.by_model += 1;
+                *out = self.model_path.clone();
+                Ok(())
+            }
+            Source::ConstantVelocity => {
+                self.stats.by_backup += 1;
+                self.stats.by_arbiter += model_ok as u64;
+                cv?;
+                *out = self.cv_path.clone();
+                Ok(())
+            }
+        }
+    }
+
+    fn source(&self) -> &'static str {
+        match self.last {
+            Source::Model => self.primary.name(),
+            Source::ConstantVelocity => self.backup.name(),
+        }
+    }
+
+    fn score(&self) -> Option<Score> {
+        Some(self.arbiter.score)
     }
 
     fn describe(&self) -> String {
@@ -90,6 +143,16 @@ impl Predictor for Fallback {
             s.model_failed,
             s.model_late,
             self.budget.as_secs_f64() * 1e3
+        ) + &format!(
+            "; arbitration: {} chosen over the model {} times, {} switches, model in use {:.1} s, constant velocity {:.1} s{}",
+            self.backup.name(),
+            s.by_arbiter,
+            self.arbiter.switches,
+            self.arbiter.in_use_us[Source::Model as usize] as f64 / 1e6,
+            self.arbiter.in_use_us[Source::ConstantVelocity as usize] as f64 / 1e6,
+            self.arbiter
+                .ratio()
+                .map_or(String::new(), |r| format!(", error ratio model/CV at the end {r:.2}"))
         )
     }
 }

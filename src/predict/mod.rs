@@ -4,6 +4,7 @@
 //! the constant-velocity fallback). Inputs and outputs are fixed-size, so a
 //! prediction allocates nothing.
 
+pub mod arbiter;
 pub mod cv;
 pub mod engine;
 pub mod fallback;
@@ -124,6 +125,14 @@ pub trait Predictor {
     /// One line for the end-of-run summary (not called on the hot path).
     fn describe(&self) -> String {
         self.name().to_string()
+    }
+    /// Which predictor made the last path (the cue log's `by`).
+    fn source(&self) -> &'static str {
+        self.name()
+    }
+    /// The online score against the recorded future, for predictors that keep one.
+    fn score(&self) -> Option<arbiter::Score> {
+        None
     }
     /// Hands over the encoders that turn frames' scene maps into the codes
     /// this predictor reads (the model file's): the window runs them, so the

@@ -108,6 +108,8 @@ pub struct Report {
     pub pin_failures: u32,
     /// Stalls the watchdog saw, ingest and predict (paced runs only).
     pub stalls: [u32; 2],
+    /// The predictions scored against the recorded future (model runs).
+    pub score: Option<crate::predict::arbiter::Score>,
 }
 
 /// Opens the live source again after it closed or failed.
@@ -325,7 +327,11 @@ where
             warm_up_receiver(&rx, &empty_done);
             full_done.wait();
             predict_loop(&mut pipeline, &rx, mode, &*predict_clock, &predict_beat);
-            let summary = (pipeline.predictor_summary(), pipeline.scene_note());
+            let summary = (
+                pipeline.predictor_summary(),
+                pipeline.scene_note(),
+                pipeline.predictor_score(),
+            );
             (pipeline.finish(), summary, pinned)
         })
         .expect("spawning the predict thread");
@@ -339,7 +345,7 @@ where
             vec!["the ingest thread panicked".into()],
         )
     });
-    let ((predict_stats, sink, sink_error), (predictor_summary, scene_note), pin_b) = match predict.join() {
+    let ((predict_stats, sink, sink_error), (predictor_summary, scene_note, score), pin_b) = match predict.join() {
         Ok(v) => v,
         Err(_) => panic!("the predict thread panicked"),
     };
@@ -359,6 +365,7 @@ where
         sink_error,
         pin_failures: (!pin_a) as u32 + (!pin_b) as u32,
         stalls,
+        score,
     };
     (report, sink)
 }

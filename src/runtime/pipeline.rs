@@ -36,6 +36,8 @@ pub struct Pipeline<S: CueSink> {
     stats: PredictStats,
     sink_error: Option<io::Error>,
     last_t: Micros,
+    /// The predictor of the newest path (directional cues name it).
+    source: Option<&'static str>,
 }
 
 impl<S: CueSink> Pipeline<S> {
@@ -59,6 +61,7 @@ impl<S: CueSink> Pipeline<S> {
             stats: PredictStats::default(),
             sink_error: None,
             last_t: 0,
+            source: None,
         }
     }
 
@@ -68,6 +71,11 @@ impl<S: CueSink> Pipeline<S> {
 
     pub fn predictor_summary(&self) -> String {
         self.predictor.describe()
+    }
+
+    /// The predictor's online score against the recorded future, if it keeps one.
+    pub fn predictor_score(&self) -> Option<crate::predict::arbiter::Score> {
+        self.predictor.score()
     }
 
     /// The window's account of the scene maps (see `Window::scene_note`).
@@ -90,6 +98,7 @@ impl<S: CueSink> Pipeline<S> {
         if self.window.push(frame, quality) {
             let input = self.window.input();
             let ok = self.predictor.predict(input, &mut self.path).is_ok();
+            self.source = ok.then(|| self.predictor.source());
             self.stats.predictions += 1;
             if !ok {
                 self.stats.predict_failures += 1;
@@ -149,6 +158,11 @@ impl<S: CueSink> Pipeline<S> {
 
     fn drain(&mut self) {
         for ev in self.events.iter() {
+            let mut ev = *ev;
+            if ev.state.is_directional() {
+                ev.by = self.source;
+            }
+            let ev = &ev;
             self.stats.cues.on_event(ev.state, ev.t_us);
             if let Err(e) = self.sink.emit(ev) {
                 self.sink_error.get_or_insert(e);

@@ -113,6 +113,10 @@ impl<W: Write> CueSink for JsonLines<W> {
         }
         w.write_all(b",\"reason\":\"")?;
         write_escaped(w, ev.reason)?;
+        if let Some(by) = ev.by {
+            w.write_all(b"\",\"by\":\"")?;
+            write_escaped(w, by)?;
+        }
         w.write_all(b"\"}\n")
     }
     fn flush(&mut self) -> io::Result<()> {

@@ -316,6 +316,7 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
 }
 
 pub fn ablate(a: &AblateArgs) -> Result<(), String> {
+    super::selected_backend()?;
     let full = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
     let mut all_rows = rows(&a.tables, &full);
     for r in all_rows.iter_mut() {

@@ -206,6 +206,8 @@ pub fn load_split(dir: &Path, split: Split, limit: usize) -> Result<Vec<Sample>,
 }
 
 pub fn train(a: &TrainArgs) -> Result<(), String> {
+    // The backend (EGONAV_TRAIN_BACKEND), checked before any data is loaded.
+    super::selected_backend()?;
     let modalities = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
     let spec = a.model.spec(modalities.clone(), fusion(&a.fusion)?)?;
     let keep = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none()).collect() };

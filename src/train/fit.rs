@@ -10,15 +10,15 @@ use std::time::Instant;
 
 use burn::module::{AutodiffModule, Module};
 use burn::optim::{AdamConfig, GradientsParams, Optimizer};
-use burn::record::{BinFileRecorder, FullPrecisionSettings, Recorder};
-use burn::tensor::backend::Backend as _;
+use burn::record::{BinBytesRecorder, BinFileRecorder, FullPrecisionSettings, Recorder};
+use burn::tensor::backend::{AutodiffBackend as AutodiffBackendT, Backend as BackendT};
 use burn::tensor::{Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 use super::export::export;
 use super::features::Features;
 use super::model::Cxa;
-use super::{AutodiffBackend, Backend};
+use super::{AutodiffBackend, Backend, BackendKind};
 use crate::model::random::SplitMix;
 use crate::model::{ModelFile, ModelSpec, Norm};
 
@@ -96,7 +96,7 @@ pub struct EpochLog {
     pub samples_per_s: f64,
 }
 
-fn batch_tensors<B: burn::tensor::backend::Backend>(
+pub fn batch_tensors<B: burn::tensor::backend::Backend>(
     f: &Features,
     idx: &[usize],
     norm_y: &Norm,
@@ -115,7 +115,7 @@ fn batch_tensors<B: burn::tensor::backend::Backend>(
 
 /// The L2 loss of normalised predictions against normalised targets, in
 /// normalised or raw units.
-fn l2<B: burn::tensor::backend::Backend>(pred: Tensor<B, 3>, target: Tensor<B, 3>, loss: Loss, norm_y: &Norm) -> Tensor<B, 1> {
+pub fn l2<B: burn::tensor::backend::Backend>(pred: Tensor<B, 3>, target: Tensor<B, 3>, loss: Loss, norm_y: &Norm) -> Tensor<B, 1> {
     let d = pred - target;
     let raw = |d: Tensor<B, 3>| {
         let std = Tensor::<B, 1>::from_data(TensorData::new(norm_y.std.clone(), [7]), &d.device()).reshape([1, 1, 7]);
@@ -151,7 +151,7 @@ pub fn loss_on<B: burn::tensor::backend::Backend>(m: &Cxa<B>, f: &Features, norm
 }
 
 /// `0..n` in a seeded random order, different for every epoch.
-pub(crate) fn shuffled(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
+pub fn shuffled(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
     let mut rng = SplitMix(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let mut v: Vec<usize> = (0..n).collect();
     for i in (1..n).rev() {
@@ -159,6 +159,89 @@ pub(crate) fn shuffled(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
         v.swap(i, j);
     }
     v
+}
+
+/// Wall-clock seconds of the parts of training steps, summed (the bench's split).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepTimes {
+    /// Gathering and normalising the batch, and making its tensors.
+    pub batch: f64,
+    /// The forward pass and the loss (read back, which waits for it).
+    pub forward: f64,
+    /// The backward pass and the gradients' collection.
+    pub backward: f64,
+    /// The Adam step.
+    pub optim: f64,
+}
+
+impl StepTimes {
+    pub fn total(&self) -> f64 {
+        self.batch + self.forward + self.backward + self.optim
+    }
+}
+
+/// One Adam step on the samples `idx` of `f`; returns the model and the
+/// batch's loss. With `times`, each part's wall-clock time is added to it.
+#[allow(clippy::too_many_arguments)]
+pub fn train_step<B: AutodiffBackendT, O: Optimizer<Cxa<B>, B>>(
+    model: Cxa<B>,
+    optim: &mut O,
+    f: &Features,
+    idx: &[usize],
+    norm_y: &Norm,
+    norm: &[Norm],
+    loss: Loss,
+    lr: f64,
+    dev: &burn::tensor::Device<B>,
+    times: Option<&mut StepTimes>,
+) -> (Cxa<B>, f64) {
+    let t0 = Instant::now();
+    let (x, y) = batch_tensors::<B>(f, idx, norm_y, norm, dev);
+    let t1 = Instant::now();
+    let loss = l2(model.forward(&x), y, loss, norm_y);
+    let l: f64 = burn::tensor::ElementConversion::elem(loss.clone().into_scalar());
+    let t2 = Instant::now();
+    let grads = GradientsParams::from_grads(loss.backward(), &model);
+    let t3 = Instant::now();
+    let model = optim.step(lr, model, grads);
+    if let Some(t) = times {
+        // The step is eager on the CPU backends; read one value back so an
+        // asynchronous backend is timed to the end of the step.
+        let _ = model.head.bias.as_ref().map(|b| b.val().slice([0..1]).into_data());
+        let t4 = Instant::now();
+        t.batch += (t1 - t0).as_secs_f64();
+        t.forward += (t2 - t1).as_secs_f64();
+        t.backward += (t3 - t2).as_secs_f64();
+        t.optim += (t4 - t3).as_secs_f64();
+    }
+    (model, l)
+}
+
+/// A model moved between backends through its record (full precision:
+/// the values are bit for bit the same).
+pub fn to_backend<A: BackendT, B: BackendT>(m: Cxa<A>, spec: &ModelSpec, dev: &burn::tensor::Device<B>) -> Cxa<B> {
+    let rec = BinBytesRecorder::<FullPrecisionSettings>::default();
+    let drop = m.drop.clone();
+    let bytes = rec.record(m.into_record(), ()).expect("a model record serialises");
+    let mut out = Cxa::<B>::new(spec, dev).load_record(rec.load(bytes, dev).expect("the record just written loads"));
+    out.drop = drop;
+    out
+}
+
+/// The untrained model of `spec` for `seed`, on `B`: initialised on ndarray
+/// (what the seed has always meant), then moved to `B` when `B` is another
+/// backend (which is then seeded too, for dropout).
+pub fn init_model<B: AutodiffBackendT>(spec: &ModelSpec, seed: u64, dev: &burn::tensor::Device<B>) -> Cxa<B> {
+    use std::any::TypeId;
+    if TypeId::of::<B>() == TypeId::of::<AutodiffBackend>() {
+        B::seed(dev, seed);
+        return Cxa::<B>::new(spec, dev);
+    }
+    let ndev = burn::tensor::Device::<Backend>::default();
+    Backend::seed(&ndev, seed);
+    let m = Cxa::<Backend>::new(spec, &ndev);
+    B::seed(dev, seed);
+    to_backend(m, spec, dev)
 }
 
 pub struct Run {
@@ -171,8 +254,28 @@ impl Run {
     }
 
     /// Trains (or resumes) in the run directory; returns the exported model
-    /// file (with `val`, the epoch with the lowest loss on it).
+    /// file (with `val`, the epoch with the lowest loss on it). Runs on the
+    /// backend [`super::selected_backend`] names (ndarray unless told otherwise).
     pub fn train(
+        &self,
+        cfg: &TrainConfig,
+        train: &Features,
+        test: Option<&Features>,
+        val: Option<&Features>,
+        on_epoch: impl FnMut(&EpochLog, usize),
+        on_batch: impl FnMut(usize, usize),
+    ) -> Result<ModelFile, String> {
+        match super::selected_backend()? {
+            BackendKind::NdArray => self.train_on::<AutodiffBackend>(cfg, train, test, val, on_epoch, on_batch),
+            #[cfg(feature = "train-tch")]
+            BackendKind::Tch => self.train_on::<super::TchAutodiff>(cfg, train, test, val, on_epoch, on_batch),
+        }
+    }
+
+    /// [`Run::train`] on the autodiff backend `B`. The weights are initialised
+    /// on ndarray from the seed whatever `B` is (so every backend starts from
+    /// the same model), then moved to `B`; checkpoints are backend-independent.
+    pub fn train_on<B: AutodiffBackendT>(
         &self,
         cfg: &TrainConfig,
         train: &Features,
@@ -194,12 +297,11 @@ impl Run {
         }
         std::fs::write(&cfg_path, cfg_text).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
 
-        let dev = burn::tensor::Device::<AutodiffBackend>::default();
-        AutodiffBackend::seed(&dev, cfg.seed);
+        let dev = burn::tensor::Device::<B>::default();
         let recorder = BinFileRecorder::<FullPrecisionSettings>::new();
         let state_path = self.path("state.toml");
-        let mut model = Cxa::<AutodiffBackend>::new(&cfg.spec, &dev).with_dropout(cfg.dropout);
-        let mut optim = AdamConfig::new().init::<AutodiffBackend, Cxa<AutodiffBackend>>();
+        let mut model = init_model::<B>(&cfg.spec, cfg.seed, &dev).with_dropout(cfg.dropout);
+        let mut optim = AdamConfig::new().init::<B, Cxa<B>>();
         let (mut state, resumed) = match std::fs::read_to_string(&state_path) {
             Ok(text) => {
                 let st: State = toml::from_str(&text).map_err(|e| format!("{}: {e}", state_path.display()))?;
@@ -223,19 +325,17 @@ impl Run {
             let (mut sum, mut seen) = (0f64, 0usize);
             let batches = order.len().div_ceil(cfg.batch.max(1));
             for (bi, idx) in order.chunks(cfg.batch.max(1)).enumerate() {
-                let (x, y) = batch_tensors::<AutodiffBackend>(train, idx, &state.norm_y, &state.norm, &dev);
-                let loss = l2(model.forward(&x), y, cfg.loss, &state.norm_y);
-                let l: f64 = burn::tensor::ElementConversion::elem(loss.clone().into_scalar());
-                let grads = GradientsParams::from_grads(loss.backward(), &model);
-                model = optim.step(cfg.lr_at(epoch * batches + bi, cfg.epochs * batches), model, grads);
+                let lr = cfg.lr_at(epoch * batches + bi, cfg.epochs * batches);
+                let l;
+                (model, l) = train_step(model, &mut optim, train, idx, &state.norm_y, &state.norm, cfg.loss, lr, &dev, None);
                 sum += l * idx.len() as f64;
                 seen += idx.len();
                 on_batch(bi + 1, batches);
             }
             let secs = start.elapsed().as_secs_f64();
             let valid = model.valid();
-            let test_loss = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
-            let val_loss = val.map(|v| loss_on::<Backend>(&valid, v, &state.norm_y, &state.norm, 512, cfg.loss));
+            let test_loss = test.map(|t| loss_on::<B::InnerBackend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
+            let val_loss = val.map(|v| loss_on::<B::InnerBackend>(&valid, v, &state.norm_y, &state.norm, 512, cfg.loss));
             let e = EpochLog { epoch: epoch + 1, train_loss: sum / seen.max(1) as f64, test_loss, val_loss, seconds: secs, samples_per_s: seen as f64 / secs };
             let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
             let _ = writeln!(log, "{},{:.6},{},{:.2},{:.1},{}", e.epoch, e.train_loss, opt(e.test_loss), e.seconds, e.samples_per_s, opt(e.val_loss));
@@ -253,13 +353,13 @@ impl Run {
         }
         let (valid, chosen) = match (val, state.best) {
             (Some(_), Some((epoch, v))) => {
-                let dev = burn::tensor::Device::<Backend>::default();
-                let best = Cxa::<Backend>::new(&cfg.spec, &dev).load_file(self.path("best"), &recorder, &dev).map_err(|e| format!("best checkpoint: {e}"))?;
+                let dev = burn::tensor::Device::<B::InnerBackend>::default();
+                let best = Cxa::<B::InnerBackend>::new(&cfg.spec, &dev).load_file(self.path("best"), &recorder, &dev).map_err(|e| format!("best checkpoint: {e}"))?;
                 (best, format!(" (epoch {epoch} kept: lowest validation loss, {v:.5})"))
             }
             _ => (model.valid(), String::new()),
         };
-        let final_test = test.map(|t| loss_on::<Backend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
+        let final_test = test.map(|t| loss_on::<B::InnerBackend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
         let provenance = format!(
             "egonav-train on {}: {} train samples, {} epochs{chosen}, batch {}, Adam lr {}{}, {:?} L2 loss, seed {}; final test loss {}",
             cfg.data,

@@ -179,36 +179,49 @@ impl<B: Backend> Cxa<B> {
         p.reshape([1, n, d])
     }
 
-    fn mha(&self, a: &Attn<B>, xq: Tensor<B, 3>, xkv: Tensor<B, 3>, causal: bool) -> Tensor<B, 3> {
-        let [b, tq, d] = xq.dims();
-        let tk = xkv.dims()[1];
-        let (h, dh) = (self.heads, self.d / self.heads);
-        let split = |x: Tensor<B, 3>, t: usize| x.reshape([b, t, h, dh]).swap_dims(1, 2);
-        let q = split(a.q.forward(xq), tq);
-        let k = split(a.k.forward(xkv.clone()), tk);
-        let v = split(a.v.forward(xkv), tk);
+    /// `x` split into heads: `[b, t, d]` to `[b, heads, t, d / heads]`.
+    fn heads(&self, x: Tensor<B, 3>) -> Tensor<B, 4> {
+        let [b, t, _] = x.dims();
+        x.reshape([b, t, self.heads, self.d / self.heads]).swap_dims(1, 2)
+    }
+
+    /// Scaled dot-product attention of per-head `q` `[b, h, tq, dh]` over
+    /// `k`, `v` `[b, h, tk, dh]` (plus an additive mask `[tq, tk]`), heads
+    /// merged back: `[b, tq, d]`.
+    fn attend(&self, q: Tensor<B, 4>, k: Tensor<B, 4>, v: Tensor<B, 4>, mask: Option<Tensor<B, 2>>) -> Tensor<B, 3> {
+        let [b, _, tq, dh] = q.dims();
+        let tk = k.dims()[2];
         let mut s = q.matmul(k.swap_dims(2, 3)) / (dh as f32).sqrt();
-        if causal {
-            let mask: Vec<f32> = (0..tq * tk).map(|i| if i % tk > i / tk { -1e9 } else { 0.0 }).collect();
-            let dev = s.device();
-            s = s + Tensor::<B, 2>::from_data(TensorData::new(mask, [tq, tk]), &dev).reshape([1, 1, tq, tk]);
+        if let Some(m) = mask {
+            s = s + m.reshape([1, 1, tq, tk]);
         }
-        let out = softmax(s, 3).matmul(v).swap_dims(1, 2).reshape([b, tq, d]);
-        a.o.forward(out)
+        softmax(s, 3).matmul(v).swap_dims(1, 2).reshape([b, tq, self.d])
+    }
+
+    fn mha(&self, a: &Attn<B>, xq: Tensor<B, 3>, xkv: Tensor<B, 3>, causal: bool) -> Tensor<B, 3> {
+        let [_, tq, _] = xq.dims();
+        let tk = xkv.dims()[1];
+        let q = self.heads(lin3(&a.q, xq));
+        let k = self.heads(lin3(&a.k, xkv.clone()));
+        let v = self.heads(lin3(&a.v, xkv));
+        let mask = causal.then(|| {
+            let mask: Vec<f32> = (0..tq * tk).map(|i| if i % tk > i / tk { -1e9 } else { 0.0 }).collect();
+            Tensor::<B, 2>::from_data(TensorData::new(mask, [tq, tk]), &q.device())
+        });
+        lin3(&a.o, self.attend(q, k, v, mask))
     }
 
     fn ff(l1: &Linear<B>, l2: &Linear<B>, x: Tensor<B, 3>) -> Tensor<B, 3> {
-        l2.forward(relu(l1.forward(x)))
+        lin3(l2, relu(lin3(l1, x)))
     }
 
-    /// `inputs[0]` is Y `[batch, t_obs, 7]`, then each modality `[batch, t_obs, dim]`,
-    /// all normalised. Returns the normalised predicted poses `[batch, t_pred, 7]`.
-    pub fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
+    /// The encoder streams and their fusion: the decoder's memory `[batch, t_obs, d]`.
+    fn encode(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
         let dev = inputs[0].device();
-        let [b, t_obs, _] = inputs[0].dims();
+        let t_obs = inputs[0].dims()[1];
         let mut enc = Vec::with_capacity(self.streams.len());
         for (s, x) in self.streams.iter().zip(inputs) {
-            let mut e = self.drop.forward(s.embed.forward(x.clone()) + self.positions(&s.pos, t_obs, &dev));
+            let mut e = self.drop.forward(lin3(&s.embed, x.clone()) + self.positions(&s.pos, t_obs, &dev));
             for l in &s.layers {
                 let h = l.ln1.forward(e.clone());
                 e = e + self.drop.forward(self.mha(&l.attn, h.clone(), h, false));
@@ -216,7 +229,7 @@ impl<B: Backend> Cxa<B> {
             }
             enc.push(s.ln.forward(e));
         }
-        let fused = match self.fusion {
+        match self.fusion {
             0 => {
                 let mut f = enc[0].clone();
                 for (blk, e) in self.fuse.iter().zip(&enc[1..]) {
@@ -227,8 +240,71 @@ impl<B: Backend> Cxa<B> {
             }
             1 => Tensor::stack::<4>(enc, 0).mean_dim(0).squeeze_dim::<3>(0),
             2 => Tensor::stack::<4>(enc, 0).max_dim(0).squeeze_dim::<3>(0),
-            _ => relu(self.fuse_lin.as_ref().expect("linear fusion layer").forward(Tensor::cat(enc, 2))),
-        };
+            _ => relu(lin3(self.fuse_lin.as_ref().expect("linear fusion layer"), Tensor::cat(enc, 2))),
+        }
+    }
+
+    /// `inputs[0]` is Y `[batch, t_obs, 7]`, then each modality `[batch, t_obs, dim]`,
+    /// all normalised. Returns the normalised predicted poses `[batch, t_pred, 7]`.
+    ///
+    /// The greedy decode runs with a key/value cache: each step feeds only
+    /// the new token through the decoder, attending to the cached keys and
+    /// values of the earlier ones, and the cross-attention's keys and values
+    /// of the memory are computed once. Causal attention makes this the same
+    /// function as recomputing every earlier token at every step
+    /// ([`Cxa::forward_uncached`], tests/train_backend.rs), at a quarter of
+    /// the decoder's work (issue 16). With dropout on, an earlier token's
+    /// dropout mask is drawn once, not once per step.
+    pub fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
+        let dev = inputs[0].device();
+        let [b, t_obs, _] = inputs[0].dims();
+        let fused = self.encode(inputs);
+        let y = &inputs[0];
+        let mut token = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
+        let step_cv = self.residual.then(|| {
+            let keep = Tensor::<B, 1>::from_data(TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]), &dev).reshape([1, 1, 7]);
+            (token.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
+        });
+        let pos = self.positions(&self.dec_pos, self.t_pred, &dev);
+        let cross: Vec<(Tensor<B, 4>, Tensor<B, 4>)> =
+            self.dec.iter().map(|l| (self.heads(lin3(&l.cross.k, fused.clone())), self.heads(lin3(&l.cross.v, fused.clone())))).collect();
+        let mut cache: Vec<Option<(Tensor<B, 4>, Tensor<B, 4>)>> = vec![None; self.dec.len()];
+        let mut outs = Vec::with_capacity(self.t_pred);
+        for step in 0..self.t_pred {
+            let mut x = self.drop.forward(lin3(&self.dec_embed, token.clone()) + pos.clone().slice([0..1, step..step + 1, 0..self.d]));
+            for (i, l) in self.dec.iter().enumerate() {
+                let h = l.ln1.forward(x.clone());
+                let q = self.heads(lin3(&l.self_attn.q, h.clone()));
+                let (k, v) = (self.heads(lin3(&l.self_attn.k, h.clone())), self.heads(lin3(&l.self_attn.v, h)));
+                let (k, v) = match cache[i].take() {
+                    Some((kc, vc)) => (Tensor::cat(vec![kc, k], 2), Tensor::cat(vec![vc, v], 2)),
+                    None => (k, v),
+                };
+                cache[i] = Some((k.clone(), v.clone()));
+                x = x + self.drop.forward(lin3(&l.self_attn.o, self.attend(q, k, v, None)));
+                let h = l.ln2.forward(x.clone());
+                let q = self.heads(lin3(&l.cross.q, h));
+                let (mk, mv) = &cross[i];
+                x = x + self.drop.forward(lin3(&l.cross.o, self.attend(q, mk.clone(), mv.clone(), None)));
+                x = x.clone() + self.drop.forward(Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x)));
+            }
+            let mut o = lin3(&self.head, self.dec_ln.forward(x));
+            if let Some(cv) = &step_cv {
+                o = o + token.clone() + cv.clone();
+            }
+            token = o.clone();
+            outs.push(o);
+        }
+        Tensor::cat(outs, 1)
+    }
+
+    /// [`Cxa::forward`] without the cache: every step runs all the tokens so
+    /// far through the decoder (as the model was first trained; the test of
+    /// the cached decode compares against it).
+    pub fn forward_uncached(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
+        let dev = inputs[0].device();
+        let [b, t_obs, _] = inputs[0].dims();
+        let fused = self.encode(inputs);
         let y = &inputs[0];
         let mut tokens = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
         // CvResidual: the last observed step in the walking plane (x, z), as the fallback.
@@ -239,7 +315,7 @@ impl<B: Backend> Cxa<B> {
         let mut outs = Vec::with_capacity(self.t_pred);
         for step in 0..self.t_pred {
             let n = step + 1;
-            let mut x = self.drop.forward(self.dec_embed.forward(tokens.clone()) + self.positions(&self.dec_pos, n, &dev));
+            let mut x = self.drop.forward(lin3(&self.dec_embed, tokens.clone()) + self.positions(&self.dec_pos, n, &dev));
             for l in &self.dec {
                 let h = l.ln1.forward(x.clone());
                 x = x + self.drop.forward(self.mha(&l.self_attn, h.clone(), h, true));
@@ -248,7 +324,7 @@ impl<B: Backend> Cxa<B> {
                 x = x.clone() + self.drop.forward(Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x)));
             }
             let last = self.dec_ln.forward(x.slice([0..b, step..n, 0..self.d]));
-            let mut o = self.head.forward(last);
+            let mut o = lin3(&self.head, last);
             if let Some(cv) = &step_cv {
                 o = o + tokens.clone().slice([0..b, step..n, 0..7]) + cv.clone();
             }
@@ -257,4 +333,14 @@ impl<B: Backend> Cxa<B> {
         }
         Tensor::cat(outs, 1)
     }
+}
+
+/// A linear layer on `[b, t, d_in]` as one `[b·t, d_in]` matrix product: burn
+/// runs a rank-3 input as `b` small products, and its weight gradient as `b`
+/// products summed (issue 16).
+fn lin3<B: Backend>(l: &Linear<B>, x: Tensor<B, 3>) -> Tensor<B, 3> {
+    let [b, t, i] = x.dims();
+    let y = l.forward(x.reshape([b * t, i]));
+    let o = y.dims()[1];
+    y.reshape([b, t, o])
 }
