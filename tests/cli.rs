@@ -251,3 +251,23 @@ fn a_damaged_model_is_named_and_constant_velocity_takes_over() {
         "{err}"
     );
 }
+
+/// No STOP on the shipped recordings is late: every STOP for a person leaves
+/// at least 2 s to contact, unless the person became a hazard less than
+/// 0.5 s before it (sudden: no device could be earlier).
+#[test]
+fn no_stop_on_the_shipped_recordings_is_late() {
+    let mut person_stops = 0;
+    for r in ["corridor", "turn", "crowd-plaza", "crowd-mall-corridor"] {
+        let o = egonav(&["replay", &format!("sim-inputs/{r}.egr")]);
+        let err = stderr(&o);
+        assert!(o.status.success(), "{err}");
+        for l in err.lines().filter(|l| l.starts_with("hazard to STOP: STOP at")) {
+            if l.contains("person approaching") {
+                person_stops += 1;
+                assert!(l.ends_with(": in time") || l.ends_with(": sudden"), "{r}: {l}");
+            }
+        }
+    }
+    assert!(person_stops >= 10, "{person_stops} STOPs for people");
+}

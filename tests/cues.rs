@@ -596,7 +596,7 @@ fn no_stop_for_depth_off_centre_far_or_on_the_floor() {
 }
 
 #[test]
-fn fail_outranks_stop() {
+fn stop_shows_through_a_fail_of_predictions_but_not_of_frames() {
     let mut r = booted(&cfg());
     let mut f = bare(2 * S);
     f.depth = depth_map(20..28, 0.5);
@@ -605,10 +605,23 @@ fn fail_outranks_stop() {
     assert_eq!(r.g.state(), CueState::Stop);
     r.tick(10 * S);
     assert_eq!(r.g.state(), CueState::Fail);
-    // FAIL at 2.5 s (last prediction 1.5 s), while STOP still held until 3.0 s.
+    // Predictions stop at 1.5 s, so the guide fails at 2.5 s; the frame of
+    // 2.0 s is still fresh and its hazard holds STOP until 3.0 s, when the
+    // frames too are 1 s old: then FAIL, and nothing before.
     let ev = r.after(ms(2001));
     assert_eq!(ev.len(), 1, "{ev:?}");
-    assert_eq!((ev[0].state, ev[0].t_us), (CueState::Fail, ms(2500)));
+    assert_eq!((ev[0].state, ev[0].t_us), (CueState::Fail, ms(3000)));
+}
+
+#[test]
+fn a_stop_is_shown_before_the_first_prediction() {
+    // Frames with an obstacle ahead from the start: no prediction yet (FAIL),
+    // but the hazard comes from the frames and is shown at once.
+    let mut r = Rig::new(&cfg());
+    let mut f = bare(S / 2);
+    f.depth = depth_map(20..28, 0.5);
+    r.frame(&f);
+    assert_eq!(r.g.state(), CueState::Stop);
 }
 
 // ---- UNCERTAIN ----

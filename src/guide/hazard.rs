@@ -41,6 +41,9 @@ const SAMPLES: usize = 32;
 /// Pixels from the image edge within which a box counts as clipped.
 const EDGE_PX: f32 = 1.0;
 
+/// A person in the path further than this in time is not yet a hazard.
+pub(crate) const HAZARD_TTC_S: f32 = 6.0;
+
 /// Height of an adult, for depths from the head top or the box height.
 const PERSON_H_M: f32 = 1.7;
 /// Least pixels between a box edge and the horizon for a depth from it.
@@ -60,6 +63,10 @@ struct Sample {
 
 struct Track {
     id: u32,
+    /// Since when this person has been a hazard: in the path, approaching,
+    /// with time to contact under `HAZARD_TTC_S` (gaps under `clear_us` bridged).
+    hazard_since: Option<Micros>,
+    hazard_last: Micros,
     last_us: Micros,
     samples: heapless::Deque<Sample, SAMPLES>,
 }
@@ -71,6 +78,17 @@ pub(crate) struct LoomParams {
     pub min_span_us: Micros,
     pub path_half_width_m: f32,
     pub camera_height_m: f32,
+    /// Gaps in a person's hazard shorter than this are bridged (`stop_clear_s`).
+    pub clear_us: Micros,
+}
+
+/// The person in the path nearest to contact.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Nearest {
+    pub id: u32,
+    pub ttc_s: f32,
+    /// Since when they have been a hazard.
+    pub since_us: Micros,
 }
 
 /// Per-track box history.
@@ -86,7 +104,8 @@ impl Looming {
     }
 
     /// Adds a frame's people (frame clock); returns the smallest time to
-    /// contact, seconds, of the people in the path.
+    /// contact, seconds, of the people in the path, and since when that
+    /// person has been a hazard (came into view as one).
     pub fn observe(
         &mut self,
         p: &LoomParams,
@@ -94,12 +113,12 @@ impl Looming {
         t_us: Micros,
         yaw: Option<f32>,
         people: &[Person],
-    ) -> Option<f32> {
+    ) -> Option<Nearest> {
         let keep_from = t_us.saturating_sub(p.window_us);
         self.tracks
             .retain(|tr| tr.last_us >= keep_from && tr.last_us <= t_us);
         let img_h = cam.height as f32;
-        let mut best: Option<f32> = None;
+        let mut best: Option<Nearest> = None;
         for person in people {
             let [x0, y0, x1, y1] = person.bbox;
             let (w, h) = (x1 - x0, y1 - y0);
@@ -151,8 +170,21 @@ impl Looming {
             };
             let lateral = |s: &Sample| s.range * (s.bearing - yaw).tan();
             let miss = lateral(&sample) + lateral_rate(&track.samples, lateral) * ttc;
-            if miss.abs() <= p.path_half_width_m {
-                best = Some(best.map_or(ttc, |b: f32| b.min(ttc)));
+            if miss.abs() > p.path_half_width_m {
+                continue;
+            }
+            if ttc < HAZARD_TTC_S {
+                if track.hazard_since.is_none() || t_us.saturating_sub(track.hazard_last) >= p.clear_us {
+                    track.hazard_since = Some(t_us);
+                }
+                track.hazard_last = t_us;
+            }
+            if best.is_none_or(|b| ttc < b.ttc_s) {
+                best = Some(Nearest {
+                    id: person.track_id,
+                    ttc_s: ttc,
+                    since_us: track.hazard_since.unwrap_or(t_us),
+                });
             }
         }
         best
@@ -174,6 +206,8 @@ impl Looming {
         }
         let _ = self.tracks.push(Track {
             id,
+            hazard_since: None,
+            hazard_last: 0,
             last_us: t_us,
             samples: heapless::Deque::new(),
         });

@@ -9,7 +9,12 @@
 //! it expires (so a replay gives identical events whatever the call pattern),
 //! then applies its input, then settles the state by priority:
 //!
-//! FAIL > STOP > UNCERTAIN > WAIT > ON / BEAR / TURN / BACK.
+//! FAIL > STOP > UNCERTAIN > WAIT > ON / BEAR / TURN / BACK,
+//!
+//! except that a STOP, which comes from the frames alone, outranks a FAIL
+//! while frames are fresh (FAIL then means missing predictions: at start-up,
+//! or a model that stalled), so a person approaching is never hidden behind
+//! "guidance off".
 //!
 //! * FAIL: no frame, or no prediction, for `fail_after_s`; left when both have
 //!   kept arriving for `fail_recover_s`. A prediction counts as input even if
@@ -18,8 +23,9 @@
 //!   before it has input and a prediction.
 //! * STOP: a depth return closer than `stop_free_m` ahead, or a person in the
 //!   path with time to contact below `stop_ttc_s` by the next frame (the
-//!   threshold carries one frame interval, so STOP is never a frame late
-//!   for the spec's 2 s); held until no frame has
+//!   threshold carries one frame interval times how fast that person's time
+//!   to contact has been falling, so STOP is never a frame late for the
+//!   spec's 2 s, also while they speed up or turn in); held until no frame has
 //!   shown a hazard for `stop_clear_s`.
 //! * UNCERTAIN: `uncertain_after` bad predictions in a row (degraded input
 //!   ticks or frames with an unusable pose, predictor failure, or a path that
@@ -318,6 +324,9 @@ pub struct Guide {
     /// Scratch for the constant-velocity sanity check.
     cv_path: Path,
     ttc_s: Option<f32>,
+    person_since: Option<Micros>,
+    /// The nearest person of the last frame: track, time, time to contact.
+    prev_nearest: Option<(u32, Micros, f32)>,
     free_m: Option<f32>,
 }
 
@@ -329,15 +338,20 @@ pub struct HazardView {
     pub since_us: Option<Micros>,
     /// Time to contact with the nearest person in the path, seconds.
     pub ttc_s: Option<f32>,
+    /// Since when that person has been a hazard (in the path, approaching,
+    /// time to contact under 6 s; short gaps bridged).
+    pub person_since_us: Option<Micros>,
     /// Free path ahead from depth, metres.
     pub free_m: Option<f32>,
 }
 
+/// The fastest fall of a time to contact (seconds per second) the STOP
+/// threshold anticipates: faster is estimation noise.
+const MAX_TTC_FALL: f32 = 5.0;
+
 /// Longest frame interval added to the STOP time-to-contact threshold.
 const MAX_FRAME_GAP_US: Micros = 200_000;
 
-/// A person further than this in time is not yet a hazard worth timing.
-const HAZARD_VIEW_TTC_S: f32 = 6.0;
 
 impl Guide {
     /// A guide for the default camera (480 × 270).
@@ -367,6 +381,7 @@ impl Guide {
                 min_span_us: micros(cfg.ttc_min_span_s),
                 path_half_width_m: cfg.path_half_width_m,
                 camera_height_m: cfg.camera_height_m,
+                clear_us: micros(cfg.stop_clear_s),
             },
             camera: *camera,
             fail_after_us: micros(cfg.fail_after_s),
@@ -395,6 +410,8 @@ impl Guide {
             hazard_last: None,
             cv_path: Path::default(),
             ttc_s: None,
+            person_since: None,
+            prev_nearest: None,
             free_m: None,
         }
     }
@@ -409,6 +426,7 @@ impl Guide {
         HazardView {
             since_us: self.hazard_since,
             ttc_s: self.ttc_s,
+            person_since_us: self.person_since,
             free_m: self.free_m,
         }
     }
@@ -444,20 +462,34 @@ impl Guide {
             self.heading.on_pose(frame.t_us, yaw);
             Some(yaw)
         };
-        let ttc = self
+        let nearest = self
             .looming
             .observe(&self.loom, &self.camera, frame.t_us, yaw, &frame.people);
+        let ttc = nearest.map(|n| n.ttc_s);
+        self.person_since = nearest.map(|n| n.since_us);
+        // How fast the time to contact of the same person falls per second
+        // of time: 1 at a steady closing speed, more while they speed up or
+        // turn towards the wearer. The STOP threshold carries the next
+        // frame's fall at that rate, so contact cannot come within
+        // `stop_ttc_s` before the next frame can say so.
+        let fall = match (nearest, self.prev_nearest) {
+            (Some(n), Some((id, t, prev))) if n.id == id && now > t => {
+                ((prev - n.ttc_s) / ((now - t) as f32 * 1e-6)).clamp(1.0, MAX_TTC_FALL)
+            }
+            _ => 1.0,
+        };
+        self.prev_nearest = nearest.map(|n| (n.id, now, n.ttc_s));
         let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
         let hazard = if free.is_some_and(|d| d < self.cfg.stop_free_m) {
             Some("obstacle ahead")
-        } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + frame_gap_s) {
+        } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + fall * frame_gap_s) {
             Some("person approaching")
         } else {
             None
         };
         self.ttc_s = ttc;
         self.free_m = free;
-        let in_view = ttc.is_some_and(|t| t < HAZARD_VIEW_TTC_S)
+        let in_view = ttc.is_some_and(|t| t < hazard::HAZARD_TTC_S)
             || free.is_some_and(|d| d < 2.0 * self.cfg.stop_free_m);
         if in_view {
             self.hazard_since.get_or_insert(now);
@@ -655,9 +687,19 @@ impl Guide {
 
     /// Puts the guide in the state its conditions ask for at `t`.
     fn settle(&mut self, t: Micros, out: &mut Events) {
-        let top = if self.failing {
+        // A STOP comes from the frames alone: while frames are fresh it is
+        // shown even in FAIL (at start-up, or while predictions are missing),
+        // since telling the wearer to stop for someone approaching matters
+        // more than saying guidance is off.
+        let stop = self.stop_until.is_some_and(|u| t < u);
+        let frames_fresh = self
+            .last_frame
+            .is_some_and(|f| t.saturating_sub(f) < self.fail_after_us);
+        let top = if stop && frames_fresh {
+            Some((CueState::Stop, self.stop_reason))
+        } else if self.failing {
             Some((CueState::Fail, self.fail_reason))
-        } else if self.stop_until.is_some_and(|u| t < u) {
+        } else if stop {
             Some((CueState::Stop, self.stop_reason))
         } else if self.uncertain {
             Some((CueState::Uncertain, self.uncertain_reason))

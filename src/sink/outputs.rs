@@ -33,10 +33,49 @@ pub struct StopRecord {
 }
 
 impl StopRecord {
-    /// Seconds from the hazard coming into view to the STOP.
+    /// Seconds from the hazard coming into view to the STOP: for a person,
+    /// since the one nearest to contact has been in the path approaching
+    /// (time to contact under 6 s); for an obstacle, since depth showed one near.
     pub fn hazard_to_stop_s(&self) -> Option<f64> {
-        let since = self.hazard?.since_us?;
+        let h = self.hazard?;
+        let since = if h.ttc_s.is_some() { h.person_since_us } else { h.since_us }?;
         Some(self.t_us.saturating_sub(since) as f64 / 1e6)
+    }
+
+    /// For a STOP for a person: in time (time to contact at least
+    /// `STOP_TTC_S`), sudden (less, but within `SEE_AND_JUDGE_S` of the person
+    /// coming into view: no device could have been earlier) or late.
+    pub fn timing(&self) -> Option<StopTiming> {
+        let ttc = self.hazard?.ttc_s?;
+        if f64::from(ttc) >= STOP_TTC_S - 5e-3 {
+            return Some(StopTiming::InTime);
+        }
+        Some(match self.hazard_to_stop_s() {
+            Some(d) if d > SEE_AND_JUDGE_S => StopTiming::Late,
+            _ => StopTiming::Sudden,
+        })
+    }
+}
+
+/// The time to contact a STOP must leave the wearer, seconds.
+pub const STOP_TTC_S: f64 = 2.0;
+/// The time the runtime needs to see a hazard and judge it, seconds.
+pub const SEE_AND_JUDGE_S: f64 = 0.5;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopTiming {
+    InTime,
+    Sudden,
+    Late,
+}
+
+impl StopTiming {
+    pub fn name(self) -> &'static str {
+        match self {
+            StopTiming::InTime => "in time",
+            StopTiming::Sudden => "sudden",
+            StopTiming::Late => "LATE",
+        }
     }
 }
 
@@ -81,6 +120,9 @@ impl fmt::Display for OutputSummary {
             }
             if let Some(d) = s.hazard.and_then(|h| h.free_m) {
                 write!(f, ", free path {d:.2} m")?;
+            }
+            if let Some(t) = s.timing() {
+                write!(f, ": {}", t.name())?;
             }
             writeln!(f)?;
         }
