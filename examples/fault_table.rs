@@ -8,8 +8,8 @@
 use std::path::Path;
 
 use egonav::config::Config;
-use egonav::frame::codec::RecordingReader;
 use egonav::frame::Frame;
+use egonav::frame::codec::RecordingReader;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::faults::{TABLE, outcome};
 
@@ -21,13 +21,23 @@ fn main() {
         .filter(|p| p.extension().is_some_and(|x| x == "egr"))
         .collect();
     names.sort();
-    println!("| fault | recording | FAIL after the last good frame (s) | guidance back after the fault (s) | directional while stale (s) | rejected | clock resets | outputs failed |");
+    println!(
+        "| fault | recording | FAIL after the last good frame (s) | guidance back after the fault (s) | directional while stale (s) | rejected | clock resets | outputs failed |"
+    );
     println!("|---|---|---|---|---|---|---|---|");
     for path in &names {
         let (header, frames) = read(path);
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
         for (spec, _) in TABLE {
-            let o = outcome(&name, &header, &frames, spec, &cfg, Box::new(ConstantVelocity)).expect("fault spec");
+            let o = outcome(
+                &name,
+                &header,
+                &frames,
+                spec,
+                &cfg,
+                Box::new(ConstantVelocity),
+            )
+            .expect("fault spec");
             let s = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.3}"));
             println!(
                 "| `{spec}` | {name} | {} | {} | {:.3} | {} | {} | {} |",
@@ -43,7 +53,8 @@ fn main() {
 }
 
 fn read(path: &Path) -> (egonav::frame::codec::Header, Vec<Frame>) {
-    let mut r = RecordingReader::open(std::fs::File::open(path).expect("recording")).expect("header");
+    let mut r =
+        RecordingReader::open(std::fs::File::open(path).expect("recording")).expect("header");
     let mut f = Frame::empty();
     let mut frames = Vec::new();
     while r.next_frame(&mut f).expect("frame") {

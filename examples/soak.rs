@@ -46,7 +46,11 @@ fn main() -> ExitCode {
         }
     };
     println!("cpu: {}", cpu());
-    if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+    if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }
 
 fn config() -> Config {
@@ -57,7 +61,10 @@ fn config() -> Config {
 fn predictor(cfg: &Config) -> Box<dyn Predictor + Send> {
     let m = ModelFile::load(Path::new("models/cxa-int8.egm")).expect("models/cxa-int8.egm");
     let e = Engine::new(&m, Precision::Int8, kernels::detect()).expect("engine");
-    Box::new(Fallback::new(Box::new(e), Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0)))
+    Box::new(Fallback::new(
+        Box::new(e),
+        Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0),
+    ))
 }
 
 /// Hashes what is written (the cue log), keeping nothing.
@@ -109,7 +116,11 @@ fn sampled<T>(f: impl FnOnce() -> T) -> (T, Vec<u64>) {
 /// Peak RSS over the first tenth of the samples and over the whole run, kB.
 fn peaks(samples: &[u64]) -> (u64, u64) {
     let warm = (samples.len() / 10).max(1);
-    let early = samples[..warm.min(samples.len())].iter().copied().max().unwrap_or(0);
+    let early = samples[..warm.min(samples.len())]
+        .iter()
+        .copied()
+        .max()
+        .unwrap_or(0);
     (early, samples.iter().copied().max().unwrap_or(0))
 }
 
@@ -120,9 +131,18 @@ fn replay(minutes: f32) -> bool {
     for run in 1..=2 {
         let start = Instant::now();
         let ((report, sink), samples) = sampled(|| {
-            let reader = RecordingReader::open(common::WalkReader::new(minutes * 60.0, FPS)).expect("walk");
+            let reader =
+                RecordingReader::open(common::WalkReader::new(minutes * 60.0, FPS)).expect("walk");
             let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
-            runtime::run(reader, "soak walk".into(), &cfg, predictor(&cfg), JsonLines::new(Digest::default()), clock, Mode::Replay)
+            runtime::run(
+                reader,
+                "soak walk".into(),
+                &cfg,
+                predictor(&cfg),
+                JsonLines::new(Digest::default()),
+                clock,
+                Mode::Replay,
+            )
         });
         let secs = start.elapsed().as_secs_f64();
         let d = sink.into_inner();
@@ -142,7 +162,10 @@ fn replay(minutes: f32) -> bool {
         digests.push((d.bytes, d.crc.finalize()));
     }
     let same = digests[0] == digests[1];
-    println!("replay: the two runs' cues are {}", if same { "byte-identical" } else { "DIFFERENT" });
+    println!(
+        "replay: the two runs' cues are {}",
+        if same { "byte-identical" } else { "DIFFERENT" }
+    );
     ok && same
 }
 
@@ -157,12 +180,19 @@ fn live(minutes: f32, restarts: u32) -> bool {
     let sent_f = sent.clone();
     let feeder = std::thread::spawn(move || {
         // Segment boundaries: the feeder dies at each and comes back 1 s later.
-        let cuts: Vec<u64> = (1..=u64::from(restarts)).map(|i| i * n / (u64::from(restarts) + 1)).chain([n]).collect();
+        let cuts: Vec<u64> = (1..=u64::from(restarts))
+            .map(|i| i * n / (u64::from(restarts) + 1))
+            .chain([n])
+            .collect();
         let start = Instant::now();
         let mut k = 0;
         for &end in &cuts {
-            let Ok((conn, _)) = listener.accept() else { return };
-            let Ok(mut w) = RecordingWriter::new(conn, &common::header("soak: live feeder")) else { return };
+            let Ok((conn, _)) = listener.accept() else {
+                return;
+            };
+            let Ok(mut w) = RecordingWriter::new(conn, &common::header("soak: live feeder")) else {
+                return;
+            };
             while k < end {
                 let f = common::long_walk_frame(k, FPS);
                 // Camera rate on the wall clock (the walk's clock keeps running while down).
@@ -179,7 +209,10 @@ fn live(minutes: f32, restarts: u32) -> bool {
             drop(w);
             // Killed; restarted a second later (frames of that second are never sent).
             std::thread::sleep(Duration::from_secs(1));
-            while k < n && common::long_walk_frame(k, FPS).t_us - 5_000_000 < start.elapsed().as_micros() as u64 {
+            while k < n
+                && common::long_walk_frame(k, FPS).t_us - 5_000_000
+                    < start.elapsed().as_micros() as u64
+            {
                 k += 1;
             }
         }
@@ -195,7 +228,16 @@ fn live(minutes: f32, restarts: u32) -> bool {
     let start = Instant::now();
     let ((report, sink), samples) = sampled(|| {
         let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
-        runtime::run_with(reader, hooks, "soak socket".into(), &cfg, predictor(&cfg), JsonLines::new(Vec::new()), clock, Mode::Live)
+        runtime::run_with(
+            reader,
+            hooks,
+            "soak socket".into(),
+            &cfg,
+            predictor(&cfg),
+            JsonLines::new(Vec::new()),
+            clock,
+            Mode::Live,
+        )
     });
     let _ = feeder.join();
     let secs = start.elapsed().as_secs_f64();
@@ -219,7 +261,11 @@ fn live(minutes: f32, restarts: u32) -> bool {
     );
     let _ = std::fs::remove_dir_all(&dir);
     // Each restart is a disconnect, and so is the feeder's end.
-    i.disconnects == restarts + 1 && fails as u32 > restarts && growth < 1.0 && p.deadline_misses == 0 && resumed_ok(&log, restarts)
+    i.disconnects == restarts + 1
+        && fails as u32 > restarts
+        && growth < 1.0
+        && p.deadline_misses == 0
+        && resumed_ok(&log, restarts)
 }
 
 /// Guidance came back after each restart: a FAIL followed by a directional cue, once per restart.
@@ -229,7 +275,11 @@ fn resumed_ok(log: &str, restarts: u32) -> bool {
     for l in log.lines() {
         if l.contains("\"FAIL\"") {
             seen_fail = true;
-        } else if seen_fail && ["\"ON\"", "\"BEAR\"", "\"TURN\"", "\"BACK\""].iter().any(|s| l.contains(s)) {
+        } else if seen_fail
+            && ["\"ON\"", "\"BEAR\"", "\"TURN\"", "\"BACK\""]
+                .iter()
+                .any(|s| l.contains(s))
+        {
             after_fail += 1;
             seen_fail = false;
         }
@@ -240,6 +290,10 @@ fn resumed_ok(log: &str, restarts: u32) -> bool {
 fn cpu() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown".into())
 }

@@ -72,18 +72,41 @@ fn a_bad_model_is_set_aside_for_constant_velocity_and_a_good_one_taken_back() {
         chosen.push((k, source));
     }
     let at = |k: u64| chosen.iter().find(|c| c.0 == k).unwrap().1;
-    assert_eq!(at(12), Source::Model, "no switch before the first errors are known");
-    assert_eq!(at(65), Source::ConstantVelocity, "the standing-still model was kept");
+    assert_eq!(
+        at(12),
+        Source::Model,
+        "no switch before the first errors are known"
+    );
+    assert_eq!(
+        at(65),
+        Source::ConstantVelocity,
+        "the standing-still model was kept"
+    );
     assert_eq!(at(125), Source::Model, "the exact model was not taken back");
     assert_eq!(a.switches, 2, "{chosen:?}");
     // The first switch came within a few seconds of the errors being known.
-    let first_cv = chosen.iter().find(|c| c.1 == Source::ConstantVelocity).unwrap().0;
-    assert!(first_cv <= 20, "switched to constant velocity only at tick {first_cv}");
+    let first_cv = chosen
+        .iter()
+        .find(|c| c.1 == Source::ConstantVelocity)
+        .unwrap()
+        .0;
+    assert!(
+        first_cv <= 20,
+        "switched to constant velocity only at tick {first_cv}"
+    );
     // Taken back within 12 s of predicting well: 3.5 s until the standing-still
     // paths made before it are all scored, then the clipped difference
     // (0.3 m/s at most) decays with tau_s = 4 s below to_model_mps.
-    let back = chosen.iter().filter(|c| c.0 >= 70).find(|c| c.1 == Source::Model).unwrap().0;
-    assert!(back <= 70 + 24, "took the good model back only at tick {back}");
+    let back = chosen
+        .iter()
+        .filter(|c| c.0 >= 70)
+        .find(|c| c.1 == Source::Model)
+        .unwrap()
+        .0;
+    assert!(
+        back <= 70 + 24,
+        "took the good model back only at tick {back}"
+    );
     // The used path is scored as what was used.
     assert!(a.score.n > 100);
     assert!(a.score.ade_m[USED] < a.score.ade_m[MODEL]);
@@ -104,7 +127,8 @@ impl Predictor for StandStill {
 /// A straight walk along z at 1 m/s, 15 Hz, 12 s.
 fn straight_walk() -> Vec<u8> {
     let cam = Camera::default();
-    let mut w = RecordingWriter::new(Vec::new(), &scripted::header(Script::Corridor, &cam)).unwrap();
+    let mut w =
+        RecordingWriter::new(Vec::new(), &scripted::header(Script::Corridor, &cam)).unwrap();
     for k in 0..180u64 {
         let t_us = 1_000_000 + k * 1_000_000 / 15;
         let f = Frame::bare(
@@ -124,10 +148,19 @@ fn straight_walk() -> Vec<u8> {
 fn the_score_of_a_scripted_walk_equals_the_hand_computed_error() {
     let mut cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
     cfg.arbiter.enabled = false;
-    let predictor = Fallback::new(Box::new(StandStill), Duration::from_secs(1)).with_arbiter(&cfg.arbiter);
+    let predictor =
+        Fallback::new(Box::new(StandStill), Duration::from_secs(1)).with_arbiter(&cfg.arbiter);
     let reader = RecordingReader::open(Cursor::new(straight_walk())).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
-    let (report, _) = runtime::run(reader, "walk".into(), &cfg, Box::new(predictor), JsonLines::new(Vec::new()), clock, Mode::Replay);
+    let (report, _) = runtime::run(
+        reader,
+        "walk".into(),
+        &cfg,
+        Box::new(predictor),
+        JsonLines::new(Vec::new()),
+        clock,
+        Mode::Replay,
+    );
     let s = report.score.expect("a score");
     // Ticks at 2 Hz over 12 s, the first after 1.5 s of history, the last
     // scored 3.5 s before the end.
@@ -146,14 +179,31 @@ fn the_score_of_a_scripted_walk_equals_the_hand_computed_error() {
 #[test]
 fn with_arbitration_the_walk_is_guided_by_constant_velocity() {
     let cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
-    let predictor = Fallback::new(Box::new(StandStill), Duration::from_secs(1)).with_arbiter(&cfg.arbiter);
+    let predictor =
+        Fallback::new(Box::new(StandStill), Duration::from_secs(1)).with_arbiter(&cfg.arbiter);
     let reader = RecordingReader::open(Cursor::new(straight_walk())).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
-    let (report, sink) = runtime::run(reader, "walk".into(), &cfg, Box::new(predictor), JsonLines::new(Vec::new()), clock, Mode::Replay);
+    let (report, sink) = runtime::run(
+        reader,
+        "walk".into(),
+        &cfg,
+        Box::new(predictor),
+        JsonLines::new(Vec::new()),
+        clock,
+        Mode::Replay,
+    );
     let s = report.score.unwrap();
     assert!(s.ade_m[USED] < 0.5 * s.ade_m[MODEL], "{s}");
-    assert!(report.predictor_summary.contains("1 switches"), "{}", report.predictor_summary);
+    assert!(
+        report.predictor_summary.contains("1 switches"),
+        "{}",
+        report.predictor_summary
+    );
     // The cue log names the predictor behind each direction.
     let log = String::from_utf8(sink.into_inner()).unwrap();
-    assert!(log.lines().any(|l| l.contains("\"by\":\"constant-velocity\"")), "{log}");
+    assert!(
+        log.lines()
+            .any(|l| l.contains("\"by\":\"constant-velocity\"")),
+        "{log}"
+    );
 }

@@ -7,8 +7,8 @@
 use std::path::Path;
 
 use egonav::config::Config;
-use egonav::frame::codec::RecordingReader;
 use egonav::frame::Frame;
+use egonav::frame::codec::RecordingReader;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::faults::{TABLE, outcome};
 
@@ -17,7 +17,12 @@ fn every_fault_class_on_every_shipped_recording() {
     let cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
     let fail_after = f64::from(cfg.cues.fail_after_s);
     let mut checked = 0;
-    for name in ["corridor.egr", "turn.egr", "crowd-plaza.egr", "crowd-mall-corridor.egr"] {
+    for name in [
+        "corridor.egr",
+        "turn.egr",
+        "crowd-plaza.egr",
+        "crowd-mall-corridor.egr",
+    ] {
         let path = Path::new("sim-inputs").join(name);
         let mut r = RecordingReader::open(std::fs::File::open(&path).unwrap()).unwrap();
         let mut f = Frame::empty();
@@ -26,9 +31,20 @@ fn every_fault_class_on_every_shipped_recording() {
             frames.push(f.clone());
         }
         for (spec, must_fail) in TABLE {
-            let o = outcome(name, r.header(), &frames, spec, &cfg, Box::new(ConstantVelocity)).unwrap();
+            let o = outcome(
+                name,
+                r.header(),
+                &frames,
+                spec,
+                &cfg,
+                Box::new(ConstantVelocity),
+            )
+            .unwrap();
             let what = format!("{spec} on {name}: {o:?}");
-            assert_eq!(o.stale_directional_s, 0.0, "a direction on stale input: {what}");
+            assert_eq!(
+                o.stale_directional_s, 0.0,
+                "a direction on stale input: {what}"
+            );
             match must_fail {
                 Some(true) => {
                     let after = o.fail_after_s.unwrap_or_else(|| panic!("no FAIL: {what}"));

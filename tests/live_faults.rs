@@ -38,8 +38,23 @@ fn events(log: &[u8]) -> Vec<Ev> {
     String::from_utf8_lossy(log)
         .lines()
         .map(|l| {
-            let t: f64 = l.split("\"t\":").nth(1).unwrap().split(',').next().unwrap().parse().unwrap();
-            let state = l.split("\"state\":\"").nth(1).unwrap().split('"').next().unwrap().to_string();
+            let t: f64 = l
+                .split("\"t\":")
+                .nth(1)
+                .unwrap()
+                .split(',')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap();
+            let state = l
+                .split("\"state\":\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap()
+                .to_string();
             Ev {
                 t_us: (t * 1e6).round() as u64,
                 state,
@@ -58,7 +73,8 @@ fn corridor() -> Vec<Frame> {
 
 fn encode(frames: &[Frame]) -> Vec<u8> {
     let cam = Camera::default();
-    let mut w = RecordingWriter::new(Vec::new(), &scripted::header(Script::Corridor, &cam)).unwrap();
+    let mut w =
+        RecordingWriter::new(Vec::new(), &scripted::header(Script::Corridor, &cam)).unwrap();
     for f in frames {
         w.write_frame(f).unwrap();
     }
@@ -119,9 +135,14 @@ fn rejected_stream_raises_fail_on_time(hz: u64) {
     );
     feeder.join().unwrap();
     let evs = events(&sink.into_inner());
-    assert!(report.ingest.rejected as u64 >= hz, "{} rejected", report.ingest.rejected);
     assert!(
-        evs.iter().any(|e| directional(&e.state) && e.t_us <= last_good),
+        report.ingest.rejected >= hz,
+        "{} rejected",
+        report.ingest.rejected
+    );
+    assert!(
+        evs.iter()
+            .any(|e| directional(&e.state) && e.t_us <= last_good),
         "guidance never started: {evs:?}"
     );
     let fail = evs
@@ -161,7 +182,10 @@ fn rejected_frames_at_120_hz_raise_fail_one_second_after_the_last_accepted_frame
 fn rejected_frames_move_the_recorded_clock_in_replay() {
     let mut frames = corridor();
     // 2 s of NaN positions from 6 s on.
-    for f in frames.iter_mut().filter(|f| (6_000_000..8_000_000).contains(&f.t_us)) {
+    for f in frames
+        .iter_mut()
+        .filter(|f| (6_000_000..8_000_000).contains(&f.t_us))
+    {
         f.pose.position[2] = f32::NAN;
     }
     let (report, evs) = replay(&frames);
@@ -172,7 +196,8 @@ fn rejected_frames_move_the_recorded_clock_in_replay() {
         .unwrap_or_else(|| panic!("no FAIL during 2 s of rejected frames: {evs:?}"));
     assert!(fail.t_us <= 7_000_000, "FAIL at {} µs", fail.t_us);
     assert!(
-        evs.iter().any(|e| directional(&e.state) && e.t_us > 8_000_000),
+        evs.iter()
+            .any(|e| directional(&e.state) && e.t_us > 8_000_000),
         "guidance did not resume: {evs:?}"
     );
 }
@@ -190,11 +215,19 @@ fn a_camera_clock_reset_fails_then_resumes_on_the_new_timeline() {
     assert_eq!(report.ingest.clock_resets, 1, "{report}");
     // The frames before the reset is confirmed are rejected, no more.
     assert_eq!(report.ingest.rejected, 2, "{report}");
-    assert!(evs.iter().any(|e| directional(&e.state) && e.t_us < 8_000_000), "{evs:?}");
-    let fail = evs.iter().find(|e| e.t_us >= 8_000_000).expect("an event after the reset");
+    assert!(
+        evs.iter()
+            .any(|e| directional(&e.state) && e.t_us < 8_000_000),
+        "{evs:?}"
+    );
+    let fail = evs
+        .iter()
+        .find(|e| e.t_us >= 8_000_000)
+        .expect("an event after the reset");
     assert_eq!(fail.state, "FAIL", "{evs:?}");
     assert!(
-        evs.iter().any(|e| directional(&e.state) && e.t_us > fail.t_us),
+        evs.iter()
+            .any(|e| directional(&e.state) && e.t_us > fail.t_us),
         "guidance did not resume after the reset: {evs:?}"
     );
     // Time never runs backwards in the log.
@@ -219,16 +252,20 @@ fn one_absurd_timestamp_is_rejected_without_becoming_the_reference() {
 struct Full;
 impl Write for Full {
     fn write(&mut self, _: &[u8]) -> io::Result<usize> {
-        Err(io::Error::new(io::ErrorKind::StorageFull, "no space left on device"))
+        Err(io::Error::new(
+            io::ErrorKind::StorageFull,
+            "no space left on device",
+        ))
     }
     fn flush(&mut self) -> io::Result<()> {
         Ok(())
     }
 }
 
-/// Motor levels as they were set.
+/// Motor levels as they were set: (time, levels).
+type Levels = Vec<(u64, Vec<f32>)>;
 #[derive(Clone, Default)]
-struct Motors(Arc<Mutex<Vec<(u64, Vec<f32>)>>>);
+struct Motors(Arc<Mutex<Levels>>);
 impl MotorOut for Motors {
     fn set(&mut self, t_us: u64, levels: &[f32]) -> io::Result<()> {
         self.0.lock().unwrap().push((t_us, levels.to_vec()));
@@ -242,11 +279,25 @@ fn a_failing_cue_log_silences_no_other_output() {
     let motors = Motors::default();
     let outs = Outputs::new()
         .with_events(JsonLines::new(Full))
-        .with_haptic(HapticRenderer::new(cfg.output.haptic.as_ref().unwrap()), motors.clone());
+        .with_haptic(
+            HapticRenderer::new(cfg.output.haptic.as_ref().unwrap()),
+            motors.clone(),
+        );
     let reader = RecordingReader::open(Cursor::new(encode(&corridor()))).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
-    let (report, outs) = runtime::run(reader, "mem".into(), &cfg, Box::new(ConstantVelocity), outs, clock, Mode::Replay);
-    let err = report.sink_error.as_ref().expect("the failed log is reported");
+    let (report, outs) = runtime::run(
+        reader,
+        "mem".into(),
+        &cfg,
+        Box::new(ConstantVelocity),
+        outs,
+        clock,
+        Mode::Replay,
+    );
+    let err = report
+        .sink_error
+        .as_ref()
+        .expect("the failed log is reported");
     assert!(err.to_string().contains("cue log"), "{err}");
     let summary = outs.summary();
     assert_eq!(summary.failed.len(), 1, "{:?}", summary.failed);
@@ -263,13 +314,15 @@ fn a_closed_socket_raises_fail_and_the_run_reconnects() {
     let sock = dir.path().join("camera.sock");
     let listener = UnixListener::bind(&sock).unwrap();
     let frames = corridor();
-    let (first, second): (Vec<Frame>, Vec<Frame>) = frames.into_iter().partition(|f| f.t_us < 6_000_000);
+    let (first, second): (Vec<Frame>, Vec<Frame>) =
+        frames.into_iter().partition(|f| f.t_us < 6_000_000);
     let first_end = first.last().unwrap().t_us;
     let feeder = std::thread::spawn(move || {
         let cam = Camera::default();
         for (part, pause) in [(first, 600), (second, 0)] {
             let (conn, _) = listener.accept().unwrap();
-            let mut w = RecordingWriter::new(conn, &scripted::header(Script::Corridor, &cam)).unwrap();
+            let mut w =
+                RecordingWriter::new(conn, &scripted::header(Script::Corridor, &cam)).unwrap();
             for f in &part {
                 w.write_frame(f).unwrap();
                 w.flush().unwrap();
@@ -309,9 +362,14 @@ fn a_closed_socket_raises_fail_and_the_run_reconnects() {
         .iter()
         .find(|e| e.state == "FAIL" && e.t_us > first_end - 500_000)
         .unwrap_or_else(|| panic!("no FAIL after the socket closed: {evs:?}"));
-    assert!(fail.t_us <= first_end + 1_000_000, "FAIL at {} µs", fail.t_us);
     assert!(
-        evs.iter().any(|e| directional(&e.state) && e.t_us > fail.t_us),
+        fail.t_us <= first_end + 1_000_000,
+        "FAIL at {} µs",
+        fail.t_us
+    );
+    assert!(
+        evs.iter()
+            .any(|e| directional(&e.state) && e.t_us > fail.t_us),
         "guidance did not resume after reconnecting: {evs:?}"
     );
     assert!(report.predict.frames > 200, "{report}");
@@ -332,14 +390,29 @@ fn a_socket_that_refuses_at_start_is_retried_until_the_camera_comes() {
     let cfg = dir.path().join("cfg.toml");
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
-        .replace("path = \"models/cxa-int8.egm\"", &format!("path = \"{}/models/cxa-int8.egm\"", env!("CARGO_MANIFEST_DIR")))
-        .replace("quaternion_tolerance = 0.01", "quaternion_tolerance = 0.01\nreconnect_give_up_s = 0.5");
+        .replace(
+            "path = \"models/cxa-int8.egm\"",
+            &format!(
+                "path = \"{}/models/cxa-int8.egm\"",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+        )
+        .replace(
+            "quaternion_tolerance = 0.01",
+            "quaternion_tolerance = 0.01\nreconnect_give_up_s = 0.5",
+        );
     std::fs::write(&cfg, text).unwrap();
-    let child = egonav(&["run", "--input", sock.to_str().unwrap(), "--config", cfg.to_str().unwrap()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = egonav(&[
+        "run",
+        "--input",
+        sock.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
     std::thread::sleep(Duration::from_millis(400));
     std::fs::remove_file(&sock).unwrap();
     let listener = UnixListener::bind(&sock).unwrap();
@@ -359,7 +432,10 @@ fn a_socket_that_refuses_at_start_is_retried_until_the_camera_comes() {
     assert!(err.contains("source lost 1 time"), "{err}");
     assert!(err.contains("did not come back"), "{err}");
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(events(&out.stdout).iter().any(|e| directional(&e.state)), "{err}");
+    assert!(
+        events(&out.stdout).iter().any(|e| directional(&e.state)),
+        "{err}"
+    );
 }
 
 #[test]
@@ -368,16 +444,28 @@ fn quantize_refuses_to_overwrite_its_input_and_writes_whole_files() {
     let m = dir.path().join("m.egm");
     std::fs::copy("models/cxa-f32.egm", &m).unwrap();
     let before = std::fs::read(&m).unwrap();
-    let o = egonav(&["quantize", m.to_str().unwrap(), m.to_str().unwrap()]).output().unwrap();
+    let o = egonav(&["quantize", m.to_str().unwrap(), m.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("must not be the input"));
     assert_eq!(std::fs::read(&m).unwrap(), before, "the input changed");
     // An output that cannot be written leaves no partial file behind.
     let blocked = dir.path().join("out.egm");
     std::fs::create_dir(&blocked).unwrap();
-    let o = egonav(&["quantize", m.to_str().unwrap(), blocked.to_str().unwrap()]).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
-    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let o = egonav(&["quantize", m.to_str().unwrap(), blocked.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(left.len(), 2, "temporary files left: {left:?}");
 }
 
@@ -396,17 +484,27 @@ fn atomic_write_keeps_the_old_file_when_the_new_one_cannot_be_written() {
 fn model_paths_that_are_not_regular_files_are_refused_at_once() {
     let dir = tempfile::tempdir().unwrap();
     let fifo = dir.path().join("model.fifo");
-    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
     let (tx, rx) = std::sync::mpsc::channel();
     for p in [fifo.clone(), "/dev/zero".into()] {
         let tx = tx.clone();
         std::thread::spawn(move || {
-            let r = egonav::model::ModelFile::load(&p).map(|_| ()).map_err(|e| e.to_string());
+            let r = egonav::model::ModelFile::load(&p)
+                .map(|_| ())
+                .map_err(|e| e.to_string());
             tx.send((p, r)).unwrap();
         });
     }
     for _ in 0..2 {
-        let (p, r) = rx.recv_timeout(Duration::from_secs(10)).expect("a model load hung");
+        let (p, r) = rx
+            .recv_timeout(Duration::from_secs(10))
+            .expect("a model load hung");
         let e = r.expect_err("loaded a model from a non-file");
         assert!(e.contains("not a regular file"), "{}: {e}", p.display());
     }
@@ -416,7 +514,13 @@ fn config_with(dir: &Path, extra: &str) -> std::path::PathBuf {
     let cfg = dir.join("cfg.toml");
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
-        .replace("path = \"models/cxa-int8.egm\"", &format!("path = \"{}/models/cxa-int8.egm\"", env!("CARGO_MANIFEST_DIR")))
+        .replace(
+            "path = \"models/cxa-int8.egm\"",
+            &format!(
+                "path = \"{}/models/cxa-int8.egm\"",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+        )
         + extra;
     std::fs::write(&cfg, text).unwrap();
     cfg
@@ -425,10 +529,13 @@ fn config_with(dir: &Path, extra: &str) -> std::path::PathBuf {
 #[test]
 fn a_missing_tts_or_player_is_one_warning_and_the_other_outputs_run() {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(config_with(dir.path(), "")).unwrap().replace(
-        "[output.speech]\n",
-        "[output.speech]\ncommand = \"no-such-tts-egonav\"\n",
-    ) + "\n[output.audio]\nsample_rate = 16000\nvolume = 0.7\nplayer = [\"no-such-player-egonav\", \"-q\"]\n";
+    let text = std::fs::read_to_string(config_with(dir.path(), ""))
+        .unwrap()
+        .replace(
+            "[output.speech]\n",
+            "[output.speech]\ncommand = \"no-such-tts-egonav\"\n",
+        )
+        + "\n[output.audio]\nsample_rate = 16000\nvolume = 0.7\nplayer = [\"no-such-player-egonav\", \"-q\"]\n";
     let cfg = dir.path().join("missing.toml");
     std::fs::write(&cfg, text).unwrap();
     let mut child = egonav(&["run", "--input", "-", "--config", cfg.to_str().unwrap()])
@@ -439,7 +546,11 @@ fn a_missing_tts_or_player_is_one_warning_and_the_other_outputs_run() {
         .unwrap();
     // Paced, so the newest-wins policy keeps the frames.
     let cam = Camera::default();
-    let mut w = RecordingWriter::new(child.stdin.take().unwrap(), &scripted::header(Script::Corridor, &cam)).unwrap();
+    let mut w = RecordingWriter::new(
+        child.stdin.take().unwrap(),
+        &scripted::header(Script::Corridor, &cam),
+    )
+    .unwrap();
     for f in &corridor() {
         w.write_frame(f).unwrap();
         w.flush().unwrap();
@@ -449,14 +560,29 @@ fn a_missing_tts_or_player_is_one_warning_and_the_other_outputs_run() {
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    let warn: Vec<_> = err.lines().filter(|l| l.contains("not found; running without")).collect();
+    let warn: Vec<_> = err
+        .lines()
+        .filter(|l| l.contains("not found; running without"))
+        .collect();
     assert_eq!(warn.len(), 2, "{err}");
-    assert!(warn.iter().any(|l| l.contains("no-such-tts-egonav")), "{err}");
-    assert!(warn.iter().any(|l| l.contains("no-such-player-egonav")), "{err}");
+    assert!(
+        warn.iter().any(|l| l.contains("no-such-tts-egonav")),
+        "{err}"
+    );
+    assert!(
+        warn.iter().any(|l| l.contains("no-such-player-egonav")),
+        "{err}"
+    );
     assert!(err.contains("output off: speech"), "{err}");
     assert!(err.contains("output off: audio"), "{err}");
-    assert!(!err.contains(" phrases):"), "phrases listed as spoken: {err}");
-    assert!(events(&out.stdout).iter().any(|e| directional(&e.state)), "{err}");
+    assert!(
+        !err.contains(" phrases):"),
+        "phrases listed as spoken: {err}"
+    );
+    assert!(
+        events(&out.stdout).iter().any(|e| directional(&e.state)),
+        "{err}"
+    );
 }
 
 #[test]
@@ -485,7 +611,9 @@ fn a_stalled_predict_stage_is_caught_by_the_watchdog_and_turned_into_fail() {
     let seen = stalls.clone();
     let hooks = runtime::Hooks {
         reopen: None,
-        on_stall: Some(Box::new(move |stage, busy| seen.lock().unwrap().push((stage, busy)))),
+        on_stall: Some(Box::new(move |stage, busy| {
+            seen.lock().unwrap().push((stage, busy))
+        })),
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(
@@ -511,8 +639,13 @@ fn a_stalled_predict_stage_is_caught_by_the_watchdog_and_turned_into_fail() {
     assert!(fail.t_us < t0 + 4_700_000, "FAIL at {} µs", fail.t_us - t0);
     // Held for fail_recover_s (1 s) of good input, then guidance resumes.
     assert!(
-        !evs.iter().any(|e| directional(&e.state) && e.t_us > fail.t_us && e.t_us < fail.t_us + 1_000_000),
+        !evs.iter()
+            .any(|e| directional(&e.state) && e.t_us > fail.t_us && e.t_us < fail.t_us + 1_000_000),
         "{evs:?}"
     );
-    assert!(evs.iter().any(|e| directional(&e.state) && e.t_us > fail.t_us), "{evs:?}");
+    assert!(
+        evs.iter()
+            .any(|e| directional(&e.state) && e.t_us > fail.t_us),
+        "{evs:?}"
+    );
 }

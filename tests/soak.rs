@@ -73,7 +73,10 @@ fn a_live_feeder_killed_and_restarted_twice_is_followed_each_time() {
             drop(w);
             std::thread::sleep(Duration::from_millis(800));
             // The frames of the time down are never sent.
-            while k < n && common::long_walk_frame(k, fps).t_us - 5_000_000 < start.elapsed().as_micros() as u64 {
+            while k < n
+                && common::long_walk_frame(k, fps).t_us - 5_000_000
+                    < start.elapsed().as_micros() as u64
+            {
                 k += 1;
             }
         }
@@ -102,7 +105,17 @@ fn a_live_feeder_killed_and_restarted_twice_is_followed_each_time() {
     assert_eq!(report.ingest.disconnects, 3, "{report}");
     assert!(report.ingest.gave_up);
     // FAIL, then guidance, after each of the two restarts.
-    let states: Vec<&str> = log.lines().map(|l| l.split("\"state\":\"").nth(1).unwrap().split('"').next().unwrap()).collect();
+    let states: Vec<&str> = log
+        .lines()
+        .map(|l| {
+            l.split("\"state\":\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap()
+        })
+        .collect();
     let mut back = 0;
     let mut failed = false;
     for s in &states {

@@ -11,16 +11,16 @@ use std::time::Duration;
 use clap::{Parser, Subcommand};
 
 use egonav::config::{AudioConfig, Config};
+use egonav::frame::Frame;
 use egonav::frame::codec::RecordingReader;
 use egonav::frame::validate::Validator;
-use egonav::frame::Frame;
 use egonav::model::{ModelFile, Tensor};
 use egonav::plot::PlotRecorder;
 use egonav::predict::Predictor;
-use egonav::render::MotorOut;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
+use egonav::render::MotorOut;
 use egonav::render::speech::Limits;
 use egonav::render::{AudioRenderer, HapticRenderer, Speaker};
 use egonav::runtime::faults::Faults;
@@ -28,11 +28,11 @@ use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
 #[cfg(feature = "alsa")]
 use egonav::sink::alsa::AlsaSink;
 use egonav::sink::log::SpeechLog;
+use egonav::sink::outputs::Channel;
 use egonav::sink::player::PipePlayer;
 use egonav::sink::pwm::SysfsPwm;
 use egonav::sink::speech::SpeechCommand;
 use egonav::sink::wav::WavWriter;
-use egonav::sink::outputs::Channel;
 use egonav::sink::{CueSink, JsonLines, Outputs, find_program};
 
 #[derive(Parser)]
@@ -309,7 +309,10 @@ fn go(
     };
     // The plot is written at the end: a folder that is not there is said now.
     if let Some(p) = extras.plot {
-        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         if !dir.is_dir() {
             return fail(2, &format!("{}: no folder {}", p.display(), dir.display()));
         }
@@ -327,7 +330,15 @@ fn go(
     };
     let reader = if reopen.is_some() {
         let clock = MonotonicClock::default();
-        match runtime::connect(reopen.as_mut(), &cfg.input, None, false, &clock, name, &mut notes) {
+        match runtime::connect(
+            reopen.as_mut(),
+            &cfg.input,
+            None,
+            false,
+            &clock,
+            name,
+            &mut notes,
+        ) {
             Some(r) => r,
             None => return fail(2, &format!("{name}: no connection; gave up")),
         }
@@ -383,7 +394,9 @@ fn go(
     // The watchdog's own handle on the motors: a stuck predict thread cannot
     // stop a direction it left on, this thread can.
     let mut motors = match &cfg.output.haptic {
-        Some(h) if mode == Mode::Live && cfg.user.haptic => h.pwm.as_ref().and_then(|p| SysfsPwm::open(p).ok()),
+        Some(h) if mode == Mode::Live && cfg.user.haptic => {
+            h.pwm.as_ref().and_then(|p| SysfsPwm::open(p).ok())
+        }
         _ => None,
     };
     let mut said = 0u32;
@@ -396,7 +409,11 @@ fn go(
             eprintln!(
                 "egonav: watchdog: the {stage} stage was busy {:.0} ms, past the frame budget; motors off, cues to FAIL{}",
                 busy.as_secs_f64() * 1e3,
-                if said == 3 { " (further stalls are counted in the summary)" } else { "" }
+                if said == 3 {
+                    " (further stalls are counted in the summary)"
+                } else {
+                    ""
+                }
             );
         }
     });
@@ -427,10 +444,10 @@ fn go(
             Some(_) => {}
             None => eprintln!("score: no model in use, nothing to compare with constant velocity"),
         }
-        if let (Some(path), Some(s)) = (extras.score_json, &report.score) {
-            if let Err(e) = egonav::file::write_atomic(path, score_json(name, s).as_bytes()) {
-                return fail(1, &format!("{}: cannot write: {e}", path.display()));
-            }
+        if let (Some(path), Some(s)) = (extras.score_json, &report.score)
+            && let Err(e) = egonav::file::write_atomic(path, score_json(name, s).as_bytes())
+        {
+            return fail(1, &format!("{}: cannot write: {e}", path.display()));
         }
     }
     if let (Some(path), Some(plot)) = (extras.plot, plot) {
@@ -446,7 +463,10 @@ fn go(
     if report.damage.is_some() {
         ExitCode::from(3)
     } else if report.ingest.gave_up {
-        fail(2, &format!("{name}: the source was lost and did not come back"))
+        fail(
+            2,
+            &format!("{name}: the source was lost and did not come back"),
+        )
     } else if report.sink_error.is_some() {
         ExitCode::from(1)
     } else {
@@ -458,7 +478,10 @@ fn go(
 fn score_json(name: &str, s: &egonav::predict::arbiter::Score) -> String {
     use egonav::predict::arbiter::{CV, MODEL, USED};
     let row = |r: usize| {
-        let v = |sums: &[f64; 3]| s.mean(sums, r).map_or("null".to_string(), |m| format!("{m:.6}"));
+        let v = |sums: &[f64; 3]| {
+            s.mean(sums, r)
+                .map_or("null".to_string(), |m| format!("{m:.6}"))
+        };
         format!(
             "{{\"ade_m\":{},\"fde_m\":{},\"final_heading_deg\":{}}}",
             v(&s.ade_m),
@@ -533,7 +556,10 @@ fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Se
                 model.provenance
             );
             let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
-            (Box::new(Fallback::new(Box::new(e), budget).with_arbiter(&cfg.arbiter)), note)
+            (
+                Box::new(Fallback::new(Box::new(e), budget).with_arbiter(&cfg.arbiter)),
+                note,
+            )
         }
         Err(e) => cv(format!("model {}: {e}", path.display())),
     }
@@ -543,7 +569,10 @@ fn quantize(input: &Path, output: &Path) -> ExitCode {
     if input == output || egonav::file::same_file(input, output) {
         return fail(
             2,
-            &format!("{}: the output must not be the input (it is written whole, then renamed)", output.display()),
+            &format!(
+                "{}: the output must not be the input (it is written whole, then renamed)",
+                output.display()
+            ),
         );
     }
     let m = match ModelFile::load(input) {

@@ -52,8 +52,18 @@ impl InputConfig {
         crate::config::in_range("max_speed_mps", self.max_speed_mps, 0.5, 50.0)?;
         crate::config::in_range("quaternion_tolerance", self.quaternion_tolerance, 1e-6, 0.5)?;
         crate::config::in_range("reconnect_ms", self.reconnect_ms, 10, 10_000)?;
-        crate::config::in_range("reconnect_max_ms", self.reconnect_max_ms, self.reconnect_ms, 60_000)?;
-        crate::config::in_range("reconnect_give_up_s", self.reconnect_give_up_s, 0.0, 86_400.0)?;
+        crate::config::in_range(
+            "reconnect_max_ms",
+            self.reconnect_max_ms,
+            self.reconnect_ms,
+            60_000,
+        )?;
+        crate::config::in_range(
+            "reconnect_give_up_s",
+            self.reconnect_give_up_s,
+            0.0,
+            86_400.0,
+        )?;
         Ok(())
     }
 }
@@ -273,7 +283,9 @@ impl FrameError {
     pub fn is_time(&self) -> bool {
         matches!(
             self.kind,
-            ErrorKind::TimeBackwards { .. } | ErrorKind::TimeRepeated | ErrorKind::TimeFarAhead { .. }
+            ErrorKind::TimeBackwards { .. }
+                | ErrorKind::TimeRepeated
+                | ErrorKind::TimeFarAhead { .. }
         )
     }
 }
@@ -368,7 +380,9 @@ impl Validator {
                 }
                 Some(kind) => {
                     let run = match self.candidate {
-                        Some((first, last, n)) if t > last && t - last <= max_gap => (first, t, n + 1),
+                        Some((first, last, n)) if t > last && t - last <= max_gap => {
+                            (first, t, n + 1)
+                        }
                         _ => (t, t, 1),
                     };
                     if run.2 < RESET_FRAMES {

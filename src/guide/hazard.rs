@@ -174,7 +174,9 @@ impl Looming {
                 continue;
             }
             if ttc < HAZARD_TTC_S {
-                if track.hazard_since.is_none() || t_us.saturating_sub(track.hazard_last) >= p.clear_us {
+                if track.hazard_since.is_none()
+                    || t_us.saturating_sub(track.hazard_last) >= p.clear_us
+                {
                     track.hazard_since = Some(t_us);
                 }
                 track.hazard_last = t_us;
@@ -309,7 +311,9 @@ pub(crate) fn free_path_m(depth: &Scene, semantics: &Scene, band: f32) -> Option
             }
             // People are judged by their looming (time to contact): someone
             // walked behind at a steady 1.2 m is not an obstacle.
-            if floor.is_some_and(|f| f[i] == SemanticClass::Floor as u8 || f[i] == SemanticClass::Person as u8) {
+            if floor.is_some_and(|f| {
+                f[i] == SemanticClass::Floor as u8 || f[i] == SemanticClass::Person as u8
+            }) {
                 continue;
             }
             nearest = Some(nearest.map_or(v, |n| n.min(v)));

@@ -72,7 +72,12 @@ impl ArbiterConfig {
         crate::config::in_range("tau_s", self.tau_s, 0.5, 600.0)?;
         crate::config::in_range("clip_mps", self.clip_mps, 0.01, 10.0)?;
         crate::config::in_range("to_cv_mps", self.to_cv_mps, 0.0, self.clip_mps)?;
-        crate::config::in_range("to_model_mps", self.to_model_mps, -self.clip_mps, self.to_cv_mps)?;
+        crate::config::in_range(
+            "to_model_mps",
+            self.to_model_mps,
+            -self.clip_mps,
+            self.to_cv_mps,
+        )?;
         crate::config::in_range("min_pairs", self.min_pairs, 0, 10_000)?;
         Ok(())
     }
@@ -109,12 +114,25 @@ impl Score {
 
 impl fmt::Display for Score {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "score against the recorded future ({} predictions):", self.n)?;
-        for (row, name) in [(USED, "used"), (MODEL, "model alone"), (CV, "constant velocity")] {
-            match (self.mean(&self.ade_m, row), self.mean(&self.fde_m, row), self.mean(&self.heading_deg, row)) {
-                (Some(a), Some(d), Some(h)) => {
-                    writeln!(f, "  {name:<18} ADE {a:.3} m  FDE {d:.3} m  final heading {h:.1}°")?
-                }
+        writeln!(
+            f,
+            "score against the recorded future ({} predictions):",
+            self.n
+        )?;
+        for (row, name) in [
+            (USED, "used"),
+            (MODEL, "model alone"),
+            (CV, "constant velocity"),
+        ] {
+            match (
+                self.mean(&self.ade_m, row),
+                self.mean(&self.fde_m, row),
+                self.mean(&self.heading_deg, row),
+            ) {
+                (Some(a), Some(d), Some(h)) => writeln!(
+                    f,
+                    "  {name:<18} ADE {a:.3} m  FDE {d:.3} m  final heading {h:.1}°"
+                )?,
                 _ => writeln!(f, "  {name:<18} no prediction scored")?,
             }
         }
@@ -186,7 +204,13 @@ impl Arbiter {
     /// A new input: its newest tick scores the kept predictions, then this
     /// input's paths are kept (`used` by `source`; `model` and `cv` may be
     /// missing when that predictor failed).
-    pub fn on_prediction(&mut self, input: &ModelInput, source: Source, model: Option<&Path>, cv: Option<&Path>) {
+    pub fn on_prediction(
+        &mut self,
+        input: &ModelInput,
+        source: Source,
+        model: Option<&Path>,
+        cv: Option<&Path>,
+    ) {
         let n = input.t_obs;
         if n < 2 || !input.dt.is_finite() || input.dt <= 0.0 {
             return;
@@ -248,11 +272,12 @@ impl Arbiter {
             if step == 0 || step > k.steps {
                 continue;
             }
-            let mut e = [0.0f32; ROWS];
-            for row in 0..ROWS {
+            let e: [f32; ROWS] = std::array::from_fn(|row| {
                 let p = k.xz[row][step - 1];
-                e[row] = (p[0] - actual[0]).hypot(p[1] - actual[1]);
-                k.sum[row] += e[row];
+                (p[0] - actual[0]).hypot(p[1] - actual[1])
+            });
+            for (sum, e) in k.sum.iter_mut().zip(e) {
+                *sum += e;
             }
             if k.made[MODEL] && k.made[CV] {
                 // Per step-second, so near and far steps weigh alike; the
@@ -269,14 +294,19 @@ impl Arbiter {
             if step == k.steps && k.made.iter().all(|&m| m) {
                 let s = &mut self.score;
                 s.n += 1;
-                for row in 0..ROWS {
+                for (row, &e) in e.iter().enumerate() {
                     s.ade_m[row] += f64::from(k.sum[row] / k.steps as f32);
-                    s.fde_m[row] += f64::from(e[row]);
-                    s.heading_deg[row] += f64::from(geom::wrap_pi(k.yaw[row] - actual_yaw).abs().to_degrees());
+                    s.fde_m[row] += f64::from(e);
+                    s.heading_deg[row] +=
+                        f64::from(geom::wrap_pi(k.yaw[row] - actual_yaw).abs().to_degrees());
                 }
             }
         }
-        while self.kept.front().is_some_and(|k| t0_us.saturating_sub(k.t0_us) >= k.steps as u64 * dt_us) {
+        while self
+            .kept
+            .front()
+            .is_some_and(|k| t0_us.saturating_sub(k.t0_us) >= k.steps as u64 * dt_us)
+        {
             self.kept.pop_front();
         }
     }

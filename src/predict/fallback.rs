@@ -109,14 +109,14 @@ impl Predictor for Fallback {
         match source {
             Source::Model => {
                 self.stats.by_model += 1;
-                *out = self.model_path.clone();
+                *out = self.model_path;
                 Ok(())
             }
             Source::ConstantVelocity => {
                 self.stats.by_backup += 1;
                 self.stats.by_arbiter += model_ok as u64;
                 cv?;
-                *out = self.cv_path.clone();
+                *out = self.cv_path;
                 Ok(())
             }
         }
@@ -150,9 +150,9 @@ impl Predictor for Fallback {
             self.arbiter.switches,
             self.arbiter.in_use_us[Source::Model as usize] as f64 / 1e6,
             self.arbiter.in_use_us[Source::ConstantVelocity as usize] as f64 / 1e6,
-            self.arbiter
-                .ratio()
-                .map_or(String::new(), |r| format!(", error ratio model/CV at the end {r:.2}"))
+            self.arbiter.ratio().map_or(String::new(), |r| format!(
+                ", error ratio model/CV at the end {r:.2}"
+            ))
         )
     }
 }

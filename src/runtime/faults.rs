@@ -174,12 +174,20 @@ impl Faults {
         let bytes = encode(&header, &frames)?;
         let r = RecordingReader::open(Box::new(io::Cursor::new(bytes)) as Box<dyn Read + Send>)
             .map_err(|e| e.to_string())?;
-        let note = format!("faults injected: {} ({} of {before} frames sent)", self.faults.len(), frames.len());
+        let note = format!(
+            "faults injected: {} ({} of {before} frames sent)",
+            self.faults.len(),
+            frames.len()
+        );
         Ok((r, t0, note))
     }
 
     /// The predictor under the overrun faults (times from `t0_us`, the first frame).
-    pub fn wrap_predictor(&self, inner: Box<dyn Predictor + Send>, t0_us: Micros) -> Box<dyn Predictor + Send> {
+    pub fn wrap_predictor(
+        &self,
+        inner: Box<dyn Predictor + Send>,
+        t0_us: Micros,
+    ) -> Box<dyn Predictor + Send> {
         let spans: Vec<_> = self
             .faults
             .iter()
@@ -191,7 +199,11 @@ impl Faults {
         if spans.is_empty() {
             return inner;
         }
-        Box::new(Overrun { inner, spans, t0_us })
+        Box::new(Overrun {
+            inner,
+            spans,
+            t0_us,
+        })
     }
 
     /// The cue log under the log faults.
@@ -237,7 +249,8 @@ fn parse_one(item: &str) -> Result<Fault, String> {
     let dur_s = dur.map(|d| num(d, "duration")).transpose()?;
     let arg_num = |default: f32| arg.map_or(Ok(default), |a| num(a, "argument"));
     let spanned = |k: Kind, d: Option<f32>| -> Result<(Kind, f32), String> {
-        d.map(|d| (k, d)).ok_or_else(|| "needs a duration: KIND@START+SECONDS".into())
+        d.map(|d| (k, d))
+            .ok_or_else(|| "needs a duration: KIND@START+SECONDS".into())
     };
     let (kind, dur_s) = match kind {
         "drop" => spanned(Kind::Drop(arg_num(1.0)? as u32), dur_s)?,
@@ -248,9 +261,17 @@ fn parse_one(item: &str) -> Result<Fault, String> {
                 "orientation" => Field::Orientation,
                 "keypoint" => Field::Keypoint,
                 "bbox" => Field::Bbox,
-                other => return Err(format!("unknown field `{other}` (position, orientation, keypoint, bbox)")),
+                other => {
+                    return Err(format!(
+                        "unknown field `{other}` (position, orientation, keypoint, bbox)"
+                    ));
+                }
             };
-            let v = if kind == "nan" { f32::NAN } else { f32::INFINITY };
+            let v = if kind == "nan" {
+                f32::NAN
+            } else {
+                f32::INFINITY
+            };
             spanned(Kind::NotFinite(field, v), dur_s)?
         }
         "lost" => spanned(Kind::Lost(arg_num(2.0)?), dur_s)?,
@@ -263,7 +284,11 @@ fn parse_one(item: &str) -> Result<Fault, String> {
         "log-block" => spanned(Kind::LogBlock(arg_num(200.0)? as u32), dur_s)?,
         other => return Err(format!("unknown fault `{other}`")),
     };
-    Ok(Fault { kind, start_s, dur_s })
+    Ok(Fault {
+        kind,
+        start_s,
+        dur_s,
+    })
 }
 
 fn poison(f: &mut Frame, field: Field, v: f32) {
@@ -295,7 +320,12 @@ impl Predictor for Overrun {
     }
     fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {
         let t_s = input.t0_us.saturating_sub(self.t0_us) as f32 * 1e-6;
-        let extra: u32 = self.spans.iter().filter(|(f, _)| f.covers(t_s)).map(|(_, ms)| ms).sum();
+        let extra: u32 = self
+            .spans
+            .iter()
+            .filter(|(f, _)| f.covers(t_s))
+            .map(|(_, ms)| ms)
+            .sum();
         let start = Instant::now();
         let r = self.inner.predict(input, out);
         // Busy, like a slow model, not asleep.
@@ -327,7 +357,9 @@ impl<S: CueSink> CueSink for FaultyLog<S> {
                 Kind::LogError if t_s >= f.start_s => {
                     return Err(io::Error::other("injected fault: log-error"));
                 }
-                Kind::LogBlock(ms) if f.covers(t_s) => std::thread::sleep(Duration::from_millis(u64::from(ms))),
+                Kind::LogBlock(ms) if f.covers(t_s) => {
+                    std::thread::sleep(Duration::from_millis(u64::from(ms)))
+                }
                 _ => {}
             }
         }
@@ -391,7 +423,8 @@ pub fn outcome(
     let t0 = frames.first().map_or(0, |f| f.t_us);
     let mut sent = frames.to_vec();
     let original = faults.apply_to_frames(&mut sent);
-    let reader = RecordingReader::open(io::Cursor::new(encode(header, &sent)?)).map_err(|e| e.to_string())?;
+    let reader = RecordingReader::open(io::Cursor::new(encode(header, &sent)?))
+        .map_err(|e| e.to_string())?;
     // The accepted frames' times on the stream's timeline, as the runtime's validator sees them.
     let mut v = Validator::new(&cfg.camera, &cfg.input).with_code_dim(header.code_dim as usize);
     let on_timeline: Vec<Option<Micros>> = sent
@@ -420,11 +453,21 @@ pub fn outcome(
     let output_failures = outs.summary().failed.len();
     let events = log.0.lock().map(|v| v.clone()).unwrap_or_default();
 
-    let start = faults.faults.iter().map(|f| f.start_s).fold(f32::INFINITY, f32::min);
+    let start = faults
+        .faults
+        .iter()
+        .map(|f| f.start_s)
+        .fold(f32::INFINITY, f32::min);
     let end = faults
         .faults
         .iter()
-        .map(|f| if f.dur_s.is_finite() { f.start_s + f.dur_s } else { f.start_s })
+        .map(|f| {
+            if f.dur_s.is_finite() {
+                f.start_s + f.dur_s
+            } else {
+                f.start_s
+            }
+        })
         .fold(0.0f32, f32::max);
     let fault_us = t0 + (start.max(0.0) as f64 * 1e6) as Micros;
     // The last frame accepted before the fault, and the first accepted at or after its end.
@@ -449,7 +492,11 @@ pub fn outcome(
         .find_map(|(_, t)| *t);
     // Zero when a direction was still (or again) on at the fault's end.
     let resumed_after_s = end_on_timeline.and_then(|e| {
-        let on_at_end = events.iter().rev().find(|ev| ev.t_us <= e).is_some_and(|ev| ev.state.is_directional());
+        let on_at_end = events
+            .iter()
+            .rev()
+            .find(|ev| ev.t_us <= e)
+            .is_some_and(|ev| ev.state.is_directional());
         if on_at_end {
             return Some(0.0);
         }
@@ -468,7 +515,11 @@ pub fn outcome(
         let until = events.get(k + 1).map_or(last_t, |n| n.t_us);
         // Inside [ev.t_us, until): time past `stale_after` since the newest accepted frame.
         let mut prev = accepted.iter().copied().filter(|&t| t <= ev.t_us).max();
-        for &t in accepted.iter().filter(|&&t| t > ev.t_us && t < until).chain(std::iter::once(&until)) {
+        for &t in accepted
+            .iter()
+            .filter(|&&t| t > ev.t_us && t < until)
+            .chain(std::iter::once(&until))
+        {
             if let Some(p) = prev {
                 let stale_from = (p + stale_after).max(ev.t_us);
                 stale_us += t.saturating_sub(stale_from);

@@ -85,7 +85,12 @@ pub struct Watchdog {
 
 impl Watchdog {
     /// Checks `beat` every quarter of `limit` on `clock`.
-    pub fn start(beat: Arc<Heartbeat>, limit: Duration, clock: Arc<dyn Clock>, mut on_stall: Option<OnStall>) -> Watchdog {
+    pub fn start(
+        beat: Arc<Heartbeat>,
+        limit: Duration,
+        clock: Arc<dyn Clock>,
+        mut on_stall: Option<OnStall>,
+    ) -> Watchdog {
         let b = beat.clone();
         let limit_us = limit.as_micros() as Micros;
         let poll = (limit / 4).clamp(Duration::from_millis(1), Duration::from_millis(10));

@@ -38,7 +38,11 @@ impl StopRecord {
     /// (time to contact under 6 s); for an obstacle, since depth showed one near.
     pub fn hazard_to_stop_s(&self) -> Option<f64> {
         let h = self.hazard?;
-        let since = if h.ttc_s.is_some() { h.person_since_us } else { h.since_us }?;
+        let since = if h.ttc_s.is_some() {
+            h.person_since_us
+        } else {
+            h.since_us
+        }?;
         Some(self.t_us.saturating_sub(since) as f64 / 1e6)
     }
 

@@ -49,9 +49,11 @@ pub fn drive<S: egonav::sink::CueSink>(
     warm: u64,
 ) -> Counted {
     use egonav::frame::Frame;
-    let mut reader = egonav::frame::codec::RecordingReader::open(std::io::Cursor::new(bytes)).unwrap();
+    let mut reader =
+        egonav::frame::codec::RecordingReader::open(std::io::Cursor::new(bytes)).unwrap();
     let code_dim = reader.header().code_dim as usize;
-    let mut validator = egonav::frame::validate::Validator::new(&cfg.camera, &cfg.input).with_code_dim(code_dim);
+    let mut validator =
+        egonav::frame::validate::Validator::new(&cfg.camera, &cfg.input).with_code_dim(code_dim);
     let mut frame = Frame::empty();
     let (mut index, mut start, mut frames) = (0u64, None, 0u64);
     while reader.next_frame(&mut frame).expect("valid recording") {
