@@ -216,7 +216,7 @@ where
             let mut index = 0u64;
             let mut pace: Option<(Micros, Micros)> = None;
             let mut reader = Some(reader);
-            'read: loop {
+            loop {
                 ingest_beat.idle(Stage::Ingest, ingest_clock.now());
                 let Some(r) = reader.as_mut() else {
                     // Live source lost: open it again with backoff.
@@ -310,7 +310,7 @@ where
                     }
                 };
                 if !send(&tx, &rx_drop, msg, mode, &mut st) {
-                    break 'read;
+                    break;
                 }
             }
             st.clock_resets = validator.resets();
