@@ -8,9 +8,11 @@
 //!   after the first tenth of the run.
 //! - `cargo run --release --example soak -- live [MINUTES] [RESTARTS]`
 //!   (default 10 and 3): the same walk fed over a Unix socket at camera rate
-//!   by a feeder that is killed (the connection closes) and restarted
-//!   RESTARTS times, 1 s down each time. Passes when every restart is
-//!   reconnected, FAIL comes each time and guidance resumes.
+//!   by a feeder process (this program, `soak feed ...`) that is killed and
+//!   started again RESTARTS times, 1 s down each time. Passes when every
+//!   restart is reconnected, FAIL comes each time, guidance resumes, no
+//!   prediction misses its budget, and egonav's peak RSS grows by less than
+//!   1 % after the first tenth.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -25,12 +27,13 @@ use std::time::{Duration, Instant};
 
 use egonav::config::Config;
 use egonav::frame::codec::{RecordingReader, RecordingWriter};
+use egonav::guide::{CueEvent, CueState};
 use egonav::model::ModelFile;
 use egonav::predict::Predictor;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
-use egonav::sink::JsonLines;
+use egonav::sink::{CueSink, JsonLines};
 
 const FPS: u32 = 30;
 
@@ -40,6 +43,11 @@ fn main() -> ExitCode {
     let ok = match args.first().map(String::as_str) {
         Some("replay") => replay(num(1, 60.0)),
         Some("live") => live(num(1, 10.0), num(2, 3.0) as u32),
+        Some("feed") if args.len() == 5 => {
+            let n = |i: usize| args[i].parse::<u64>().unwrap_or(0);
+            feed(&args[1], n(2), n(3), n(4));
+            return ExitCode::SUCCESS;
+        }
         _ => {
             eprintln!("usage: soak replay [MINUTES] | soak live [MINUTES] [RESTARTS]");
             return ExitCode::from(2);
@@ -169,54 +177,102 @@ fn replay(minutes: f32) -> bool {
     ok && same
 }
 
+/// The feeder process: binds `sock`, waits for egonav, and sends the walk
+/// at camera rate from frame `from` to `to`, timed from `epoch_us` (the
+/// walk's start on the realtime clock, so a restarted feeder goes on where
+/// the camera would be).
+fn feed(sock: &str, epoch_us: u64, from: u64, to: u64) {
+    let _ = std::fs::remove_file(sock);
+    let listener = UnixListener::bind(sock).expect("bind the feeder's socket");
+    let Ok((conn, _)) = listener.accept() else {
+        return;
+    };
+    let Ok(mut w) = RecordingWriter::new(conn, &common::header("soak: live feeder")) else {
+        return;
+    };
+    let now_us = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as u64)
+    };
+    let mut k = from;
+    // The frames of the time it was down are never sent.
+    while k < to && common::long_walk_frame(k, FPS).t_us - 5_000_000 + epoch_us < now_us() {
+        k += 1;
+    }
+    while k < to {
+        let f = common::long_walk_frame(k, FPS);
+        let due = epoch_us + f.t_us - 5_000_000;
+        let now = now_us();
+        if due > now {
+            std::thread::sleep(Duration::from_micros(due - now));
+        }
+        if w.write_frame(&f).is_err() {
+            return;
+        }
+        k += 1;
+    }
+    // Then it waits to be killed, like a camera stack that is still up.
+    std::thread::sleep(Duration::from_secs(3600));
+}
+
 fn live(minutes: f32, restarts: u32) -> bool {
     let dir = std::env::temp_dir().join(format!("egonav-soak-{}", std::process::id()));
     let _ = std::fs::create_dir_all(&dir);
     let sock = dir.join("camera.sock");
-    let _ = std::fs::remove_file(&sock);
-    let listener = UnixListener::bind(&sock).expect("bind the feeder's socket");
     let n = (minutes * 60.0 * FPS as f32) as u64;
+    let epoch_us = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
+        + 300_000;
+    let me = std::env::current_exe().expect("this program");
+    let feeder_sock = sock.clone();
+    let spawn = move |from: u64, to: u64| {
+        let sock = &feeder_sock;
+        std::process::Command::new(&me)
+            .args([
+                "feed",
+                sock.to_str().unwrap(),
+                &epoch_us.to_string(),
+                &from.to_string(),
+                &to.to_string(),
+            ])
+            .spawn()
+            .expect("start the feeder")
+    };
     let sent = Arc::new(AtomicU64::new(0));
     let sent_f = sent.clone();
-    let feeder = std::thread::spawn(move || {
-        // Segment boundaries: the feeder dies at each and comes back 1 s later.
-        let cuts: Vec<u64> = (1..=u64::from(restarts))
-            .map(|i| i * n / (u64::from(restarts) + 1))
-            .chain([n])
-            .collect();
-        let start = Instant::now();
-        let mut k = 0;
-        for &end in &cuts {
-            let Ok((conn, _)) = listener.accept() else {
-                return;
-            };
-            let Ok(mut w) = RecordingWriter::new(conn, &common::header("soak: live feeder")) else {
-                return;
-            };
-            while k < end {
-                let f = common::long_walk_frame(k, FPS);
-                // Camera rate on the wall clock (the walk's clock keeps running while down).
-                let due = Duration::from_micros(f.t_us - 5_000_000);
-                if let Some(wait) = due.checked_sub(start.elapsed()) {
-                    std::thread::sleep(wait);
+    let feeder = {
+        let sock = sock.clone();
+        std::thread::spawn(move || {
+            // The feeder is killed at each cut and started again 1 s later.
+            let cuts: Vec<u64> = (0..=u64::from(restarts) + 1)
+                .map(|i| i * n / (u64::from(restarts) + 1))
+                .collect();
+            for seg in cuts.windows(2) {
+                let mut child = spawn(seg[0], seg[1]);
+                let end = Duration::from_micros(epoch_us + seg[1] * 1_000_000 / u64::from(FPS));
+                loop {
+                    let now = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .unwrap_or_default();
+                    if now >= end {
+                        break;
+                    }
+                    std::thread::sleep((end - now).min(Duration::from_millis(100)));
                 }
-                if w.write_frame(&f).is_err() {
-                    break;
-                }
-                k += 1;
-                sent_f.fetch_add(1, Ordering::Relaxed);
+                let _ = child.kill();
+                let _ = child.wait();
+                sent_f.fetch_add(seg[1] - seg[0], Ordering::Relaxed);
+                let _ = std::fs::remove_file(&sock);
+                std::thread::sleep(Duration::from_secs(1));
             }
-            drop(w);
-            // Killed; restarted a second later (frames of that second are never sent).
-            std::thread::sleep(Duration::from_secs(1));
-            while k < n
-                && common::long_walk_frame(k, FPS).t_us - 5_000_000
-                    < start.elapsed().as_micros() as u64
-            {
-                k += 1;
-            }
-        }
-    });
+        })
+    };
+    // The first feeder binds the socket: wait for it.
+    while !sock.exists() {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let mut cfg = config();
     cfg.input.reconnect_give_up_s = 3.0;
     let source = Source::Socket(sock.clone());
@@ -234,15 +290,14 @@ fn live(minutes: f32, restarts: u32) -> bool {
             "soak socket".into(),
             &cfg,
             predictor(&cfg),
-            JsonLines::new(Vec::new()),
+            Transitions::default(),
             clock,
             Mode::Live,
         )
     });
     let _ = feeder.join();
     let secs = start.elapsed().as_secs_f64();
-    let log = String::from_utf8(sink.into_inner()).unwrap_or_default();
-    let fails = log.lines().filter(|l| l.contains("\"FAIL\"")).count();
+    let (fails, back) = (sink.fails, sink.back);
     let (early, peak) = peaks(&samples);
     let growth = (peak as f64 - early as f64) / early.max(1) as f64 * 100.0;
     let i = &report.ingest;
@@ -262,29 +317,36 @@ fn live(minutes: f32, restarts: u32) -> bool {
     let _ = std::fs::remove_dir_all(&dir);
     // Each restart is a disconnect, and so is the feeder's end.
     i.disconnects == restarts + 1
-        && fails as u32 > restarts
+        && fails > restarts
         && growth < 1.0
         && p.deadline_misses == 0
-        && resumed_ok(&log, restarts)
+        && back >= restarts
 }
 
-/// Guidance came back after each restart: a FAIL followed by a directional cue, once per restart.
-fn resumed_ok(log: &str, restarts: u32) -> bool {
-    let mut after_fail = 0;
-    let mut seen_fail = false;
-    for l in log.lines() {
-        if l.contains("\"FAIL\"") {
-            seen_fail = true;
-        } else if seen_fail
-            && ["\"ON\"", "\"BEAR\"", "\"TURN\"", "\"BACK\""]
-                .iter()
-                .any(|s| l.contains(s))
-        {
-            after_fail += 1;
-            seen_fail = false;
+/// Counts FAIL entries, and FAILs followed by a directional cue (guidance
+/// came back), keeping nothing: a log kept in memory would grow the RSS
+/// being measured.
+#[derive(Default)]
+struct Transitions {
+    fails: u32,
+    back: u32,
+    failed: bool,
+}
+
+impl CueSink for Transitions {
+    fn emit(&mut self, ev: &CueEvent) -> std::io::Result<()> {
+        if ev.state == CueState::Fail {
+            self.fails += 1;
+            self.failed = true;
+        } else if self.failed && ev.state.is_directional() {
+            self.back += 1;
+            self.failed = false;
         }
+        Ok(())
     }
-    after_fail >= restarts
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
 }
 
 fn cpu() -> String {

@@ -220,6 +220,31 @@ fn round_trip_header_and_frames() {
 }
 
 #[test]
+fn a_reopened_reader_reads_the_new_stream_from_its_header() {
+    let frames = frames();
+    let rec = record(&frames);
+    // The first stream breaks off mid-frame (a dropped connection).
+    let cut = (rec.starts[1] + rec.ends[1]) / 2;
+    let mut r = RecordingReader::open(Cursor::new(rec.bytes[..cut].to_vec())).unwrap();
+    let mut f = empty();
+    assert!(r.next_frame(&mut f).unwrap());
+    assert!(r.next_frame(&mut f).is_err());
+    // The same reader on a fresh stream: its header, then every frame.
+    r.reopen(Cursor::new(rec.bytes.clone())).unwrap();
+    assert_eq!(r.header(), &header());
+    assert_eq!(r.offset(), rec.header_len as u64);
+    for (i, want) in frames.iter().enumerate() {
+        assert!(r.next_frame(&mut f).unwrap(), "frame {i}");
+        assert_eq!(&f, want, "frame {i}");
+    }
+    assert!(!r.next_frame(&mut f).unwrap());
+    assert_eq!(r.frames_read(), frames.len() as u64);
+    assert_eq!(r.frames_damaged(), 0);
+    // A stream that is not a recording is refused.
+    assert!(r.reopen(Cursor::new(b"not a recording".to_vec())).is_err());
+}
+
+#[test]
 fn header_only_recording_is_empty() {
     let rec = record(&[]);
     let (got, err) = read_all(&rec.bytes);

@@ -330,15 +330,7 @@ fn go(
     };
     let reader = if reopen.is_some() {
         let clock = MonotonicClock::default();
-        match runtime::connect(
-            reopen.as_mut(),
-            &cfg.input,
-            None,
-            false,
-            &clock,
-            name,
-            &mut notes,
-        ) {
+        match runtime::connect(reopen.as_mut(), &cfg.input, &clock, name, &mut notes) {
             Some(r) => r,
             None => return fail(2, &format!("{name}: no connection; gave up")),
         }

@@ -369,6 +369,58 @@ pub struct RecordingReader<R: Read> {
     skipping: bool,
 }
 
+/// Reads and checks a recording's header from the start of `input`.
+fn read_header<R: Read>(input: &mut Input<R>) -> Result<Header, CodecError> {
+    let mut magic = [0u8; 8];
+    input.read_exact(&mut magic)?;
+    if magic != MAGIC {
+        return Err(CodecError::header(0, CodecErrorKind::BadMagic));
+    }
+    let mut word = [0u8; 2];
+    input.read_exact(&mut word)?;
+    let version = u16::from_le_bytes(word);
+    if version != VERSION {
+        return Err(CodecError::header(
+            8,
+            CodecErrorKind::UnsupportedVersion(version),
+        ));
+    }
+    let mut dword = [0u8; 4];
+    input.read_exact(&mut dword)?;
+    let len = u32::from_le_bytes(dword) as usize;
+    if len > MAX_HEADER_BYTES {
+        return Err(CodecError::header(10, CodecErrorKind::TooLong));
+    }
+    let body_at = input.offset;
+    let mut body = vec![0; len];
+    input.read_exact(&mut body)?;
+    input.read_exact(&mut dword)?;
+    if crc32fast::hash(&body) != u32::from_le_bytes(dword) {
+        return Err(CodecError::header(body_at, CodecErrorKind::BadCrc));
+    }
+    let header = match postcard::take_from_bytes::<Header>(&body) {
+        Ok((h, [])) => h,
+        Ok(_) => return Err(CodecError::header(body_at, CodecErrorKind::BadFraming)),
+        Err(e) => return Err(CodecError::header(body_at, CodecErrorKind::Decode(e))),
+    };
+    let shape = |field, got| {
+        Err(CodecError::header(
+            body_at,
+            CodecErrorKind::HeaderShape { field, got },
+        ))
+    };
+    if usize::from(header.keypoints) != KEYPOINTS {
+        return shape("keypoints", header.keypoints);
+    }
+    if usize::from(header.max_people) > MAX_PEOPLE {
+        return shape("max_people", header.max_people);
+    }
+    if usize::from(header.code_dim) > MAX_CODE {
+        return shape("code_dim", header.code_dim);
+    }
+    Ok(header)
+}
+
 impl<R: Read> RecordingReader<R> {
     /// Reads and checks the header. `r` needs no `BufReader`: the reader
     /// buffers itself. Any I/O error here (including a socket read timeout)
@@ -381,53 +433,7 @@ impl<R: Read> RecordingReader<R> {
             len: 0,
             offset: 0,
         };
-        let mut magic = [0u8; 8];
-        input.read_exact(&mut magic)?;
-        if magic != MAGIC {
-            return Err(CodecError::header(0, CodecErrorKind::BadMagic));
-        }
-        let mut word = [0u8; 2];
-        input.read_exact(&mut word)?;
-        let version = u16::from_le_bytes(word);
-        if version != VERSION {
-            return Err(CodecError::header(
-                8,
-                CodecErrorKind::UnsupportedVersion(version),
-            ));
-        }
-        let mut dword = [0u8; 4];
-        input.read_exact(&mut dword)?;
-        let len = u32::from_le_bytes(dword) as usize;
-        if len > MAX_HEADER_BYTES {
-            return Err(CodecError::header(10, CodecErrorKind::TooLong));
-        }
-        let body_at = input.offset;
-        let mut body = vec![0; len];
-        input.read_exact(&mut body)?;
-        input.read_exact(&mut dword)?;
-        if crc32fast::hash(&body) != u32::from_le_bytes(dword) {
-            return Err(CodecError::header(body_at, CodecErrorKind::BadCrc));
-        }
-        let header = match postcard::take_from_bytes::<Header>(&body) {
-            Ok((h, [])) => h,
-            Ok(_) => return Err(CodecError::header(body_at, CodecErrorKind::BadFraming)),
-            Err(e) => return Err(CodecError::header(body_at, CodecErrorKind::Decode(e))),
-        };
-        let shape = |field, got| {
-            Err(CodecError::header(
-                body_at,
-                CodecErrorKind::HeaderShape { field, got },
-            ))
-        };
-        if usize::from(header.keypoints) != KEYPOINTS {
-            return shape("keypoints", header.keypoints);
-        }
-        if usize::from(header.max_people) > MAX_PEOPLE {
-            return shape("max_people", header.max_people);
-        }
-        if usize::from(header.code_dim) > MAX_CODE {
-            return shape("code_dim", header.code_dim);
-        }
+        let header = read_header(&mut input)?;
         let rec_start = input.offset;
         Ok(RecordingReader {
             input,
@@ -439,6 +445,23 @@ impl<R: Read> RecordingReader<R> {
             damaged: 0,
             skipping: false,
         })
+    }
+
+    /// The same reader on a new stream (a live source connected again):
+    /// reads and checks its header, keeping this reader's buffers, so a
+    /// reconnect does not grow the heap.
+    pub fn reopen(&mut self, r: R) -> Result<(), CodecError> {
+        self.input.r = r;
+        self.input.pos = 0;
+        self.input.len = 0;
+        self.input.offset = 0;
+        self.header = read_header(&mut self.input)?;
+        self.rec_len = 0;
+        self.rec_start = self.input.offset;
+        self.index = 0;
+        self.damaged = 0;
+        self.skipping = false;
+        Ok(())
     }
 
     pub fn header(&self) -> &Header {

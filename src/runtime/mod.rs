@@ -64,7 +64,9 @@ enum Msg {
         arrival: Instant,
     },
     /// A rejected frame; its time on the stream's timeline when the time itself was sound.
-    Rejected { t_us: Option<Micros> },
+    Rejected {
+        t_us: Option<Micros>,
+    },
     /// Start-up only: exercises the channel's blocking paths (see `warm_up_receiver`).
     Warm,
     End,
@@ -129,7 +131,16 @@ where
     R: Read + Send + 'static,
     S: CueSink + Send + 'static,
 {
-    run_with(reader, Hooks::default(), source, cfg, predictor, sink, clock, mode)
+    run_with(
+        reader,
+        Hooks::default(),
+        source,
+        cfg,
+        predictor,
+        sink,
+        clock,
+        mode,
+    )
 }
 
 /// What a live caller adds to a run.
@@ -168,7 +179,10 @@ where
     R: Read + Send + 'static,
     S: CueSink + Send + 'static,
 {
-    let Hooks { mut reopen, on_stall } = hooks;
+    let Hooks {
+        mut reopen,
+        on_stall,
+    } = hooks;
     if mode != Mode::Live {
         reopen = None;
     }
@@ -181,7 +195,8 @@ where
     let input_cfg = cfg.input.clone();
     let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
     let code_dim = reader.header().code_dim as usize;
-    let window = Window::new(&cfg.window, code_dim).with_scene_encoders(predictor.take_scene_encoders());
+    let window =
+        Window::new(&cfg.window, code_dim).with_scene_encoders(predictor.take_scene_encoders());
     let guide = Guide::with_camera(&cfg.cues, &cfg.camera);
     let deadline = if mode == Mode::Replay {
         Deadline::Stage
@@ -215,37 +230,39 @@ where
             let mut frame = Frame::empty();
             let mut index = 0u64;
             let mut pace: Option<(Micros, Micros)> = None;
-            let mut reader = Some(reader);
+            let mut reader = reader;
+            let mut connected = true;
             loop {
                 ingest_beat.idle(Stage::Ingest, ingest_clock.now());
-                let Some(r) = reader.as_mut() else {
-                    // Live source lost: open it again with backoff.
+                if !connected {
+                    // Live source lost: connect again with backoff.
+                    let Some(reopen) = reopen.as_mut() else { break };
                     st.disconnects += 1;
                     let down = ingest_clock.now();
-                    reader = connect(
-                        reopen.as_mut(),
+                    connected = reconnect(
+                        &mut reader,
+                        reopen,
                         &input_cfg,
-                        Some(code_dim),
-                        true,
+                        code_dim,
                         &*ingest_clock,
                         &source_name,
                         &mut notes,
                     );
                     st.disconnected_us += ingest_clock.now().saturating_sub(down);
-                    if reader.is_none() {
+                    if !connected {
                         st.gave_up = true;
                         break;
                     }
                     continue;
-                };
+                }
                 let t0 = Instant::now();
-                let read = r.next_frame(&mut frame);
+                let read = reader.next_frame(&mut frame);
                 ingest_beat.busy(Stage::Ingest, ingest_clock.now());
                 match read {
                     Ok(true) => {}
                     Ok(false) if reopen.is_some() => {
                         eprintln!("egonav: {source_name}: closed; reconnecting");
-                        reader = None;
+                        connected = false;
                         continue;
                     }
                     Ok(false) => break,
@@ -255,7 +272,7 @@ where
                         if fatal && reopen.is_some() {
                             eprintln!("egonav: {source_name}: {e}; reconnecting");
                             keep_note(&mut notes, format_args!("{source_name}: {e}"));
-                            reader = None;
+                            connected = false;
                             continue;
                         }
                         if fatal {
@@ -336,19 +353,21 @@ where
         })
         .expect("spawning the predict thread");
 
-    let (ingest_stats, rejected, damage, pin_a, ingest_notes) = ingest.join().unwrap_or_else(|_| {
-        (
-            IngestStats::default(),
-            heapless::Vec::new(),
-            None,
-            false,
-            vec!["the ingest thread panicked".into()],
-        )
-    });
-    let ((predict_stats, sink, sink_error), (predictor_summary, scene_note, score), pin_b) = match predict.join() {
-        Ok(v) => v,
-        Err(_) => panic!("the predict thread panicked"),
-    };
+    let (ingest_stats, rejected, damage, pin_a, ingest_notes) =
+        ingest.join().unwrap_or_else(|_| {
+            (
+                IngestStats::default(),
+                heapless::Vec::new(),
+                None,
+                false,
+                vec!["the ingest thread panicked".into()],
+            )
+        });
+    let ((predict_stats, sink, sink_error), (predictor_summary, scene_note, score), pin_b) =
+        match predict.join() {
+            Ok(v) => v,
+            Err(_) => panic!("the predict thread panicked"),
+        };
     drop(watchdog);
     let stalls = [beat.stalls(Stage::Ingest), beat.stalls(Stage::Predict)];
     let report = Report {
@@ -431,60 +450,89 @@ fn predict_loop<S: CueSink>(
     }
 }
 
-/// Opens a live source, trying again after `reconnect_ms` doubling to
-/// `reconnect_max_ms` (the first try after one wait when `wait_first`);
-/// None when there is nothing to open or `reconnect_give_up_s` passed. With
-/// `code_dim`, a stream whose header changes the scene code size is refused
-/// like a failed connection. The first failure is said at once on stderr,
-/// naming `source`, and kept in `notes`.
-#[allow(clippy::too_many_arguments)]
+/// Opens a live source (the first time), trying again after `reconnect_ms`
+/// doubling to `reconnect_max_ms`; None when there is nothing to open or
+/// `reconnect_give_up_s` passed. The first failure is said at once on
+/// stderr, naming `source`, and kept in `notes`.
 pub fn connect<R: Read>(
     reopen: Option<&mut Reopen<R>>,
     cfg: &crate::frame::validate::InputConfig,
-    code_dim: Option<usize>,
-    wait_first: bool,
     clock: &dyn Clock,
     source: &str,
     notes: &mut Vec<String>,
 ) -> Option<RecordingReader<R>> {
     let reopen = reopen?;
+    retry(cfg, clock, source, notes, false, || {
+        let r = reopen().map_err(|e| e.to_string())?;
+        RecordingReader::open(r).map_err(|e| e.to_string())
+    })
+}
+
+/// Connects `reader` to its live source again (keeping its buffers), as
+/// `connect` does, after one wait; a stream whose header changes the scene
+/// code size is refused like a failed connection. False when it gave up.
+fn reconnect<R: Read>(
+    reader: &mut RecordingReader<R>,
+    reopen: &mut Reopen<R>,
+    cfg: &crate::frame::validate::InputConfig,
+    code_dim: usize,
+    clock: &dyn Clock,
+    source: &str,
+    notes: &mut Vec<String>,
+) -> bool {
+    retry(cfg, clock, source, notes, true, || {
+        let r = reopen().map_err(|e| e.to_string())?;
+        reader.reopen(r).map_err(|e| e.to_string())?;
+        match reader.header().code_dim as usize {
+            k if k == code_dim => Ok(()),
+            k => Err(format!("scene code dim {k} instead of {code_dim}")),
+        }
+    })
+    .is_some()
+}
+
+/// `attempt` until it succeeds, with the backoff of `[input]`.
+fn retry<T>(
+    cfg: &crate::frame::validate::InputConfig,
+    clock: &dyn Clock,
+    source: &str,
+    notes: &mut Vec<String>,
+    wait_first: bool,
+    mut attempt: impl FnMut() -> Result<T, String>,
+) -> Option<T> {
     let start = clock.now();
     let mut wait = u64::from(cfg.reconnect_ms) * 1000;
     let mut said = false;
-    let mut first = true;
-    loop {
-        if wait_first || !first {
+    let give_up = (cfg.reconnect_give_up_s as f64 * 1e6) as u64;
+    for n in 0u64.. {
+        if wait_first || n > 0 {
             clock.sleep_until(clock.now() + wait);
+            wait = (wait * 2).min(u64::from(cfg.reconnect_max_ms) * 1000);
         }
-        first = false;
-        let opened = match reopen() {
-            Ok(r) => RecordingReader::open(r).map_err(|e| e.to_string()),
-            Err(e) => Err(e.to_string()),
-        };
-        let why = match opened {
-            Ok(r) if code_dim.is_none_or(|k| r.header().code_dim as usize == k) => return Some(r),
-            Ok(r) => format!(
-                "scene code dim {} instead of {}",
-                r.header().code_dim,
-                code_dim.unwrap_or(0)
-            ),
-            Err(e) => e,
+        let why = match attempt() {
+            Ok(v) => return Some(v),
+            Err(why) => why,
         };
         if !said {
             eprintln!("egonav: {source}: cannot connect ({why}); retrying");
-            keep_note(notes, format_args!("{source}: cannot connect ({why}); retried"));
+            keep_note(
+                notes,
+                format_args!("{source}: cannot connect ({why}); retried"),
+            );
             said = true;
         }
-        let give_up = (cfg.reconnect_give_up_s as f64 * 1e6) as u64;
         if give_up > 0 && clock.now().saturating_sub(start) >= give_up {
             keep_note(
                 notes,
-                format_args!("{source}: gave up reconnecting after {} s", cfg.reconnect_give_up_s),
+                format_args!(
+                    "{source}: gave up reconnecting after {} s",
+                    cfg.reconnect_give_up_s
+                ),
             );
             return None;
         }
-        wait = (wait * 2).min(u64::from(cfg.reconnect_max_ms) * 1000);
     }
+    None
 }
 
 /// Notes from the ingest thread for the summary (a few; a flapping link must not grow them).
@@ -561,7 +609,8 @@ impl Report {
                 flag("tracker lost")
             )
         } else if flag("time jump") * 2 >= i.accepted {
-            "most frames came after a gap longer than [input] max_gap_ms, which restarts the window".into()
+            "most frames came after a gap longer than [input] max_gap_ms, which restarts the window"
+                .into()
         } else {
             "the stream was shorter than the window's observed history".into()
         }
@@ -600,7 +649,11 @@ impl fmt::Display for Report {
             writeln!(f)?;
         }
         if i.clock_resets > 0 {
-            writeln!(f, "  camera clock reset {} time(s); the window restarted each time", i.clock_resets)?;
+            writeln!(
+                f,
+                "  camera clock reset {} time(s); the window restarted each time",
+                i.clock_resets
+            )?;
         }
         if i.disconnects > 0 {
             writeln!(
