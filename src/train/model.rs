@@ -187,15 +187,20 @@ impl<B: Backend> Cxa<B> {
 
     /// Scaled dot-product attention of per-head `q` `[b, h, tq, dh]` over
     /// `k`, `v` `[b, h, tk, dh]` (plus an additive mask `[tq, tk]`), heads
-    /// merged back: `[b, tq, d]`.
+    /// merged back: `[b, tq, d]`. By broadcast products and sums rather than
+    /// batched matrix products: with a few tokens these are `b·h` products
+    /// of a few rows each, which cost the ndarray backend more than the
+    /// arithmetic (issue 16; docs/trainer-speed.md).
     fn attend(&self, q: Tensor<B, 4>, k: Tensor<B, 4>, v: Tensor<B, 4>, mask: Option<Tensor<B, 2>>) -> Tensor<B, 3> {
-        let [b, _, tq, dh] = q.dims();
+        let [b, h, tq, dh] = q.dims();
         let tk = k.dims()[2];
-        let mut s = q.matmul(k.swap_dims(2, 3)) / (dh as f32).sqrt();
+        // [b, h, tq, 1, dh] · [b, h, 1, tk, dh], summed over dh: [b, h, tq, tk].
+        let mut s = (q.reshape([b, h, tq, 1, dh]) * k.reshape([b, h, 1, tk, dh])).sum_dim(4).reshape([b, h, tq, tk]) / (dh as f32).sqrt();
         if let Some(m) = mask {
             s = s + m.reshape([1, 1, tq, tk]);
         }
-        softmax(s, 3).matmul(v).swap_dims(1, 2).reshape([b, tq, self.d])
+        let p = softmax(s, 3).reshape([b, h, tq, tk, 1]);
+        (p * v.reshape([b, h, 1, tk, dh])).sum_dim(3).reshape([b, h, tq, dh]).swap_dims(1, 2).reshape([b, tq, self.d])
     }
 
     fn mha(&self, a: &Attn<B>, xq: Tensor<B, 3>, xkv: Tensor<B, 3>, causal: bool) -> Tensor<B, 3> {
@@ -244,18 +249,16 @@ impl<B: Backend> Cxa<B> {
         }
     }
 
-    /// `inputs[0]` is Y `[batch, t_obs, 7]`, then each modality `[batch, t_obs, dim]`,
-    /// all normalised. Returns the normalised predicted poses `[batch, t_pred, 7]`.
-    ///
-    /// The greedy decode runs with a key/value cache: each step feeds only
-    /// the new token through the decoder, attending to the cached keys and
-    /// values of the earlier ones, and the cross-attention's keys and values
-    /// of the memory are computed once. Causal attention makes this the same
-    /// function as recomputing every earlier token at every step
-    /// ([`Cxa::forward_uncached`], tests/train_backend.rs), at a quarter of
-    /// the decoder's work (issue 16). With dropout on, an earlier token's
-    /// dropout mask is drawn once, not once per step.
-    pub fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
+    /// [`Cxa::forward`] with a key/value cache: each step feeds only the new
+    /// token through the decoder, attending to the cached keys and values of
+    /// the earlier ones, and the cross-attention's keys and values of the
+    /// memory are computed once. Causal attention makes it the same function
+    /// (tests/train_backend.rs) at a quarter of the decoder's work, but the
+    /// trainer does not use it: on burn 0.21's ndarray autodiff its gradients
+    /// are wrong (the output head's gradient was a quarter of the finite
+    /// difference; LibTorch's was right), so training keeps the uncached
+    /// decode on every backend (docs/trainer-speed.md).
+    pub fn forward_cached(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
         let dev = inputs[0].device();
         let [b, t_obs, _] = inputs[0].dims();
         let fused = self.encode(inputs);
@@ -298,10 +301,10 @@ impl<B: Backend> Cxa<B> {
         Tensor::cat(outs, 1)
     }
 
-    /// [`Cxa::forward`] without the cache: every step runs all the tokens so
-    /// far through the decoder (as the model was first trained; the test of
-    /// the cached decode compares against it).
-    pub fn forward_uncached(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
+    /// `inputs[0]` is Y `[batch, t_obs, 7]`, then each modality `[batch, t_obs, dim]`,
+    /// all normalised. Returns the normalised predicted poses `[batch, t_pred, 7]`.
+    /// Every decode step runs all the tokens so far through the decoder.
+    pub fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
         let dev = inputs[0].device();
         let [b, t_obs, _] = inputs[0].dims();
         let fused = self.encode(inputs);
