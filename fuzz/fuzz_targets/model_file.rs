@@ -14,7 +14,7 @@
 #![no_main]
 
 use egonav::frame::MAX_CODE;
-use egonav::model::{MAGIC, Modality, ModelFile, Tensor};
+use egonav::model::{MAGIC, Modality, ModelFile};
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::{ModelInput, Path, Predictor};
 use egonav_fuzz::{model_file_bytes, starts_with_magic};
@@ -32,15 +32,7 @@ fn load(bytes: &[u8]) {
         .validate()
         .expect("from_bytes returned a model that does not validate");
     let _ = model.weight_bytes();
-    let int8 = model
-        .tensors
-        .values()
-        .any(|t| matches!(t, Tensor::I8 { .. }));
-    let precision = if int8 {
-        Precision::Int8
-    } else {
-        Precision::F32
-    };
+    let precision = Precision::of(&model);
     let mut engine = match Engine::new(&model, precision, kernels::detect()) {
         Ok(e) => e,
         Err(e) => panic!("Engine::new refused a model from_bytes accepted: {e}"),

@@ -14,7 +14,7 @@ use egonav::config::{AudioConfig, Config};
 use egonav::frame::Frame;
 use egonav::frame::codec::RecordingReader;
 use egonav::frame::validate::Validator;
-use egonav::model::{ModelFile, Tensor};
+use egonav::model::ModelFile;
 use egonav::plot::PlotRecorder;
 use egonav::predict::Predictor;
 use egonav::predict::cv::ConstantVelocity;
@@ -522,15 +522,7 @@ fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Se
             cfg.window.t_pred
         ));
     }
-    let int8 = model
-        .tensors
-        .values()
-        .any(|t| matches!(t, Tensor::I8 { .. }));
-    let precision = if int8 {
-        Precision::Int8
-    } else {
-        Precision::F32
-    };
+    let precision = Precision::of(&model);
     match Engine::new(&model, precision, kernels::detect()) {
         Ok(e) => {
             let maps: Vec<&str> = model.scene.iter().map(|s| s.kind().name()).collect();

@@ -504,11 +504,13 @@ fn retry<T>(
     let mut wait = u64::from(cfg.reconnect_ms) * 1000;
     let mut said = false;
     let give_up = (cfg.reconnect_give_up_s as f64 * 1e6) as u64;
-    for n in 0u64.. {
-        if wait_first || n > 0 {
+    let mut wait_now = wait_first;
+    loop {
+        if wait_now {
             clock.sleep_until(clock.now() + wait);
             wait = (wait * 2).min(u64::from(cfg.reconnect_max_ms) * 1000);
         }
+        wait_now = true;
         let why = match attempt() {
             Ok(v) => return Some(v),
             Err(why) => why,
@@ -532,7 +534,6 @@ fn retry<T>(
             return None;
         }
     }
-    None
 }
 
 /// Notes from the ingest thread for the summary (a few; a flapping link must not grow them).

@@ -42,6 +42,21 @@ pub enum Precision {
     Int8,
 }
 
+impl Precision {
+    /// The precision a model file is run at: int8 when it holds int8 weights.
+    pub fn of(model: &ModelFile) -> Precision {
+        if model
+            .tensors
+            .values()
+            .any(|t| matches!(t, Tensor::I8 { .. }))
+        {
+            Precision::Int8
+        } else {
+            Precision::F32
+        }
+    }
+}
+
 struct Ln {
     g: Box<[f32]>,
     b: Box<[f32]>,
