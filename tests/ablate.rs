@@ -33,6 +33,8 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
         train_stride: 1,
         ensemble: 1,
         mirror_test: false,
+        extra_data: vec![],
+        init: None,
     };
     ablate(&args).unwrap();
     let o = out.join("synth");
@@ -85,4 +87,71 @@ fn ablate_writes_tables_and_charts_and_resumes_from_its_rows() {
     assert_eq!(avg.lines().filter(|l| l.contains("(mean of 2 seeds) |")).count(), 4, "{avg}");
     assert!(avg.lines().any(|l| l.starts_with("| cascaded cross-attention Y+S") && l.ends_with("| +0.0 % | +0.0 % |")), "{avg}");
     assert!(!dir.path().join("scene/table1-average.md").exists());
+}
+
+/// The leave-one-scene-out recipe as one resumable command: every CXA row
+/// fine-tuned from a pretrained model, each fold's training set with extra
+/// training data added; the tables say so, the cached rows are reused on a
+/// rerun and made again when the recipe changes, and a row whose
+/// architecture is not the init model's is refused up front.
+#[test]
+fn ablate_fine_tunes_from_an_init_model_with_extra_training_data() {
+    use egonav::data::format::Manifest;
+    use egonav::train::cli::DataArg;
+    let dir = tempfile::tempdir().unwrap();
+    let (fold, extra) = (dir.path().join("fold"), dir.path().join("extra"));
+    generate(&GenConfig { seed: 41, train: 60, test: 20, ..GenConfig::default() }, &fold, &mut |_, _, _| {}).unwrap();
+    generate(&GenConfig { seed: 42, train: 40, test: 10, ..GenConfig::default() }, &extra, &mut |_, _, _| {}).unwrap();
+    let mut m = Manifest::load(&extra).unwrap();
+    m.splits.retain(|s| s.split == Split::Train);
+    m.save(&extra).unwrap();
+    // The pretrained model: a CXA Y+P run on the fold alone.
+    let pre = dir.path().join("pre");
+    let base = AblateArgs {
+        data: vec![fold.clone()],
+        out: pre.clone(),
+        tables: vec![1],
+        modalities: vec!["pose".into()],
+        model: common::tiny_model_args(),
+        baseline_epochs: 1,
+        gpr_points: 40,
+        skip: ["random", "gpr", "convdeconv", "triple", "lip"].map(String::from).to_vec(),
+        scene_epochs: 1,
+        limit: 0,
+        test_limit: 0,
+        train_stride: 1,
+        ensemble: 1,
+        mirror_test: false,
+        extra_data: vec![],
+        init: None,
+    };
+    ablate(&base).unwrap();
+    let init = pre.join("fold/runs/cxa-cxa-yp/model.egm");
+    let out = dir.path().join("fine");
+    let args = AblateArgs { out: out.clone(), extra_data: vec![DataArg::parse(&format!("{}:0.5", extra.display())).unwrap()], init: Some(init.clone()), ..base.clone() };
+    ablate(&args).unwrap();
+    let o = out.join("fold");
+    let t1 = std::fs::read_to_string(o.join("table1.md")).unwrap();
+    assert!(t1.contains("Training: fine-tuned from cxa-cxa-yp/model.egm (sha256 "), "{t1}");
+    assert!(t1.contains("extra training data extra (synthetic, manifest sha256 ") && t1.contains(", weight 0.5)"), "{t1}");
+    assert!(t1.contains("| CXA-Transformer Y+P (fine-tuned from cxa-cxa-yp/model.egm) |"), "{t1}");
+    let model = egonav::model::ModelFile::load(&o.join("runs/cxa-cxa-yp/model.egm")).unwrap();
+    let p = &model.provenance;
+    assert!(p.contains("egonav-train on fold (synthetic, manifest sha256 ") && p.contains(" + extra (synthetic,") && p.contains("80 train samples"), "{p}");
+    assert!(p.contains("fine-tuned from cxa-cxa-yp/model.egm"), "{p}");
+    assert!(!p.contains(dir.path().to_str().unwrap()), "{p}");
+    // Resumable: a rerun reuses every row.
+    let stamp = |k: &str| std::fs::metadata(o.join("rows").join(format!("{k}.toml"))).unwrap().modified().unwrap();
+    let before = [stamp("cv"), stamp("cxa-cxa-yp")];
+    ablate(&args).unwrap();
+    assert_eq!(before, [stamp("cv"), stamp("cxa-cxa-yp")]);
+    // Another extra weight is another recipe: the rows are made again (the
+    // CXA run directory then refuses a different run).
+    let heavier = AblateArgs { extra_data: vec![DataArg::parse(&format!("{}:2", extra.display())).unwrap()], ..args.clone() };
+    let e = ablate(&heavier).unwrap_err();
+    assert!(e.contains("a different run lives here") && e.contains("`data`"), "{e}");
+    assert!(stamp("cv") != before[0]);
+    // Table II's other fusions cannot start from a CXA model.
+    let e = ablate(&AblateArgs { tables: vec![2], ..args.clone() }).unwrap_err();
+    assert!(e.contains("row cxa-avg-yp: --init cxa-cxa-yp/model.egm: its `fusion` is"), "{e}");
 }

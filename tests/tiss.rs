@@ -258,3 +258,77 @@ proptest! {
         let _ = load_bytes("p.pkl", &bytes, Split::Train);
     }
 }
+
+/// `egonav-train tiss`: the pickles of a folder, split by file name, into a
+/// dataset directory that `DatasetReader` and `stats` read; a pickle whose
+/// name says no split is an error naming it.
+#[cfg(feature = "train")]
+#[test]
+fn tiss_command_converts_a_folder_of_pickles() {
+    use egonav::data::format::{DatasetReader, Manifest};
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("tiss");
+    std::fs::create_dir_all(&data).unwrap();
+    std::fs::copy(fixture("tiss_numpy.pkl"), data.join("tiss_train.pkl")).unwrap();
+    std::fs::copy(fixture("tiss_lists.pkl"), data.join("TISS_test.pickle")).unwrap();
+    std::fs::write(data.join("README.txt"), "not a pickle").unwrap();
+    let out = dir.path().join("out");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let (ok, stdout, stderr) = run(&[
+        "tiss".as_ref(),
+        "--data".as_ref(),
+        data.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(ok, "{stdout}{stderr}");
+    assert!(
+        stdout.contains("train: 2 samples") && stdout.contains("test: 2 samples"),
+        "{stdout}"
+    );
+    let m = Manifest::load(&out).unwrap();
+    assert_eq!(m.source, "tiss");
+    assert_eq!(
+        m.settings,
+        "train from tiss_train.pkl; test from TISS_test.pickle"
+    );
+    let mut r = DatasetReader::open(&out.join("train.egd")).unwrap();
+    assert_eq!(r.header().split, Split::Train);
+    let back: Vec<Sample> = std::iter::from_fn(|| r.next_sample().unwrap()).collect();
+    assert_eq!(back, loaded("tiss_numpy.pkl"));
+    let test = egonav::train::cli::load_split(&out, Split::Test, 0).unwrap();
+    assert_eq!(test.len(), 2);
+    assert!(test.iter().all(|s| s.meta.split == Split::Test));
+    let (ok, stdout, stderr) = run(&["stats".as_ref(), out.as_os_str()]);
+    assert!(ok, "{stdout}{stderr}");
+    assert!(
+        stdout.contains("source tiss")
+            && stdout.contains("train: 2 samples")
+            && stdout.contains("test: 2 samples"),
+        "{stdout}"
+    );
+    // A pickle that names no split.
+    std::fs::copy(fixture("tiss_numpy.pkl"), data.join("extra.pkl")).unwrap();
+    let (ok, _, stderr) = run(&[
+        "tiss".as_ref(),
+        "--data".as_ref(),
+        data.as_os_str(),
+        "--out".as_ref(),
+        dir.path().join("o2").as_os_str(),
+    ]);
+    assert!(
+        !ok && stderr.contains("extra.pkl: the name must contain `train` or `test`"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+}

@@ -243,3 +243,253 @@ fn eval_scores_the_shipped_model_on_the_split_asked_for() {
         }
     }
 }
+
+/// SHA-256 against the FIPS 180-4 examples and `sha256sum`'s value for the
+/// empty input (the provenance hashes of manifests and init models).
+#[test]
+fn sha256_matches_the_standard_vectors() {
+    use egonav::train::sha256::hex;
+    assert_eq!(hex(b""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    assert_eq!(hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+    assert_eq!(hex(b"abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"), "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+    assert_eq!(hex(&vec![b'a'; 1_000_000]), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+    // 55, 56 and 64 bytes: the padding's one- and two-block cases.
+    assert_eq!(hex(&[b'a'; 55]), "9f4390f8d30c2dd92ec9f095b65e2b9ae9b0a925a5258e241c9f1e910f734318");
+    assert_eq!(hex(&[b'a'; 56]), "b35439a4ac6f0948b6d6f9e3c6af0f5f590ce20f1bde7090ef7970686ec6738a");
+    assert_eq!(hex(&[b'a'; 64]), "ffe054fe7ae0cb6dc65c3af9b61d5209f439851db43d0ba5997337df154668eb");
+}
+
+/// Import is export's inverse: a model through the file and back exports
+/// the same tensors, for every fusion and positional encoding; the shipped
+/// model's file too.
+#[test]
+fn import_is_the_inverse_of_export() {
+    use egonav::train::export::import;
+    let dev = burn::tensor::Device::<Backend>::default();
+    for (fusion, mods, pos) in [
+        (Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Learned),
+        (Fusion::Linear, vec![Modality::Box], PosEncoding::Sinusoidal),
+        (Fusion::MaxPool, vec![], PosEncoding::Sinusoidal),
+    ] {
+        let sp = spec(fusion, mods.clone(), pos);
+        let mut model = Cxa::<Backend>::new(&sp, &dev);
+        model.head = burn::nn::LinearConfig::new(32, 7).init(&dev);
+        let norms = mods.iter().map(|m| Norm::identity(m.dim(24))).collect::<Vec<_>>();
+        let file = export(&model, &sp, Norm::identity(7), norms.clone(), "a".into()).unwrap();
+        let back = import::<Backend>(&file, &dev).unwrap();
+        let again = export(&back, &sp, Norm::identity(7), norms, "a".into()).unwrap();
+        assert_eq!(again, file, "{fusion:?} {mods:?} {pos:?}");
+    }
+    let shipped = egonav::model::ModelFile::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cxa-f32.egm")).unwrap();
+    let back = import::<Backend>(&shipped, &dev).unwrap();
+    let again = export(&back, &shipped.spec, shipped.norm_y.clone(), shipped.norm.clone(), shipped.provenance.clone()).unwrap();
+    assert_eq!(again.tensors, shipped.tensors);
+    // An int8 tensor or a missing one is an error naming it.
+    let int8 = shipped.quantized();
+    let e = import::<Backend>(&int8, &dev).err().unwrap();
+    assert!(e.contains("int8") && e.contains("tensor `"), "{e}");
+    let mut gone = shipped.clone();
+    gone.tensors.remove("dec.head.b");
+    assert_eq!(import::<Backend>(&gone, &dev).err().unwrap(), "no tensor `dec.head.b`");
+}
+
+/// `--loss` has one default, the one `Loss::default()` defines (raw); a
+/// config.toml from before the key existed keeps the loss it trained with.
+#[test]
+fn the_loss_default_is_defined_once_and_is_raw() {
+    use clap::Parser;
+    use egonav::train::fit::Loss;
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        model: egonav::train::cli::ModelArgs,
+    }
+    assert_eq!(Loss::default(), Loss::Raw);
+    let cli = Cli::try_parse_from(["x"]).unwrap();
+    assert_eq!(Loss::parse(&cli.model.loss), Ok(Loss::default()));
+    let cfg = cli.model.config(spec(Fusion::Cxa, vec![], PosEncoding::Sinusoidal), "d".into()).unwrap();
+    assert_eq!(cfg.loss, Loss::Raw);
+    for l in Loss::ALL {
+        assert_eq!(Loss::parse(l.name()), Ok(l));
+    }
+    assert!(Loss::parse("l1").unwrap_err().contains("--loss `l1`"));
+    let text = toml::to_string(&cfg).unwrap();
+    let old: String = text.lines().filter(|l| !l.starts_with("loss")).map(|l| format!("{l}\n")).collect();
+    assert_eq!(toml::from_str::<TrainConfig>(&old).unwrap().loss, Loss::Normalised);
+    assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().loss, Loss::Raw);
+}
+
+fn trainer(args: &[&std::ffi::OsStr]) -> (bool, String, String) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train")).args(args).output().unwrap();
+    (o.status.success(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+/// `train` options at test size, `extra` (flag, value) pairs replacing them or added.
+fn tiny(extra: &[&str]) -> Vec<std::ffi::OsString> {
+    let mut opts: Vec<(&str, &str)> = vec![("--d-model", "16"), ("--ff", "32"), ("--heads", "2"), ("--enc-layers", "1"), ("--dec-layers", "1"), ("--epochs", "1"), ("--batch", "32"), ("--lr", "1e-3")];
+    for pair in extra.chunks(2) {
+        opts.retain(|(k, _)| *k != pair[0]);
+        opts.push((pair[0], pair[1]));
+    }
+    opts.into_iter().flat_map(|(k, v)| [k.into(), v.into()]).collect()
+}
+
+fn os(v: &[std::ffi::OsString]) -> Vec<&std::ffi::OsStr> {
+    v.iter().map(|s| s.as_os_str()).collect()
+}
+
+/// Several `--data`: the union of their train splits, each weighted, a
+/// table for each test split (a dataset without one is training data
+/// only), and a provenance that names each dataset by its folder, source
+/// and manifest hash, never the machine's path.
+#[test]
+fn several_datasets_train_on_their_union_and_are_named_in_the_provenance() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("synth-a"), dir.path().join("extra-b"));
+    generate(&GenConfig { seed: 21, train: 60, test: 20, ..GenConfig::default() }, &a, &mut |_, _, _| {}).unwrap();
+    generate(&GenConfig { seed: 22, train: 50, test: 10, ..GenConfig::default() }, &b, &mut |_, _, _| {}).unwrap();
+    // b: training data only, as the trajnet converter writes (no test split).
+    let mut m = egonav::data::format::Manifest::load(&b).unwrap();
+    m.splits.retain(|s| s.split == egonav::data::Split::Train);
+    m.save(&b).unwrap();
+    let run = dir.path().join("run");
+    let mut args: Vec<std::ffi::OsString> = vec!["train".into(), "--data".into(), a.clone().into(), "--data".into(), format!("{}:2", b.display()).into(), "--run".into(), run.clone().into()];
+    args.extend(tiny(&[]));
+    let (ok, out, err) = trainer(&os(&args));
+    assert!(ok, "{out}{err}");
+    assert!(err.contains("data extra-b: 50 train samples, 100 in each epoch (weight 2)"), "{err}");
+    assert!(err.contains("data synth-a: 60 train samples, 60 in each epoch (weight 1)"), "{err}");
+    assert!(out.contains("synth-a: test split") && !out.contains("extra-b: test split"), "{out}");
+    assert_eq!(out.lines().filter(|l| l.starts_with("| constant velocity |") && l.contains("| 20 |")).count(), 1, "{out}");
+    let model = egonav::model::ModelFile::load(&run.join("model.egm")).unwrap();
+    let p = &model.provenance;
+    let hash = |d: &std::path::Path| egonav::train::sha256::file_hex(&d.join("manifest.toml")).unwrap();
+    assert!(p.contains(&format!("synth-a (synthetic, manifest sha256 {})", hash(&a))), "{p}");
+    assert!(p.contains(&format!("extra-b (synthetic, manifest sha256 {}, weight 2)", hash(&b))), "{p}");
+    assert!(p.contains("160 train samples"), "{p}");
+    assert!(!p.contains(dir.path().to_str().unwrap()), "a machine's path in the provenance: {p}");
+    // The same command resumes; a weight is a positive number.
+    let (ok, out, err) = trainer(&os(&args));
+    assert!(ok, "{out}{err}");
+    let mut bad = args.clone();
+    bad[4] = format!("{}:0", b.display()).into();
+    let (ok, _, err) = trainer(&os(&bad));
+    assert!(!ok && err.contains(":0`: the weight"), "{err}");
+}
+
+/// A licence the manifest names goes into the dataset's description.
+#[test]
+fn a_dataset_licence_is_named_with_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("trajnet");
+    generate(&GenConfig { seed: 23, train: 10, test: 5, ..GenConfig::default() }, &d, &mut |_, _, _| {}).unwrap();
+    let mut set = egonav::train::cli::DataSet::open(&egonav::train::cli::DataArg::parse(&format!("{}:0.5", d.display())).unwrap()).unwrap();
+    assert_eq!((set.name.as_str(), set.weight, set.licence.as_deref()), ("trajnet", 0.5, None));
+    // A licence in the settings, as the trajnet converter writes it.
+    let mut m = egonav::data::format::Manifest::load(&d).unwrap();
+    m.settings = "licences=SDD:CC-BY-NC-SA-3.0(attribution);UCY:research-use val_fraction=0.2".into();
+    m.save(&d).unwrap();
+    let found = egonav::train::cli::DataSet::open(&egonav::train::cli::DataArg::parse(d.to_str().unwrap()).unwrap()).unwrap();
+    assert_eq!(found.licence.as_deref(), Some("SDD:CC-BY-NC-SA-3.0(attribution);UCY:research-use"));
+    set.licence = Some("CC BY-NC-SA 3.0 (Stanford Drone Dataset)".into());
+    let text = egonav::train::cli::describe_all(&[set]);
+    assert!(text.starts_with("trajnet (synthetic, manifest sha256 ") && text.ends_with(", licence CC BY-NC-SA 3.0 (Stanford Drone Dataset), weight 0.5)"), "{text}");
+    // Weights repeat or thin a training set evenly.
+    let samples = egonav::train::cli::load_split(&d, egonav::data::Split::Train, 0).unwrap();
+    let ids = |v: Vec<egonav::data::Sample>| v.into_iter().map(|s| s.meta.id).collect::<Vec<_>>();
+    let all = ids(samples.clone());
+    assert_eq!(ids(egonav::train::cli::weighted(samples.clone(), 0.5)), all.iter().step_by(2).cloned().collect::<Vec<_>>());
+    let twice = ids(egonav::train::cli::weighted(samples, 2.0));
+    assert_eq!(twice.len(), 20);
+    assert!(twice.chunks(2).zip(&all).all(|(c, id)| c[0] == *id && c[1] == *id));
+}
+
+/// `train --init`: a fresh run starts from the model file (0 epochs export
+/// it unchanged: weights, normalisation, scene encoder), with no autoencoder
+/// of its own; the provenance names it by name and hash; the same command
+/// resumes; a run from another start, an architecture that differs (the key
+/// named) and an int8 file are refused.
+#[test]
+fn fine_tuning_starts_from_the_init_model_and_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("pre"), dir.path().join("fine"));
+    generate(&GenConfig { seed: 31, train: 80, test: 20, ..GenConfig::default() }, &a, &mut |_, _, _| {}).unwrap();
+    generate(&GenConfig { seed: 32, train: 60, test: 20, scenes: vec![egonav::sim::world::SceneKind::Plaza], ..GenConfig::default() }, &b, &mut |_, _, _| {}).unwrap();
+    let pre = dir.path().join("run-pre");
+    let train = |data: &std::path::Path, run: &std::path::Path, extra: &[&str]| {
+        let mut args: Vec<std::ffi::OsString> = vec!["train".into(), "--data".into(), data.into(), "--run".into(), run.into(), "--scene-epochs".into(), "1".into()];
+        args.extend(tiny(&[&["--modalities", "pose,semantics"], extra].concat()));
+        trainer(&os(&args))
+    };
+    let (ok, out, err) = train(&a, &pre, &[]);
+    assert!(ok, "{out}{err}");
+    let init_path = pre.join("model.egm");
+    let init = egonav::model::ModelFile::load(&init_path).unwrap();
+    let init_hash = egonav::train::sha256::file_hex(&init_path).unwrap();
+    // 0 epochs: the export is the init model, and its normalisation, though
+    // the new data's statistics differ.
+    let zero = dir.path().join("run-zero");
+    let (ok, out, err) = train(&b, &zero, &["--init", init_path.to_str().unwrap(), "--epochs", "0"]);
+    assert!(ok, "{out}{err}");
+    let m = egonav::model::ModelFile::load(&zero.join("model.egm")).unwrap();
+    assert_eq!((&m.tensors, &m.norm_y, &m.norm, &m.scene), (&init.tensors, &init.norm_y, &init.norm, &init.scene));
+    assert!(!zero.join("scene-encoders.postcard").exists(), "fine-tuning trained an autoencoder");
+    // One epoch: new weights, the same normalisation and encoder, and the
+    // provenance says from what.
+    let fine = dir.path().join("run-fine");
+    let args = ["--init", init_path.to_str().unwrap()];
+    let (ok, out, err) = train(&b, &fine, &args);
+    assert!(ok, "{out}{err}");
+    assert!(out.contains("fine: test split") && out.contains("| model f32 |"), "{out}");
+    let m = egonav::model::ModelFile::load(&fine.join("model.egm")).unwrap();
+    assert_ne!(m.tensors, init.tensors);
+    assert_eq!((&m.norm_y, &m.scene), (&init.norm_y, &init.scene));
+    let want = format!("fine-tuned from run-pre/model.egm (sha256 {init_hash}), whose provenance: {}", init.provenance);
+    assert!(m.provenance.contains(&want), "{}", m.provenance);
+    // The same command resumes (one more epoch asked for); without --init it is refused.
+    let (ok, out, err) = train(&b, &fine, &["--init", init_path.to_str().unwrap(), "--epochs", "2"]);
+    assert!(ok, "{out}{err}");
+    assert_eq!(std::fs::read_to_string(fine.join("log.csv")).unwrap().lines().count(), 3);
+    let (ok, _, err) = train(&b, &fine, &["--epochs", "3"]);
+    assert!(!ok && err.contains("this run started from --init run-pre/model.egm") && err.contains("fresh run only"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    // Another architecture: one line naming the key.
+    let (ok, _, err) = train(&b, &dir.path().join("run-d32"), &["--init", init_path.to_str().unwrap(), "--d-model", "32"]);
+    assert!(!ok && err.contains("its `d_model` is 16, this run's is 32") && err.contains("--d-model"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    let (ok, _, err) = train(&b, &dir.path().join("run-mods"), &["--init", init_path.to_str().unwrap(), "--modalities", "pose"]);
+    assert!(!ok && err.contains("`modalities`"), "{err}");
+    // An int8 file (as `egonav quantize` writes) is refused.
+    let q = dir.path().join("int8.egm");
+    init.quantized().save(&q).unwrap();
+    let (ok, _, err) = train(&b, &dir.path().join("run-q"), &["--init", q.to_str().unwrap()]);
+    assert!(!ok && err.contains("an int8 model"), "{err}");
+}
+
+/// `eval` scores every row on the same samples: a model that cannot predict
+/// some of them stops the command with one line naming it and a sample,
+/// and no partial table.
+#[test]
+fn eval_refuses_rows_over_different_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    generate(&GenConfig { seed: 12, train: 10, test: 20, ..GenConfig::default() }, dir.path(), &mut |_, _, _| {}).unwrap();
+    let test = egonav::train::cli::load_split(dir.path(), egonav::data::Split::Test, 0).unwrap();
+    // A model whose normalisation blows observed x positions up to infinity
+    // (the engine then has no finite output to give).
+    let sp = ModelSpec { output: Output::CvResidual, d_model: 16, ff: 32, enc_layers: 1, dec_layers: 1, ..spec(Fusion::Cxa, vec![], PosEncoding::Sinusoidal) };
+    let mut model = Cxa::<Backend>::new(&sp, &burn::tensor::Device::<Backend>::default());
+    model.head = burn::nn::LinearConfig::new(16, 7).init(&burn::tensor::Device::<Backend>::default());
+    let mut norm_y = Norm::identity(7);
+    (norm_y.mean[0], norm_y.std[0]) = (3e38, 1e-38);
+    let file = export(&model, &sp, norm_y, vec![], "test".into()).unwrap();
+    let path = dir.path().join("broken.egm");
+    file.save(&path).unwrap();
+    let mut e = Engine::new(&file, Precision::F32, kernels::detect()).unwrap();
+    let (_, failed) = egonav::train::eval::evaluate(&mut e, &test);
+    assert!(failed > 0, "the broken model predicted every sample");
+    let (ok, out, err) = trainer(&[std::ffi::OsStr::new("eval"), "--data".as_ref(), dir.path().as_os_str(), "--model".as_ref(), path.as_os_str()]);
+    assert!(!ok, "{out}{err}");
+    assert!(err.contains("broken.egm f32: ") && err.contains("samples could not be predicted, the first sample "), "{err}");
+    assert!(test.iter().any(|s| err.contains(&format!("sample {} (", s.meta.id))), "{err}");
+    assert!(!out.contains("| constant velocity |"), "a partial table: {out}");
+}

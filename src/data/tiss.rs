@@ -1085,8 +1085,54 @@ pub fn load_bytes(name: &str, bytes: &[u8], split: Split) -> Result<Vec<Sample>,
     samples_of(name, &top, split)
 }
 
+/// The TISS pickles of a folder with their splits, by file name: the
+/// release is one train and one test pickle (9,992 and 2,500 samples), so a
+/// `*.pkl` / `*.pickle` file whose name contains `train` is training data and
+/// one whose name contains `test` test data. A pickle whose name says
+/// neither, or both, is an error naming it; other files are ignored.
+pub fn split_files(dir: &Path) -> Result<Vec<(std::path::PathBuf, Split)>, String> {
+    let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut files: Vec<std::path::PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "pkl" || x == "pickle"))
+        .collect();
+    files.sort();
+    let mut out = Vec::with_capacity(files.len());
+    for f in files {
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().to_lowercase())
+            .unwrap_or_default();
+        let split = match (name.contains("train"), name.contains("test")) {
+            (true, false) => Split::Train,
+            (false, true) => Split::Test,
+            _ => {
+                return Err(format!(
+                    "{}: the name must contain `train` or `test` (which split it is), not {}",
+                    f.display(),
+                    if name.contains("train") {
+                        "both"
+                    } else {
+                        "neither"
+                    }
+                ));
+            }
+        };
+        out.push((f, split));
+    }
+    if out.is_empty() {
+        return Err(format!(
+            "{}: no TISS pickle (*.pkl, *.pickle)",
+            dir.display()
+        ));
+    }
+    Ok(out)
+}
+
 /// Converts TISS pickles (e.g. the train and test files) into a dataset
-/// directory (`train.egd`, `test.egd`, manifest) the trainer reads like any other.
+/// directory (`train.egd`, `test.egd`, manifest) the trainer reads like any
+/// other; several files of one split go into its one file, in order. The
+/// settings name the files by their names, not their paths.
 pub fn convert(
     inputs: &[(std::path::PathBuf, Split)],
     dir: &Path,
@@ -1096,26 +1142,48 @@ pub fn convert(
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut entries = Vec::new();
     let mut code_dim = None;
-    for (path, split) in inputs {
-        let samples = load(path, *split).map_err(|e| e.to_string())?;
-        let k = match samples.first().map(|s| &s.semantics) {
-            Some(SceneSeq::Codes(c)) => c[0].len(),
-            _ => MAX_CODE,
-        };
-        if code_dim.is_some_and(|d| d != k) {
-            return Err(format!(
-                "{}: codes of {k} values, other files have {}",
-                path.display(),
-                code_dim.unwrap_or(0)
-            ));
+    let mut settings = Vec::new();
+    let file_name = |p: &std::path::PathBuf| {
+        p.file_name().map_or_else(
+            || p.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    };
+    for split in Split::ALL {
+        let paths: Vec<&std::path::PathBuf> = inputs
+            .iter()
+            .filter(|(_, s)| *s == split)
+            .map(|(p, _)| p)
+            .collect();
+        if paths.is_empty() {
+            continue;
         }
-        code_dim = Some(k);
+        let mut samples = Vec::new();
+        for path in &paths {
+            let part = load(path, split).map_err(|e| e.to_string())?;
+            let k = match part.first().map(|s| &s.semantics) {
+                Some(SceneSeq::Codes(c)) => c[0].len(),
+                _ => MAX_CODE,
+            };
+            if code_dim.is_some_and(|d| d != k) {
+                return Err(format!(
+                    "{}: codes of {k} values, other files have {}",
+                    path.display(),
+                    code_dim.unwrap_or(0)
+                ));
+            }
+            code_dim = Some(k);
+            samples.extend(part);
+        }
+        let k = code_dim.unwrap_or(MAX_CODE);
+        let names: Vec<String> = paths.iter().map(|p| file_name(p)).collect();
+        settings.push(format!("{} from {}", split.name(), names.join(", ")));
         let header = FileHeader {
             source: "tiss".into(),
-            split: *split,
+            split,
             generator: "egonav-tiss 1".into(),
             seed: None,
-            settings: format!("from {}", path.display()),
+            settings: format!("from {}", names.join(", ")),
             t_obs: T_OBS as u8,
             t_pred: T_PRED as u8,
             tick_hz: TICK_HZ,
@@ -1133,7 +1201,7 @@ pub fn convert(
         }
         let (_, footer) = w.finish().map_err(|e| e.to_string())?;
         entries.push(SplitEntry {
-            split: *split,
+            split,
             file,
             samples: footer.samples,
             episodes: footer.samples,
@@ -1153,7 +1221,7 @@ pub fn convert(
         source: "tiss".into(),
         generator: "egonav-tiss 1".into(),
         seed: None,
-        settings: String::new(),
+        settings: settings.join("; "),
         t_obs: T_OBS as u8,
         t_pred: T_PRED as u8,
         tick_hz: TICK_HZ,

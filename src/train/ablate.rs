@@ -7,7 +7,9 @@
 //!
 //! Every row is cached in `out/<dataset>/rows/<key>.toml` once done and every
 //! CXA run resumes from its run directory, so a stopped ablation picks up
-//! where it was; delete a row's file to redo it.
+//! where it was; delete a row's file to redo it. `--extra-data` (training
+//! data added to every fold) and `--init` (CXA rows fine-tuned from a
+//! pretrained model) make the pretrain / fine-tune recipe one command.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -21,9 +23,10 @@ use super::baselines::lstm::{LipLstm, TripleLstm};
 use super::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
 use super::baselines::{Baseline, FitOptions, canonical, score};
 use super::charts::{Series, lines};
-use super::cli::{ModelArgs, fit_cxa, load_split, modality};
-use super::eval::{Mean, evaluate, evaluate_mirrored, input_of, predict_mirrored};
+use super::cli::{DataArg, DataSet, ModelArgs, describe_all, fit_cxa, load_split, modality, weighted};
+use super::eval::{Mean, evaluate_all, evaluate_mirrored_all, input_of, predict_mirrored};
 use super::features::{Features, missing};
+use super::fit::Init;
 use super::metrics::Summary;
 use super::scene_ae::{codes_from_maps, encode_with};
 use crate::data::mirror::mirrored;
@@ -79,6 +82,15 @@ pub struct AblateArgs {
     /// a test sample and the mirrored forecast for the sample's mirror image.
     #[arg(long)]
     pub mirror_test: bool,
+    /// Training data added to every dataset's (fold's) training set, `DIR`
+    /// or `DIR:WEIGHT` (as `train --data`); its train split only.
+    #[arg(long = "extra-data", value_parser = DataArg::parse)]
+    pub extra_data: Vec<DataArg>,
+    /// Fine-tune every CXA row from this f32 model file (its normalisation
+    /// and scene encoders, which then make every row's codes); the CXA rows'
+    /// architecture must be its own.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
 }
 
 /// What one row of a table runs.
@@ -111,15 +123,22 @@ pub struct RowResult {
     /// How a CXA row was scored (see [`scoring`]); empty for one model, plain.
     #[serde(default)]
     pub scoring: String,
+    /// What the row was trained on besides the dataset (see [`recipe`]);
+    /// empty for the dataset alone, from scratch.
+    #[serde(default)]
+    pub recipe: String,
 }
 
 /// A row of a table: its result, or none and why.
 type Outcome = (Row, Option<RowResult>, String);
 
-/// The scoring options a row's result depends on besides its key.
-fn scoring(a: &AblateArgs, row: &Row) -> String {
+/// The scoring options a row's result depends on besides its key (shown in its label).
+fn scoring(a: &AblateArgs, row: &Row, init: Option<&Init>) -> String {
     let mut s = Vec::new();
     if matches!(row.method, Method::Cxa(..)) {
+        if let Some(i) = init {
+            s.push(format!("fine-tuned from {}", i.name));
+        }
         if a.ensemble > 1 {
             s.push(format!("mean of {} seeds", a.ensemble));
         }
@@ -128,6 +147,19 @@ fn scoring(a: &AblateArgs, row: &Row) -> String {
         }
     }
     s.join(", ")
+}
+
+/// The training set's additions and the initial model, for the row cache:
+/// a row made with other ones is made again.
+fn recipe(extra: &[DataSet], init: Option<&Init>) -> String {
+    let mut s = Vec::new();
+    if let Some(i) = init {
+        s.push(format!("fine-tuned from {} (sha256 {})", i.name, i.sha256));
+    }
+    if !extra.is_empty() {
+        s.push(format!("extra training data {}", describe_all(extra)));
+    }
+    s.join("; ")
 }
 
 fn short(ms: &[Modality]) -> String {
@@ -240,7 +272,8 @@ fn rows_of(flat: &[f32], t_pred: usize) -> Vec<Pose7> {
 
 struct Dataset {
     name: String,
-    dir: PathBuf,
+    /// What the CXA rows' provenance says of the training data.
+    described: String,
     train: Vec<Sample>,
     test: Vec<Sample>,
     examples: Vec<usize>,
@@ -252,13 +285,22 @@ struct Dataset {
     test_mirror: Vec<Sample>,
 }
 
-fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowResult, String> {
+fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, init: Option<&Init>, out: &Path) -> Result<RowResult, String> {
     let t0 = Instant::now();
     let k = crate::data::CODE_DIM;
     let (t_obs, t_pred) = (crate::data::T_OBS, crate::data::T_PRED);
     let opts = FitOptions { epochs: a.baseline_epochs, batch: a.model.batch, lr: 1e-3, seed: a.model.seed };
     let ex_samples: Vec<Sample> = ds.examples.iter().map(|&i| ds.test[i].clone()).collect();
-    let mut res = RowResult { label: row.label.clone(), summary: Summary::default(), runs: 1, e_mse_std: None, seconds: 0.0, examples: vec![], scoring: scoring(a, row) };
+    let mut res = RowResult {
+        label: row.label.clone(),
+        summary: Summary::default(),
+        runs: 1,
+        e_mse_std: None,
+        seconds: 0.0,
+        examples: vec![],
+        scoring: scoring(a, row, init),
+        recipe: String::new(),
+    };
     match &row.method {
         Method::Baseline(name) if name == "random" => {
             let f = Features::new(&ds.test, &[], k, t_obs, t_pred);
@@ -286,27 +328,20 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
             let scene: Vec<SceneEncoder> = ds.scene.iter().filter(|e| ms.iter().any(|m| m.map() == Some(e.kind()))).cloned().collect();
             let mut members = Vec::new();
             for seed in a.model.seed..a.model.seed + a.ensemble.max(1) {
-                let cfg = ModelArgs { seed, ..a.model.clone() }.config(spec.clone(), &ds.dir)?;
+                let cfg = ModelArgs { seed, ..a.model.clone() }.config(spec.clone(), ds.described.clone())?;
                 let dir = if seed == a.model.seed { row.key.clone() } else { format!("{}-s{seed}", row.key) };
-                let model = fit_cxa(&out.join("runs").join(dir), &cfg, &ds.train, &ds.test, &ds.val, scene.clone())?;
+                let model = fit_cxa(&out.join("runs").join(dir), &cfg, init, &ds.train, &ds.test, &ds.val, scene.clone())?;
                 members.push(Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?);
             }
             let mut e = Mean(members);
             let mirrored = !ds.test_mirror.is_empty();
-            let (s, failed) = if mirrored { evaluate_mirrored(&mut e, &ds.test, &ds.test_mirror) } else { evaluate(&mut e, &ds.test) };
-            if failed > 0 {
-                return Err(format!("{}: {failed} test samples could not be predicted", row.label));
-            }
-            res.summary = s;
+            let s = if mirrored { evaluate_mirrored_all(&mut e, &ds.test, &ds.test_mirror) } else { evaluate_all(&mut e, &ds.test) };
+            res.summary = s.map_err(|f| f.describe(&row.label, &ds.test))?;
             let mut path = Forecast::default();
             for &i in &ds.examples {
                 let s = &ds.test[i];
-                if mirrored {
-                    predict_mirrored(&mut e, s, &ds.test_mirror[i], &mut path)
-                } else {
-                    e.predict(&input_of(s), &mut path)
-                }
-                .map_err(|e| format!("{}: {e:?}", row.label))?;
+                if mirrored { predict_mirrored(&mut e, s, &ds.test_mirror[i], &mut path) } else { e.predict(&input_of(s), &mut path) }
+                    .map_err(|e| format!("{}: {e:?}", row.label))?;
                 res.examples.push(path.poses().to_vec());
             }
         }
@@ -318,18 +353,31 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, out: &Path) -> Result<RowRes
 pub fn ablate(a: &AblateArgs) -> Result<(), String> {
     super::selected_backend()?;
     let full = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
+    let init = a.init.as_deref().map(Init::load).transpose()?;
+    let init = init.as_ref();
+    let extra = a.extra_data.iter().map(DataSet::open).collect::<Result<Vec<_>, _>>()?;
+    let recipe = recipe(&extra, init);
     let mut all_rows = rows(&a.tables, &full);
     for r in all_rows.iter_mut() {
-        let s = scoring(a, r);
+        let s = scoring(a, r, init);
         if !s.is_empty() {
             r.label = format!("{} ({s})", r.label);
         }
     }
     let skipped = |r: &Row| a.skip.iter().any(|s| r.key.starts_with(s.as_str()));
+    // Every CXA row that will run must have the init model's architecture.
+    if let Some(i) = init {
+        for r in all_rows.iter().filter(|r| !skipped(r)) {
+            if let Method::Cxa(f, ms) = &r.method {
+                i.check_spec(&a.model.spec(ms.clone(), *f)?).map_err(|e| format!("row {}: {e}; choose its rows with --tables / --skip", r.key))?;
+            }
+        }
+    }
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let mut per_dataset = Vec::new();
     for dir in &a.data {
-        let name = dir.file_name().map_or("data".into(), |n| n.to_string_lossy().into_owned());
+        let set = DataSet::open(&DataArg::from(dir.as_path()))?;
+        let name = set.name.clone();
         let out = a.out.join(&name);
         std::fs::create_dir_all(out.join("rows")).map_err(|e| format!("{}: {e}", out.display()))?;
         let mut train = load_split(dir, Split::Train, a.limit)?;
@@ -337,6 +385,16 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
             train = train.into_iter().step_by(a.train_stride).collect();
         }
         a.model.augment(&mut train)?;
+        // The extra training data, read for each fold (not held across folds).
+        let mut extras = Vec::with_capacity(extra.len());
+        for x in &extra {
+            let mut t = load_split(&x.dir, Split::Train, a.limit)?;
+            if a.train_stride > 1 {
+                t = t.into_iter().step_by(a.train_stride).collect();
+            }
+            a.model.augment(&mut t)?;
+            extras.push(t);
+        }
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
         let mut test_mirror = match a.mirror_test {
             true => test.iter().map(|s| mirrored(s, crate::frame::Camera::default().cx)).collect::<Result<Vec<_>, _>>()?,
@@ -344,7 +402,18 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         };
         // Autoencoders only for the map streams of rows that will run.
         let ms: Vec<Modality> = all_rows.iter().filter(|r| !skipped(r)).flat_map(|r| r.modalities.iter().copied()).collect();
-        let scene = codes_from_maps(&out.join("scene-encoders.postcard"), &mut train, &mut test, &ms, a.scene_epochs)?;
+        // (With --init, its encoders: codes mean what they meant in pretraining.)
+        let scene = match init {
+            Some(i) => {
+                encode_with(&mut train, &i.file.scene)?;
+                encode_with(&mut test, &i.file.scene)?;
+                i.file.scene.clone()
+            }
+            None => codes_from_maps(&out.join("scene-encoders.postcard"), &mut train, &mut test, &ms, a.scene_epochs)?,
+        };
+        for t in extras.iter_mut() {
+            encode_with(t, &scene)?;
+        }
         // A modality is in play when the training set has it; rows needing
         // another are reported as skipped. All rows then see the same samples.
         let wanted: Vec<Modality> = {
@@ -355,7 +424,13 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         };
         let have: Vec<Modality> = wanted.iter().copied().filter(|m| train.iter().any(|s| missing(s, &[*m], crate::data::CODE_DIM).is_none())).collect();
         train.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
-        let mut val = a.model.val_set(dir)?;
+        for (x, mut t) in extra.iter().zip(extras) {
+            t.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
+            let t = weighted(t, x.weight);
+            eprintln!("{name}: {} training samples from {} added", t.len(), x.name);
+            train.extend(t);
+        }
+        let mut val = a.model.val_set(&[dir.as_path()])?;
         encode_with(&mut val, &scene)?;
         val.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         encode_with(&mut test_mirror, &scene)?;
@@ -368,7 +443,8 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         }
         eprintln!("{}: {} train, {} test samples; modalities available {have:?}", dir.display(), train.len(), test.len());
         let examples = example_indices(&test);
-        let ds = Dataset { name: name.clone(), dir: dir.clone(), train, test, examples, scene, val, test_mirror };
+        let described = describe_all(&std::iter::once(set).chain(extra.iter().cloned()).collect::<Vec<_>>());
+        let ds = Dataset { name: name.clone(), described, train, test, examples, scene, val, test_mirror };
         let mut results: Vec<Outcome> = Vec::new();
         let mut done_keys: Vec<String> = Vec::new();
         for row in &all_rows {
@@ -383,14 +459,14 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
             let cache = out.join("rows").join(format!("{}.toml", row.key));
             // A cached row counts only if it was scored the same way.
             let cached = std::fs::read_to_string(&cache).ok().and_then(|t| toml::from_str::<RowResult>(&t).ok());
-            let res = match cached.filter(|r| r.scoring == scoring(a, row)) {
+            let res = match cached.filter(|r| r.scoring == scoring(a, row, init) && r.recipe == recipe) {
                 Some(r) => r,
                 None => {
                     if done_keys.contains(&row.key) {
                         continue;
                     }
                     eprintln!("{name}: {} ({})", row.label, row.key);
-                    let r = run_row(row, &ds, a, &out)?;
+                    let r = RowResult { recipe: recipe.clone(), ..run_row(row, &ds, a, init, &out)? };
                     std::fs::write(&cache, toml::to_string(&r).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", cache.display()))?;
                     r
                 }
@@ -398,7 +474,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
             done_keys.push(row.key.clone());
             results.push((row.clone(), Some(RowResult { label: row.label.clone(), ..res }), String::new()));
         }
-        write_tables(&out, &name, &results)?;
+        write_tables(&out, &name, &recipe, &results)?;
         write_charts(&out, &ds, &results)?;
         per_dataset.push((name, results));
     }
@@ -411,7 +487,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
 
 const CSV_HEADER: &str = "table,method,n,p_mse,o_mse,e_mse,e_mse_std,f_mse,mse_1.0s,mse_1.5s,mse_2.0s,mse_2.5s,mse_3.0s,ade_m,fde_m,heading_deg,seconds";
 
-fn write_tables(out: &Path, name: &str, results: &[Outcome]) -> Result<(), String> {
+fn write_tables(out: &Path, name: &str, recipe: &str, results: &[Outcome]) -> Result<(), String> {
     let titles = [(1, "Table I: methods"), (2, "Table II: fusion"), (3, "Table III: modalities")];
     let mut csv = String::from(CSV_HEADER) + "\n";
     for (t, title) in titles {
@@ -419,7 +495,8 @@ fn write_tables(out: &Path, name: &str, results: &[Outcome]) -> Result<(), Strin
         if rows.is_empty() {
             continue;
         }
-        let mut md = format!("# {title} ({name})\n\n{}\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n", Summary::HEADER);
+        let trained = if recipe.is_empty() { String::new() } else { format!("Training: {recipe}.\n\n") };
+        let mut md = format!("# {title} ({name})\n\n{trained}{}\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n", Summary::HEADER);
         for (row, res, why) in rows {
             match res {
                 Some(r) => {
@@ -430,7 +507,8 @@ fn write_tables(out: &Path, name: &str, results: &[Outcome]) -> Result<(), Strin
                     md += &r.summary.row(&label);
                     md.push('\n');
                     let s = &r.summary;
-                    let _ = write!(csv, "{t},{},{},{:e},{:e},{:e},{},{:e}", r.label, s.n, s.p_mse, s.o_mse, s.e_mse, r.e_mse_std.map_or(String::new(), |v| format!("{v:e}")), s.f_mse);
+                    let _ =
+                        write!(csv, "{t},{},{},{:e},{:e},{:e},{},{:e}", r.label, s.n, s.p_mse, s.o_mse, s.e_mse, r.e_mse_std.map_or(String::new(), |v| format!("{v:e}")), s.f_mse);
                     for v in &s.mse_at {
                         let _ = write!(csv, ",{v:e}");
                     }

@@ -42,20 +42,51 @@ pub fn input_of(s: &Sample) -> ModelInput {
     m
 }
 
-/// Errors of a predictor over samples; samples it cannot predict are counted apart.
+/// Errors of a predictor over samples; samples it cannot predict are counted
+/// apart (for a predictor that may refuse; a table row uses [`evaluate_all`]).
 pub fn evaluate(p: &mut dyn Predictor, samples: &[Sample]) -> (Summary, usize) {
-    score_each(samples, |i, out| p.predict(&input_of(&samples[i]), out))
+    let (s, failed) = score_each(samples, |i, out| p.predict(&input_of(&samples[i]), out));
+    (s, failed.map_or(0, |f| f.count))
 }
 
-/// Errors of `forecast(i, ..)` against sample i's future; failures counted apart.
-fn score_each(samples: &[Sample], mut forecast: impl FnMut(usize, &mut Path) -> Result<(), PredictError>) -> (Summary, usize) {
+/// The samples a predictor could not predict: how many, and the first.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Failure {
+    pub count: usize,
+    /// Index of the first sample that failed, and why.
+    pub first: usize,
+    pub error: PredictError,
+}
+
+impl Failure {
+    /// One line naming the predictor (`who`) and the first failed sample.
+    pub fn describe(&self, who: &str, samples: &[Sample]) -> String {
+        let id = samples.get(self.first).map_or("?", |s| s.meta.id.as_str());
+        format!("{who}: {} of {} samples could not be predicted, the first sample {id} ({}); every row must be scored on the same samples", self.count, samples.len(), self.error)
+    }
+}
+
+/// Errors of a predictor over every sample, or the failures when it could
+/// not predict them all: rows of one table are scored on the same samples.
+pub fn evaluate_all(p: &mut dyn Predictor, samples: &[Sample]) -> Result<Summary, Failure> {
+    match score_each(samples, |i, out| p.predict(&input_of(&samples[i]), out)) {
+        (s, None) => Ok(s),
+        (_, Some(f)) => Err(f),
+    }
+}
+
+/// Errors of `forecast(i, ..)` against sample i's future, and the failures.
+fn score_each(samples: &[Sample], mut forecast: impl FnMut(usize, &mut Path) -> Result<(), PredictError>) -> (Summary, Option<Failure>) {
     let mut m = Metrics::default();
     let mut out = Path::default();
-    let mut failed = 0;
+    let mut failed: Option<Failure> = None;
     for (i, s) in samples.iter().enumerate() {
         match forecast(i, &mut out) {
             Ok(()) => m.add(out.poses(), s.future()),
-            Err(_) => failed += 1,
+            Err(error) => match &mut failed {
+                Some(f) => f.count += 1,
+                None => failed = Some(Failure { count: 1, first: i, error }),
+            },
         }
     }
     (m.summary(), failed)
@@ -136,6 +167,19 @@ pub fn predict_mirrored(p: &mut dyn Predictor, s: &Sample, m: &Sample, out: &mut
 
 /// [`evaluate`] with test-time mirroring; `mirrors[i]` is the mirror of `samples[i]`.
 pub fn evaluate_mirrored(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> (Summary, usize) {
+    let (s, failed) = mirrored_scores(p, samples, mirrors);
+    (s, failed.map_or(0, |f| f.count))
+}
+
+/// [`evaluate_all`] with test-time mirroring.
+pub fn evaluate_mirrored_all(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> Result<Summary, Failure> {
+    match mirrored_scores(p, samples, mirrors) {
+        (s, None) => Ok(s),
+        (_, Some(f)) => Err(f),
+    }
+}
+
+fn mirrored_scores(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> (Summary, Option<Failure>) {
     assert_eq!(samples.len(), mirrors.len(), "one mirror per sample");
     score_each(samples, |i, out| predict_mirrored(p, &samples[i], &mirrors[i], out))
 }

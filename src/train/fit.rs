@@ -33,32 +33,62 @@ pub struct TrainConfig {
     /// Cosine decay from `lr` to this over all the run's batches; None: constant.
     #[serde(default)]
     pub lr_final: Option<f64>,
-    #[serde(default)]
+    #[serde(default = "Loss::unrecorded")]
     pub loss: Loss,
     pub seed: u64,
     /// Dropout on every residual branch and the embeddings, in training only.
     #[serde(default)]
     pub dropout: f64,
-    /// What the data was (for the model's provenance).
+    /// What the data was, for the model's provenance: each dataset's name and
+    /// the hash of its manifest (`cli::DataSet::describe`), never a path.
     pub data: String,
 }
 
-/// Where the L2 loss is measured.
+/// Where the L2 loss is measured. The default (raw) is defined here once;
+/// the command line's `--loss` default is its [`Loss::name`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Loss {
     /// On the normalised outputs (each pose value divided by its training
     /// std): a quaternion component that barely varies weighs as much as a
     /// position in metres.
-    #[default]
     Normalised,
     /// In the outputs' own units (metres, quaternion components): the
     /// quantity E-MSE measures, dominated by positions.
+    #[default]
     Raw,
     /// The walking-plane distance (metres, what ADE measures) plus the raw
     /// L2 of height and orientation: L2 spends the model on the few large
     /// errors (turns), ADE weighs every step alike.
     Distance,
+}
+
+impl Loss {
+    pub const ALL: [Loss; 3] = [Loss::Raw, Loss::Normalised, Loss::Distance];
+
+    /// The name `--loss` and `config.toml` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Loss::Normalised => "normalised",
+            Loss::Raw => "raw",
+            Loss::Distance => "distance",
+        }
+    }
+
+    /// A `--loss` value (`normalized` accepted too).
+    pub fn parse(name: &str) -> Result<Loss, String> {
+        match name {
+            "normalized" => Ok(Loss::Normalised),
+            _ => Loss::ALL.into_iter().find(|l| l.name() == name).ok_or_else(|| format!("unknown --loss `{name}` (raw, normalised, distance)")),
+        }
+    }
+
+    /// The loss of a `config.toml` written before the key existed (13 Dec
+    /// 2026): those runs trained on normalised outputs. Not a default for
+    /// new runs, so that resuming one keeps its loss.
+    fn unrecorded() -> Loss {
+        Loss::Normalised
+    }
 }
 
 impl TrainConfig {
@@ -244,6 +274,77 @@ pub fn init_model<B: AutodiffBackendT>(spec: &ModelSpec, seed: u64, dev: &burn::
     to_backend(m, spec, dev)
 }
 
+/// The model a fine-tuning run starts from (`train --init`): an f32 model
+/// file, which carries everything a run needs in one checked file (spec,
+/// normalisation, weights, scene encoders), where a run's checkpoint needs
+/// its `config.toml`, `state.toml` and `scene-encoders.postcard` beside it
+/// and the shipped model has no run directory at all.
+#[derive(Clone, Debug)]
+pub struct Init {
+    pub file: ModelFile,
+    /// What the provenance calls it: the path's last two parts (e.g.
+    /// `models/cxa-f32.egm`), not a machine's directories.
+    pub name: String,
+    /// SHA-256 of the file's bytes.
+    pub sha256: String,
+}
+
+/// `init.toml` of a fine-tuning run: which model it started from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InitId {
+    name: String,
+    sha256: String,
+}
+
+impl Init {
+    /// Reads `path`: a model file, or a run directory (its `model.egm`).
+    /// An int8 file is refused: fine-tuning needs the f32 weights.
+    pub fn load(path: &Path) -> Result<Init, String> {
+        let path = if path.is_dir() { path.join("model.egm") } else { path.to_path_buf() };
+        let bytes = std::fs::read(&path).map_err(|e| format!("--init {}: {e}", path.display()))?;
+        let file = ModelFile::from_bytes(&bytes, &path.display().to_string()).map_err(|e| format!("--init {e}"))?;
+        if file.tensors.values().any(|t| matches!(t, crate::model::Tensor::I8 { .. })) {
+            return Err(format!("--init {}: an int8 model; fine-tuning starts from the f32 file the trainer exported", path.display()));
+        }
+        let parts: Vec<String> = path.components().rev().take(2).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+        let name = parts.into_iter().rev().collect::<Vec<_>>().join("/");
+        Ok(Init { file, name, sha256: super::sha256::hex(&bytes) })
+    }
+
+    /// The run's architecture must be the init model's; the first key that
+    /// differs is the error (with the option that sets it).
+    pub fn check_spec(&self, spec: &ModelSpec) -> Result<(), String> {
+        if self.file.spec == *spec {
+            return Ok(());
+        }
+        let (key, theirs, ours) = first_difference(&self.file.spec, spec).unwrap_or_else(|| ("spec".into(), "another".into(), "this".into()));
+        // The options that set a spec key (`modalities`, `fusion`, `d_model` ...).
+        let option = match key.as_str() {
+            "t_obs" | "t_pred" | "code_dim" => String::new(),
+            k => format!("; set --{}", k.replace('_', "-")),
+        };
+        Err(format!("--init {}: its `{key}` is {theirs}, this run's is {ours} (fine-tuning keeps the architecture{option})", self.name))
+    }
+
+    fn id(&self) -> InitId {
+        InitId { name: self.name.clone(), sha256: self.sha256.clone() }
+    }
+}
+
+/// The first top-level key whose value differs between two serialisable
+/// values, with both values (TOML text); None when they are equal.
+pub fn first_difference<T: Serialize>(a: &T, b: &T) -> Option<(String, String, String)> {
+    let table = |v: &T| match toml::Value::try_from(v) {
+        Ok(toml::Value::Table(t)) => t,
+        _ => toml::map::Map::new(),
+    };
+    let (ta, tb) = (table(a), table(b));
+    let keys: std::collections::BTreeSet<&String> = ta.keys().chain(tb.keys()).collect();
+    let show = |v: Option<&toml::Value>| v.map_or("unset".to_string(), |v| v.to_string());
+    keys.into_iter().find(|k| ta.get(*k) != tb.get(*k)).map(|k| (k.clone(), show(ta.get(k)), show(tb.get(k))))
+}
+
 pub struct Run {
     pub dir: PathBuf,
 }
@@ -251,6 +352,26 @@ pub struct Run {
 impl Run {
     fn path(&self, name: &str) -> PathBuf {
         self.dir.join(name)
+    }
+
+    /// A run that has begun (it has a `state.toml`) resumes from its
+    /// checkpoint, so it must be asked for with the start it had: the same
+    /// `--init` model (by hash, `init.toml`), or none.
+    pub fn check_init(&self, init: Option<&Init>) -> Result<(), String> {
+        if !self.path("state.toml").exists() {
+            return Ok(());
+        }
+        let init_path = self.path("init.toml");
+        let started: Option<InitId> = match std::fs::read_to_string(&init_path) {
+            Ok(t) => Some(toml::from_str(&t).map_err(|e| format!("{}: {e}", init_path.display()))?),
+            Err(_) => None,
+        };
+        let asked = init.map(Init::id);
+        if started.as_ref().map(|i| &i.sha256) != asked.as_ref().map(|i| &i.sha256) {
+            let say = |i: &Option<InitId>| i.as_ref().map_or("no --init (from scratch)".to_string(), |i| format!("--init {} (sha256 {})", i.name, i.sha256));
+            return Err(format!("{}: this run started from {}, not {}; --init applies to a fresh run only", self.dir.display(), say(&started), say(&asked)));
+        }
+        Ok(())
     }
 
     /// Trains (or resumes) in the run directory; returns the exported model
@@ -265,19 +386,39 @@ impl Run {
         on_epoch: impl FnMut(&EpochLog, usize),
         on_batch: impl FnMut(usize, usize),
     ) -> Result<ModelFile, String> {
+        self.train_from(cfg, None, train, test, val, on_epoch, on_batch)
+    }
+
+    /// [`Run::train`], a fresh run starting from `init` when given (its
+    /// weights and its normalisation, so inputs mean what they meant to it;
+    /// a fresh Adam state). A resumed run continues from its checkpoint and
+    /// must name the same `init` it started from (`init.toml`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_from(
+        &self,
+        cfg: &TrainConfig,
+        init: Option<&Init>,
+        train: &Features,
+        test: Option<&Features>,
+        val: Option<&Features>,
+        on_epoch: impl FnMut(&EpochLog, usize),
+        on_batch: impl FnMut(usize, usize),
+    ) -> Result<ModelFile, String> {
         match super::selected_backend()? {
-            BackendKind::NdArray => self.train_on::<AutodiffBackend>(cfg, train, test, val, on_epoch, on_batch),
+            BackendKind::NdArray => self.train_on::<AutodiffBackend>(cfg, init, train, test, val, on_epoch, on_batch),
             #[cfg(feature = "train-tch")]
-            BackendKind::Tch => self.train_on::<super::TchAutodiff>(cfg, train, test, val, on_epoch, on_batch),
+            BackendKind::Tch => self.train_on::<super::TchAutodiff>(cfg, init, train, test, val, on_epoch, on_batch),
         }
     }
 
     /// [`Run::train`] on the autodiff backend `B`. The weights are initialised
     /// on ndarray from the seed whatever `B` is (so every backend starts from
     /// the same model), then moved to `B`; checkpoints are backend-independent.
+    #[allow(clippy::too_many_arguments)]
     pub fn train_on<B: AutodiffBackendT>(
         &self,
         cfg: &TrainConfig,
+        init: Option<&Init>,
         train: &Features,
         test: Option<&Features>,
         val: Option<&Features>,
@@ -291,16 +432,38 @@ impl Run {
             let old = std::fs::read_to_string(&cfg_path).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
             let old: TrainConfig = toml::from_str(&old).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
             // Resuming only makes sense for the same run; more epochs may be asked for.
-            if (TrainConfig { epochs: cfg.epochs, ..old.clone() }) != *cfg {
-                return Err(format!("{}: a different run lives here (its config differs); use another --run directory", self.dir.display()));
+            let old = TrainConfig { epochs: cfg.epochs, ..old };
+            if old != *cfg {
+                let (key, theirs, ours) = first_difference(&old, cfg).unwrap_or_else(|| ("config".into(), "another".into(), "this".into()));
+                return Err(format!("{}: a different run lives here (its config's `{key}` is {theirs}, this one's {ours}); use another run directory", cfg_path.display()));
+            }
+        }
+        if let Some(i) = init {
+            i.check_spec(&cfg.spec)?;
+        }
+        let state_path = self.path("state.toml");
+        let init_path = self.path("init.toml");
+        self.check_init(init)?;
+        if !state_path.exists() {
+            match init {
+                Some(i) => std::fs::write(&init_path, toml::to_string(&i.id()).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", init_path.display()))?,
+                None => {
+                    let _ = std::fs::remove_file(&init_path);
+                }
             }
         }
         std::fs::write(&cfg_path, cfg_text).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
 
         let dev = burn::tensor::Device::<B>::default();
         let recorder = BinFileRecorder::<FullPrecisionSettings>::new();
-        let state_path = self.path("state.toml");
-        let mut model = init_model::<B>(&cfg.spec, cfg.seed, &dev).with_dropout(cfg.dropout);
+        let mut model = match init {
+            Some(i) => {
+                let ndev = burn::tensor::Device::<Backend>::default();
+                to_backend::<Backend, B>(super::export::import::<Backend>(&i.file, &ndev)?, &cfg.spec, &dev)
+            }
+            None => init_model::<B>(&cfg.spec, cfg.seed, &dev),
+        }
+        .with_dropout(cfg.dropout);
         let mut optim = AdamConfig::new().init::<B, Cxa<B>>();
         let (mut state, resumed) = match std::fs::read_to_string(&state_path) {
             Ok(text) => {
@@ -311,7 +474,10 @@ impl Run {
                 (st, true)
             }
             Err(_) => {
-                let (norm_y, norm) = train.norms();
+                let (norm_y, norm) = match init {
+                    Some(i) => (i.file.norm_y.clone(), i.file.norm.clone()),
+                    None => train.norms(),
+                };
                 (State { epochs_done: 0, norm_y, norm, best: None }, false)
             }
         };
@@ -372,6 +538,10 @@ impl Run {
             cfg.seed,
             final_test.map_or("n/a".into(), |v| format!("{v:.5}"))
         );
+        let provenance = match init {
+            Some(i) => format!("{provenance}; fine-tuned from {} (sha256 {}), whose provenance: {}", i.name, i.sha256, i.file.provenance),
+            None => provenance,
+        };
         let file = export(&valid, &cfg.spec, state.norm_y.clone(), state.norm.clone(), provenance)?;
         file.save(&self.path("model.egm")).map_err(|e| e.to_string())?;
         Ok(file)

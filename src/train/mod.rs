@@ -13,6 +13,7 @@ pub mod fit;
 pub mod metrics;
 pub mod model;
 pub mod scene_ae;
+pub mod sha256;
 
 /// The training backend: burn's ndarray CPU backend (what the tests use).
 pub type Backend = burn::backend::NdArray<f32>;
