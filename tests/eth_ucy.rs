@@ -9,8 +9,9 @@ use std::path::{Path, PathBuf};
 
 use egonav::data::Split;
 use egonav::data::eth_ucy::{
-    ConvertConfig, ETH_STEP_S, SceneGeometry, convert_scene, cv_errors, headings, parse_obstacles,
-    parse_obstacles_str, parse_tracks, parse_tracks_str, recording_samples, reference_cv, resample,
+    ConvertConfig, ETH_STEP_S, SceneGeometry, choose_walkers, convert_scene, cv_errors, headings,
+    parse_obstacles, parse_obstacles_str, parse_tracks, parse_tracks_str, recording_samples,
+    reference_cv, resample, walk_frames,
 };
 use egonav::data::format::{Manifest, check_count};
 use egonav::frame::Camera;
@@ -147,35 +148,188 @@ fn world_to_floor_mapping_is_not_mirrored() {
 #[test]
 fn heading_from_smoothed_velocity() {
     let dt = 0.5;
+    // No heading at a track's first tick: it would need the next position.
     let east: Vec<[f32; 2]> = (0..5).map(|i| [0.6 * i as f32, 0.0]).collect();
-    for h in headings(&east, dt) {
-        assert!((h - std::f32::consts::FRAC_PI_2).abs() < 1e-5, "{h}");
+    let h = headings(&east, dt);
+    assert_eq!(h[0], None);
+    for h in &h[1..] {
+        assert!(
+            (h.unwrap() - std::f32::consts::FRAC_PI_2).abs() < 1e-5,
+            "{h:?}"
+        );
     }
     let south: Vec<[f32; 2]> = (0..5).map(|i| [0.0, -0.6 * i as f32]).collect();
-    for h in headings(&south, dt) {
-        assert!((h.abs() - std::f32::consts::PI).abs() < 1e-5, "{h}");
+    for h in &headings(&south, dt)[1..] {
+        assert!(
+            (h.unwrap().abs() - std::f32::consts::PI).abs() < 1e-5,
+            "{h:?}"
+        );
     }
-    // Standing at first, then walking +z, then stopping: the walking heading throughout.
+    // Standing at first, then walking +z, then stopping: none while standing
+    // (tick 4 is the first step), then the walking heading held.
     let mut p = vec![[1.0, 1.0]; 4];
     p.extend((1..5).map(|i| [1.0, 1.0 + 0.6 * i as f32]));
     p.extend(vec![[1.0, 3.4]; 4]);
-    for h in headings(&p, dt) {
-        assert!(h.abs() < 1e-5, "{h}");
+    let h = headings(&p, dt);
+    assert!(h[..4].iter().all(|h| h.is_none()), "{h:?}");
+    for h in &h[4..] {
+        assert!(h.unwrap().abs() < 1e-5, "{h:?}");
     }
-    // A zig-zag of ±0.1 m around a +x walk is smoothed over neighbours.
+    // A zig-zag of ±0.1 m around a +x walk is smoothed over the last second
+    // (tick 1 has half a second of history only).
     let zig: Vec<[f32; 2]> = (0..9)
         .map(|i| [0.6 * i as f32, if i % 2 == 0 { 0.1 } else { -0.1 }])
         .collect();
-    for h in headings(&zig, dt) {
-        assert!((h - std::f32::consts::FRAC_PI_2).abs() < 0.2, "{h}");
+    for h in &headings(&zig, dt)[2..] {
+        assert!(
+            (h.unwrap() - std::f32::consts::FRAC_PI_2).abs() < 0.2,
+            "{h:?}"
+        );
     }
-    // Causal: from tick 2 on, a heading never sees a later position.
+    // Causal: a heading never sees a later position.
     let base = headings(&zig, dt);
-    for k in 2..zig.len() - 1 {
+    for k in 0..zig.len() - 1 {
         let mut turned = zig.clone();
         turned[k + 1..].iter_mut().for_each(|p| p[1] += 5.0);
-        assert_eq!(headings(&turned, dt)[..=k], base[..=k], "tick {k} saw the future");
+        assert_eq!(
+            headings(&turned, dt)[..=k],
+            base[..=k],
+            "tick {k} saw the future"
+        );
     }
+}
+
+/// Variant `turn` of a small scene, identical in both variants up to
+/// annotation step 8 (3.2 s): wearer 1 walks +y throughout; person 2 stands
+/// in view, then walks +x or -x; person 3 stands 2 s, then walks +y, then
+/// keeps on or turns +x.
+fn diverging_scene(turn: bool) -> String {
+    let sign = if turn { -1.0 } else { 1.0 };
+    let mut rows = walker(1, 0.0, 0.0, 0.0, 1.2, 20);
+    rows.extend((0..=20u32).map(|i| {
+        let walked = 0.4 * i.saturating_sub(8) as f32;
+        (10 * i, 2, 1.0 + sign * 1.2 * walked, 6.0)
+    }));
+    rows.extend((0..=20u32).map(|i| {
+        let t = 0.4 * i.saturating_sub(5) as f32;
+        let (x, y) = if i <= 8 || !turn {
+            (-1.5, 8.0 + 1.2 * t)
+        } else {
+            (-1.5 + 1.2 * (t - 1.2), 8.0 + 1.2 * 1.2)
+        };
+        (10 * i, 3, x, y)
+    }));
+    lines(&sorted(rows))
+}
+
+#[test]
+fn observations_never_depend_on_the_future() {
+    let (a, b) = (
+        samples_of(&diverging_scene(false), &SceneGeometry::default()),
+        samples_of(&diverging_scene(true), &SceneGeometry::default()),
+    );
+    // Tick 6 (3.0 s) is the last one both variants share.
+    let shared = |s: &&egonav::data::Sample| s.meta.t0_us <= 1_000_000 + 6 * 500_000;
+    let early: Vec<_> = a.iter().filter(shared).collect();
+    for s in &early {
+        let t = b.iter().find(|t| t.meta.id == s.meta.id).unwrap();
+        // Standing person 2 is in view; its heading may not come from its walk.
+        assert!(!s.people.is_empty(), "{}", s.meta.id);
+        assert_eq!(s.observed(), t.observed(), "{}", s.meta.id);
+        assert_eq!(s.people, t.people, "{}", s.meta.id);
+        assert_eq!(s.semantics, t.semantics, "{}", s.meta.id);
+        assert_eq!(s.depth, t.depth, "{}", s.meta.id);
+    }
+    // Wearer 1's windows ending at ticks 3..=6 (its first tick has no
+    // heading); standing 2 and 3 are not the wearer before they walk.
+    let ids: Vec<_> = early.iter().map(|s| s.meta.id.as_str()).collect();
+    // (Ids count ticks of the frame clock, which starts 1 s = 2 ticks early.)
+    assert_eq!(ids, ["hand/0/5", "hand/0/6", "hand/0/7", "hand/0/8"]);
+    assert_eq!(b.iter().filter(shared).count(), 4);
+    // Person 3 (track 2) stands until 2.0 s: as the wearer it starts at its
+    // first heading, tick 5, so its first window ends at tick 7.
+    let first = a
+        .iter()
+        .filter(|s| s.meta.episode == 2)
+        .map(|s| s.meta.t0_us)
+        .min()
+        .unwrap();
+    assert_eq!(first, 1_000_000 + 7 * 500_000);
+    // The camera-rate walks obey the same rule: frames up to 3.2 s agree.
+    let rec = |turn| parse_tracks_str("hand.txt", &diverging_scene(turn), 0.4).unwrap();
+    let cfg = ConvertConfig::default();
+    let walks: Vec<Vec<egonav::frame::Frame>> = [false, true]
+        .iter()
+        .map(|t| walk_frames(&rec(*t), &SceneGeometry::default(), &cfg, 15.0, 0, 0.0))
+        .collect();
+    let upto = |f: &&egonav::frame::Frame| f.t_us <= 1_000_000 + 3_200_000;
+    let n = walks[0].iter().filter(upto).count();
+    // From its first heading (1/15 s) to 3.2 s.
+    assert_eq!(n, 48);
+    assert_eq!(walks[0][..n], walks[1][..n]);
+    assert_ne!(walks[0][n..], walks[1][n..]);
+}
+
+#[test]
+fn camera_rate_walks_of_the_longest_tracks() {
+    // Walkers of 8, 16 and 20 s; the longest two of at least 10 s are chosen.
+    let rows = sorted(
+        [
+            walker(4, 0.5, 4.0, 0.0, 1.0, 20),
+            walker(7, -3.0, 0.0, 0.0, 1.0, 40),
+            walker(9, 0.0, 0.0, 0.0, 1.0, 50),
+        ]
+        .concat(),
+    );
+    let rec = parse_tracks_str("hand.txt", &lines(&rows), 0.4).unwrap();
+    let chosen = choose_walkers(&rec, 15.0, 5, 10.0);
+    let peds: Vec<u32> = chosen.iter().map(|c| c.ped).collect();
+    assert_eq!(peds, [9, 7]);
+    // 20 s of track, less the first 1/15 s without a heading.
+    assert!((chosen[0].seconds - (20.0 - 1.0 / 15.0)).abs() < 1e-6);
+    let cfg = ConvertConfig::default();
+    let f = walk_frames(
+        &rec,
+        &SceneGeometry::default(),
+        &cfg,
+        15.0,
+        chosen[0].track,
+        0.0,
+    );
+    assert_eq!(f.len(), 300);
+    for w in f.windows(2) {
+        let dt = w[1].t_us - w[0].t_us;
+        assert!((66_666..=66_667).contains(&dt), "{dt}");
+    }
+    assert!(
+        f.iter()
+            .all(|f| matches!(f.semantics, egonav::frame::Scene::Map(_)))
+    );
+    assert!(f.iter().any(|f| !f.people.is_empty()));
+    // Capped at 5 s: 76 frames.
+    let f = walk_frames(
+        &rec,
+        &SceneGeometry::default(),
+        &cfg,
+        15.0,
+        chosen[0].track,
+        5.0,
+    );
+    assert_eq!(f.len(), 76);
+}
+
+#[test]
+fn the_annotation_step_is_taken_along_each_track() {
+    // PETS09-S2L1-like: tracks on alternating odd and even frame ids, each
+    // advancing by 2, so the file's frame ids advance by 1.
+    let mut rows: Vec<_> = (0..20).map(|i| (2 * i, 1, 0.3 * i as f32, 0.0)).collect();
+    rows.extend((0..20).map(|i| (2 * i + 1, 2, 0.0, 0.3 * i as f32)));
+    let rec = parse_tracks_str("pets.txt", &lines(&sorted(rows)), 2.0 / 7.0).unwrap();
+    assert_eq!(rec.frame_step, 2.0);
+    let t = resample(&rec, 0.5);
+    // One track each, not broken at every step: 19 steps of 2/7 s = 5.43 s.
+    assert_eq!(t.len(), 2);
+    assert_eq!(t[0].pos.len(), 11);
 }
 
 fn temp_file(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -228,7 +382,7 @@ fn resampling_to_2hz_with_the_true_step_length() {
 
 #[test]
 fn samples_per_track_and_stride() {
-    // One wearer with 20 ticks (0..=9.5 s): 20 - 10 + 1 windows at stride 1.
+    // One wearer with 20 ticks (0..=9.5 s).
     let rows: Vec<_> = (0..=24).map(|i| (10 * i, 1, 0.0, 0.5 * i as f32)).collect();
     let text = lines(&rows);
     let rec = parse_tracks_str("one.txt", &text, 0.4).unwrap();
@@ -242,7 +396,8 @@ fn samples_per_track_and_stride() {
         0,
         &mut out,
     );
-    assert_eq!(out.len(), 11);
+    // The first tick has no heading (it would need the future), so 19 ticks: 10 windows.
+    assert_eq!(out.len(), 10);
     for s in &out {
         s.check(3, 7, 648).unwrap();
         let (ade, fde) = cv_errors(s).unwrap();
@@ -261,7 +416,7 @@ fn samples_per_track_and_stride() {
         0,
         &mut out,
     );
-    assert_eq!(out.len(), 6);
+    assert_eq!(out.len(), 5);
     // Too short a track (9 ticks) gives nothing.
     let rec = parse_tracks_str("short.txt", &lines(&rows[..11]), 0.4).unwrap();
     let mut out = Vec::new();
@@ -278,8 +433,9 @@ fn samples_per_track_and_stride() {
 
 #[test]
 fn walls_show_in_the_maps_and_hide_people() {
-    // A wall across the path 1.5 m ahead of the wearer, a person 4 m ahead behind it
-    // (both shuffling at 0.15 m/s: too slow for a heading, so they face +y).
+    // A wall across the path 1.6 m ahead of the wearer (walking +y at 0.25 m/s:
+    // a wearer needs a heading), a person 4 m ahead behind it (shuffling at
+    // 0.15 m/s: too slow for a heading, so facing the wearer).
     let geo = parse_obstacles_str(
         "obst.txt",
         "l\t-5\t-3.5\t5\t-3.5\t1\n-\nl\t-9\t-9\t9\t-9\t1\n",
@@ -289,8 +445,8 @@ fn walls_show_in_the_maps_and_hide_people() {
     assert_eq!(geo.boundary.len(), 1);
     let rows = sorted(
         [
-            walker(1, 0.0, -5.0, 0.0, 0.15, 20),
-            walker(2, 0.0, -1.0, 0.0, 0.15, 20),
+            walker(1, 0.0, -5.5, 0.0, 0.25, 20),
+            walker(2, 0.0, -1.5, 0.0, 0.15, 20),
         ]
         .concat(),
     );
@@ -407,9 +563,10 @@ fn converter_writes_a_dataset_per_scene_and_part() {
     )
     .unwrap();
     assert_eq!(reps.len(), 3);
-    // 14 steps of 0.4 s = 5.6 s: ticks 0..=11, so 12 - 10 + 1 = 3 windows per walker.
+    // 14 steps of 0.4 s = 5.6 s: ticks 0..=11, headings from tick 1, so
+    // 11 - 10 + 1 = 2 windows per walker.
     for r in &reps {
-        assert_eq!(r.coverage.samples, 6, "{}", r.part);
+        assert_eq!(r.coverage.samples, 4, "{}", r.part);
         assert_eq!(r.wearers, 2);
     }
     let dir = out.path().join("zz");
@@ -424,11 +581,11 @@ fn converter_writes_a_dataset_per_scene_and_part() {
             k += 1;
         }
         check_count(&r, n).unwrap();
-        assert_eq!(k, 6);
+        assert_eq!(k, 4);
     }
     let val = Manifest::load(&dir.join("val")).unwrap();
     assert_eq!(val.splits[0].file, "val.egd");
-    assert_eq!(val.splits[0].samples, 6);
+    assert_eq!(val.splits[0].samples, 4);
     assert!(val.settings.contains("part=val"));
 }
 
@@ -461,7 +618,7 @@ fn eth_ucy_subcommand_reports_per_scene() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(stdout.contains("hotel"), "{stdout}");
-    assert!(stdout.contains("samples (biwi_hotel 6)"), "{stdout}");
+    assert!(stdout.contains("samples (biwi_hotel 4)"), "{stdout}");
     assert!(stdout.contains("reference 0.262 / 0.494"), "{stdout}");
     // The picture of a converted sample.
     let svg = out.path().join("s.svg");
@@ -485,12 +642,12 @@ fn eth_ucy_subcommand_reports_per_scene() {
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))
         .arg("show")
         .arg(out.path().join("hotel"))
-        .args(["--index", "6", "--out"])
+        .args(["--index", "4", "--out"])
         .arg(&svg)
         .output()
         .unwrap();
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no index 6"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no index 4"));
     // A malformed file is an error naming it.
     std::fs::write(dir.join("biwi_hotel.txt"), "0\t1\t2\n").unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_egonav-train"))

@@ -1,7 +1,10 @@
 //! An egocentric benchmark from real bird's-eye-view ETH/UCY trajectories:
-//! every pedestrian with a long enough track is the camera wearer in turn,
-//! seen through the same virtual chest camera and sample builder as the
+//! every pedestrian with a long enough walking track is the camera wearer in
+//! turn, seen through the same virtual chest camera and sample builder as the
 //! synthetic world, so real human motion comes with all of the paper's inputs.
+//! The same rendering makes camera-rate walks for `egonav replay`
+//! ([`walk_frames`]) and serves TrajNet (`super::trajnet`). Headings are
+//! causal ([`headings`], `docs/real-data.md`): nothing observed uses the future.
 //!
 //! Coordinates: an ETH/UCY world point `(x, y)` on the ground plane is the
 //! project's floor point `(x, z) = (x, y)`, with "up" mapped to camera −y.
@@ -40,7 +43,7 @@ use crate::sim::camera::{
     Agent, Layout, Wearer, observe_people, observe_people_occluded, render_maps,
 };
 
-pub const GENERATOR: &str = "egonav-eth-ucy 1";
+pub const GENERATOR: &str = "egonav-eth-ucy 2";
 /// Seconds per annotation step (10 frame ids) in the ETH/UCY files.
 pub const STEP_S: f64 = 0.4;
 /// `biwi_eth*`: the 6-id, 0.4 s annotation stretched onto a 10-id grid.
@@ -49,6 +52,8 @@ pub const ETH_STEP_S: f64 = 0.4 * 10.0 / 6.0;
 pub const BODY_RADIUS: f32 = 0.25;
 /// Below this speed (m/s) a heading from velocity is noise; the last one is kept.
 pub const MIN_HEADING_SPEED: f32 = 0.2;
+/// Below this median speed (m/s) a track stands more than it walks.
+pub const WALKING_SPEED: f32 = 0.3;
 /// Same gait length as the synthetic world, so skeletons swing alike.
 const STRIDE_M: f32 = 1.4;
 /// People further away are neither seen nor kept in the ground truth.
@@ -205,15 +210,17 @@ pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording
     if rows.is_empty() {
         return Err(err(name, None, "no annotations"));
     }
-    let mut frames: Vec<f64> = rows.iter().map(|r| r.frame).collect();
-    frames.sort_by(f64::total_cmp);
-    frames.dedup();
-    // The annotation step is the commonest frame-id difference (10 in the
-    // standard files); a stray odd frame id must not halve the time scale.
+    // The annotation step is the commonest frame-id difference between a
+    // pedestrian's consecutive annotations (10 in the standard files, 2 in
+    // PETS09-S2L1, whose tracks alternate odd and even ids, so the file's
+    // frame ids step by 1); a stray odd frame id must not halve the time scale.
+    let mut by_ped: Vec<(u32, f64)> = rows.iter().map(|r| (r.ped, r.frame)).collect();
+    by_ped.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    by_ped.dedup();
     let mut diffs: BTreeMap<u64, usize> = BTreeMap::new();
-    for w in frames.windows(2) {
+    for w in by_ped.windows(2).filter(|w| w[0].0 == w[1].0) {
         *diffs
-            .entry(((w[1] - w[0]) * 1000.0).round() as u64)
+            .entry(((w[1].1 - w[0].1) * 1000.0).round() as u64)
             .or_default() += 1;
     }
     let frame_step = diffs
@@ -321,38 +328,31 @@ pub fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
     out
 }
 
-/// Heading at every tick (radians, positive from +z towards +x) from the
-/// velocity over the two ticks up to it (the first two ticks use ticks 0–2);
-/// slower than [`MIN_HEADING_SPEED`] keeps the previous heading, and a track
-/// that starts standing takes its first walking heading.
+/// Seconds of history a heading is taken over (two ticks at 2 Hz).
+pub const HEADING_SPAN_S: f32 = 1.0;
+
+/// Heading at every sample (radians, positive from +z towards +x) from the
+/// velocity over the last [`HEADING_SPAN_S`] up to it (less at the start of
+/// a track, none at its first sample); slower than [`MIN_HEADING_SPEED`]
+/// keeps the previous heading, and before the first walking step there is
+/// none (`None`).
 ///
-/// Causal on purpose: a span centred on the tick would put the next
-/// position into the last observed pose's orientation, half a second of the
-/// future that a real camera's orientation does not carry.
-pub fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<f32> {
-    let n = pos.len();
-    let mut raw: Vec<Option<f32>> = Vec::with_capacity(n);
-    for k in 0..n {
-        let lo = k.saturating_sub(2);
-        let hi = (lo + 2).min(n.saturating_sub(1));
-        if hi <= lo {
-            raw.push(None);
-            continue;
-        }
-        let span = (hi - lo) as f32 * dt;
-        let (vx, vz) = (
-            (pos[hi][0] - pos[lo][0]) / span,
-            (pos[hi][1] - pos[lo][1]) / span,
-        );
-        let speed = (vx * vx + vz * vz).sqrt();
-        raw.push((speed >= MIN_HEADING_SPEED).then(|| vx.atan2(vz)));
-    }
-    let first = raw.iter().flatten().next().copied().unwrap_or(0.0);
-    let mut cur = first;
-    raw.into_iter()
-        .map(|h| {
-            if let Some(h) = h {
-                cur = h;
+/// Causal on purpose: no heading sees a later position. A span centred on
+/// the sample, or a standing start given its first walking heading, would
+/// put the future into the observed poses' orientation, which a real
+/// camera's orientation does not carry.
+pub fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<Option<f32>> {
+    let span = ((HEADING_SPAN_S / dt).round() as usize).max(1);
+    let mut cur = None;
+    (0..pos.len())
+        .map(|k| {
+            let lo = k.saturating_sub(span);
+            if k > lo {
+                let t = (k - lo) as f32 * dt;
+                let (vx, vz) = ((pos[k][0] - pos[lo][0]) / t, (pos[k][1] - pos[lo][1]) / t);
+                if vx.hypot(vz) >= MIN_HEADING_SPEED {
+                    cur = Some(vx.atan2(vz));
+                }
             }
             cur
         })
@@ -446,6 +446,16 @@ pub struct ConvertConfig {
     pub stride: usize,
     /// Render semantic and depth maps (the slow part).
     pub maps: bool,
+    /// `Meta::source` and the manifest's source (`eth-ucy`, `trajnet`).
+    pub source: String,
+    /// A track whose median speed (m/s) is below this is never the wearer
+    /// (it is still seen by the others' cameras); 0 keeps every track.
+    pub min_wearer_speed: f32,
+    /// A track whose median speed is above this (running, cycling) is never
+    /// the wearer; infinite keeps every track.
+    pub max_wearer_speed: f32,
+    /// Appended to the settings line of files and manifests (licences).
+    pub note: String,
 }
 
 impl Default for ConvertConfig {
@@ -455,33 +465,41 @@ impl Default for ConvertConfig {
             occlusion: true,
             stride: 1,
             maps: true,
+            source: "eth-ucy".into(),
+            min_wearer_speed: 0.0,
+            max_wearer_speed: f32::INFINITY,
+            note: String::new(),
         }
     }
 }
 
 pub fn settings(cfg: &ConvertConfig) -> String {
-    format!(
-        "tick_hz={} stride={} occlusion={} maps={} body_radius={BODY_RADIUS} eth_step_s={ETH_STEP_S:.4} step_s={STEP_S}",
-        TICK_HZ, cfg.stride, cfg.occlusion, cfg.maps
-    )
+    let mut s = format!(
+        "tick_hz={} stride={} occlusion={} maps={} body_radius={BODY_RADIUS} eth_step_s={ETH_STEP_S:.4} step_s={STEP_S} headings=causal wearer_speed={}..{}",
+        TICK_HZ, cfg.stride, cfg.occlusion, cfg.maps, cfg.min_wearer_speed, cfg.max_wearer_speed
+    );
+    if !cfg.note.is_empty() {
+        s.push(' ');
+        s.push_str(&cfg.note);
+    }
+    s
 }
 
-/// Position of tick k on the frame clock (1 s offset keeps the clock above 0).
-fn tick_us(k: i64) -> u64 {
-    let period = (1e6 / TICK_HZ as f64).round() as i64;
-    (1_000_000 + k.max(0) * period) as u64
-}
-
+/// Every track resampled to one grid (`tick_s` apart: the 2 Hz ticks for
+/// samples, the camera rate for recordings), with causal headings and gait phases.
 struct Prepared {
+    tick_s: f64,
     tracks: Vec<TickTrack>,
-    heading: Vec<Vec<f32>>,
+    heading: Vec<Vec<Option<f32>>>,
     phase: Vec<Vec<f32>>,
 }
 
-fn prepare(rec: &Recording) -> Prepared {
-    let dt = 1.0 / TICK_HZ;
-    let tracks = resample(rec, dt as f64);
-    let heading = tracks.iter().map(|t| headings(&t.pos, dt)).collect();
+fn prepare(rec: &Recording, tick_s: f64) -> Prepared {
+    let tracks = resample(rec, tick_s);
+    let heading = tracks
+        .iter()
+        .map(|t| headings(&t.pos, tick_s as f32))
+        .collect();
     let phase = tracks
         .iter()
         .map(|t| {
@@ -502,15 +520,96 @@ fn prepare(rec: &Recording) -> Prepared {
         })
         .collect();
     Prepared {
+        tick_s,
         tracks,
         heading,
         phase,
     }
 }
 
-/// The samples of one recording: every track of ≥ T_OBS + T_PRED ticks is
-/// the wearer in turn. `episode_base` makes `Meta::episode` unique across
-/// recordings (episode = base + track id).
+impl Prepared {
+    /// Grid point k on the frame clock (1 s offset keeps the clock above 0).
+    fn t_us(&self, k: i64) -> u64 {
+        1_000_000 + (k.max(0) as f64 * self.tick_s * 1e6).round() as u64
+    }
+
+    /// Index of track w's first sample with a heading: where it can start
+    /// as the wearer (before it, its orientation would need the future).
+    fn first_heading(&self, w: usize) -> Option<usize> {
+        self.heading[w].iter().position(|h| h.is_some())
+    }
+
+    /// Track w can be the wearer: walking, long enough from its first heading.
+    fn wearer_start(&self, w: usize, need: usize, cfg: &ConvertConfig) -> Option<usize> {
+        let first = self.first_heading(w)?;
+        let t = &self.tracks[w];
+        let v = median_speed(&t.pos, self.tick_s as f32);
+        (t.pos.len() - first >= need && v >= cfg.min_wearer_speed && v <= cfg.max_wearer_speed)
+            .then_some(first)
+    }
+}
+
+/// Median speed (m/s) over a track's steps, 0 for a single position.
+pub fn median_speed(pos: &[[f32; 2]], dt: f32) -> f32 {
+    let mut v: Vec<f32> = pos
+        .windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) / dt)
+        .collect();
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Why the tracks of a recording were or were not the wearer.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct WearerCount {
+    /// Tracks of ≥ T_OBS + T_PRED ticks.
+    pub long: u64,
+    /// Of those, never walking (no heading) or too short from their first heading.
+    pub no_start: u64,
+    /// Of the rest, below `min_wearer_speed`.
+    pub slow: u64,
+    /// Of the rest, above `max_wearer_speed`.
+    pub fast: u64,
+}
+
+/// Counts the tracks [`recording_samples`] takes and leaves as wearers.
+pub fn wearer_count(rec: &Recording, cfg: &ConvertConfig) -> WearerCount {
+    let p = prepare(rec, 1.0 / TICK_HZ as f64);
+    let need = T_OBS + T_PRED;
+    let none = ConvertConfig {
+        min_wearer_speed: 0.0,
+        max_wearer_speed: f32::INFINITY,
+        ..cfg.clone()
+    };
+    let not_slow = ConvertConfig {
+        max_wearer_speed: f32::INFINITY,
+        ..cfg.clone()
+    };
+    let mut c = WearerCount::default();
+    for (w, t) in p.tracks.iter().enumerate() {
+        if t.pos.len() < need {
+            continue;
+        }
+        c.long += 1;
+        if p.wearer_start(w, need, &none).is_none() {
+            c.no_start += 1;
+        } else if p.wearer_start(w, need, &not_slow).is_none() {
+            c.slow += 1;
+        } else if p.wearer_start(w, need, cfg).is_none() {
+            c.fast += 1;
+        }
+    }
+    c
+}
+
+/// The samples of one recording: every walking track of ≥ T_OBS + T_PRED
+/// ticks from its first heading is the wearer in turn, from that heading on
+/// (a wearer standing at the start begins when it first walks).
+/// `episode_base` makes `Meta::episode` unique across recordings (episode =
+/// base + track id).
 pub fn recording_samples(
     rec: &Recording,
     geo: &SceneGeometry,
@@ -519,16 +618,16 @@ pub fn recording_samples(
     episode_base: u64,
     out: &mut Vec<Sample>,
 ) -> BuildStats {
-    let p = prepare(rec);
+    let p = prepare(rec, 1.0 / TICK_HZ as f64);
     let mut stats = BuildStats::default();
     let need = T_OBS + T_PRED;
     let statics = (geo.layout.walls.clone(), geo.layout.pillars.clone());
     for (w, track) in p.tracks.iter().enumerate() {
-        if track.pos.len() < need {
+        let Some(first) = p.wearer_start(w, need, cfg) else {
             continue;
-        }
+        };
         let origin = Origin {
-            source: "eth-ucy".into(),
+            source: cfg.source.clone(),
             scene: rec.base_name().to_string(),
             episode: episode_base + track.id as u64,
             split,
@@ -538,10 +637,10 @@ pub fn recording_samples(
             ..BuildConfig::default()
         };
         let mut b = SampleBuilder::new(bcfg, origin, statics.clone());
-        for (i, pos) in track.pos.iter().enumerate() {
-            let k = track.k0 + i as i64;
-            let (frame, snap) = frame_at(&p, w, i, k, *pos, geo, cfg);
-            b.push(&frame, Some(&snap), out);
+        for i in first..track.pos.len() {
+            if let Some((frame, snap)) = frame_at(&p, w, i, geo, cfg) {
+                b.push(&frame, Some(&snap), out);
+            }
         }
         let s = &b.stats;
         stats.frames += s.frames;
@@ -553,22 +652,24 @@ pub fn recording_samples(
     stats
 }
 
-/// The camera frame and ground truth of wearer track `w` at its i-th tick k.
+/// The camera frame and ground truth of wearer track `w` at its i-th grid
+/// point; None before the wearer's first heading.
 fn frame_at(
     p: &Prepared,
     w: usize,
     i: usize,
-    k: i64,
-    pos: [f32; 2],
     geo: &SceneGeometry,
     cfg: &ConvertConfig,
-) -> (Frame, Snapshot) {
+) -> Option<(Frame, Snapshot)> {
+    let track = &p.tracks[w];
+    let (pos, heading) = (*track.pos.get(i)?, p.heading[w][i]?);
+    let k = track.k0 + i as i64;
     let phase = p.phase[w][i];
     // The same chest sway and bob as the synthetic wearer.
     let wearer = Wearer {
         x: pos[0],
         z: pos[1],
-        heading: p.heading[w][i] + 0.02 * phase.sin(),
+        heading: heading + 0.02 * phase.sin(),
         bob: 0.015 * (2.0 * phase).sin(),
     };
     let pose = wearer.pose(TrackState::Tracking);
@@ -587,7 +688,8 @@ fn frame_at(
             id: t.id,
             x: q[0],
             z: q[1],
-            heading: p.heading[j][ti],
+            // Not yet walking: facing the wearer, a guess that needs only the present.
+            heading: p.heading[j][ti].unwrap_or_else(|| (pos[0] - q[0]).atan2(pos[1] - q[1])),
             phase: p.phase[j][ti],
             radius: BODY_RADIUS,
         });
@@ -610,18 +712,79 @@ fn frame_at(
         (Scene::Absent, Scene::Absent)
     };
     let frame = Frame {
-        t_us: tick_us(k),
+        t_us: p.t_us(k),
         pose,
         people: seen,
         semantics,
         depth,
     };
     let snap = Snapshot {
-        wearer: [pos[0], pos[1], p.heading[w][i]],
+        wearer: [pos[0], pos[1], heading],
         wearer_radius: BODY_RADIUS,
         people,
     };
-    (frame, snap)
+    Some((frame, snap))
+}
+
+/// A wearer chosen for a camera-rate walk: the track, its pedestrian id and
+/// how long it walks (s) from its first heading.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WalkChoice {
+    pub track: usize,
+    pub ped: u32,
+    pub seconds: f64,
+}
+
+/// The `n` longest walks of at least `min_s` seconds from their first
+/// heading and a median speed of at least [`WALKING_SPEED`] (zara2's
+/// longest tracks stand at a shop window for minutes), one per pedestrian,
+/// longest first (ties by pedestrian id), on the `fps` grid: deterministic
+/// for a file.
+pub fn choose_walkers(rec: &Recording, fps: f64, n: usize, min_s: f64) -> Vec<WalkChoice> {
+    let p = prepare(rec, 1.0 / fps);
+    let mut v: Vec<WalkChoice> = (0..p.tracks.len())
+        .filter_map(|w| {
+            let first = p.first_heading(w)?;
+            let t = &p.tracks[w];
+            let seconds = (t.pos.len() - 1 - first) as f64 / fps;
+            let walking = median_speed(&t.pos, (1.0 / fps) as f32) >= WALKING_SPEED;
+            (seconds >= min_s && walking).then_some(WalkChoice {
+                track: w,
+                ped: p.tracks[w].ped,
+                seconds,
+            })
+        })
+        .collect();
+    v.sort_by(|a, b| b.seconds.total_cmp(&a.seconds).then(a.ped.cmp(&b.ped)));
+    let mut seen = std::collections::BTreeSet::new();
+    v.retain(|c| seen.insert(c.ped));
+    v.truncate(n);
+    v
+}
+
+/// Camera-rate frames of one real pedestrian as the wearer (a choice of
+/// [`choose_walkers`] at the same `fps`): every track linearly interpolated
+/// between its annotations, rendered as the samples are, from the wearer's
+/// first heading for at most `max_s` seconds (0: the whole track).
+pub fn walk_frames(
+    rec: &Recording,
+    geo: &SceneGeometry,
+    cfg: &ConvertConfig,
+    fps: f64,
+    track: usize,
+    max_s: f64,
+) -> Vec<Frame> {
+    let p = prepare(rec, 1.0 / fps);
+    let Some(first) = p.tracks.get(track).and_then(|_| p.first_heading(track)) else {
+        return Vec::new();
+    };
+    let mut end = p.tracks[track].pos.len();
+    if max_s > 0.0 {
+        end = end.min(first + (max_s * fps).round() as usize + 1);
+    }
+    (first..end)
+        .filter_map(|i| frame_at(&p, track, i, geo, cfg).map(|(f, _)| f))
+        .collect()
 }
 
 /// Constant-velocity ADE and FDE (m) of a sample, on the floor plane: the
@@ -790,6 +953,17 @@ pub struct PartReport {
     /// Tracks that gave at least one sample (each is an episode).
     pub wearers: u64,
     pub bytes: u64,
+    /// Per recording, in file order.
+    pub recordings: Vec<RecordingReport>,
+}
+
+/// What one recording of a part gave.
+#[derive(Clone, Debug, Default)]
+pub struct RecordingReport {
+    pub name: String,
+    pub coverage: Coverage,
+    pub wearers: u64,
+    pub tracks: WearerCount,
 }
 
 /// The trajectory files of `DATA/<scene>/<part>/`, sorted (so output is deterministic).
@@ -810,7 +984,7 @@ pub fn part_files(data: &Path, scene: &str, part: &str) -> Result<Vec<PathBuf>, 
 
 fn header(split: Split, cfg: &ConvertConfig, scenes: Vec<String>, part: &str) -> FileHeader {
     FileHeader {
-        source: "eth-ucy".into(),
+        source: cfg.source.clone(),
         split,
         generator: GENERATOR.into(),
         seed: None,
@@ -855,6 +1029,72 @@ fn geometry<'a>(
     Ok(&cache[&key])
 }
 
+/// Writes the samples of `recs` (each with its scene geometry and the file
+/// it came from) as `DIR/<part>.egd`; returns the report and the manifest entry.
+pub fn write_part(
+    dir: &Path,
+    part: &str,
+    split: Split,
+    recs: &[(Recording, SceneGeometry, String)],
+    cfg: &ConvertConfig,
+    progress: &mut dyn FnMut(&str),
+) -> Result<(PartReport, SplitEntry), EthError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| err(&dir.display().to_string(), None, e.to_string()))?;
+    let names: Vec<String> = recs.iter().map(|r| r.0.base_name().to_string()).collect();
+    let file = format!("{part}.egd");
+    let path = dir.join(&file);
+    let mut w = DatasetWriter::create(&path, &header(split, cfg, names, part))?;
+    let mut rep = PartReport {
+        part: part.to_string(),
+        files: recs.iter().map(|r| r.2.clone()).collect(),
+        ..PartReport::default()
+    };
+    for (rec, geo, _) in recs {
+        let mut samples = Vec::new();
+        // Recording names are unique within a file, so (scene, track) is unique too.
+        let st = recording_samples(rec, geo, cfg, split, 0, &mut samples);
+        let mut r = RecordingReport {
+            name: rec.name.clone(),
+            tracks: wearer_count(rec, cfg),
+            ..RecordingReport::default()
+        };
+        let mut wearers = std::collections::BTreeSet::new();
+        for s in &samples {
+            wearers.insert(s.meta.episode);
+            rep.coverage.add(s);
+            r.coverage.add(s);
+            w.write(s)?;
+        }
+        r.wearers = wearers.len() as u64;
+        rep.wearers += r.wearers;
+        rep.build.frames += st.frames;
+        rep.build.observations += st.observations;
+        rep.build.samples += st.samples;
+        rep.build.cut_short += st.cut_short;
+        rep.build.mismatches += st.mismatches;
+        progress(&format!("{part}/{}: {} samples", rec.name, samples.len()));
+        rep.recordings.push(r);
+    }
+    let (_, footer) = w.finish()?;
+    rep.bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    let entry = SplitEntry {
+        split,
+        file,
+        samples: footer.samples,
+        episodes: rep.wearers,
+        per_scene: footer
+            .per_scene
+            .iter()
+            .map(|(scene, samples)| SceneCount {
+                scene: scene.clone(),
+                samples: *samples,
+            })
+            .collect(),
+    };
+    Ok((rep, entry))
+}
+
 /// Converts one leave-one-scene-out folder `DATA/<scene>` into `OUT/<scene>/`
 /// (`train.egd`, `test.egd`, manifest) and `OUT/<scene>/val/` (`val.egd`, manifest).
 pub fn convert_scene(
@@ -869,8 +1109,8 @@ pub fn convert_scene(
     let mut main_entries = Vec::new();
     let mut main_scenes = Vec::new();
     for (part, split) in PARTS.iter() {
-        let files = part_files(data, scene, part)?;
-        if files.is_empty() {
+        let recs = load_part(data, scene, part, &mut cache)?;
+        if recs.is_empty() {
             continue;
         }
         let dir = if *part == "val" {
@@ -878,63 +1118,10 @@ pub fn convert_scene(
         } else {
             out.join(scene)
         };
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| err(&dir.display().to_string(), None, e.to_string()))?;
-        let recs = files
-            .iter()
-            .map(|f| parse_tracks(f))
-            .collect::<Result<Vec<_>, _>>()?;
-        let names: Vec<String> = recs.iter().map(|r| r.base_name().to_string()).collect();
-        let file = format!("{part}.egd");
-        let path = dir.join(&file);
-        let mut w = DatasetWriter::create(&path, &header(*split, cfg, names.clone(), part))?;
-        let mut rep = PartReport {
-            part: part.to_string(),
-            files: files.iter().map(|f| f.display().to_string()).collect(),
-            ..PartReport::default()
-        };
-        for (rec, f) in recs.iter().zip(&files) {
-            let fname = f
-                .file_name()
-                .map_or(String::new(), |n| n.to_string_lossy().into_owned());
-            let geo = geometry(data, &fname, &mut cache)?.clone();
-            let mut samples = Vec::new();
-            // Recording names are unique within a file, so (scene, track) is unique too.
-            let st = recording_samples(rec, &geo, cfg, *split, 0, &mut samples);
-            let mut wearers = std::collections::BTreeSet::new();
-            for s in &samples {
-                wearers.insert(s.meta.episode);
-                rep.coverage.add(s);
-                w.write(s)?;
-            }
-            rep.wearers += wearers.len() as u64;
-            rep.build.frames += st.frames;
-            rep.build.observations += st.observations;
-            rep.build.samples += st.samples;
-            rep.build.cut_short += st.cut_short;
-            rep.build.mismatches += st.mismatches;
-            progress(&format!(
-                "{scene}/{part}/{}: {} samples",
-                rec.name,
-                samples.len()
-            ));
-        }
-        let (_, footer) = w.finish()?;
-        rep.bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-        let entry = SplitEntry {
-            split: *split,
-            file,
-            samples: footer.samples,
-            episodes: rep.wearers,
-            per_scene: footer
-                .per_scene
-                .iter()
-                .map(|(scene, samples)| SceneCount {
-                    scene: scene.clone(),
-                    samples: *samples,
-                })
-                .collect(),
-        };
+        let names: Vec<String> = recs.iter().map(|r| r.0.base_name().to_string()).collect();
+        let (rep, entry) = write_part(&dir, part, *split, &recs, cfg, &mut |m| {
+            progress(&format!("{scene}/{m}"))
+        })?;
         if *part == "val" {
             manifest(cfg, names, vec![entry], part).save(&dir)?;
         } else {
@@ -951,7 +1138,8 @@ pub fn convert_scene(
     Ok(reports)
 }
 
-fn manifest(
+/// The manifest of a dataset directory written by [`write_part`].
+pub fn manifest(
     cfg: &ConvertConfig,
     scenes: Vec<String>,
     splits: Vec<SplitEntry>,
@@ -975,4 +1163,22 @@ fn manifest(
         scenes,
         splits,
     }
+}
+
+/// The recordings of `DATA/<scene>/<part>/` with their geometry and path.
+pub fn load_part(
+    data: &Path,
+    scene: &str,
+    part: &str,
+    cache: &mut BTreeMap<String, SceneGeometry>,
+) -> Result<Vec<(Recording, SceneGeometry, String)>, EthError> {
+    let mut v = Vec::new();
+    for f in part_files(data, scene, part)? {
+        let fname = f
+            .file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+        let geo = geometry(data, &fname, cache)?.clone();
+        v.push((parse_tracks(&f)?, geo, f.display().to_string()));
+    }
+    Ok(v)
 }

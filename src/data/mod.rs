@@ -16,6 +16,7 @@ mod rle;
 pub mod stats;
 pub mod synth;
 pub mod tiss;
+pub mod trajnet;
 
 use serde::{Deserialize, Serialize};
 
