@@ -369,3 +369,25 @@ fn gen_is_byte_for_byte_reproducible_and_checked_by_its_manifest() {
         .unwrap();
     assert!(e.to_string().contains("nope.egd"));
 }
+
+#[test]
+fn gen_without_maps_writes_no_scene_streams() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = GenConfig {
+        maps: false,
+        ..small_gen(23)
+    };
+    generate(&cfg, dir.path(), &mut |_, _, _| {}).unwrap();
+    let m = Manifest::load(dir.path()).unwrap();
+    assert_eq!(m.semantics, egonav::data::Modality::Absent);
+    assert!(m.settings.contains("maps=off"), "{}", m.settings);
+    let (mut r, _) = m.open_split(dir.path(), Split::Train).unwrap();
+    let mut n = 0;
+    while let Some(s) = r.next_sample().unwrap() {
+        assert_eq!(s.semantics, SceneSeq::Absent);
+        assert_eq!(s.depth, SceneSeq::Absent);
+        assert!(s.truth.is_some());
+        n += 1;
+    }
+    assert_eq!(n, 30);
+}

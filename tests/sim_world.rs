@@ -1,14 +1,17 @@
 //! The synthetic crowd world: determinism, plausibility (speeds, no overlaps,
-//! no wall crossings, people counts), and the wearer's social behaviours on
-//! hand-built scenes (bending around an obstacle, veering from an oncoming
-//! person, following a slower one), plus occlusion and the noise models.
+//! no wall crossings, people counts), the calibrated habits (stops, company),
+//! and the wearer's social behaviours on hand-built scenes (bending around an
+//! obstacle, veering from an oncoming person, following a slower one), plus
+//! occlusion and the noise models.
 
 use egonav::data::Split;
-use egonav::data::stats::Plausibility;
+use egonav::data::stats::{Plausibility, STANDING_MPS};
 use egonav::data::synth::{GenConfig, WorldTotals, episode_samples};
 use egonav::frame::{Camera, TrackState};
 use egonav::sim::camera::{Agent, Layout, Wearer, observe_people, observe_people_occluded};
-use egonav::sim::world::{Episode, EpisodeConfig, MapPolicy, NoiseConfig, SceneKind, Site, World};
+use egonav::sim::world::{
+    Episode, EpisodeConfig, MapPolicy, NoiseConfig, SceneKind, Site, WearerRole, World,
+};
 
 /// An open hall 20 m × 60 m with nothing in it unless added.
 fn hall(pillars: Vec<[f32; 3]>) -> Site {
@@ -110,12 +113,32 @@ fn small_world_is_plausible() {
     }
     println!("{}", st.report());
     assert!(st.samples >= 8 * 25, "{} samples", st.samples);
-    let mut ped = st.pedestrian_speeds.clone();
-    let mut wear = st.wearer_speeds.clone();
+    // Walking speeds, over the ticks people walk; and they stand some of
+    // the time, as real ones do (docs/calibration.md: a quarter in ETH/UCY).
+    let walking =
+        |v: &[f32]| -> Vec<f32> { v.iter().copied().filter(|&x| x >= STANDING_MPS).collect() };
+    let mut ped = walking(&st.pedestrian_speeds);
+    let mut wear = walking(&st.wearer_speeds);
     let pm = egonav::data::stats::percentile(&mut ped, 50.0);
     let wm = egonav::data::stats::percentile(&mut wear, 50.0);
-    assert!((1.0..=1.5).contains(&pm), "pedestrian median speed {pm}");
-    assert!((1.0..=1.5).contains(&wm), "wearer median speed {wm}");
+    assert!(
+        (1.0..=1.5).contains(&pm),
+        "pedestrian median walking speed {pm}"
+    );
+    assert!(
+        (1.0..=1.5).contains(&wm),
+        "wearer median walking speed {wm}"
+    );
+    for (who, all, moving) in [
+        ("pedestrians", &st.pedestrian_speeds, &ped),
+        ("the wearer", &st.wearer_speeds, &wear),
+    ] {
+        let standing = 1.0 - moving.len() as f32 / all.len() as f32;
+        assert!(
+            (0.05..0.5).contains(&standing),
+            "{who} stand {standing} of the time"
+        );
+    }
     let p95 = egonav::data::stats::percentile(&mut ped, 95.0);
     assert!(p95 < 2.0, "pedestrian p95 speed {p95}");
     // No interpenetration: at every physics step and at every tick.
@@ -135,6 +158,53 @@ fn small_world_is_plausible() {
     let top = *h.iter().max().unwrap() as f32 / st.samples as f32;
     assert!(used >= 5, "people-count histogram {h:?}");
     assert!(top < 0.6, "one people count dominates: {h:?}");
+}
+
+#[test]
+fn recorded_wearers_stop_and_keep_company_driven_ones_do_not() {
+    let site = || Site::new(SceneKind::Plaza);
+    let (mut company, mut stopped, mut driven_company, mut driven_stopped) = (0, 0, 0, 0);
+    for seed in 0..40 {
+        let mut w = World::with_role(site(), seed, Some(30), WearerRole::Pedestrian);
+        company += w.walkers[0].group.is_some() as u32;
+        let mut d = World::new(site(), seed, Some(30));
+        driven_company += d.walkers[0].group.is_some() as u32;
+        let (mut a, mut b) = (false, false);
+        for _ in 0..40 {
+            w.step(1.0);
+            d.step(1.0);
+            a |= w.walkers[0].paused(w.time);
+            b |= d.walkers[0].paused(d.time);
+        }
+        stopped += a as u32;
+        driven_stopped += b as u32;
+    }
+    // The plaza's group share is 0.7, and its stops make about a quarter of
+    // the time standing.
+    assert!((20..=36).contains(&company), "{company} of 40 in company");
+    assert!((5..=30).contains(&stopped), "{stopped} of 40 stopped");
+    assert_eq!((driven_company, driven_stopped), (0, 0));
+}
+
+#[test]
+fn walkers_pass_a_person_standing_in_their_way() {
+    let me = World::walker(0, [0.0, 0.0], [0.0, 51.0], 1.3);
+    let mut standing = World::walker(1, [0.0, 8.0], [0.0, 52.0], 1.3);
+    standing.vel = [0.0, 0.0];
+    let mut w = World::with_walkers(hall(vec![]), 3, vec![me, standing]);
+    w.stop_until(1, 60.0);
+    let (mut max_x, mut min_gap) = (0.0f32, f32::INFINITY);
+    run(&mut w, 14.0, |w| {
+        let (a, b) = (w.walkers[0].pos, w.walkers[1].pos);
+        if (4.0..12.0).contains(&a[1]) {
+            max_x = max_x.max(a[0].abs());
+        }
+        min_gap = min_gap.min(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() - 0.5);
+    });
+    assert!(w.walkers[1].paused(w.time), "still standing");
+    assert!(max_x > 0.5, "the wearer steps around (max |x| {max_x})");
+    assert!(min_gap > 0.1, "without touching (gap {min_gap})");
+    assert!(w.walkers[0].pos[1] > 15.0, "and walks on");
 }
 
 #[test]

@@ -2,15 +2,29 @@
 //! in? Walking speeds, body overlaps, wall crossings, how the wearer's path
 //! bends around what is in its way, and how many people a sample shows (the
 //! paper's Fig. 6a). Computed from the samples' ground truth where present.
+//!
+//! The same numbers calibrate the synthetic world against real walkers
+//! ([`Plausibility::calibration`], `egonav-train stats A --against B`): one
+//! measure for both datasets, from the wearer's poses and the ground truth.
 
 use std::fmt::Write as _;
 
+use super::eth_ucy::cv_errors;
 use super::{Modality, Sample};
 use crate::frame::MAX_PEOPLE;
 use crate::sim::world::force::segments_cross;
 
 /// Overlap tolerated before two bodies count as interpenetrating (m).
 pub const OVERLAP_TOLERANCE: f32 = 0.02;
+
+/// A tick-to-tick speed below this counts as standing (m/s): annotation
+/// jitter of a standing ETH/UCY pedestrian stays under it.
+pub const STANDING_MPS: f32 = 0.2;
+/// Turn rates are taken only between two steps walked at least this fast
+/// (m/s): the direction of a near-standing step is noise.
+pub const TURNING_MPS: f32 = 0.5;
+/// "Near" for the people-per-frame count: centres within this of the wearer (m).
+pub const NEAR_M: f32 = 5.0;
 
 /// What stood in the wearer's way at t0: a round obstacle, an oncoming
 /// person, a person walking the same way, or nothing.
@@ -59,6 +73,25 @@ pub struct Plausibility {
     pub people_hist: [u64; MAX_PEOPLE + 1],
     pub semantics: [u64; 3],
     pub depth: [u64; 3],
+    /// The wearer's |acceleration| at every inner tick (second difference, m/s²).
+    pub wearer_accels: Vec<f32>,
+    /// |Change of walking direction| between consecutive steps both at least
+    /// [`TURNING_MPS`] (deg/s).
+    pub wearer_turn_rates: Vec<f32>,
+    /// Distance to the nearest person at t0 (m; infinite when nobody is in
+    /// the ground truth's range).
+    pub nearest: Vec<f32>,
+    /// People within [`NEAR_M`] at t0, and people the camera detected at t0,
+    /// summed over samples with ground truth.
+    pub near_people: u64,
+    pub seen_people: u64,
+    /// Constant velocity's ADE and FDE summed over the samples ([`cv_errors`]).
+    pub cv_sum: [f64; 2],
+    pub cv_n: u64,
+    /// Its ADE summed over the samples whose wearer walks at every step (no
+    /// stop, no start: what is left is the bending of the path).
+    pub cv_walking_sum: f64,
+    pub cv_walking_n: u64,
 }
 
 fn modality_index(m: Modality) -> usize {
@@ -93,14 +126,57 @@ impl Plausibility {
         self.people_hist[s.people.len().min(MAX_PEOPLE)] += 1;
         self.semantics[modality_index(s.semantics.modality())] += 1;
         self.depth[modality_index(s.depth.modality())] += 1;
+        let cv = cv_errors(s);
+        if let Some((a, f)) = cv {
+            self.cv_sum[0] += a as f64;
+            self.cv_sum[1] += f as f64;
+            self.cv_n += 1;
+        }
         let Some(t) = &s.truth else { return };
         self.with_truth += 1;
         let dt = s.dt;
         let n = t.wearer.len();
-        for w in t.wearer.windows(2) {
-            let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
-            self.wearer_speeds.push(d / dt);
+        let steps: Vec<[f32; 2]> = t
+            .wearer
+            .windows(2)
+            .map(|w| [w[1][0] - w[0][0], w[1][1] - w[0][1]])
+            .collect();
+        for d in &steps {
+            self.wearer_speeds.push(d[0].hypot(d[1]) / dt);
         }
+        if let Some((a, _)) = cv
+            && steps.iter().all(|d| d[0].hypot(d[1]) >= TURNING_MPS * dt)
+        {
+            self.cv_walking_sum += a as f64;
+            self.cv_walking_n += 1;
+        }
+        for d in steps.windows(2) {
+            let (a, b) = (d[0], d[1]);
+            self.wearer_accels
+                .push((b[0] - a[0]).hypot(b[1] - a[1]) / (dt * dt));
+            if a[0].hypot(a[1]).min(b[0].hypot(b[1])) >= TURNING_MPS * dt {
+                let turn = crate::geom::wrap_pi(b[0].atan2(b[1]) - a[0].atan2(a[1]));
+                self.wearer_turn_rates.push(turn.abs().to_degrees() / dt);
+            }
+        }
+        let k0 = s.t_obs().saturating_sub(1).min(n - 1);
+        let me = [t.wearer[k0][0], t.wearer[k0][1]];
+        let dists = t
+            .people
+            .iter()
+            .filter_map(|p| p.xz[k0].map(|q| (q[0] - me[0]).hypot(q[1] - me[1])));
+        let (mut nearest, mut near) = (f32::INFINITY, 0u64);
+        for d in dists {
+            nearest = nearest.min(d);
+            near += (d <= NEAR_M) as u64;
+        }
+        self.nearest.push(nearest);
+        self.near_people += near;
+        self.seen_people += s
+            .people
+            .iter()
+            .filter(|p| p.obs.get(k0).is_some_and(|o| o.is_some()))
+            .count() as u64;
         for p in &t.people {
             for w in p.xz.windows(2) {
                 if let (Some(a), Some(b)) = (w[0], w[1]) {
@@ -323,6 +399,95 @@ impl Plausibility {
                 );
             }
             let _ = writeln!(o);
+        }
+        for (what, v) in self.calibration() {
+            let _ = writeln!(o, "{what}: {v:.3}");
+        }
+        o
+    }
+}
+
+/// Standard deviation of `v` (population); NaN for an empty set.
+fn spread(v: &[f32]) -> f32 {
+    let m = mean(v);
+    mean(&v.iter().map(|x| (x - m) * (x - m)).collect::<Vec<_>>()).sqrt()
+}
+
+impl Plausibility {
+    /// The rows that calibrate the world against real walkers: (what, value).
+    /// Kinematics over every tick of every sample, people at t0 (the last
+    /// observed tick), constant velocity on the poses at 2 Hz.
+    pub fn calibration(&self) -> Vec<(String, f32)> {
+        let frac = |a: u64| a as f32 / self.with_truth.max(1) as f32;
+        let standing = self
+            .wearer_speeds
+            .iter()
+            .filter(|&&v| v < STANDING_MPS)
+            .count() as f32
+            / self.wearer_speeds.len().max(1) as f32;
+        let in_way = self.bends[..3].iter().map(|b| b.turn.len() as u64).sum();
+        let cv = |i: usize| (self.cv_sum[i] / self.cv_n.max(1) as f64) as f32;
+        vec![
+            ("wearer speed, mean (m/s)".into(), mean(&self.wearer_speeds)),
+            ("wearer speed, sd (m/s)".into(), spread(&self.wearer_speeds)),
+            (
+                "wearer acceleration magnitude, mean (m/s²)".into(),
+                mean(&self.wearer_accels),
+            ),
+            (
+                format!("wearer turn rate magnitude, mean (deg/s; steps ≥ {TURNING_MPS} m/s)"),
+                mean(&self.wearer_turn_rates),
+            ),
+            (
+                format!("time standing (share of steps < {STANDING_MPS} m/s)"),
+                standing,
+            ),
+            (
+                "nearest person at t0, median (m)".into(),
+                percentile(&mut self.nearest.clone(), 50.0),
+            ),
+            (
+                format!("people within {NEAR_M} m at t0, mean"),
+                frac(self.near_people),
+            ),
+            (
+                format!("people detected by the camera at t0, mean (≤ {MAX_PEOPLE})"),
+                frac(self.seen_people),
+            ),
+            (
+                "obstacle or person in the way at t0 (share)".into(),
+                frac(in_way),
+            ),
+            ("constant velocity ADE (m)".into(), cv(0)),
+            ("constant velocity FDE (m)".into(), cv(1)),
+            (
+                format!(
+                    "constant velocity ADE, wearer walking throughout (m; steps ≥ {TURNING_MPS} m/s)"
+                ),
+                (self.cv_walking_sum / self.cv_walking_n.max(1) as f64) as f32,
+            ),
+        ]
+    }
+
+    /// `self` against `other` as a Markdown table, with `self / other` per row.
+    pub fn compare(&self, other: &Plausibility, names: [&str; 2]) -> String {
+        let mut o = String::new();
+        let _ = writeln!(o, "| statistic | {} | {} | ratio |", names[0], names[1]);
+        let _ = writeln!(o, "|---|---|---|---|");
+        let _ = writeln!(
+            o,
+            "| samples with ground truth | {} | {} | |",
+            self.with_truth, other.with_truth
+        );
+        for ((what, a), (_, b)) in self.calibration().into_iter().zip(other.calibration()) {
+            let fmt = |v: f32| {
+                if v.is_infinite() {
+                    "none near".to_string()
+                } else {
+                    format!("{v:.3}")
+                }
+            };
+            let _ = writeln!(o, "| {what} | {} | {} | {:.2} |", fmt(a), fmt(b), a / b);
         }
         o
     }

@@ -14,7 +14,7 @@ use crate::sim::world::{
     Episode, EpisodeConfig, MapPolicy, NoiseConfig, Rng, SceneKind, WorldStats,
 };
 
-pub const GENERATOR: &str = "egonav-sim-world 1";
+pub const GENERATOR: &str = "egonav-sim-world 2";
 
 #[derive(Clone, Debug)]
 pub struct GenConfig {
@@ -28,6 +28,9 @@ pub struct GenConfig {
     pub stride: usize,
     pub fps: u32,
     pub occlusion: bool,
+    /// Semantic and depth maps at the ticks (false: no scene streams, several
+    /// times faster; for statistics of the motion alone).
+    pub maps: bool,
     pub noise: NoiseConfig,
     /// Worker threads for episodes (output does not depend on it).
     pub jobs: usize,
@@ -46,6 +49,7 @@ impl Default for GenConfig {
             stride: 2,
             fps: 15,
             occlusion: true,
+            maps: true,
             noise: NoiseConfig::default(),
             jobs: 1,
         }
@@ -123,7 +127,11 @@ pub fn episode_config(cfg: &GenConfig, scene: SceneKind, seed: u64) -> EpisodeCo
         seed,
         fps: cfg.fps,
         seconds: cfg.episode_s,
-        maps: MapPolicy::AtTicks,
+        maps: if cfg.maps {
+            MapPolicy::AtTicks
+        } else {
+            MapPolicy::Never
+        },
         occlusion: cfg.occlusion,
         noise: cfg.noise.clone(),
         ..EpisodeConfig::default()
@@ -161,7 +169,7 @@ pub fn episode_samples(
 /// The settings that shape a generated dataset, as recorded in its manifest.
 pub fn settings(cfg: &GenConfig) -> String {
     format!(
-        "episode_s={} stride={} fps={} occlusion={} noise={} holdout={}",
+        "episode_s={} stride={} fps={} occlusion={} noise={} holdout={}{}",
         cfg.episode_s,
         cfg.stride,
         cfg.fps,
@@ -172,7 +180,17 @@ pub fn settings(cfg: &GenConfig) -> String {
             format!("{:?}", cfg.noise)
         },
         cfg.holdout.map_or("none", |h| h.name()),
+        if cfg.maps { "" } else { " maps=off" },
     )
+}
+
+/// The form of the scene streams a config writes.
+fn scene_modality(cfg: &GenConfig) -> Modality {
+    if cfg.maps {
+        Modality::Maps
+    } else {
+        Modality::Absent
+    }
 }
 
 pub fn file_header(cfg: &GenConfig, split: Split) -> FileHeader {
@@ -186,8 +204,8 @@ pub fn file_header(cfg: &GenConfig, split: Split) -> FileHeader {
         t_pred: T_PRED as u8,
         tick_hz: TICK_HZ,
         code_dim: CODE_DIM as u16,
-        semantics: Modality::Maps,
-        depth: Modality::Maps,
+        semantics: scene_modality(cfg),
+        depth: scene_modality(cfg),
         people: true,
         truth: true,
         scenes: split_scenes(cfg, split)
@@ -306,8 +324,8 @@ pub fn generate(
         t_pred: T_PRED as u8,
         tick_hz: TICK_HZ,
         code_dim: CODE_DIM as u16,
-        semantics: Modality::Maps,
-        depth: Modality::Maps,
+        semantics: scene_modality(cfg),
+        depth: scene_modality(cfg),
         people: true,
         truth: true,
         scenes: cfg.scenes.iter().map(|s| s.name().to_string()).collect(),

@@ -8,7 +8,7 @@ use crate::sim::camera::{Wearer, observe_people, observe_people_occluded, render
 
 use super::layout::{SceneKind, Site};
 use super::noise::{NoiseConfig, NoiseState};
-use super::{Rng, World};
+use super::{Rng, WearerRole, World};
 
 /// Which frames get scene maps. Ray casting is the expensive part of a frame,
 /// and the dataset only reads the maps of the frame nearest each tick.
@@ -39,6 +39,8 @@ pub struct EpisodeConfig {
     pub tick_hz: f32,
     pub occlusion: bool,
     pub noise: NoiseConfig,
+    /// A recorded wearer walks, stops and keeps company like anyone else.
+    pub wearer: WearerRole,
 }
 
 impl Default for EpisodeConfig {
@@ -56,6 +58,7 @@ impl Default for EpisodeConfig {
             tick_hz: 2.0,
             occlusion: true,
             noise: NoiseConfig::default(),
+            wearer: WearerRole::Pedestrian,
         }
     }
 }
@@ -77,7 +80,7 @@ impl Episode {
         let mut seeds = Rng::new(cfg.seed ^ cfg.scene.tag());
         let world_seed = seeds.next_u64();
         let noise_rng = seeds.fork(1);
-        let mut world = World::new(Site::new(cfg.scene), world_seed, cfg.crowd);
+        let mut world = World::with_role(Site::new(cfg.scene), world_seed, cfg.crowd, cfg.wearer);
         world.step(cfg.warmup_s.max(0.0));
         Episode::assemble(world, cfg, noise_rng)
     }

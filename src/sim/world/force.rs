@@ -137,11 +137,22 @@ fn target(world: &World, i: usize) -> V2 {
     })
 }
 
-/// Desired direction after steering around round obstacles in the way.
+/// Desired direction after steering around round obstacles in the way:
+/// pillars, and people standing still (they are passed like a pillar).
 fn steer_obstacles(world: &World, i: usize, e: V2, reach: f32, p: &SocialParams) -> V2 {
     let w = &world.walkers[i];
     let mut best: Option<(f32, f32)> = None; // (distance ahead, rotation)
-    for o in &world.site.layout.pillars {
+    let standing = world.walkers.iter().enumerate().filter(|(j, o)| {
+        *j != i && (w.group.is_none() || w.group != o.group) && o.paused(world.time)
+    });
+    let round = world
+        .site
+        .layout
+        .pillars
+        .iter()
+        .copied()
+        .chain(standing.map(|(_, o)| [o.pos[0], o.pos[1], o.radius]));
+    for o in round {
         let c = [o[0], o[1]];
         let rc = sub(c, w.pos);
         let ahead = dot(rc, e);
@@ -257,7 +268,9 @@ pub(super) fn acceleration(
     };
     let mut speed = me.v0;
     let mut leader = None;
-    if reach > 1e-6 {
+    if me.paused(world.time) {
+        speed = 0.0;
+    } else if reach > 1e-6 {
         e = steer_obstacles(world, i, e, reach, p);
         let (e2, s, l) = social_steering(world, i, e, me.v0, p);
         e = e2;

@@ -64,10 +64,17 @@ pub struct Site {
     pub doors: Vec<[f32; 2]>,
     /// Where people may be placed at the start.
     pub spawn: Vec<Region>,
-    /// Pedestrian count range (inclusive) drawn per episode.
+    /// Pedestrian count range (inclusive) drawn per episode. Counts, group
+    /// shares and stops are calibrated against ETH/UCY (`docs/calibration.md`).
     pub crowd: (usize, usize),
-    /// Share of pedestrians walking in small groups.
+    /// Share of pedestrians (and of recorded wearers) walking in small groups.
     pub group_share: f32,
+    /// Standing still: stops per minute of walking, anywhere (a look at a
+    /// shop window, a phone, a chat), and the chance of one on reaching a goal.
+    pub pauses_per_min: f32,
+    pub pause_at_goal: f32,
+    /// How long a stop lasts (s, uniform).
+    pub pause_s: (f32, f32),
 }
 
 /// Four walls around a rectangle.
@@ -92,7 +99,7 @@ impl Site {
     pub fn new(kind: SceneKind) -> Site {
         let mut walls = Vec::new();
         let mut pillars = Vec::new();
-        let (goals, doors, spawn, crowd, group_share);
+        let (goals, doors, spawn, crowd, group_share, pauses_per_min, pause_at_goal);
         match kind {
             SceneKind::MallCorridor => {
                 boxed(&mut walls, -3.5, 0.0, 3.5, 60.0);
@@ -112,8 +119,10 @@ impl Site {
                 goals = g;
                 doors = vec![];
                 spawn = vec![[-3.0, 0.5, 3.0, 59.5]];
-                crowd = (4, 40);
-                group_share = 0.35;
+                crowd = (8, 80);
+                group_share = 0.65;
+                pauses_per_min = 0.45;
+                pause_at_goal = 0.6;
             }
             SceneKind::Plaza => {
                 boxed(&mut walls, -15.0, -15.0, 15.0, 15.0);
@@ -140,8 +149,10 @@ impl Site {
                 ];
                 doors = vec![];
                 spawn = vec![[-14.5, -14.5, 14.5, 14.5]];
-                crowd = (4, 50);
-                group_share = 0.4;
+                crowd = (10, 120);
+                group_share = 0.7;
+                pauses_per_min = 0.45;
+                pause_at_goal = 0.5;
             }
             SceneKind::Doorway => {
                 boxed(&mut walls, -8.0, 0.0, 8.0, 28.0);
@@ -160,8 +171,10 @@ impl Site {
                 ];
                 doors = vec![[0.0, 14.0], [5.5, 14.0]];
                 spawn = vec![[-7.5, 0.5, 7.5, 13.5], [-7.5, 14.5, 7.5, 27.5]];
-                crowd = (3, 24);
-                group_share = 0.3;
+                crowd = (4, 32);
+                group_share = 0.6;
+                pauses_per_min = 0.3;
+                pause_at_goal = 0.4;
             }
             SceneKind::CounterFlow => {
                 boxed(&mut walls, -4.0, 0.0, 4.0, 80.0);
@@ -173,8 +186,10 @@ impl Site {
                 goals = vec![[-3.0, 0.8, 3.0, 2.5], [-3.0, 77.5, 3.0, 79.2]];
                 doors = vec![];
                 spawn = vec![[-3.5, 0.5, 3.5, 79.5]];
-                crowd = (4, 45);
-                group_share = 0.3;
+                crowd = (8, 90);
+                group_share = 0.6;
+                pauses_per_min = 0.15;
+                pause_at_goal = 0.3;
             }
         }
         Site {
@@ -186,6 +201,9 @@ impl Site {
             spawn,
             crowd,
             group_share,
+            pauses_per_min,
+            pause_at_goal,
+            pause_s: (10.0, 40.0),
         }
     }
 }

@@ -1,6 +1,8 @@
 //! The synthetic egocentric crowd world: social-force pedestrians walking to
-//! goals, alone and in groups, on floor plans like the paper's collection
-//! sites, and a camera wearer who walks among them with the same behaviour.
+//! goals, alone and in groups, stopping now and then, on floor plans like the
+//! paper's collection sites, and a camera wearer who walks among them with the
+//! same behaviour. Speeds, stops, company and crowd sizes are calibrated
+//! against real ETH/UCY walkers (`docs/calibration.md`).
 //! It exists because TISS cannot be downloaded: it gives every modality the
 //! model uses, with ground truth, deterministically for a seed.
 //!
@@ -68,6 +70,26 @@ pub struct Walker {
     /// Best distance to the goal so far and when it was reached, to re-goal a stuck walker.
     best_dist: f32,
     best_t: f32,
+    /// Standing still until this time (s); 0 while walking.
+    pause_until: f32,
+}
+
+impl Walker {
+    /// Standing still at time `t` (a stop, not a walker held up by others).
+    pub fn paused(&self, t: f32) -> bool {
+        self.pause_until > t
+    }
+}
+
+/// How walker 0, the camera wearer, lives in the world.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WearerRole {
+    /// Like everyone else: sometimes with company, sometimes stopping (the
+    /// datasets: real wearers do both).
+    Pedestrian,
+    /// Alone and never stopping of its own accord: a wearer steered or moved
+    /// from outside (the closed loop).
+    Driven,
 }
 
 /// What the physics did, over the whole run, for the plausibility checks.
@@ -85,6 +107,7 @@ pub struct WorldStats {
 
 pub struct World {
     pub site: Site,
+    pub wearer_role: WearerRole,
     pub walkers: Vec<Walker>,
     pub groups: Vec<Vec<usize>>,
     pub params: SocialParams,
@@ -93,18 +116,28 @@ pub struct World {
     rng: Rng,
 }
 
-/// Preferred walking speed ~ N(1.3, 0.2) m/s, clipped to a walking range.
+/// Preferred walking speed ~ N(1.35, 0.2) m/s, clipped to a walking range.
 fn preferred_speed(rng: &mut Rng) -> f32 {
-    (1.3 + 0.2 * rng.normal()).clamp(0.9, 1.7)
+    (1.35 + 0.2 * rng.normal()).clamp(0.9, 1.7)
 }
+
+/// Goals the wearer draws before walking to the farthest roughly ahead:
+/// real recorded walkers cross a scene, they rarely turn back.
+const WEARER_GOAL_PICKS: usize = 8;
 
 fn point_in(rng: &mut Rng, r: &[f32; 4]) -> V2 {
     [rng.range(r[0], r[2]), rng.range(r[1], r[3])]
 }
 
 impl World {
-    /// A world on `site` with `crowd` pedestrians (None: drawn from the site's range).
+    /// A world on `site` with `crowd` pedestrians (None: drawn from the
+    /// site's range), the wearer [`WearerRole::Driven`].
     pub fn new(site: Site, seed: u64, crowd: Option<usize>) -> World {
+        World::with_role(site, seed, crowd, WearerRole::Driven)
+    }
+
+    /// A world whose wearer lives in it as `role` says.
+    pub fn with_role(site: Site, seed: u64, crowd: Option<usize>, role: WearerRole) -> World {
         let mut rng = Rng::new(seed);
         let n = crowd.unwrap_or_else(|| {
             // Skewed to the sparse end: most walks meet a few people, some a crowd.
@@ -114,6 +147,7 @@ impl World {
         });
         let mut w = World {
             site,
+            wearer_role: role,
             walkers: Vec::new(),
             groups: Vec::new(),
             params: SocialParams::default(),
@@ -126,15 +160,23 @@ impl World {
             rng,
         };
         // The wearer first, so it always gets a place.
-        if w.spawn_solo(0) {
+        let mut id = match role {
+            WearerRole::Pedestrian if w.rng.chance(w.site.group_share) => {
+                let size = 2 + w.rng.below(2);
+                w.spawn_group(0, size) as u32
+            }
+            _ => w.spawn_solo(0) as u32,
+        }
+        .max(1);
+        if !w.walkers.is_empty() {
             w.regoal(0);
             w.stats.regoals = 0;
         }
-        let mut id = 1u32;
+        let crowd_end = n + (id - 1) as usize;
         let mut tries = 0;
-        while (w.walkers.len() - 1) < n && tries < 4 * n + 20 {
+        while (w.walkers.len() - 1) < crowd_end && tries < 4 * n + 20 {
             tries += 1;
-            let left = n - (w.walkers.len() - 1);
+            let left = crowd_end - (w.walkers.len() - 1);
             let size = if left >= 2 && w.rng.chance(w.site.group_share) {
                 2 + w.rng.below(2.min(left - 1))
             } else {
@@ -147,13 +189,28 @@ impl World {
             };
             id += made as u32;
         }
+        // Some are already standing when the recording starts (the share of
+        // time stopped, for stops of the mean length).
+        let (lo, hi) = w.site.pause_s;
+        let stop = w.site.pauses_per_min / 60.0 * 0.5 * (lo + hi);
+        for i in 0..w.walkers.len() {
+            let lead = w.mates(i)[0] == i;
+            if lead && w.may_pause(i) && w.rng.chance(stop / (1.0 + stop)) {
+                let until = w.rng.range(0.0, hi);
+                w.stop_until(i, until);
+            }
+        }
         w
     }
 
-    /// A world built by hand (tests): walkers as given, no groups.
-    pub fn with_walkers(site: Site, seed: u64, walkers: Vec<Walker>) -> World {
+    /// A world built by hand (tests): walkers as given, no groups, and no
+    /// stops of their own (`stop_until` makes one).
+    pub fn with_walkers(mut site: Site, seed: u64, walkers: Vec<Walker>) -> World {
+        site.pauses_per_min = 0.0;
+        site.pause_at_goal = 0.0;
         World {
             site,
+            wearer_role: WearerRole::Driven,
             walkers,
             groups: Vec::new(),
             params: SocialParams::default(),
@@ -185,10 +242,13 @@ impl World {
             leader: None,
             best_dist: f32::INFINITY,
             best_t: 0.0,
+            pause_until: 0.0,
         }
     }
 
-    fn free(&self, p: V2, r: f32) -> bool {
+    /// Is a body of radius r at p clear of walls, pillars and the walkers
+    /// before index `others` (a group's own members are placed closer)?
+    fn free(&self, p: V2, r: f32, others: usize) -> bool {
         let l = &self.site.layout;
         l.walls
             .iter()
@@ -196,8 +256,7 @@ impl World {
             && l.pillars
                 .iter()
                 .all(|o| len(sub(p, [o[0], o[1]])) > o[2] + r + 0.15)
-            && self
-                .walkers
+            && self.walkers[..others.min(self.walkers.len())]
                 .iter()
                 .all(|w| len(sub(p, w.pos)) > w.radius + r + 0.3)
     }
@@ -207,7 +266,7 @@ impl World {
             let k = self.rng.below(self.site.spawn.len());
             let reg = self.site.spawn[k];
             let p = point_in(&mut self.rng, &reg);
-            if self.free(p, BODY_RADIUS) {
+            if self.free(p, BODY_RADIUS, usize::MAX) {
                 return Some(p);
             }
         }
@@ -268,10 +327,11 @@ impl World {
         let h = d[0].atan2(d[1]);
         let side = [h.cos(), -h.sin()];
         let g = self.groups.len() as u32;
+        let first = self.walkers.len();
         let mut members = Vec::new();
         for m in 0..size {
             let q = add(p, scale(side, 0.7 * m as f32));
-            if m > 0 && !self.free(q, BODY_RADIUS) {
+            if m > 0 && !self.free(q, BODY_RADIUS, first) {
                 break;
             }
             let mut w = World::walker(id + m as u32, q, add(goal, scale(side, 0.7 * m as f32)), v0);
@@ -289,12 +349,36 @@ impl World {
         members.len()
     }
 
+    /// Walker i and its group mates (i alone when it walks alone), in group order.
+    fn mates(&self, i: usize) -> Vec<usize> {
+        match self.walkers[i].group {
+            Some(g) => self.groups[g as usize].clone(),
+            None => vec![i],
+        }
+    }
+
+    fn may_pause(&self, i: usize) -> bool {
+        let driven = self.wearer_role == WearerRole::Driven;
+        !(driven && self.mates(i).contains(&0))
+    }
+
+    /// Walker i and its mates stand still until time `until` (s), then walk
+    /// on to a new goal.
+    pub fn stop_until(&mut self, i: usize, until: f32) {
+        for m in self.mates(i) {
+            self.walkers[m].pause_until = until;
+        }
+    }
+
+    /// A new goal for walker i's group, chosen by its first member (the
+    /// wearer, in the wearer's group).
     fn regoal(&mut self, i: usize) {
+        let i = self.mates(i)[0];
         self.stats.regoals += 1;
         let mut pick = self.pick_goal(self.walkers[i].goal_region);
         if i == 0 {
             // The wearer walks somewhere, not to the nearest shop front and
-            // back: of a few picks, the farthest roughly ahead, so its walks
+            // back: of several picks, the farthest roughly ahead, so its walks
             // have long stretches and few about-turns.
             let w = &self.walkers[i];
             let (p, h) = (w.pos, w.heading);
@@ -302,7 +386,7 @@ impl World {
                 let d = sub(g, p);
                 len(d) * (1.5 + dot(d, [h.sin(), h.cos()]) / len(d).max(1e-6))
             };
-            for _ in 0..3 {
+            for _ in 1..WEARER_GOAL_PICKS {
                 let other = self.pick_goal(self.walkers[i].goal_region);
                 if score(other.1) > score(pick.1) {
                     pick = other;
@@ -310,10 +394,7 @@ impl World {
             }
         }
         let (k, goal) = pick;
-        let mates = match self.walkers[i].group {
-            Some(g) => self.groups[g as usize].clone(),
-            None => vec![i],
-        };
+        let mates = self.mates(i);
         let t = self.time;
         for (n, m) in mates.into_iter().enumerate() {
             let w = &mut self.walkers[m];
@@ -366,15 +447,41 @@ impl World {
             w.heading = force::ease_heading(w.heading, w.vel, dt);
         }
         self.record_stats(&old);
+        let (lo, hi) = self.site.pause_s;
+        let stop_chance = self.site.pauses_per_min / 60.0 * dt;
         for i in 0..count {
+            let t = self.time;
             let w = &mut self.walkers[i];
+            if w.pause_until > 0.0 {
+                if t < w.pause_until {
+                    w.best_t = t;
+                    continue;
+                }
+                // The stop is over: the group walks on to somewhere new.
+                let mates = self.mates(i);
+                for &m in &mates {
+                    self.walkers[m].pause_until = 0.0;
+                }
+                self.regoal(mates[0]);
+                continue;
+            }
             let d = len(sub(w.goal, w.pos));
             if d + 0.5 < w.best_dist {
                 w.best_dist = d;
-                w.best_t = self.time;
+                w.best_t = t;
             }
-            if d < 0.7 || self.time - w.best_t > 8.0 {
-                self.regoal(i);
+            let (arrived, stuck) = (d < 0.7, t - w.best_t > 8.0);
+            let lead = self.mates(i)[0] == i;
+            if arrived || stuck {
+                if arrived && self.may_pause(i) && self.rng.chance(self.site.pause_at_goal) {
+                    let until = t + self.rng.range(lo, hi);
+                    self.stop_until(i, until);
+                } else {
+                    self.regoal(i);
+                }
+            } else if lead && self.may_pause(i) && self.rng.chance(stop_chance) {
+                let until = t + self.rng.range(lo, hi);
+                self.stop_until(i, until);
             }
         }
     }
