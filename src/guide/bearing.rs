@@ -176,6 +176,14 @@ impl Heading {
         }
     }
 
+    /// Sets the target to a world direction (yaw in the SLAM frame), unsmoothed:
+    /// a goal's direction comes from the map, not from a noisy forecast.
+    pub fn set_world(&mut self, yaw: f32) {
+        if yaw.is_finite() {
+            self.dir = Some((yaw.sin(), yaw.cos()));
+        }
+    }
+
     /// Radians relative to the wearer now, positive right.
     pub fn bearing(&self) -> Option<f32> {
         self.dir.map(|(s, c)| wrap_pi(s.atan2(c) - self.yaw_now))

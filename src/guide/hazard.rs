@@ -89,6 +89,9 @@ pub(crate) struct Nearest {
     pub ttc_s: f32,
     /// Since when they have been a hazard.
     pub since_us: Micros,
+    /// Their predicted offset from the wearer's walking axis at contact,
+    /// metres, positive right (a goal-directed guide steers away from it).
+    pub miss_m: f32,
 }
 
 /// Per-track box history.
@@ -186,6 +189,7 @@ impl Looming {
                     id: person.track_id,
                     ttc_s: ttc,
                     since_us: track.hazard_since.unwrap_or(t_us),
+                    miss_m: miss,
                 });
             }
         }

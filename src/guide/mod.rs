@@ -36,11 +36,18 @@
 //!   it reaches `wait_leave_m` (a small hysteresis band not in the spec, so a
 //!   walker shuffling at the threshold does not flap).
 //! * Directional zones: see `zone` (hysteresis, urgency and pulse boundaries).
+//! * Goal (optional, `with_goal` / `set_goal`, from the navigation app): the
+//!   target bearing comes from the goal instead of the forecast, every frame,
+//!   bent by `goal_bend_deg` away from a person in the path (see `goal`);
+//!   the forecast still judges the input (UNCERTAIN), and WAIT is not raised
+//!   by the wearer standing still, since the goal says where to go. Without
+//!   a goal nothing changes.
 //!
 //! Events are emitted on every state change, and on a side change within a
 //! directional zone; only directional events carry a bearing.
 
 mod bearing;
+mod goal;
 mod hazard;
 mod zone;
 
@@ -49,11 +56,12 @@ use serde::Deserialize;
 use crate::config::{Invalid, in_range};
 use crate::frame::validate::Quality;
 use crate::frame::{Camera, Frame, Micros};
-use crate::geom::{iso_of, yaw_of};
+use crate::geom::{iso_of, wrap_pi, yaw_of};
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::{ModelInput, Path, Predictor};
 
 use bearing::{AimParams, Heading, aim};
+use goal::{Goal, GoalParams};
 use hazard::{LoomParams, Looming, free_path_m};
 use zone::{Change, Thresholds, Zones};
 
@@ -115,6 +123,11 @@ pub struct CueConfig {
     pub ttc_window_s: f32,
     /// Least history needed before a time to contact is trusted, seconds.
     pub ttc_min_span_s: f32,
+    /// With a goal: the target turns this far off the goal, degrees, away
+    /// from a person in the path (0: no bend, STOP alone).
+    pub goal_bend_deg: f32,
+    /// With a goal: the bend is kept this long after the person stops being a hazard, seconds.
+    pub goal_bend_hold_s: f32,
 }
 
 impl Default for CueConfig {
@@ -146,6 +159,8 @@ impl Default for CueConfig {
             depth_band: 0.2,
             ttc_window_s: 0.5,
             ttc_min_span_s: 0.3,
+            goal_bend_deg: 35.0,
+            goal_bend_hold_s: 1.5,
         }
     }
 }
@@ -198,6 +213,8 @@ impl CueConfig {
             0.1,
             self.ttc_window_s,
         )?;
+        in_range("goal_bend_deg", self.goal_bend_deg, 0.0, 90.0)?;
+        in_range("goal_bend_hold_s", self.goal_bend_hold_s, 0.0, 10.0)?;
         Ok(())
     }
 }
@@ -287,6 +304,7 @@ pub struct Guide {
     th: Thresholds,
     aim: AimParams,
     loom: LoomParams,
+    goal_params: GoalParams,
     camera: Camera,
     fail_after_us: Micros,
     fail_recover_us: Micros,
@@ -317,6 +335,8 @@ pub struct Guide {
 
     heading: Heading,
     zones: Option<Zones>,
+    /// Where the navigation app wants the wearer to go (None: follow the forecast).
+    goal: Option<Goal>,
 
     /// Since when a hazard has been in view (for "time from hazard to STOP").
     hazard_since: Option<Micros>,
@@ -349,9 +369,13 @@ pub struct HazardView {
 /// threshold anticipates: faster is estimation noise.
 const MAX_TTC_FALL: f32 = 5.0;
 
+/// With a goal, an obstacle ahead is steered around instead of stopped for
+/// when the target turns at least this far from straight ahead (the depth
+/// band searched for the free path is about ±12° wide).
+const GOAL_AROUND_OBSTACLE_RAD: f32 = 0.4363;
+
 /// Longest frame interval added to the STOP time-to-contact threshold.
 const MAX_FRAME_GAP_US: Micros = 200_000;
-
 
 impl Guide {
     /// A guide for the default camera (480 × 270).
@@ -383,6 +407,10 @@ impl Guide {
                 camera_height_m: cfg.camera_height_m,
                 clear_us: micros(cfg.stop_clear_s),
             },
+            goal_params: GoalParams {
+                bend_rad: cfg.goal_bend_deg.to_radians(),
+                hold_us: micros(cfg.goal_bend_hold_s),
+            },
             camera: *camera,
             fail_after_us: micros(cfg.fail_after_s),
             fail_recover_us: micros(cfg.fail_recover_s),
@@ -406,6 +434,7 @@ impl Guide {
             waiting: false,
             heading: Heading::new(),
             zones: None,
+            goal: None,
             hazard_since: None,
             hazard_last: None,
             cv_path: Path::default(),
@@ -413,6 +442,22 @@ impl Guide {
             person_since: None,
             prev_nearest: None,
             free_m: None,
+        }
+    }
+
+    /// The same guide aiming at `goal` (see `set_goal`).
+    pub fn with_goal(mut self, goal: [f32; 2]) -> Self {
+        self.set_goal(Some(goal));
+        self
+    }
+
+    /// The navigation app's goal, a point (x, z) in the SLAM frame of the
+    /// frame poses, or None to aim along the forecast again. A goal that is
+    /// not finite is ignored (as None). Takes effect at the next frame.
+    pub fn set_goal(&mut self, goal: Option<[f32; 2]>) {
+        self.goal = goal.and_then(Goal::new);
+        if self.goal.is_none() {
+            self.heading.forget();
         }
     }
 
@@ -480,7 +525,31 @@ impl Guide {
         };
         self.prev_nearest = nearest.map(|n| (n.id, now, n.ttc_s));
         let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
-        let hazard = if free.is_some_and(|d| d < self.cfg.stop_free_m) {
+        // With a goal: the target, bent around a person in the path or an
+        // obstacle close ahead, and how far it turns from straight ahead.
+        let mut goal_turn = None;
+        if let (Some(g), Some(y)) = (self.goal.as_mut(), yaw) {
+            let pos = [frame.pose.position[0], frame.pose.position[2]];
+            let person = nearest
+                .filter(|n| n.ttc_s < hazard::HAZARD_TTC_S)
+                .map(|n| n.miss_m);
+            let obstacle = free
+                .filter(|d| *d < 2.0 * self.cfg.stop_free_m)
+                .map(|_| 0.0);
+            match g.target(&self.goal_params, now, pos, person.or(obstacle)) {
+                Some(t) => {
+                    self.heading.set_world(t);
+                    goal_turn = Some(wrap_pi(t - y).abs());
+                }
+                None => self.heading.forget(),
+            }
+        }
+        // An obstacle ahead that the goal's target turns away from is walked
+        // around, not stopped for: STOP gives no direction, and a wearer
+        // stopped facing a wall would stand there for ever.
+        let obstacle = free.is_some_and(|d| d < self.cfg.stop_free_m)
+            && goal_turn.is_none_or(|a| a < GOAL_AROUND_OBSTACLE_RAD);
+        let hazard = if obstacle {
             Some("obstacle ahead")
         } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + fall * frame_gap_s) {
             Some("person approaching")
@@ -544,12 +613,15 @@ impl Guide {
                 } else {
                     self.cfg.wait_travel_m
                 };
-                self.waiting = a.travel_m < limit;
-                if self.waiting {
+                // With a goal the direction comes from it (each frame), and
+                // standing still is no reason to wait: the goal says where to go.
+                self.waiting = self.goal.is_none() && a.travel_m < limit;
+                let follow_forecast = self.goal.is_none();
+                if follow_forecast && self.waiting {
                     // Where the walker was heading before standing still says
                     // little about where they will go next.
                     self.heading.forget();
-                } else if a.has_direction() {
+                } else if follow_forecast && a.has_direction() {
                     self.heading
                         .on_aim(input.t0_us, a.bearing, self.cfg.bearing_smoothing);
                 }

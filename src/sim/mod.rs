@@ -4,5 +4,6 @@
 //! The crowd simulator of the data issue replaces the scripts, not the camera.
 
 pub mod camera;
+pub mod closed_loop;
 pub mod scripted;
 pub mod world;

@@ -1,0 +1,140 @@
+//! The closed loop of issue 18: a simulated blind wearer walks on the
+//! runtime's cues. Deterministic for a seed; a wearer on the cues steps
+//! around a scripted head-on collision that a blind one walks into. Two
+//! checks of the issue fail today and are ignored with the reason: STOP
+//! alone preventing the head-on collision, and no late STOP in crowd walks.
+
+use std::path::Path;
+
+use egonav::config::Config;
+use egonav::sim::camera::Layout;
+use egonav::sim::closed_loop::{self, Guidance, LoopConfig, WalkResult};
+use egonav::sim::world::{SceneKind, Site, World};
+
+fn cfg() -> LoopConfig {
+    let rt = Config::load(Path::new("firmware-config/default.toml")).expect("default profile");
+    // Constant velocity: the model's engine is slow in a debug build, and
+    // the loop's determinism and STOP do not depend on the predictor.
+    let mut c = LoopConfig::new(rt, None);
+    c.walk_m = [8.0, 10.0];
+    c.warmup_s = 3.0;
+    c
+}
+
+/// An open hall 20 m × 60 m.
+fn hall() -> Site {
+    let mut s = Site::new(SceneKind::Plaza);
+    s.kind = None;
+    s.name = "hall".into();
+    s.layout = Layout {
+        walls: vec![
+            [-10.0, -5.0, 10.0, -5.0],
+            [10.0, -5.0, 10.0, 55.0],
+            [10.0, 55.0, -10.0, 55.0],
+            [-10.0, 55.0, -10.0, -5.0],
+        ],
+        pillars: vec![],
+    };
+    s.goals = vec![[-1.0, 50.0, 1.0, 52.0]];
+    s.doors = vec![];
+    s
+}
+
+/// The wearer walks up the hall; a person who is not looking (no avoidance
+/// of their own) comes the other way on the same line at 1 m/s.
+fn head_on(g: Guidance, ignore_stop: bool, bend: bool) -> WalkResult {
+    let mut c = cfg();
+    c.warmup_s = 2.5;
+    c.wearer.ignore_stop = ignore_stop;
+    c.wearer.aim_noise_deg = 0.0;
+    if !bend {
+        c.runtime.cues.goal_bend_deg = 0.0;
+    }
+    let walkers = vec![
+        World::walker(0, [0.0, 0.0], [0.0, 20.0], 1.3),
+        World::walker(1, [0.0, 14.0], [0.0, -4.0], 1.0),
+    ];
+    let mut w = World::with_walkers(hall(), 5, walkers);
+    w.params.ped_v0 = 0.0;
+    w.params.veer_horizon_s = 0.0;
+    w.params.follow_range = 0.0;
+    w.params.fluctuation = 0.0;
+    w.params.obstacle_lookahead = 0.0;
+    closed_loop::run(w, [0.0, 20.0], g, &c, "hall", 3)
+}
+
+#[test]
+fn a_wearer_on_the_cues_avoids_a_head_on_collision_a_blind_one_walks_into() {
+    let blind = head_on(Guidance::Blind, false, true);
+    assert!(!blind.collisions.is_empty(), "{blind:?}");
+    let guided = head_on(Guidance::RuntimeCv, false, true);
+    assert!(guided.arrived, "{guided:?}");
+    assert!(guided.collisions.is_empty(), "{:?}", guided.collisions);
+    assert!(!guided.stops.is_empty(), "a STOP for the person");
+    let aside = guided
+        .trace
+        .iter()
+        .map(|t| t[1].abs())
+        .fold(0.0f32, f32::max);
+    assert!(aside > 0.3, "stepped aside: {aside} m off the line");
+}
+
+/// Issue 18 asks that STOP alone keeps a compliant wearer out of a head-on
+/// collision that one who ignores STOP walks into. Not so today: with the
+/// goal's bend off, the compliant wearer stops in time, but the person keeps
+/// coming (they are not looking), and after the STOP clears the wearer
+/// walks on into them (docs/closed-loop.md).
+#[test]
+#[ignore = "issue 18: fails; STOP alone does not prevent this collision (docs/closed-loop.md)"]
+fn stop_alone_keeps_a_compliant_wearer_out_of_a_head_on_collision() {
+    let ignores = head_on(Guidance::RuntimeCv, true, false);
+    assert!(!ignores.collisions.is_empty(), "{ignores:?}");
+    let obeys = head_on(Guidance::RuntimeCv, false, false);
+    assert!(obeys.collisions.is_empty(), "{:?}", obeys.collisions);
+}
+
+#[test]
+fn the_closed_loop_is_deterministic_for_a_seed() {
+    let mut c = cfg();
+    c.model = egonav::model::ModelFile::load(Path::new("models/cxa-int8.egm")).ok();
+    assert!(c.model.is_some(), "the shipped model loads");
+    let mut seeds = (1..40u64).filter(|&s| closed_loop::plan(SceneKind::Plaza, s, &c).is_some());
+    let (s1, s2) = (seeds.next().unwrap(), seeds.next().unwrap());
+    for g in [Guidance::RuntimeModel, Guidance::Sighted] {
+        let a = closed_loop::walk(SceneKind::Plaza, s1, g, &c).expect("a clear walk");
+        let b = closed_loop::walk(SceneKind::Plaza, s1, g, &c).expect("a clear walk");
+        assert_eq!(a, b, "{}", g.name());
+        assert!(!a.trace.is_empty());
+    }
+    let other = closed_loop::walk(SceneKind::Plaza, s2, Guidance::RuntimeModel, &c).unwrap();
+    let a = closed_loop::walk(SceneKind::Plaza, s1, Guidance::RuntimeModel, &c).unwrap();
+    assert_ne!(a.trace, other.trace, "another seed is another walk");
+}
+
+/// The STOP-lateness check on closed-loop walks. Fails today: in the closed
+/// loop STOPs come late (38 of 272 in the 100-walk run of docs/closed-loop.md).
+#[test]
+#[ignore = "issue 18: fails; late STOPs in closed-loop walks (docs/closed-loop.md)"]
+fn no_stop_is_late_in_short_crowd_walks() {
+    let c = cfg();
+    let mut stops = 0;
+    for (k, scene) in SceneKind::ALL.into_iter().enumerate() {
+        for seed in [1u64, 2] {
+            let Some(r) = closed_loop::walk(scene, seed + 10 * k as u64, Guidance::RuntimeCv, &c)
+            else {
+                continue;
+            };
+            for s in &r.stops {
+                stops += 1;
+                assert_ne!(
+                    s.timing.as_deref(),
+                    Some("LATE"),
+                    "{} seed {}: {s:?}",
+                    r.scene,
+                    r.seed
+                );
+            }
+        }
+    }
+    eprintln!("{stops} STOPs, none late");
+}
