@@ -56,57 +56,96 @@ fn stand_still(input: &ModelInput) -> Forecast {
     p
 }
 
-#[test]
-fn a_bad_model_is_set_aside_for_constant_velocity_and_a_good_one_taken_back() {
-    let mut a = Arbiter::new(&ArbiterConfig::default());
-    let mut cv = ConstantVelocity;
+/// The source chosen at each tick 10..130 of the accelerating walk, for a
+/// model given by `model(k, input)`, and the arbiter afterwards.
+fn walk(
+    cfg: &ArbiterConfig,
+    model: impl Fn(u64, &ModelInput) -> Forecast,
+) -> (Vec<(u64, Source)>, Arbiter) {
+    let mut a = Arbiter::new(cfg);
     let mut cv_path = Forecast::default();
     let mut chosen = Vec::new();
     for k in 10..130u64 {
         let inp = input_at(k);
-        cv.predict(&inp, &mut cv_path).unwrap();
-        // Standing still for the first 30 s, then the exact future.
-        let model = if k < 70 { stand_still(&inp) } else { exact(k) };
+        ConstantVelocity.predict(&inp, &mut cv_path).unwrap();
         let source = a.preferred();
-        a.on_prediction(&inp, source, Some(&model), Some(&cv_path));
+        a.on_prediction(&inp, source, Some(&model(k, &inp)), Some(&cv_path));
         chosen.push((k, source));
     }
-    let at = |k: u64| chosen.iter().find(|c| c.0 == k).unwrap().1;
+    (chosen, a)
+}
+
+/// Standing still for the first 30 s, then the exact future.
+fn bad_then_good(k: u64, inp: &ModelInput) -> Forecast {
+    if k < 70 { stand_still(inp) } else { exact(k) }
+}
+
+fn first(chosen: &[(u64, Source)], from: u64, source: Source) -> u64 {
+    chosen
+        .iter()
+        .find(|c| c.0 >= from && c.1 == source)
+        .expect("never chosen")
+        .0
+}
+
+#[test]
+fn a_walk_starts_on_constant_velocity_and_the_model_is_used_once_it_is_better() {
+    // A bad model is never used; taken back within 15 s of predicting well:
+    // 3.5 s until its standing-still paths are all scored, then the running
+    // difference (clipped to 0.3 m/s) decays with tau_s = 8 s below
+    // to_model_mps.
+    let (chosen, a) = walk(&ArbiterConfig::default(), bad_then_good);
+    assert!(
+        chosen
+            .iter()
+            .filter(|c| c.0 < 70)
+            .all(|c| c.1 == Source::ConstantVelocity),
+        "{chosen:?}"
+    );
+    let back = first(&chosen, 70, Source::Model);
+    assert!(back <= 70 + 30, "took the good model only at tick {back}");
+    assert_eq!(chosen.last().unwrap().1, Source::Model);
+    assert_eq!(a.switches, 1, "{chosen:?}");
+    assert!(a.score.ade_m[USED] < a.score.ade_m[MODEL]);
+    // A model that is good from the start is used once three step pairs are
+    // scored: within 1.5 s of the first prediction.
+    let (chosen, a) = walk(&ArbiterConfig::default(), |k, _| exact(k));
+    assert!(first(&chosen, 10, Source::Model) <= 13, "{chosen:?}");
+    assert_eq!(a.switches, 1, "{chosen:?}");
+    assert!(a.score.ade_m[USED] < a.score.ade_m[CV]);
+}
+
+#[test]
+fn a_bad_model_is_set_aside_for_constant_velocity_and_a_good_one_taken_back() {
+    let cfg = ArbiterConfig {
+        start_on_cv: false,
+        ..ArbiterConfig::default()
+    };
+    let (chosen, a) = walk(&cfg, bad_then_good);
     assert_eq!(
-        at(12),
+        chosen[0].1,
         Source::Model,
         "no switch before the first errors are known"
     );
-    assert_eq!(
-        at(65),
-        Source::ConstantVelocity,
-        "the standing-still model was kept"
-    );
-    assert_eq!(at(125), Source::Model, "the exact model was not taken back");
-    assert_eq!(a.switches, 2, "{chosen:?}");
-    // The first switch came within a few seconds of the errors being known.
-    let first_cv = chosen
-        .iter()
-        .find(|c| c.1 == Source::ConstantVelocity)
-        .unwrap()
-        .0;
+    // Set aside within 3 s (three scored pairs, then one tick to decide).
+    let to_cv = first(&chosen, 10, Source::ConstantVelocity);
     assert!(
-        first_cv <= 20,
-        "switched to constant velocity only at tick {first_cv}"
+        to_cv <= 16,
+        "switched to constant velocity only at tick {to_cv}"
     );
-    // Taken back within 12 s of predicting well: 3.5 s until the standing-still
-    // paths made before it are all scored, then the clipped difference
-    // (0.3 m/s at most) decays with tau_s = 4 s below to_model_mps.
-    let back = chosen
-        .iter()
-        .filter(|c| c.0 >= 70)
-        .find(|c| c.1 == Source::Model)
-        .unwrap()
-        .0;
     assert!(
-        back <= 70 + 24,
+        chosen
+            .iter()
+            .filter(|c| (to_cv..70).contains(&c.0))
+            .all(|c| c.1 == Source::ConstantVelocity),
+        "{chosen:?}"
+    );
+    let back = first(&chosen, 70, Source::Model);
+    assert!(
+        back <= 70 + 30,
         "took the good model back only at tick {back}"
     );
+    assert_eq!(a.switches, 2, "{chosen:?}");
     // The used path is scored as what was used.
     assert!(a.score.n > 100);
     assert!(a.score.ade_m[USED] < a.score.ade_m[MODEL]);
@@ -195,7 +234,7 @@ fn with_arbitration_the_walk_is_guided_by_constant_velocity() {
     let s = report.score.unwrap();
     assert!(s.ade_m[USED] < 0.5 * s.ade_m[MODEL], "{s}");
     assert!(
-        report.predictor_summary.contains("1 switches"),
+        report.predictor_summary.contains("0 switches"),
         "{}",
         report.predictor_summary
     );

@@ -31,9 +31,10 @@ fn replay_of_a_shipped_recording_prints_cues_and_summaries() {
     assert!(err.contains("predictor cxa-int8"), "{err}");
     assert!(err.contains("predictions by the model"), "{err}");
     // It reads the recording's semantic maps through its own encoder, and
-    // every forecast is the model's.
+    // the model makes every forecast asked of it, in time (the arbiter
+    // starts each walk on constant velocity: those are counted apart).
     assert!(err.contains("encodes semantics maps"), "{err}");
-    assert!(err.contains(" 0 by constant velocity (0 model failures"), "{err}");
+    assert!(err.contains("(0 model failures, 0 over the"), "{err}");
     let out = String::from_utf8(o.stdout).unwrap();
     assert!(out.lines().count() > 2, "{out}");
     assert!(
@@ -206,11 +207,12 @@ fn replay_runs_the_model_named_in_the_config_after_quantize() {
     assert!(err.contains("Int8, "), "{err}");
     // The model ran for every prediction (the recording has what it needs);
     // being random, it predicts far worse than constant velocity, and the
-    // arbiter sets it aside.
+    // arbiter, which starts the walk on constant velocity, never takes it.
     let line = err.lines().find(|l| l.starts_with("predictions:")).unwrap();
     assert!(line.contains("(0 model failures, 0 over"), "{line}");
+    assert!(line.contains(": 0 predictions by the model"), "{line}");
     assert!(line.contains("arbitration: constant-velocity chosen over the model"), "{line}");
-    assert!(line.contains(" 1 switches"), "{line}");
+    assert!(line.contains(" 0 switches"), "{line}");
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! `egonav-train`: the trainer's side of the project (behind the `train`
 //! feature, so the runtime binary never builds it): datasets (`gen`,
-//! `eth-ucy`, `stats`, `show`) and experiments (`train`, `eval`, `ablate`).
+//! `eth-ucy`, `tiss`, `stats`, `show`) and experiments (`train`, `eval`,
+//! `ablate`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -64,6 +65,9 @@ enum Cmd {
         /// No occlusion between people.
         #[arg(long)]
         no_occlusion: bool,
+        /// No semantic/depth maps (several times faster; for `stats`).
+        #[arg(long)]
+        no_maps: bool,
         /// Also write this many recordings (frames, recording format) to OUT/recordings.
         #[arg(long, default_value_t = 0)]
         recordings: usize,
@@ -73,14 +77,32 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         jobs: usize,
     },
-    /// Plausibility statistics of a dataset directory (all splits) or one .egd file.
-    Stats { dataset: PathBuf },
-    /// Train the CXA-Transformer (resumable run directory) and export model.egm.
-    Train(egonav::train::cli::TrainArgs),
+    /// Plausibility statistics of a dataset directory (all splits) or one .egd
+    /// file; with --against, the calibration table of it against the other
+    /// datasets pooled (e.g. the real ETH/UCY test splits).
+    Stats {
+        dataset: PathBuf,
+        /// Datasets (directories or .egd files, comma-separated or repeated) pooled as the reference.
+        #[arg(long, value_delimiter = ',', num_args = 1..)]
+        against: Vec<PathBuf>,
+    },
+    /// Train the CXA-Transformer (resumable run directory) and export model.egm;
+    /// several --data train on their union, --init fine-tunes a model.
+    Train(egonav::train::cli::TrainCmd),
     /// Evaluate model files and constant velocity on a dataset's test split.
     Eval(egonav::train::cli::EvalArgs),
     /// The paper's Tables I-III (Markdown, CSV) and Figs. 6b/7 (SVG), resumable.
     Ablate(egonav::train::ablate::AblateArgs),
+    /// The paper's TISS pickles into a dataset directory: every `*.pkl` /
+    /// `*.pickle` file of --data whose name contains `train` goes to the
+    /// train split, `test` to the test split.
+    Tiss {
+        /// Folder of the TISS pickle files.
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Egocentric ETH/UCY benchmark: every pedestrian as the camera wearer in
     /// turn; writes OUT/<scene>/{train,test}.egd and OUT/<scene>/val/val.egd,
     /// reports coverage and a constant-velocity check on each test split.
@@ -93,15 +115,30 @@ enum Cmd {
         /// Comma-separated leave-one-out scenes (default: every scene folder found).
         #[arg(long, value_delimiter = ',')]
         scenes: Option<Vec<String>>,
-        /// Ticks between consecutive samples of a wearer's track.
-        #[arg(long, default_value_t = 1)]
-        stride: usize,
-        /// No semantic/depth maps (much faster).
+        #[command(flatten)]
+        conv: ConvertArgs,
+        /// Also write, per scene, this many real-motion walks (`.egr`, 15 fps)
+        /// to OUT/recordings: the longest tracks of its test recording as the wearer.
+        #[arg(long, default_value_t = 0)]
+        recordings: usize,
+        /// Cut each walk to this many seconds (0: the whole track).
+        #[arg(long, default_value_t = 0.0)]
+        recording_seconds: f64,
+        /// Write only the walks, no dataset.
         #[arg(long)]
-        no_maps: bool,
-        /// No occlusion between people or by walls.
+        recordings_only: bool,
+    },
+    /// TrajNet's training files (Stanford Drone, PETS 2009, UCY arxiepiskopi)
+    /// through the ETH/UCY converter, open floor: OUT/train.egd and
+    /// OUT/val/val.egd (the last 20 % in time of every recording).
+    Trajnet {
+        /// The TrajNet folder (stanford/, crowds/, mot/).
         #[arg(long)]
-        no_occlusion: bool,
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        conv: ConvertArgs,
     },
     /// Draw one sample of a dataset (directory or .egd file) as SVG: floor
     /// plan, camera view with boxes and keypoints, semantic and depth maps.
@@ -116,6 +153,35 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Closed-loop walks (issue 18): a simulated blind wearer follows the
+    /// runtime's cues through the crowd world, against no guidance and the
+    /// sighted walker; outcome table, a picture per walk, resumable.
+    ClosedLoop(ClosedLoopArgs),
+}
+
+/// How `eth-ucy` and `trajnet` render their samples.
+#[derive(clap::Args)]
+struct ConvertArgs {
+    /// Ticks between consecutive samples of a wearer's track.
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+    /// No semantic/depth maps (much faster).
+    #[arg(long)]
+    no_maps: bool,
+    /// No occlusion between people or by walls.
+    #[arg(long)]
+    no_occlusion: bool,
+}
+
+impl ConvertArgs {
+    fn config(&self) -> egonav::data::eth_ucy::ConvertConfig {
+        egonav::data::eth_ucy::ConvertConfig {
+            stride: self.stride.max(1),
+            maps: !self.no_maps,
+            occlusion: !self.no_occlusion,
+            ..Default::default()
+        }
+    }
 }
 
 fn scene(name: &str) -> Result<SceneKind, String> {
@@ -140,6 +206,7 @@ fn main() -> ExitCode {
             fps,
             noise,
             no_occlusion,
+            no_maps,
             recordings,
             recording_seconds,
             jobs,
@@ -164,6 +231,7 @@ fn main() -> ExitCode {
                 stride,
                 fps,
                 occlusion: !no_occlusion,
+                maps: !no_maps,
                 noise: if noise {
                     NoiseConfig::realistic()
                 } else {
@@ -173,25 +241,25 @@ fn main() -> ExitCode {
             };
             run_gen(&cfg, &out, recordings, recording_seconds)
         })(),
-        Cmd::Stats { dataset } => run_stats(&dataset).map_err(|e| e.to_string()),
-        Cmd::Train(a) => egonav::train::cli::train(&a),
+        Cmd::Stats { dataset, against } => run_stats(&dataset, &against).map_err(|e| e.to_string()),
+        Cmd::Train(a) => egonav::train::cli::train_with(&a),
         Cmd::Eval(a) => egonav::train::cli::eval(&a),
         Cmd::Ablate(a) => egonav::train::ablate::ablate(&a),
+        Cmd::Tiss { data, out } => run_tiss(&data, &out),
         Cmd::EthUcy {
             data,
             out,
             scenes,
-            stride,
-            no_maps,
-            no_occlusion,
+            conv,
+            recordings,
+            recording_seconds,
+            recordings_only,
         } => {
-            let cfg = egonav::data::eth_ucy::ConvertConfig {
-                stride: stride.max(1),
-                maps: !no_maps,
-                occlusion: !no_occlusion,
-                ..Default::default()
-            };
-            run_eth_ucy(&data, &out, scenes, &cfg)
+            let walks = (recordings, recording_seconds);
+            run_eth_ucy(&data, &out, scenes, &conv.config(), walks, recordings_only)
+        }
+        Cmd::Trajnet { data, out, conv } => {
+            run_trajnet(&data, &out, &egonav::data::trajnet::config(&conv.config()))
         }
         Cmd::Show {
             dataset,
@@ -199,6 +267,7 @@ fn main() -> ExitCode {
             split,
             out,
         } => run_show(&dataset, index, split.as_deref(), &out),
+        Cmd::ClosedLoop(a) => run_closed_loop(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -298,8 +367,27 @@ fn write_recording(
     Ok(())
 }
 
-fn run_stats(path: &Path) -> Result<(), DataError> {
+fn run_stats(path: &Path, against: &[PathBuf]) -> Result<(), DataError> {
     let mut st = Plausibility::default();
+    add_dataset(path, &mut st)?;
+    if against.is_empty() {
+        print!("{}", st.report());
+        return Ok(());
+    }
+    let mut other = Plausibility::default();
+    for p in against {
+        add_dataset(p, &mut other)?;
+    }
+    let name = |p: &Path| p.display().to_string();
+    let names: Vec<String> = against.iter().map(|p| name(p)).collect();
+    println!();
+    println!("A = {}; B = {} (pooled)", name(path), names.join(" + "));
+    print!("{}", st.compare(&other, ["A", "B"]));
+    Ok(())
+}
+
+/// Adds every sample of a dataset directory (all splits) or .egd file to `st`.
+fn add_dataset(path: &Path, st: &mut Plausibility) -> Result<(), DataError> {
     if path.is_dir() {
         let m = Manifest::load(path)?;
         println!(
@@ -338,7 +426,19 @@ fn run_stats(path: &Path) -> Result<(), DataError> {
             st.add(&s);
         }
     }
-    print!("{}", st.report());
+    Ok(())
+}
+
+fn run_tiss(data: &Path, out: &Path) -> Result<(), String> {
+    let inputs = egonav::data::tiss::split_files(data)?;
+    for (file, split) in &inputs {
+        eprintln!("  {} -> {}", file.display(), split.name());
+    }
+    let counts = egonav::data::tiss::convert(&inputs, out)?;
+    for (split, n) in counts {
+        println!("  {}: {n} samples", split.name());
+    }
+    println!("wrote {}", out.display());
     Ok(())
 }
 
@@ -347,6 +447,8 @@ fn run_eth_ucy(
     out: &Path,
     scenes: Option<Vec<String>>,
     cfg: &egonav::data::eth_ucy::ConvertConfig,
+    (walks, walk_s): (usize, f64),
+    walks_only: bool,
 ) -> Result<(), String> {
     use egonav::data::eth_ucy::{convert_scene, reference_cv};
     let scenes = match scenes {
@@ -363,6 +465,12 @@ fn run_eth_ucy(
         }
     };
     let t0 = Instant::now();
+    if walks > 0 {
+        write_walks(data, out, &scenes, cfg, walks, walk_s)?;
+    }
+    if walks_only {
+        return Ok(());
+    }
     let mut cv_rows = Vec::new();
     for scene in &scenes {
         let t = Instant::now();
@@ -406,6 +514,112 @@ fn run_eth_ucy(
     Ok(())
 }
 
+/// Camera rate of the real-motion walks: the synthetic recordings' 15 fps,
+/// well inside the runtime's 0.5 s frame gap.
+const WALK_FPS: f64 = 15.0;
+/// A walk shorter than this says little about guidance.
+const MIN_WALK_S: f64 = 15.0;
+
+/// The `n` longest walks of each scene's test recording, as `.egr` files in
+/// OUT/recordings named `<scene>-<pedestrian id>.egr`.
+fn write_walks(
+    data: &Path,
+    out: &Path,
+    scenes: &[String],
+    cfg: &egonav::data::eth_ucy::ConvertConfig,
+    n: usize,
+    max_s: f64,
+) -> Result<(), String> {
+    use egonav::data::eth_ucy::{GENERATOR, choose_walkers, load_part, walk_frames};
+    let t = Instant::now();
+    let dir = out.join("recordings");
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for scene in scenes {
+        let recs = load_part(data, scene, "test", &mut Default::default())
+            .map_err(|e| e.to_string())?;
+        for (rec, geo, path) in &recs {
+            // The file as the dataset names it (`zara1/test/crowds_zara01.txt`).
+            let file = Path::new(path).strip_prefix(data).unwrap_or(Path::new(path));
+            let file = file.display();
+            for c in choose_walkers(rec, WALK_FPS, n, MIN_WALK_S) {
+                let frames = walk_frames(rec, geo, cfg, WALK_FPS, c.track, max_s);
+                let secs = (frames.len().saturating_sub(1)) as f64 / WALK_FPS;
+                let path = dir.join(format!("{scene}-{}.egr", c.ped));
+                let header = Header::new(
+                    cfg.camera,
+                    MAX_CODE as u16,
+                    format!(
+                        "eth-ucy: {file}, pedestrian {} as the wearer, {secs:.1} s at {WALK_FPS} fps, tracks linear between annotations, causal headings ({GENERATOR})",
+                        c.ped
+                    ),
+                );
+                let f = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                let mut w = RecordingWriter::new(std::io::BufWriter::new(f), &header)
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                for f in &frames {
+                    w.write_frame(f).map_err(|e| format!("{}: {e}", path.display()))?;
+                }
+                w.finish().map_err(|e| format!("{}: {e}", path.display()))?;
+                println!("  walk {} ({secs:.1} s, {} frames)", path.display(), frames.len());
+            }
+        }
+    }
+    println!("walks in {:.1} s", t.elapsed().as_secs_f32());
+    Ok(())
+}
+
+fn run_trajnet(
+    data: &Path,
+    out: &Path,
+    cfg: &egonav::data::eth_ucy::ConvertConfig,
+) -> Result<(), String> {
+    let t0 = Instant::now();
+    let reps = egonav::data::trajnet::convert(data, out, cfg, &mut |m| eprintln!("  {m}"))
+        .map_err(|e| e.to_string())?;
+    let cv = |c: &egonav::data::eth_ucy::Coverage| {
+        c.cv()
+            .map_or("-".to_string(), |(a, f)| format!("{a:.3} / {f:.3}"))
+    };
+    for r in &reps {
+        println!(
+            "{}: {} samples, {} wearers, {:.1} MB, CV ADE / FDE {} m; builder {} frames / {} cut short / {} mismatches",
+            r.part,
+            r.coverage.samples,
+            r.wearers,
+            r.bytes as f64 / 1e6,
+            cv(&r.coverage),
+            r.build.frames,
+            r.build.cut_short,
+            r.build.mismatches
+        );
+        let (mut long, mut no_start, mut slow, mut fast) = (0, 0, 0, 0);
+        for x in &r.recordings {
+            long += x.tracks.long;
+            no_start += x.tracks.no_start;
+            slow += x.tracks.slow;
+            fast += x.tracks.fast;
+            println!(
+                "  {:16} {:6} samples {:5} wearers  CV {}  (tracks of ≥ 10 ticks {}, never walking {}, too slow {}, too fast {})",
+                x.name,
+                x.coverage.samples,
+                x.wearers,
+                cv(&x.coverage),
+                x.tracks.long,
+                x.tracks.no_start,
+                x.tracks.slow,
+                x.tracks.fast
+            );
+        }
+        println!(
+            "  tracks of ≥ 10 ticks {long}: never walking or too short from the first heading {no_start}, median speed below {} m/s {slow}, above {} m/s {fast}",
+            cfg.min_wearer_speed, cfg.max_wearer_speed
+        );
+        println!("  {}", r.coverage.report());
+    }
+    println!("done in {:.1} s into {}", t0.elapsed().as_secs_f32(), out.display());
+    Ok(())
+}
+
 fn run_show(path: &Path, index: u64, split: Option<&str>, out: &Path) -> Result<(), String> {
     let mut r = if path.is_dir() {
         let m = Manifest::load(path).map_err(|e| e.to_string())?;
@@ -440,5 +654,101 @@ fn run_show(path: &Path, index: u64, split: Option<&str>, out: &Path) -> Result<
         sample.meta.id,
         out.display()
     );
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct ClosedLoopArgs {
+    /// Walks (each under every guidance); the four sites in turn.
+    #[arg(long, default_value_t = 100)]
+    walks: u64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long)]
+    out: PathBuf,
+    /// The board profile the runtime runs with.
+    #[arg(long, default_value = "firmware-config/default.toml")]
+    config: PathBuf,
+    /// Model for `runtime-model` (default: the profile's `[model] path`).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Comma-separated: no-guidance, runtime-cv, runtime-model, sighted.
+    #[arg(long, value_delimiter = ',')]
+    modes: Option<Vec<String>>,
+    /// Longest straight-line walk, metres (walks are 10 m to this).
+    #[arg(long, default_value_t = 22.0)]
+    walk_m: f32,
+    /// Wearer's reaction delay range, seconds (drawn per walk).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.4, 1.0])]
+    reaction_s: Vec<f32>,
+    /// Wearer's aim error per cue, degrees (standard deviation).
+    #[arg(long, default_value_t = 8.0)]
+    aim_noise_deg: f32,
+    /// Chance the wearer misses a cue change.
+    #[arg(long, default_value_t = 0.0)]
+    miss_chance: f32,
+    /// The guide gets no goal (aims along the forecast, as before issue 18).
+    #[arg(long)]
+    no_goal: bool,
+    /// SLAM / detector noise (realistic levels).
+    #[arg(long)]
+    noise: bool,
+}
+
+fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
+    use egonav::sim::closed_loop::{Guidance, LoopConfig, report};
+    let cfg = egonav::config::Config::load(&a.config).map_err(|e| e.to_string())?;
+    let model_path = a.model.clone().or_else(|| cfg.model_path(&a.config));
+    let model = match &model_path {
+        Some(p) => Some(egonav::model::ModelFile::load(p).map_err(|e| format!("{}: {e}", p.display()))?),
+        None => None,
+    };
+    let modes = match &a.modes {
+        None => Guidance::ALL.to_vec(),
+        Some(v) => v
+            .iter()
+            .map(|m| {
+                Guidance::ALL
+                    .into_iter()
+                    .find(|g| g.name() == m)
+                    .ok_or_else(|| format!("unknown mode `{m}`"))
+            })
+            .collect::<Result<_, _>>()?,
+    };
+    let mut lc = LoopConfig::new(cfg, model);
+    lc.walk_m[1] = a.walk_m.max(lc.walk_m[0]);
+    if let [lo, hi] = a.reaction_s[..] {
+        lc.wearer.reaction_s = [lo, hi];
+    } else {
+        return Err("--reaction-s takes two numbers, LO,HI".into());
+    }
+    lc.wearer.aim_noise_deg = a.aim_noise_deg;
+    lc.wearer.miss_chance = a.miss_chance;
+    lc.use_goal = !a.no_goal;
+    if a.noise {
+        lc.noise = NoiseConfig::realistic();
+    }
+    let settings = format!(
+        "seed={} config={} model={} walk_m={} reaction_s={:?} aim_noise_deg={} miss_chance={} goal={} noise={}\n",
+        a.seed,
+        a.config.display(),
+        model_path.as_ref().map_or("none".into(), |p| p.display().to_string()),
+        lc.walk_m[1],
+        lc.wearer.reaction_s,
+        a.aim_noise_deg,
+        a.miss_chance,
+        lc.use_goal,
+        a.noise
+    );
+    let t0 = Instant::now();
+    let mut progress = |done: usize, total: usize, line: &str| {
+        let el = t0.elapsed().as_secs_f64();
+        let eta = if done > 0 { el / done as f64 * (total - done) as f64 } else { 0.0 };
+        eprintln!("[{done}/{total}] {el:.0} s, ETA {eta:.0} s: {line}");
+    };
+    let results = report::run_all(&lc, a.walks, a.seed, &modes, &settings, &a.out, &mut progress)?;
+    let md = std::fs::read_to_string(a.out.join("summary.md")).map_err(|e| e.to_string())?;
+    println!("{md}");
+    println!("{} walk runs; report in {}", results.len(), a.out.display());
     Ok(())
 }

@@ -21,6 +21,14 @@
 //!   within a few `tau_s` once it predicts well, and near-zero errors on a
 //!   straight walk (where a ratio would be noise) decide nothing. Hysteresis:
 //!   to constant velocity above `to_cv_mps`, back below `to_model_mps`.
+//! - The running means are divided by their total weight (as Adam corrects
+//!   its moments), so after a few pairs they are the mean of what was seen,
+//!   not a value shrunk towards 0 that would keep a bad model in use for
+//!   its first `tau_s`. A walk starts on constant velocity (`start_on_cv`)
+//!   and the model takes over once it has done better on this walk: on
+//!   validation walks this kept a model that is 51 % worse than constant
+//!   velocity within 2 % of it, where starting on the model cost 5-10 %
+//!   (`examples/arbiter_walks.rs`, docs/arbitration.md).
 //! - The full-horizon ADE/FDE and final heading error of the prediction used,
 //!   of the model alone and of constant velocity are summed as well
 //!   (`replay --score`).
@@ -52,17 +60,21 @@ pub struct ArbiterConfig {
     pub clip_mps: f32,
     /// Scored step pairs before the first switch.
     pub min_pairs: u32,
+    /// Begin on constant velocity, until the model has shown it predicts
+    /// better on this walk.
+    pub start_on_cv: bool,
 }
 
 impl Default for ArbiterConfig {
     fn default() -> Self {
         ArbiterConfig {
             enabled: true,
-            tau_s: 4.0,
+            tau_s: 8.0,
             to_cv_mps: 0.05,
             to_model_mps: 0.02,
             clip_mps: 0.3,
-            min_pairs: 12,
+            min_pairs: 3,
+            start_on_cv: true,
         }
     }
 }
@@ -163,6 +175,9 @@ pub struct Arbiter {
     /// Running error per step-second, model and CV, and their clipped difference.
     err: [f32; 2],
     diff: f32,
+    /// Total weight of the running means (1 - (1-a)^n), so early means are
+    /// the mean of what was seen, not shrunk towards 0.
+    weight: f32,
     pairs: u32,
     using_cv: bool,
     pub switches: u32,
@@ -179,8 +194,9 @@ impl Arbiter {
             kept: heapless::Deque::new(),
             err: [0.0; 2],
             diff: 0.0,
+            weight: 0.0,
             pairs: 0,
-            using_cv: false,
+            using_cv: cfg.start_on_cv,
             switches: 0,
             in_use_us: [0; 2],
             score: Score::default(),
@@ -289,6 +305,7 @@ impl Arbiter {
                 }
                 let c = self.cfg.clip_mps;
                 self.diff += a * (((e[MODEL] - e[CV]) / h).clamp(-c, c) - self.diff);
+                self.weight += a * (1.0 - self.weight);
                 self.pairs += 1;
             }
             if step == k.steps && k.made.iter().all(|&m| m) {
@@ -311,14 +328,24 @@ impl Arbiter {
         }
     }
 
+    /// The running difference model − CV, m per s of horizon.
+    fn mean_diff(&self) -> f32 {
+        if self.weight > 0.0 {
+            self.diff / self.weight
+        } else {
+            0.0
+        }
+    }
+
     fn decide(&mut self) {
         if self.pairs < self.cfg.min_pairs {
             return;
         }
+        let diff = self.mean_diff();
         let next = if self.using_cv {
-            self.diff >= self.cfg.to_model_mps
+            diff >= self.cfg.to_model_mps
         } else {
-            self.diff > self.cfg.to_cv_mps
+            diff > self.cfg.to_cv_mps
         };
         if next != self.using_cv {
             self.using_cv = next;
