@@ -167,19 +167,25 @@ fn main() -> Result<(), String> {
     ];
     // The grid the defaults were chosen from (on validation walks only).
     for tau in [2.0, 4.0, 8.0, 16.0].into_iter().filter(|_| full) {
-        for to_cv in [0.0, 0.02, 0.05, 0.1] {
-            for gap in [0.01, 0.03, 0.1] {
-                for min_pairs in [3, 12] {
-                    for start_on_cv in [false, true] {
-                        let c = ArbiterConfig {
-                            tau_s: tau,
-                            to_cv_mps: to_cv,
-                            to_model_mps: to_cv - gap,
-                            min_pairs,
-                            start_on_cv,
-                            ..ArbiterConfig::default()
-                        };
-                        grid.push((format!("tau {tau} to_cv {to_cv} gap {gap} min {min_pairs} cv-start {start_on_cv}"), c));
+        for to_cv in [0.0, 0.05, 0.1, 0.2] {
+            for gap in [0.02, 0.05, 0.1] {
+                for clip_mps in [0.3, 10.0] {
+                    for min_pairs in [3, 12] {
+                        for start_on_cv in [false, true] {
+                            let c = ArbiterConfig {
+                                tau_s: tau,
+                                to_cv,
+                                to_model: to_cv - gap,
+                                clip_mps,
+                                min_pairs,
+                                start_on_cv,
+                                ..ArbiterConfig::default()
+                            };
+                            let name = format!(
+                                "tau {tau} to_cv {to_cv} gap {gap} clip {clip_mps} min {min_pairs} cv-start {start_on_cv}"
+                            );
+                            grid.push((name, c));
+                        }
                     }
                 }
             }

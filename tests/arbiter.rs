@@ -91,9 +91,9 @@ fn first(chosen: &[(u64, Source)], from: u64, source: Source) -> u64 {
 #[test]
 fn a_walk_starts_on_constant_velocity_and_the_model_is_used_once_it_is_better() {
     // A bad model is never used; taken back within 15 s of predicting well:
-    // 3.5 s until its standing-still paths are all scored, then the running
-    // difference (clipped to 0.3 m/s) decays with tau_s = 8 s below
-    // to_model_mps.
+    // 3.5 s until its standing-still paths are all scored, then its running
+    // error (each error clipped to 0.3 m/s) decays with tau_s = 8 s below
+    // constant velocity's.
     let (chosen, a) = walk(&ArbiterConfig::default(), bad_then_good);
     assert!(
         chosen

@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 
 use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
 use super::format::{
-    DataError, DatasetWriter, FileHeader, Manifest, SceneCount, SplitEntry, VERSION,
+    DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION,
 };
 use super::{
     CODE_DIM, Modality, Sample, SceneSeq, Snapshot, SnapshotPerson, Split, T_OBS, T_PRED, TICK_HZ,
@@ -1078,20 +1078,7 @@ pub fn write_part(
     }
     let (_, footer) = w.finish()?;
     rep.bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-    let entry = SplitEntry {
-        split,
-        file,
-        samples: footer.samples,
-        episodes: rep.wearers,
-        per_scene: footer
-            .per_scene
-            .iter()
-            .map(|(scene, samples)| SceneCount {
-                scene: scene.clone(),
-                samples: *samples,
-            })
-            .collect(),
-    };
+    let entry = SplitEntry::new(split, file, rep.wearers, footer.samples, &footer.per_scene);
     Ok((rep, entry))
 }
 

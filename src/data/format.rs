@@ -446,6 +446,25 @@ pub struct SplitEntry {
     pub per_scene: Vec<SceneCount>,
 }
 
+impl SplitEntry {
+    /// The entry of a written split file: its samples per scene as counted.
+    pub fn new(split: Split, file: String, episodes: u64, samples: u64, per_scene: &[(String, u64)]) -> Self {
+        SplitEntry {
+            split,
+            file,
+            samples,
+            episodes,
+            per_scene: per_scene
+                .iter()
+                .map(|(scene, samples)| SceneCount {
+                    scene: scene.clone(),
+                    samples: *samples,
+                })
+                .collect(),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SceneCount {
     pub scene: String,

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
 use super::format::{
-    DataError, DatasetWriter, FileHeader, Manifest, SceneCount, SplitEntry, VERSION,
+    DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION,
 };
 use super::{CODE_DIM, Modality, Sample, Split, T_OBS, T_PRED, TICK_HZ};
 use crate::sim::world::{
@@ -298,20 +298,7 @@ pub fn generate(
         let rep = generate_split(cfg, split, count, &dir.join(&file), &mut |d, n| {
             progress(split, d, n)
         })?;
-        entries.push(SplitEntry {
-            split,
-            file,
-            samples: rep.samples,
-            episodes: rep.episodes,
-            per_scene: rep
-                .per_scene
-                .iter()
-                .map(|(scene, samples)| SceneCount {
-                    scene: scene.clone(),
-                    samples: *samples,
-                })
-                .collect(),
-        });
+        entries.push(SplitEntry::new(split, file, rep.episodes, rep.samples, &rep.per_scene));
         reports.push((split, rep));
     }
     let manifest = Manifest {

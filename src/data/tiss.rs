@@ -1137,7 +1137,7 @@ pub fn convert(
     inputs: &[(std::path::PathBuf, Split)],
     dir: &Path,
 ) -> Result<Vec<(Split, u64)>, String> {
-    use super::format::{DatasetWriter, FileHeader, Manifest, SceneCount, SplitEntry, VERSION};
+    use super::format::{DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION};
     use super::{Modality, TICK_HZ};
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut entries = Vec::new();
@@ -1200,20 +1200,7 @@ pub fn convert(
             w.write(s).map_err(|e| e.to_string())?;
         }
         let (_, footer) = w.finish().map_err(|e| e.to_string())?;
-        entries.push(SplitEntry {
-            split,
-            file,
-            samples: footer.samples,
-            episodes: footer.samples,
-            per_scene: footer
-                .per_scene
-                .iter()
-                .map(|(scene, samples)| SceneCount {
-                    scene: scene.clone(),
-                    samples: *samples,
-                })
-                .collect(),
-        });
+        entries.push(SplitEntry::new(split, file, footer.samples, footer.samples, &footer.per_scene));
     }
     let counts = entries.iter().map(|e| (e.split, e.samples)).collect();
     Manifest {

@@ -15,19 +15,23 @@
 //!   most of a good model's gain). An error is divided by its step's horizon,
 //!   so near and far steps weigh alike, and the two predictors are compared
 //!   on the same (prediction, step) pairs.
-//! - The decision follows the running (exponentially weighted, time constant
-//!   `tau_s`) difference of the two errors, each pair's difference clipped
-//!   to `clip_mps`, so a model that was very bad for a while is forgiven
-//!   within a few `tau_s` once it predicts well, and near-zero errors on a
-//!   straight walk (where a ratio would be noise) decide nothing. Hysteresis:
-//!   to constant velocity above `to_cv_mps`, back below `to_model_mps`.
+//! - The decision follows the ratio of the two running (exponentially
+//!   weighted, time constant `tau_s`) errors, each error clipped to
+//!   `clip_mps` so a model that was very bad for a while is forgiven within
+//!   a few `tau_s` once it predicts well, and each mean raised by
+//!   `FLOOR_MPS` so near-zero errors on a straight walk decide nothing. A
+//!   ratio, not a difference, because the same 4 cm matter on a slow walk
+//!   and not on a fast one: on validation walks it bounded a bad model
+//!   better for the same gain. Hysteresis: to constant velocity when the
+//!   model's error is `to_cv` above constant velocity's (0.05: 5 %), back
+//!   when it is `to_model` above it (0: once it is lower).
 //! - The running means are divided by their total weight (as Adam corrects
 //!   its moments), so after a few pairs they are the mean of what was seen,
 //!   not a value shrunk towards 0 that would keep a bad model in use for
 //!   its first `tau_s`. A walk starts on constant velocity (`start_on_cv`)
 //!   and the model takes over once it has done better on this walk: on
-//!   validation walks this kept a model that is 51 % worse than constant
-//!   velocity within 2 % of it, where starting on the model cost 5-10 %
+//!   validation walks this held a model 60-106 % worse than constant
+//!   velocity to 1-3 % worse, where starting on the model cost 8-25 %
 //!   (`examples/arbiter_walks.rs`, docs/arbitration.md).
 //! - The full-horizon ADE/FDE and final heading error of the prediction used,
 //!   of the model alone and of constant velocity are summed as well
@@ -48,15 +52,15 @@ use crate::geom;
 pub struct ArbiterConfig {
     /// Use constant velocity while the model is predicting worse than it.
     pub enabled: bool,
-    /// Time constant of the running error difference, seconds.
+    /// Time constant of the running errors, seconds.
     pub tau_s: f32,
-    /// To constant velocity when the model's running error is this much
-    /// above constant velocity's (metres per second of horizon)...
-    pub to_cv_mps: f32,
-    /// ...and back to the model when it is below this.
-    pub to_model_mps: f32,
-    /// Each pair's difference is clipped to this, so one bad stretch is
-    /// forgotten within a few `tau_s` however bad it was.
+    /// To constant velocity when the model's running error is this fraction
+    /// above constant velocity's...
+    pub to_cv: f32,
+    /// ...and back to the model when it is less than this fraction above.
+    pub to_model: f32,
+    /// Each error (metres per second of horizon) is clipped to this, so one
+    /// bad stretch is forgotten within a few `tau_s` however bad it was.
     pub clip_mps: f32,
     /// Scored step pairs before the first switch.
     pub min_pairs: u32,
@@ -70,8 +74,8 @@ impl Default for ArbiterConfig {
         ArbiterConfig {
             enabled: true,
             tau_s: 8.0,
-            to_cv_mps: 0.05,
-            to_model_mps: 0.02,
+            to_cv: 0.05,
+            to_model: 0.0,
             clip_mps: 0.3,
             min_pairs: 3,
             start_on_cv: true,
@@ -83,13 +87,8 @@ impl ArbiterConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
         crate::config::in_range("tau_s", self.tau_s, 0.5, 600.0)?;
         crate::config::in_range("clip_mps", self.clip_mps, 0.01, 10.0)?;
-        crate::config::in_range("to_cv_mps", self.to_cv_mps, 0.0, self.clip_mps)?;
-        crate::config::in_range(
-            "to_model_mps",
-            self.to_model_mps,
-            -self.clip_mps,
-            self.to_cv_mps,
-        )?;
+        crate::config::in_range("to_cv", self.to_cv, 0.0, 10.0)?;
+        crate::config::in_range("to_model", self.to_model, -0.9, self.to_cv)?;
         crate::config::in_range("min_pairs", self.min_pairs, 0, 10_000)?;
         Ok(())
     }
@@ -167,14 +166,17 @@ struct Kept {
 
 const KEEP: usize = MAX_PRED + 1;
 
+/// Added to both running errors before their ratio (m per s of horizon):
+/// below it, a difference is noise.
+const FLOOR_MPS: f32 = 0.02;
+
 pub struct Arbiter {
     cfg: ArbiterConfig,
     /// The newest input's time, frame in the world, and its second observed pose.
     chain: Option<(u64, Isometry3<f32>, Isometry3<f32>)>,
     kept: heapless::Deque<Kept, KEEP>,
-    /// Running error per step-second, model and CV, and their clipped difference.
+    /// Running error per step-second, model and CV (times `weight`).
     err: [f32; 2],
-    diff: f32,
     /// Total weight of the running means (1 - (1-a)^n), so early means are
     /// the mean of what was seen, not shrunk towards 0.
     weight: f32,
@@ -193,7 +195,6 @@ impl Arbiter {
             chain: None,
             kept: heapless::Deque::new(),
             err: [0.0; 2],
-            diff: 0.0,
             weight: 0.0,
             pairs: 0,
             using_cv: cfg.start_on_cv,
@@ -301,10 +302,8 @@ impl Arbiter {
                 let h = step as f32 * dt;
                 let a = alpha / k.steps as f32;
                 for (i, row) in [MODEL, CV].into_iter().enumerate() {
-                    self.err[i] += a * (e[row] / h - self.err[i]);
+                    self.err[i] += a * ((e[row] / h).min(self.cfg.clip_mps) - self.err[i]);
                 }
-                let c = self.cfg.clip_mps;
-                self.diff += a * (((e[MODEL] - e[CV]) / h).clamp(-c, c) - self.diff);
                 self.weight += a * (1.0 - self.weight);
                 self.pairs += 1;
             }
@@ -328,24 +327,18 @@ impl Arbiter {
         }
     }
 
-    /// The running difference model − CV, m per s of horizon.
-    fn mean_diff(&self) -> f32 {
-        if self.weight > 0.0 {
-            self.diff / self.weight
-        } else {
-            0.0
-        }
-    }
-
     fn decide(&mut self) {
         if self.pairs < self.cfg.min_pairs {
             return;
         }
-        let diff = self.mean_diff();
+        // (mean model + floor) / (mean CV + floor) − 1; the means are the
+        // running sums over their total weight.
+        let f = FLOOR_MPS * self.weight;
+        let above = (self.err[0] + f) / (self.err[1] + f) - 1.0;
         let next = if self.using_cv {
-            diff >= self.cfg.to_model_mps
+            above >= self.cfg.to_model
         } else {
-            diff > self.cfg.to_cv_mps
+            above > self.cfg.to_cv
         };
         if next != self.using_cv {
             self.using_cv = next;

@@ -1,0 +1,51 @@
+#!/bin/bash
+# The shipped model's recipe (issue 14, docs/results.md "Real pedestrians"):
+# pretrain on the calibrated synthetic world, then fine-tune on real walkers
+# (ETH/UCY + TrajNet), once per leave-one-scene-out fold and once on every
+# ETH/UCY file for the shipped model. Resumable: data steps are skipped when
+# their manifest exists, and run directories resume.
+#
+#   scripts/recipe.sh [OUT]          # default: recipe/
+#   BIN=path/to/egonav-train SHARED=../shared/data scripts/recipe.sh
+#
+# With the LibTorch backend (docs/trainer-speed.md) it is ~4x faster:
+#   eval "$(scripts/train-fast-setup.sh --env)"; cargo build --release --features train-tch
+#   EGONAV_TRAIN_BACKEND=tch scripts/recipe.sh
+set -euo pipefail
+BIN=${BIN:-target/release/egonav-train}
+SHARED=$(realpath "${SHARED:-../shared/data}")
+OUT=${1:-recipe}
+mkdir -p "$OUT"
+OUT=$(realpath "$OUT")
+
+ARCH="--modalities pose,semantics --d-model 64 --ff 128 --enc-layers 2 --dec-layers 2"
+FINE="$ARCH --loss distance --mirror --epochs 4 --batch 256 --lr 3e-4 --lr-final 3e-5 --seed 1"
+
+[ -f "$OUT/synth/manifest.toml" ] || "$BIN" gen --out "$OUT/synth" --seed 1 --jobs 2
+[ -f "$OUT/ethucy/eth/manifest.toml" ] ||
+    "$BIN" eth-ucy --data "$SHARED/eth_ucy" --out "$OUT/ethucy" --scenes eth,hotel,zara1,zara2
+[ -f "$OUT/trajnet/manifest.toml" ] || "$BIN" trajnet --data "$SHARED/trajnet" --out "$OUT/trajnet"
+
+# Every ETH/UCY file as training data for the shipped model: the four test
+# recordings whole, the other two recordings' train and val parts (links to
+# the shared files, no copies).
+if [ ! -f "$OUT/ethucy-all/all/manifest.toml" ]; then
+    src="$OUT/ethucy-all-src"
+    mkdir -p "$src/all/train" "$src/all/val"
+    ln -sfn "$SHARED/eth_ucy/maps" "$src/maps"
+    for s in eth hotel zara1 zara2; do
+        for f in "$SHARED/eth_ucy/$s/test/"*.txt; do ln -sf "$f" "$src/all/train/"; done
+    done
+    for f in "$SHARED/eth_ucy/eth/train/"{crowds_zara03,uni_examples}*.txt; do ln -sf "$f" "$src/all/train/"; done
+    for f in "$SHARED/eth_ucy/eth/val/"{crowds_zara03,uni_examples}*.txt; do ln -sf "$f" "$src/all/val/"; done
+    "$BIN" eth-ucy --data "$src" --out "$OUT/ethucy-all" --scenes all
+fi
+
+"$BIN" train --data "$OUT/synth" --run "$OUT/runs/pretrain" $ARCH \
+    --epochs 14 --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1
+for f in eth hotel zara1 zara2; do
+    "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/fold-$f" \
+        --init "$OUT/runs/pretrain/model.egm" $FINE --select
+done
+"$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:0.2" \
+    --run "$OUT/runs/ship" --init "$OUT/runs/pretrain/model.egm" $FINE
