@@ -20,7 +20,7 @@ use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, VirtualClock};
 use egonav::sink::JsonLines;
-use egonav::train::cli::{TrainArgs, train};
+use egonav::train::cli::{DataArg, TrainCmd, train};
 
 /// Predictions by the model in a replay of `recording` (panics if any failed).
 fn by_model(model: &ModelFile, recording: &[u8]) -> (u64, String) {
@@ -29,9 +29,22 @@ fn by_model(model: &ModelFile, recording: &[u8]) -> (u64, String) {
     let predictor = Fallback::new(Box::new(engine), Duration::from_secs(5));
     let reader = RecordingReader::open(Cursor::new(recording.to_vec())).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
-    let (report, _) = runtime::run(reader, "mem".into(), &cfg, Box::new(predictor), JsonLines::new(Vec::new()), clock, Mode::Replay);
+    let (report, _) = runtime::run(
+        reader,
+        "mem".into(),
+        &cfg,
+        Box::new(predictor),
+        JsonLines::new(Vec::new()),
+        clock,
+        Mode::Replay,
+    );
     let s = report.predictor_summary;
-    let n = s.split(": ").nth(1).and_then(|r| r.split(' ').next()).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("summary: {s}"));
+    let n = s
+        .split(": ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("summary: {s}"));
     (n, s)
 }
 
@@ -39,11 +52,22 @@ fn by_model(model: &ModelFile, recording: &[u8]) -> (u64, String) {
 fn a_semantics_model_embeds_its_encoder_and_runs_on_maps() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("synth");
-    generate(&GenConfig { seed: 4, train: 100, test: 30, ..GenConfig::default() }, &data, &mut |_, _, _| {}).unwrap();
+    generate(
+        &GenConfig {
+            seed: 4,
+            train: 100,
+            test: 30,
+            ..GenConfig::default()
+        },
+        &data,
+        &mut |_, _, _| {},
+    )
+    .unwrap();
     let run = dir.path().join("run");
-    let args = TrainArgs {
-        data,
+    let args = TrainCmd {
+        data: vec![DataArg::from(data.as_path())],
         run: run.clone(),
+        init: None,
         modalities: vec!["pose".into(), "semantics".into()],
         fusion: "cxa".into(),
         model: common::tiny_model_args(),
@@ -53,15 +77,27 @@ fn a_semantics_model_embeds_its_encoder_and_runs_on_maps() {
     train(&args).unwrap();
     assert!(run.join("scene-encoders.postcard").exists());
     let model = ModelFile::load(&run.join("model.egm")).unwrap();
-    assert_eq!(model.spec.modalities, vec![Modality::Pose, Modality::Semantics]);
+    assert_eq!(
+        model.spec.modalities,
+        vec![Modality::Pose, Modality::Semantics]
+    );
     assert!(model.encoder(MapKind::Semantics).is_some());
-    assert!(model.encoder(MapKind::Depth).is_none(), "no depth stream, no depth encoder");
+    assert!(
+        model.encoder(MapKind::Depth).is_none(),
+        "no depth stream, no depth encoder"
+    );
 
     let rec = std::fs::read("sim-inputs/crowd-plaza.egr").unwrap();
     let (n, summary) = by_model(&model, &rec);
-    assert!(n >= 30 && summary.contains("(0 model failures"), "{summary}");
+    assert!(
+        n >= 30 && summary.contains("(0 model failures"),
+        "{summary}"
+    );
     let mut bare = model.clone();
     bare.scene.clear();
     let (n, summary) = by_model(&bare, &rec);
-    assert_eq!(n, 0, "without its encoder the model has no scene codes: {summary}");
+    assert_eq!(
+        n, 0,
+        "without its encoder the model has no scene codes: {summary}"
+    );
 }

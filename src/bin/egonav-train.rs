@@ -242,7 +242,7 @@ fn main() -> ExitCode {
             run_gen(&cfg, &out, recordings, recording_seconds)
         })(),
         Cmd::Stats { dataset, against } => run_stats(&dataset, &against).map_err(|e| e.to_string()),
-        Cmd::Train(a) => egonav::train::cli::train_with(&a),
+        Cmd::Train(a) => egonav::train::cli::train(&a),
         Cmd::Eval(a) => egonav::train::cli::eval(&a),
         Cmd::Ablate(a) => egonav::train::ablate::ablate(&a),
         Cmd::Tiss { data, out } => run_tiss(&data, &out),

@@ -53,19 +53,6 @@ pub struct TrainCmd {
     pub scene_epochs: usize,
 }
 
-/// `train` on one dataset from scratch: the library form of [`TrainCmd`]
-/// that `tests/train_scene.rs` builds; [`train`] runs it as that command.
-#[derive(Debug)]
-pub struct TrainArgs {
-    pub data: PathBuf,
-    pub run: PathBuf,
-    pub modalities: Vec<String>,
-    pub fusion: String,
-    pub model: ModelArgs,
-    pub limit: usize,
-    pub scene_epochs: usize,
-}
-
 /// One `--data` value: a dataset directory and its sampling weight.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DataArg {
@@ -336,20 +323,6 @@ pub fn load_split(dir: &Path, split: Split, limit: usize) -> Result<Vec<Sample>,
     Ok(out)
 }
 
-/// [`TrainArgs`] as the command `train --data DIR` (one dataset, from scratch).
-pub fn train(a: &TrainArgs) -> Result<(), String> {
-    train_with(&TrainCmd {
-        data: vec![DataArg::from(a.data.as_path())],
-        run: a.run.clone(),
-        init: None,
-        modalities: a.modalities.clone(),
-        fusion: a.fusion.clone(),
-        model: a.model.clone(),
-        limit: a.limit,
-        scene_epochs: a.scene_epochs,
-    })
-}
-
 /// Splits `all` back into consecutive parts of the given lengths.
 fn split_back(mut all: Vec<Sample>, lens: &[usize]) -> Vec<Vec<Sample>> {
     let mut out = Vec::with_capacity(lens.len());
@@ -363,7 +336,7 @@ fn split_back(mut all: Vec<Sample>, lens: &[usize]) -> Vec<Vec<Sample>> {
 /// `egonav-train train`: the union of the datasets' train splits (weighted),
 /// from scratch or from `--init`; then one test table per dataset with a
 /// test split.
-pub fn train_with(a: &TrainCmd) -> Result<(), String> {
+pub fn train(a: &TrainCmd) -> Result<(), String> {
     // The backend (EGONAV_TRAIN_BACKEND), checked before any data is loaded.
     super::selected_backend()?;
     let modalities = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
