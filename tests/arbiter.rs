@@ -15,7 +15,7 @@ use egonav::predict::arbiter::{Arbiter, ArbiterConfig, CV, MODEL, Source, USED};
 use egonav::predict::cv::ConstantVelocity;
 use egonav::predict::fallback::Fallback;
 use egonav::predict::{ModelInput, Path as Forecast, PredictError, Predictor};
-use egonav::runtime::{self, Clock, Mode, VirtualClock};
+use egonav::runtime::{self, Clock, Mode, Report, VirtualClock};
 use egonav::sim::scripted::{self, Script};
 use egonav::sink::JsonLines;
 
@@ -183,23 +183,29 @@ fn straight_walk() -> Vec<u8> {
     w.finish().unwrap()
 }
 
-#[test]
-fn the_score_of_a_scripted_walk_equals_the_hand_computed_error() {
-    let mut cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
-    cfg.arbiter.enabled = false;
+/// The scripted straight walk replayed with the standing-still model behind
+/// the runtime's fallback and `cfg`'s arbitration.
+fn replay_straight_walk(cfg: &Config) -> (Report, JsonLines<Vec<u8>>) {
     let predictor =
         Fallback::new(Box::new(StandStill), Duration::from_secs(1)).with_arbiter(&cfg.arbiter);
     let reader = RecordingReader::open(Cursor::new(straight_walk())).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
-    let (report, _) = runtime::run(
+    runtime::run(
         reader,
         "walk".into(),
-        &cfg,
+        cfg,
         Box::new(predictor),
         JsonLines::new(Vec::new()),
         clock,
         Mode::Replay,
-    );
+    )
+}
+
+#[test]
+fn the_score_of_a_scripted_walk_equals_the_hand_computed_error() {
+    let mut cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
+    cfg.arbiter.enabled = false;
+    let (report, _) = replay_straight_walk(&cfg);
     let s = report.score.expect("a score");
     // Ticks at 2 Hz over 12 s, the first after 1.5 s of history, the last
     // scored 3.5 s before the end.
@@ -218,19 +224,7 @@ fn the_score_of_a_scripted_walk_equals_the_hand_computed_error() {
 #[test]
 fn with_arbitration_the_walk_is_guided_by_constant_velocity() {
     let cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
-    let predictor =
-        Fallback::new(Box::new(StandStill), Duration::from_secs(1)).with_arbiter(&cfg.arbiter);
-    let reader = RecordingReader::open(Cursor::new(straight_walk())).unwrap();
-    let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
-    let (report, sink) = runtime::run(
-        reader,
-        "walk".into(),
-        &cfg,
-        Box::new(predictor),
-        JsonLines::new(Vec::new()),
-        clock,
-        Mode::Replay,
-    );
+    let (report, sink) = replay_straight_walk(&cfg);
     let s = report.score.unwrap();
     assert!(s.ade_m[USED] < 0.5 * s.ade_m[MODEL], "{s}");
     assert!(
