@@ -19,7 +19,8 @@
 //! faster, but its ndarray gradients are wrong, so the trainer does not use it).
 //! The shipped configuration is `models/README.md`'s: d 64, FF 128, 4 heads,
 //! 2+2 layers, Y+P+S, residual output, raw L2 loss, batch 256. The paper
-//! configuration: d 512, FF 2048, 3+3 layers, batch 1024.
+//! configuration: d 512, FF 2048, 3+3 layers, batch 256 (the paper's 1024 does
+//! not finish a few steps in minutes on two cores; `--batch 1024` runs it).
 
 use std::time::Instant;
 
@@ -310,10 +311,10 @@ fn main() {
     let o = opts();
     let configs: Vec<(&str, ModelSpec, usize, usize, usize)> = match o.config.as_str() {
         "shipped" => vec![("shipped", spec(64, 128, 2, 2), 256, 2, 10)],
-        "paper" => vec![("paper", spec(512, 2048, 3, 3), 1024, 1, 2)],
+        "paper" => vec![("paper", spec(512, 2048, 3, 3), 256, 1, 4)],
         "both" => vec![
             ("shipped", spec(64, 128, 2, 2), 256, 2, 10),
-            ("paper", spec(512, 2048, 3, 3), 1024, 1, 2),
+            ("paper", spec(512, 2048, 3, 3), 256, 1, 4),
         ],
         c => panic!("--config shipped|paper|both, got `{c}`"),
     };
