@@ -96,14 +96,39 @@ fn int8_extremes_over_a_long_row_do_not_saturate() {
 }
 
 #[test]
-fn detection_picks_a_simd_kernel_where_the_cpu_has_one() {
+fn detection_picks_the_best_kernel_the_cpu_has() {
     let best = kernels::detect();
+    let names: Vec<&str> = kernels::available().iter().map(|k| k.name).collect();
+    assert_eq!(names[0], "scalar");
+    assert_eq!(names.last(), Some(&best.name));
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-        assert_eq!(best.name, "avx2");
+    {
+        use std::is_x86_feature_detected as has;
+        let want = if has!("avx512f") && has!("avx512bw") && has!("avx512vnni") {
+            "avx512vnni"
+        } else if has!("avx512f") && has!("avx512bw") {
+            "avx512"
+        } else if has!("avx2") && has!("fma") && has!("avxvnni") {
+            "avxvnni"
+        } else if has!("avx2") && has!("fma") {
+            "avx2"
+        } else {
+            "scalar"
+        };
+        assert_eq!(best.name, want, "available: {names:?}");
+        // AVX2 stays available (and tested) on an AVX-512 machine.
+        if has!("avx2") && has!("fma") {
+            assert!(names.contains(&"avx2"), "{names:?}");
+        }
     }
     #[cfg(target_arch = "aarch64")]
-    assert_eq!(best.name, "neon");
+    {
+        let dot = std::arch::is_aarch64_feature_detected!("dotprod");
+        assert_eq!(best.name, if dot { "sdot" } else { "neon" });
+        assert!(names.contains(&"neon"), "{names:?}");
+    }
+    assert_eq!(kernels::by_name(best.name).map(|k| k.name), Some(best.name));
+    assert!(kernels::by_name("no such kernels").is_none());
     assert_eq!(pad_k(1), K_ALIGN);
     assert_eq!(pad_k(K_ALIGN), K_ALIGN);
 }

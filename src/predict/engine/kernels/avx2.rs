@@ -1,42 +1,22 @@
 //! AVX2 + FMA kernels (x86-64). Up to four tokens share each load of a weight
 //! row; int8 uses the sign trick so `maddubs` can take signed inputs (with
-//! values in [-127, 127] its i16 pair sums cannot saturate).
+//! values in [-127, 127] its i16 pair sums cannot saturate). With AVX-VNNI,
+//! `vpdpbusd` takes the weight as `w + 128` (u8) and `128 · Σx` is taken off,
+//! exact in i32 (as in the AVX-512 VNNI kernel).
 
 use std::arch::x86_64::*;
 
-use super::Kernels;
+use super::kernel_set;
 
-pub const KERNELS: Kernels = Kernels {
-    name: "avx2",
-    gemm_f32,
-    gemm_i8,
-};
-
-pub fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
-    assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
-    // SAFETY: KERNELS is only handed out after runtime detection of avx2 and fma;
-    // the shapes were checked above.
-    unsafe { gemm_f32_avx2(w, rows, k_pad, x, tokens, out) }
+kernel_set! {
+    pub KERNELS = "avx2" if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+    f32: gemm_f32_avx2, i8: gemm_i8_avx2
 }
 
-pub fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
-    assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
-    // SAFETY: as above.
-    unsafe { gemm_i8_avx2(w, rows, k_pad, x, tokens, out) }
+kernel_set! {
+    /// AVX2 f32 with the AVX-VNNI int8 dot product (Intel parts since Alder Lake).
+    pub AVXVNNI = "avxvnni" if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") && std::is_x86_feature_detected!("avxvnni");
+    f32: gemm_f32_avx2, i8: gemm_i8_avxvnni
 }
 
 #[target_feature(enable = "avx2,fma")]
@@ -128,6 +108,57 @@ unsafe fn gemm_i8_avx2(
             }
             for (j, a) in acc.iter().enumerate().take(nt) {
                 out[(t0 + j) * rows + o] = unsafe { hsum_epi32(*a) };
+            }
+        }
+        t0 += nt;
+    }
+}
+
+#[target_feature(enable = "avx2,avxvnni")]
+unsafe fn gemm_i8_avxvnni(
+    w: &[i8],
+    rows: usize,
+    k_pad: usize,
+    x: &[i8],
+    tokens: usize,
+    out: &mut [i32],
+) {
+    let wp = w.as_ptr();
+    let xp = x.as_ptr();
+    let flip = _mm256_set1_epi8(-128);
+    let ones = _mm256_set1_epi8(1);
+    let mut t0 = 0;
+    while t0 < tokens {
+        let nt = (tokens - t0).min(4);
+        let mut corr = [0i32; 4];
+        for (j, c) in corr.iter_mut().enumerate().take(nt) {
+            let mut s = _mm256_setzero_si256();
+            let mut k = 0;
+            while k < k_pad {
+                let xv =
+                    unsafe { _mm256_loadu_si256(xp.add((t0 + j) * k_pad + k) as *const __m256i) };
+                s = _mm256_dpbusd_avx_epi32(s, ones, xv);
+                k += 32;
+            }
+            *c = 128 * unsafe { hsum_epi32(s) };
+        }
+        for o in 0..rows {
+            let wr = unsafe { wp.add(o * k_pad) };
+            let mut acc = [_mm256_setzero_si256(); 4];
+            let mut k = 0;
+            while k < k_pad {
+                let wv = unsafe { _mm256_loadu_si256(wr.add(k) as *const __m256i) };
+                let uw = _mm256_xor_si256(wv, flip);
+                for (j, a) in acc.iter_mut().enumerate().take(nt) {
+                    let xv = unsafe {
+                        _mm256_loadu_si256(xp.add((t0 + j) * k_pad + k) as *const __m256i)
+                    };
+                    *a = _mm256_dpbusd_avx_epi32(*a, uw, xv);
+                }
+                k += 32;
+            }
+            for (j, a) in acc.iter().enumerate().take(nt) {
+                out[(t0 + j) * rows + o] = unsafe { hsum_epi32(*a) } - corr[j];
             }
         }
         t0 += nt;

@@ -4,10 +4,14 @@
 //! Weights are stored `[rows][k_pad]` with `k_pad` a multiple of `K_ALIGN`
 //! (zero padded); activations `[tokens][k_pad]`. Each SIMD kernel has the
 //! scalar version here as its reference and a property test against it. The
-//! best kernel set is chosen once at start-up by runtime feature detection.
+//! best kernel set is chosen once at start-up by runtime feature detection,
+//! and every set's safe entry point checks its features again (one cached
+//! bit test), so no safe call can run an instruction the CPU lacks.
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
+#[cfg(target_arch = "x86_64")]
+pub mod avx512;
 #[cfg(target_arch = "aarch64")]
 pub mod neon;
 pub mod scalar;
@@ -40,35 +44,77 @@ pub const SCALAR: Kernels = Kernels {
     gemm_i8: scalar::gemm_i8,
 };
 
-/// The fastest kernels this CPU supports (checked once, at start-up).
-pub fn detect() -> Kernels {
+/// A kernel set from `#[target_feature]` bodies: safe entry points that check
+/// the CPU has `$features` (cached by std) and the shapes, then call the body.
+/// A body may rely on both, and must write every `out[t * rows + o]`.
+macro_rules! kernel_set {
+    ($(#[$m:meta])* $vis:vis $set:ident = $name:literal if $supported:expr;
+     f32: $f:path, i8: $i:path) => {
+        $(#[$m])*
+        $vis const $set: $crate::predict::engine::kernels::Kernels = {
+            fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
+                assert!($supported, concat!($name, " kernels on a CPU without them"));
+                assert!($crate::predict::engine::kernels::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
+                // SAFETY: the CPU features and the shapes were checked just above.
+                unsafe { $f(w, rows, k_pad, x, tokens, out) }
+            }
+            fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
+                assert!($supported, concat!($name, " kernels on a CPU without them"));
+                assert!($crate::predict::engine::kernels::shapes_ok(w.len(), rows, k_pad, x.len(), tokens, out.len()));
+                // SAFETY: as above.
+                unsafe { $i(w, rows, k_pad, x, tokens, out) }
+            }
+            $crate::predict::engine::kernels::Kernels { name: $name, gemm_f32, gemm_i8 }
+        };
+    };
+}
+pub(crate) use kernel_set;
+
+/// Every kernel set this CPU can run, scalar first and the fastest last
+/// (for tests and benches; `detect` takes the last).
+pub fn available() -> Vec<Kernels> {
+    let mut v = vec![SCALAR];
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            return avx2::KERNELS;
+        use std::is_x86_feature_detected as has;
+        if has!("avx2") && has!("fma") {
+            v.push(avx2::KERNELS);
+            if has!("avxvnni") {
+                v.push(avx2::AVXVNNI);
+            }
+        }
+        if has!("avx512f") && has!("avx512bw") {
+            v.push(avx512::KERNELS);
+            if has!("avx512vnni") {
+                v.push(avx512::VNNI);
+            }
         }
     }
     #[cfg(target_arch = "aarch64")]
     {
         if std::arch::is_aarch64_feature_detected!("neon") {
-            return neon::KERNELS;
+            v.push(neon::KERNELS);
+            if std::arch::is_aarch64_feature_detected!("dotprod") {
+                v.push(neon::SDOT);
+            }
         }
-    }
-    SCALAR
-}
-
-/// Every kernel set this CPU can run, scalar first (for tests and benches).
-pub fn available() -> Vec<Kernels> {
-    let mut v = vec![SCALAR];
-    let best = detect();
-    if best.name != SCALAR.name {
-        v.push(best);
     }
     v
 }
 
+/// The fastest kernels this CPU supports (detected once, then cached).
+pub fn detect() -> Kernels {
+    static BEST: std::sync::OnceLock<Kernels> = std::sync::OnceLock::new();
+    *BEST.get_or_init(|| *available().last().unwrap_or(&SCALAR))
+}
+
+/// The set named `name` if this CPU can run it (benches compare sets by name).
+pub fn by_name(name: &str) -> Option<Kernels> {
+    available().into_iter().find(|k| k.name == name)
+}
+
 /// Checks the shapes every kernel relies on; the engine checks once at load,
-/// so the kernels themselves only debug-assert.
+/// and the SIMD entry points again per call.
 pub fn shapes_ok(
     w_len: usize,
     rows: usize,

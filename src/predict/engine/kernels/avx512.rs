@@ -1,0 +1,236 @@
+//! AVX-512 kernels (x86-64): 64-byte registers, four weight rows per pass so
+//! each activation load serves four rows, a masked load for a 32-byte tail of
+//! `k_pad`, and a software prefetch `PREFETCH` bytes ahead in the weights.
+//!
+//! int8 with VNNI: `vpdpbusd` multiplies u8 by i8, so the weight goes in as
+//! `w + 128` (an xor of the sign bit) and `128 · Σx` per token is taken off
+//! the sum; exact in i32. Without VNNI: |w| by x carrying w's sign through
+//! `maddubs`, as in the AVX2 kernel (no i16 saturation in [-127, 127]).
+//!
+//! Every (row, token) has its own accumulator summed over k in order and
+//! reduced the same way, so a row's result does not depend on which rows
+//! share its pass: splitting the rows between cores changes no bit.
+
+use std::arch::x86_64::*;
+
+use super::kernel_set;
+
+kernel_set! {
+    /// AVX-512F f32, AVX-512BW int8.
+    pub KERNELS = "avx512" if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512bw");
+    f32: gemm_f32_512, i8: gemm_i8_bw
+}
+
+kernel_set! {
+    /// AVX-512F f32, AVX-512 VNNI int8.
+    pub VNNI = "avx512vnni" if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512bw") && std::is_x86_feature_detected!("avx512vnni");
+    f32: gemm_f32_512, i8: gemm_i8_vnni
+}
+
+/// Bytes ahead of the current weight load to prefetch (tuned on the bench's
+/// Xeon: a few KB in flight per core keeps DRAM streaming at batch 1).
+pub const PREFETCH: usize = 2048;
+const NR: usize = 4;
+
+/// Mask of the bytes of a 64-byte chunk at `k` inside `k_pad` (a multiple of 32).
+#[inline(always)]
+fn tail_mask(k: usize, k_pad: usize) -> u64 {
+    if k + 64 <= k_pad {
+        u64::MAX
+    } else {
+        u32::MAX as u64
+    }
+}
+
+/// Calls `$f::<NR, NT>` for the token count (1..=4) at hand.
+macro_rules! by_tokens {
+    ($f:ident, $nr:expr, $nt:expr, $($a:expr),*) => {
+        match $nt {
+            1 => $f::<$nr, 1>($($a),*),
+            2 => $f::<$nr, 2>($($a),*),
+            3 => $f::<$nr, 3>($($a),*),
+            _ => $f::<$nr, 4>($($a),*),
+        }
+    };
+}
+
+/// Walks rows in blocks of `NR` (then single rows) and tokens in groups of 4.
+macro_rules! walk {
+    ($blk:ident, $w:expr, $rows:expr, $k_pad:expr, $x:expr, $tokens:expr, $out:expr) => {{
+        let mut t0 = 0;
+        while t0 < $tokens {
+            let nt = ($tokens - t0).min(4);
+            let mut o = 0;
+            while o + NR <= $rows {
+                unsafe { by_tokens!($blk, NR, nt, $w, $rows, $k_pad, $x, t0, o, $out) };
+                o += NR;
+            }
+            while o < $rows {
+                unsafe { by_tokens!($blk, 1, nt, $w, $rows, $k_pad, $x, t0, o, $out) };
+                o += 1;
+            }
+            t0 += nt;
+        }
+    }};
+}
+
+#[target_feature(enable = "avx512f")]
+unsafe fn gemm_f32_512(
+    w: &[f32],
+    rows: usize,
+    k_pad: usize,
+    x: &[f32],
+    tokens: usize,
+    out: &mut [f32],
+) {
+    walk!(block_f32, w, rows, k_pad, x, tokens, out)
+}
+
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn block_f32<const R: usize, const T: usize>(
+    w: &[f32],
+    rows: usize,
+    k_pad: usize,
+    x: &[f32],
+    t0: usize,
+    o: usize,
+    out: &mut [f32],
+) {
+    let (wp, xp) = (w.as_ptr(), x.as_ptr());
+    let mut acc = [[_mm512_setzero_ps(); T]; R];
+    let mut k = 0;
+    while k < k_pad {
+        // k_pad is a multiple of 32 elements: 16-lane steps need no mask.
+        let mut wv = [_mm512_setzero_ps(); R];
+        for (r, v) in wv.iter_mut().enumerate() {
+            let p = unsafe { wp.add((o + r) * k_pad + k) };
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_byte_add(PREFETCH) as *const i8);
+            *v = unsafe { _mm512_loadu_ps(p) };
+        }
+        for j in 0..T {
+            let xv = unsafe { _mm512_loadu_ps(xp.add((t0 + j) * k_pad + k)) };
+            for r in 0..R {
+                acc[r][j] = _mm512_fmadd_ps(wv[r], xv, acc[r][j]);
+            }
+        }
+        k += 16;
+    }
+    for r in 0..R {
+        for j in 0..T {
+            out[(t0 + j) * rows + o + r] = _mm512_reduce_add_ps(acc[r][j]);
+        }
+    }
+}
+
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+unsafe fn gemm_i8_vnni(
+    w: &[i8],
+    rows: usize,
+    k_pad: usize,
+    x: &[i8],
+    tokens: usize,
+    out: &mut [i32],
+) {
+    walk!(block_vnni, w, rows, k_pad, x, tokens, out)
+}
+
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+#[inline]
+unsafe fn block_vnni<const R: usize, const T: usize>(
+    w: &[i8],
+    rows: usize,
+    k_pad: usize,
+    x: &[i8],
+    t0: usize,
+    o: usize,
+    out: &mut [i32],
+) {
+    let (wp, xp) = (w.as_ptr(), x.as_ptr());
+    let flip = _mm512_set1_epi8(-128);
+    let ones = _mm512_set1_epi8(1);
+    let mut acc = [[_mm512_setzero_si512(); T]; R];
+    let mut xsum = [_mm512_setzero_si512(); T];
+    let mut k = 0;
+    while k < k_pad {
+        let m = tail_mask(k, k_pad);
+        let mut wv = [_mm512_setzero_si512(); R];
+        for (r, v) in wv.iter_mut().enumerate() {
+            let p = unsafe { wp.add((o + r) * k_pad + k) };
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(PREFETCH));
+            // Masked-off bytes read as 0 (then 128 after the flip, times x = 0).
+            *v = _mm512_xor_si512(unsafe { _mm512_maskz_loadu_epi8(m, p) }, flip);
+        }
+        for j in 0..T {
+            let xv = unsafe { _mm512_maskz_loadu_epi8(m, xp.add((t0 + j) * k_pad + k)) };
+            xsum[j] = _mm512_dpbusd_epi32(xsum[j], ones, xv);
+            for r in 0..R {
+                acc[r][j] = _mm512_dpbusd_epi32(acc[r][j], wv[r], xv);
+            }
+        }
+        k += 64;
+    }
+    for j in 0..T {
+        let corr = 128 * _mm512_reduce_add_epi32(xsum[j]);
+        for r in 0..R {
+            out[(t0 + j) * rows + o + r] = _mm512_reduce_add_epi32(acc[r][j]) - corr;
+        }
+    }
+}
+
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn gemm_i8_bw(
+    w: &[i8],
+    rows: usize,
+    k_pad: usize,
+    x: &[i8],
+    tokens: usize,
+    out: &mut [i32],
+) {
+    walk!(block_bw, w, rows, k_pad, x, tokens, out)
+}
+
+#[target_feature(enable = "avx512f,avx512bw")]
+#[inline]
+unsafe fn block_bw<const R: usize, const T: usize>(
+    w: &[i8],
+    rows: usize,
+    k_pad: usize,
+    x: &[i8],
+    t0: usize,
+    o: usize,
+    out: &mut [i32],
+) {
+    let (wp, xp) = (w.as_ptr(), x.as_ptr());
+    let ones = _mm512_set1_epi16(1);
+    let zero = _mm512_setzero_si512();
+    let mut acc = [[_mm512_setzero_si512(); T]; R];
+    let mut k = 0;
+    while k < k_pad {
+        let m = tail_mask(k, k_pad);
+        let mut aw = [zero; R];
+        let mut neg = [0u64; R];
+        for r in 0..R {
+            let p = unsafe { wp.add((o + r) * k_pad + k) };
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(PREFETCH));
+            let wv = unsafe { _mm512_maskz_loadu_epi8(m, p) };
+            aw[r] = _mm512_abs_epi8(wv);
+            neg[r] = _mm512_movepi8_mask(wv);
+        }
+        for j in 0..T {
+            let xv = unsafe { _mm512_maskz_loadu_epi8(m, xp.add((t0 + j) * k_pad + k)) };
+            for r in 0..R {
+                // x with w's sign, so |w| · that = w · x.
+                let sx = _mm512_mask_sub_epi8(xv, neg[r], zero, xv);
+                let p16 = _mm512_maddubs_epi16(aw[r], sx);
+                acc[r][j] = _mm512_add_epi32(acc[r][j], _mm512_madd_epi16(p16, ones));
+            }
+        }
+        k += 64;
+    }
+    for r in 0..R {
+        for j in 0..T {
+            out[(t0 + j) * rows + o + r] = _mm512_reduce_add_epi32(acc[r][j]);
+        }
+    }
+}
