@@ -58,9 +58,10 @@ fn model(spec: &ModelSpec, seed: u64) -> ModelFile {
     let mut rng = egonav::model::random::SplitMix(seed + 1);
     for (name, t) in m.tensors.iter_mut() {
         if let Tensor::F32 { data, .. } = t
-            && name.ends_with(".g") {
-                data.iter_mut().for_each(|v| *v = 1.0 + 0.2 * rng.unit());
-            }
+            && name.ends_with(".g")
+        {
+            data.iter_mut().for_each(|v| *v = 1.0 + 0.2 * rng.unit());
+        }
     }
     m.norm_y = Norm {
         mean: vec![0.1, 0.0, 1.0, 0.0, 0.0, 0.0, 0.9],
@@ -328,9 +329,15 @@ fn f32_engine_equals_the_reference_for_every_fusion_position_encoding_and_output
         (Fusion::Linear, vec![Modality::Pose, Modality::Semantics]),
     ];
     let outputs = [Output::Absolute, Output::CvResidual];
-    for (pos, output) in [PosEncoding::Sinusoidal, PosEncoding::Learned].into_iter().zip(outputs) {
+    for (pos, output) in [PosEncoding::Sinusoidal, PosEncoding::Learned]
+        .into_iter()
+        .zip(outputs)
+    {
         for (fusion, mods) in &cases {
-            let spec = ModelSpec { output, ..small(*fusion, mods.clone(), pos) };
+            let spec = ModelSpec {
+                output,
+                ..small(*fusion, mods.clone(), pos)
+            };
             let m = model(&spec, 5);
             let inp = input(&spec);
             let want = Ref { m: &m }.predict(&inp);
@@ -397,6 +404,85 @@ fn int8_engine_is_the_same_on_every_kernel_and_close_to_f32() {
     assert!(rel < 0.15, "int8 vs f32 relative RMS position error {rel}");
 }
 
+/// Two cores for one prediction: every kernel set, both precisions, a model
+/// wide enough that its matrices and its encoder attention heads are split
+/// (d 512) and with small matrices that are not (the embeddings).
+#[test]
+fn two_cores_give_the_one_core_result() {
+    let spec = ModelSpec {
+        d_model: 512,
+        ff: 512,
+        enc_layers: 1,
+        dec_layers: 1,
+        ..small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal)
+    };
+    let m = model(&spec, 21);
+    let q = m.quantized();
+    let inp = input(&spec);
+    let other = 0;
+    for ks in kernels::available() {
+        for (file, prec) in [(&m, Precision::F32), (&q, Precision::Int8)] {
+            let mut one = Engine::new(file, prec, ks).unwrap();
+            let mut two = Engine::new(file, prec, ks).unwrap();
+            two.split_onto(Some(other)).unwrap();
+            assert_eq!(two.split().map(|s| s.0), Some(other));
+            assert!(two.describe().contains("2 cores"), "{}", two.describe());
+            let (mut a, mut b) = (Path::default(), Path::default());
+            one.predict(&inp, &mut a).unwrap();
+            // Several predictions: the worker parks and wakes between them.
+            for round in 0..3 {
+                if round == 2 {
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                b = Path::default();
+                two.predict(&inp, &mut b).unwrap();
+            }
+            assert_eq!(b.len, 7);
+            match prec {
+                Precision::Int8 => assert_eq!(a, b, "int8 on {}: two cores differ", ks.name),
+                Precision::F32 => {
+                    for (p, r) in b.poses().iter().zip(a.poses()) {
+                        for j in 0..7 {
+                            assert!(
+                                (p[j] - r[j]).abs() <= 1e-6,
+                                "f32 on {}: {p:?} vs {r:?}",
+                                ks.name
+                            );
+                        }
+                    }
+                }
+            }
+            // And back to one core.
+            two.split_onto(None).unwrap();
+            assert!(two.split().is_none());
+            let mut c = Path::default();
+            two.predict(&inp, &mut c).unwrap();
+            assert_eq!(a, c, "{prec:?} on {} after leaving the split", ks.name);
+        }
+    }
+}
+
+#[test]
+fn bytes_per_prediction_count_the_decoder_on_every_step() {
+    let spec = small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal);
+    let e = Engine::new(&model(&spec, 2), Precision::F32, kernels::SCALAR).unwrap();
+    let (d, ff) = (32usize, 48usize);
+    // Per decoder layer and step: self q k v o, cross q o (d×d), ff1 (ff×d),
+    // ff2 (d×ff, K padded to 64); the start-token embedding (d×32) and the
+    // head (7×d).
+    let layer = 6 * d * d + ff * d + d * 64;
+    let step = 2 * layer + d * 32 + 7 * d;
+    assert_eq!(e.bytes_per_prediction(), e.weight_bytes() + 6 * step * 4);
+    let mut e = e;
+    let mut out = Path::default();
+    e.predict(&input(&spec), &mut out).unwrap();
+    let t = e.timing();
+    assert!(
+        t.encoder > std::time::Duration::ZERO && t.decoder > std::time::Duration::ZERO,
+        "{t:?}"
+    );
+}
+
 #[test]
 fn a_model_needing_scene_codes_refuses_input_without_them() {
     let spec = small(
@@ -443,7 +529,11 @@ fn model_file_round_trips_and_checks_itself() {
 #[test]
 fn model_file_carries_scene_encoders_and_reads_versions_2_and_3() {
     use egonav::model::scene::{Input, MapKind, SceneEncoder};
-    let spec = small(Fusion::Cxa, vec![Modality::Pose, Modality::Semantics], PosEncoding::Sinusoidal);
+    let spec = small(
+        Fusion::Cxa,
+        vec![Modality::Pose, Modality::Semantics],
+        PosEncoding::Sinusoidal,
+    );
     let mut m = model(&spec, 3);
     let enc = SceneEncoder::random(Input::OneHot { classes: 5 }, 4, 2, &[4], 40, 1);
     m.scene = vec![enc.clone()];
@@ -454,8 +544,14 @@ fn model_file_carries_scene_encoders_and_reads_versions_2_and_3() {
     // Version 4 adds the int8 dense layer (what `quantized` writes); a
     // version 3 file, with f32 encoders only, reads unchanged.
     let q = m.quantized();
-    assert!(matches!(q.scene[0].layers.last(), Some(egonav::model::scene::Layer::DenseI8 { .. })));
-    assert_eq!(ModelFile::from_bytes(&q.to_bytes().unwrap(), "q.egm").unwrap(), q);
+    assert!(matches!(
+        q.scene[0].layers.last(),
+        Some(egonav::model::scene::Layer::DenseI8 { .. })
+    ));
+    assert_eq!(
+        ModelFile::from_bytes(&q.to_bytes().unwrap(), "q.egm").unwrap(),
+        q
+    );
     let mut v3 = m.to_bytes().unwrap();
     v3[8..10].copy_from_slice(&3u16.to_le_bytes());
     assert_eq!(ModelFile::from_bytes(&v3, "v3.egm").unwrap(), m);
@@ -480,7 +576,10 @@ fn model_file_carries_scene_encoders_and_reads_versions_2_and_3() {
         invalid(&x)
     };
     let depth = SceneEncoder::random(
-        Input::Depth { scale: 0.2, no_return: egonav::model::scene::NoReturn::Channel },
+        Input::Depth {
+            scale: 0.2,
+            no_return: egonav::model::scene::NoReturn::Channel,
+        },
         4,
         2,
         &[4],

@@ -524,13 +524,20 @@ fn choose_predictor(cfg: &Config, config_file: &Path) -> (Box<dyn Predictor + Se
     }
     let precision = Precision::of(&model);
     match Engine::new(&model, precision, kernels::detect()) {
-        Ok(e) => {
+        Ok(mut e) => {
+            // Two cores in the profile: the worker shares each prediction
+            // from the first (ingest) core; the predict thread has the last.
+            if let [first, _] = cfg.board.cores[..]
+                && let Err(err) = e.split_onto(Some(first))
+            {
+                eprintln!("egonav: engine worker on core {first}: {err}; predicting on one core");
+            }
             let maps: Vec<&str> = model.scene.iter().map(|s| s.kind().name()).collect();
             let note = format!(
-                "model {} ({:?}, {} kernels, {:.1} MB of weights{}; {})",
+                "model {} ({:?}, {}, {:.1} MB of weights{}; {})",
                 path.display(),
                 precision,
-                e.kernels(),
+                e.describe(),
                 e.weight_bytes() as f64 / 1e6,
                 if maps.is_empty() {
                     String::new()

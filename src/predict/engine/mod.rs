@@ -7,9 +7,14 @@
 //! over each weight matrix); the streams are fused; the decoder then emits the
 //! T_pred poses greedily, with the cross-attention keys/values of the fused
 //! memory computed once and a key/value cache for its self-attention.
+//!
+//! With `split_onto`, every large matrix and the attention heads are shared
+//! with a worker on the other core (`split`); each output is computed by the
+//! same kernel either way, so one core and two give the same bits.
 
 pub mod kernels;
 pub mod linear;
+pub mod split;
 
 use crate::model::{
     Fusion, Modality, ModelError, ModelFile, Output, PosEncoding, Tensor, arch::sinusoid,
@@ -17,8 +22,12 @@ use crate::model::{
 use crate::predict::{MAX_OBS, ModelInput, Path, PredictError, Predictor};
 use kernels::Kernels;
 use linear::{Linear, Scratch};
+use split::{Exec, PerPart, SplitOut, Worker, range};
 
 const LN_EPS: f32 = 1e-5;
+/// Attention is split by heads from this many query·key·feature products on
+/// (below it the hand-over costs more than the work).
+const ATTN_SPLIT_MIN: usize = 4096;
 
 /// The attention scratch of `Buffers`, borrowed field by field so the other
 /// buffers stay usable alongside.
@@ -111,7 +120,8 @@ struct Buffers {
     v: Box<[f32]>,
     att: Box<[f32]>,
     proj: Box<[f32]>,
-    scores: Box<[f32]>,
+    /// Softmax weights, one buffer per part (heads split between cores).
+    scores: PerPart<Box<[f32]>>,
     ff: Box<[f32]>,
     fused: Box<[f32]>,
     cat: Box<[f32]>,
@@ -128,10 +138,19 @@ struct Buffers {
 /// A normalisation as the engine keeps it: (mean, std) per feature.
 type MeanStd = (Box<[f32]>, Box<[f32]>);
 
+/// Where the time of the last prediction went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timing {
+    /// Encoders, fusion and the decoder's cross-attention keys/values.
+    pub encoder: std::time::Duration,
+    /// The T_pred greedy decoder steps.
+    pub decoder: std::time::Duration,
+}
+
 pub struct Engine {
     name: &'static str,
     precision: Precision,
-    kernels: Kernels,
+    ex: Exec,
     d: usize,
     heads: usize,
     t_obs: usize,
@@ -153,6 +172,8 @@ pub struct Engine {
     scene: Vec<crate::model::SceneEncoder>,
     b: Buffers,
     weight_bytes: usize,
+    bytes_per_prediction: usize,
+    timing: Timing,
 }
 
 fn f32s(m: &ModelFile, name: &str) -> Box<[f32]> {
@@ -273,7 +294,7 @@ impl Engine {
             v: zbuf(tm * d),
             att: zbuf(tm * d),
             proj: zbuf(tm * d),
-            scores: zbuf(tm),
+            scores: PerPart::new(zbuf(tm), zbuf(tm)),
             ff: zbuf(tm * ff),
             fused: zbuf(t_obs * d),
             cat: zbuf(t_obs * d * n_streams),
@@ -294,7 +315,10 @@ impl Engine {
         let mut e = Engine {
             name: if int8 { "cxa-int8" } else { "cxa-f32" },
             precision,
-            kernels,
+            ex: Exec {
+                kernels,
+                worker: None,
+            },
             d,
             heads: s.heads as usize,
             t_obs,
@@ -314,8 +338,23 @@ impl Engine {
             scene: m.scene.clone(),
             b,
             weight_bytes: 0,
+            bytes_per_prediction: 0,
+            timing: Timing::default(),
         };
         e.weight_bytes = e.linears().map(Linear::weight_bytes).sum();
+        // Every matrix once, and the decoder's per-step matrices (all but
+        // the cross-attention K/V, computed once) again on each later step.
+        let per_step: usize = e
+            .dec
+            .iter()
+            .flat_map(|l| {
+                let (a, c) = (&l.self_attn, &l.cross);
+                [&a.q, &a.k, &a.v, &a.o, &c.q, &c.o, &l.ff1, &l.ff2]
+            })
+            .chain([&e.dec_embed, &e.head])
+            .map(Linear::weight_bytes)
+            .sum();
+        e.bytes_per_prediction = e.weight_bytes + (t_pred - 1) * per_step;
         Ok(e)
     }
 
@@ -332,11 +371,45 @@ impl Engine {
         self.precision
     }
     pub fn kernels(&self) -> &'static str {
-        self.kernels.name
+        self.ex.kernels.name
     }
-    /// Bytes of packed weight matrices streamed per prediction (at least once).
+    /// Bytes of packed weight matrices (each read at least once per prediction).
     pub fn weight_bytes(&self) -> usize {
         self.weight_bytes
+    }
+    /// Bytes of weights read per prediction: the decoder's are read on every step.
+    pub fn bytes_per_prediction(&self) -> usize {
+        self.bytes_per_prediction
+    }
+    /// The encoder / decoder split of the last prediction's time.
+    pub fn timing(&self) -> Timing {
+        self.timing
+    }
+
+    /// Shares every prediction with a worker pinned to `core` (started here,
+    /// once); `None` goes back to one core. Results do not change.
+    pub fn split_onto(&mut self, core: Option<usize>) -> std::io::Result<()> {
+        self.ex.worker = None;
+        if let Some(c) = core {
+            self.ex.worker = Some(Worker::start(c)?);
+        }
+        Ok(())
+    }
+    /// The worker's core, and whether it is pinned there, when split.
+    pub fn split(&self) -> Option<(usize, bool)> {
+        self.ex.worker.as_ref().map(|w| (w.core(), w.pinned()))
+    }
+    /// "avx512vnni kernels on 2 cores (worker on core 0)" or "avx2 kernels
+    /// on 1 core", for summaries.
+    pub fn describe(&self) -> String {
+        match self.split() {
+            Some((c, pinned)) => format!(
+                "{} kernels on 2 cores (worker on core {c}{})",
+                self.kernels(),
+                if pinned { "" } else { ", not pinned" }
+            ),
+            None => format!("{} kernels on 1 core", self.kernels()),
+        }
     }
     pub fn modalities(&self) -> &[Modality] {
         &self.modalities
@@ -416,22 +489,23 @@ impl Engine {
             ));
         }
         let (d, t_obs, t_pred) = (self.d, self.t_obs, self.t_pred);
-        let k = self.kernels;
+        let started = std::time::Instant::now();
         // Encoders.
         for si in 0..self.streams.len() {
             let dim = self.load_input(si.checked_sub(1), input)?;
+            let ex = &self.ex;
             let b = &mut self.b;
             let st = &self.streams[si];
             let e = &mut b.e[si];
             st.embed
-                .forward(&k, &b.x_in[..t_obs * dim], t_obs, e, &mut b.scratch);
+                .forward(ex, &b.x_in[..t_obs * dim], t_obs, e, &mut b.scratch);
             for (x, p) in e.iter_mut().zip(st.pos.iter()) {
                 *x += p;
             }
             for l in &st.layers {
                 layer_norm(&e[..t_obs * d], d, &l.ln1, &mut b.h);
                 attention(
-                    &k,
+                    ex,
                     &l.attn,
                     &b.h[..t_obs * d],
                     t_obs,
@@ -446,7 +520,7 @@ impl Engine {
                 add(&mut e[..t_obs * d], &b.proj[..t_obs * d]);
                 layer_norm(&e[..t_obs * d], d, &l.ln2, &mut b.h);
                 feed_forward(
-                    &k,
+                    ex,
                     &l.ff1,
                     &l.ff2,
                     &b.h[..t_obs * d],
@@ -461,6 +535,7 @@ impl Engine {
             layer_norm(&e[..t_obs * d], d, ln, tmp);
             e[..t_obs * d].copy_from_slice(&tmp[..t_obs * d]);
         }
+        let ex = &self.ex;
         // Fusion.
         {
             let b = &mut self.b;
@@ -471,7 +546,7 @@ impl Engine {
                     for (i, (ln, at)) in blocks.iter().enumerate() {
                         layer_norm(&b.fused[..n], d, ln, &mut b.h);
                         attention(
-                            &k,
+                            ex,
                             at,
                             &b.h[..n],
                             t_obs,
@@ -506,7 +581,7 @@ impl Engine {
                                 .copy_from_slice(&e[t * d..(t + 1) * d]);
                         }
                     }
-                    l.forward(&k, &b.cat[..n * ns], t_obs, &mut b.fused, &mut b.scratch);
+                    l.forward(ex, &b.cat[..n * ns], t_obs, &mut b.fused, &mut b.scratch);
                     b.fused[..n].iter_mut().for_each(|f| *f = f.max(0.0));
                 }
             }
@@ -516,14 +591,14 @@ impl Engine {
             let b = &mut self.b;
             for (li, l) in self.dec.iter().enumerate() {
                 l.cross.k.forward(
-                    &k,
+                    ex,
                     &b.fused[..t_obs * d],
                     t_obs,
                     &mut b.cross_k[li],
                     &mut b.scratch,
                 );
                 l.cross.v.forward(
-                    &k,
+                    ex,
                     &b.fused[..t_obs * d],
                     t_obs,
                     &mut b.cross_v[li],
@@ -544,11 +619,13 @@ impl Engine {
                 step_cv[j] = (input.y[t_obs - 1][j] - input.y[t_obs - 2][j]) / sy[j];
             }
         }
+        let decoding = std::time::Instant::now();
+        self.timing.encoder = decoding - started;
         out.len = 0;
         for step in 0..t_pred {
             let b = &mut self.b;
             self.dec_embed
-                .forward(&k, &b.out7, 1, &mut b.tok, &mut b.scratch);
+                .forward(ex, &b.out7, 1, &mut b.tok, &mut b.scratch);
             for (x, p) in b
                 .tok
                 .iter_mut()
@@ -560,21 +637,21 @@ impl Engine {
                 // Self-attention over the tokens so far (cache this token's K/V).
                 layer_norm(&b.tok, d, &l.ln1, &mut b.h);
                 l.self_attn.k.forward(
-                    &k,
+                    ex,
                     &b.h[..d],
                     1,
                     &mut b.self_k[li][step * d..(step + 1) * d],
                     &mut b.scratch,
                 );
                 l.self_attn.v.forward(
-                    &k,
+                    ex,
                     &b.h[..d],
                     1,
                     &mut b.self_v[li][step * d..(step + 1) * d],
                     &mut b.scratch,
                 );
                 attention(
-                    &k,
+                    ex,
                     &l.self_attn,
                     &b.h[..d],
                     1,
@@ -591,7 +668,7 @@ impl Engine {
                 // Cross-attention to the fused memory.
                 layer_norm(&b.tok, d, &l.ln2, &mut b.h);
                 attention(
-                    &k,
+                    ex,
                     &l.cross,
                     &b.h[..d],
                     1,
@@ -607,7 +684,7 @@ impl Engine {
                 add(&mut b.tok, &b.proj[..d]);
                 layer_norm(&b.tok, d, &l.ln3, &mut b.h);
                 feed_forward(
-                    &k,
+                    ex,
                     &l.ff1,
                     &l.ff2,
                     &b.h[..d],
@@ -621,7 +698,7 @@ impl Engine {
             layer_norm(&b.tok, d, &self.dec_ln, &mut b.h);
             let prev = b.out7;
             self.head
-                .forward(&k, &b.h[..d], 1, &mut b.out7, &mut b.scratch);
+                .forward(ex, &b.h[..d], 1, &mut b.out7, &mut b.scratch);
             if self.residual {
                 for j in 0..7 {
                     b.out7[j] += prev[j] + step_cv[j];
@@ -645,6 +722,7 @@ impl Engine {
             out.poses[step] = pose;
             out.len = step + 1;
         }
+        self.timing.decoder = decoding.elapsed();
         Ok(())
     }
 }
@@ -688,7 +766,7 @@ struct Bufs<'a> {
     v: &'a mut [f32],
     att: &'a mut [f32],
     proj: &'a mut [f32],
-    scores: &'a mut [f32],
+    scores: &'a mut PerPart<Box<[f32]>>,
     s: &'a mut Scratch,
 }
 
@@ -703,10 +781,11 @@ enum AttnKv<'a> {
     },
 }
 
-/// Multi-head attention of `tq` query tokens; the result (after W_o) lands in `b.proj`.
+/// Multi-head attention of `tq` query tokens; the result (after W_o) lands in
+/// `b.proj`. Split engines give each core half the heads.
 #[allow(clippy::too_many_arguments)]
 fn attention(
-    kern: &Kernels,
+    ex: &Exec,
     a: &Attn,
     xq: &[f32],
     tq: usize,
@@ -715,51 +794,59 @@ fn attention(
     d: usize,
     b: Bufs<'_>,
 ) {
-    a.q.forward(kern, xq, tq, b.q, b.s);
+    a.q.forward(ex, xq, tq, b.q, b.s);
     let (keys, vals, n): (&[f32], &[f32], usize) = match kv {
         AttnKv::Compute { src, n } => {
-            a.k.forward(kern, src, n, b.k, b.s);
-            a.v.forward(kern, src, n, b.v, b.s);
+            a.k.forward(ex, src, n, b.k, b.s);
+            a.v.forward(ex, src, n, b.v, b.s);
             (&b.k[..n * d], &b.v[..n * d], n)
         }
         AttnKv::Cached { k, v, n } => (k, v, n),
     };
     let dh = d / heads;
     let scale = 1.0 / (dh as f32).sqrt();
-    for t in 0..tq {
-        for h in 0..heads {
-            let qh = &b.q[t * d + h * dh..t * d + (h + 1) * dh];
-            let mut max = f32::NEG_INFINITY;
-            for j in 0..n {
-                let kh = &keys[j * d + h * dh..j * d + (h + 1) * dh];
-                let s = qh.iter().zip(kh).map(|(x, y)| x * y).sum::<f32>() * scale;
-                b.scores[j] = s;
-                max = max.max(s);
-            }
-            let mut sum = 0.0;
-            for s in &mut b.scores[..n] {
-                *s = (*s - max).exp();
-                sum += *s;
-            }
-            let inv = 1.0 / sum;
-            let oh = &mut b.att[t * d + h * dh..t * d + (h + 1) * dh];
-            oh.fill(0.0);
-            for j in 0..n {
-                let w = b.scores[j] * inv;
-                let vh = &vals[j * d + h * dh..j * d + (h + 1) * dh];
-                for (o, v) in oh.iter_mut().zip(vh) {
-                    *o += w * v;
+    let q = &b.q[..tq * d];
+    let att = SplitOut::new(&mut b.att[..tq * d], tq, d);
+    let split = heads >= 2 && tq * n * d >= ATTN_SPLIT_MIN;
+    ex.run(split, b.scores, |p, parts, scores| {
+        let (h0, h1) = range(heads, parts, p, 1);
+        for t in 0..tq {
+            // SAFETY: the parts' head ranges (columns) are disjoint.
+            let out = unsafe { att.cols(t, h0 * dh, h1 * dh) };
+            for h in h0..h1 {
+                let qh = &q[t * d + h * dh..t * d + (h + 1) * dh];
+                let mut max = f32::NEG_INFINITY;
+                for j in 0..n {
+                    let kh = &keys[j * d + h * dh..j * d + (h + 1) * dh];
+                    let s = qh.iter().zip(kh).map(|(x, y)| x * y).sum::<f32>() * scale;
+                    scores[j] = s;
+                    max = max.max(s);
+                }
+                let mut sum = 0.0;
+                for s in &mut scores[..n] {
+                    *s = (*s - max).exp();
+                    sum += *s;
+                }
+                let inv = 1.0 / sum;
+                let oh = &mut out[(h - h0) * dh..(h - h0 + 1) * dh];
+                oh.fill(0.0);
+                for j in 0..n {
+                    let w = scores[j] * inv;
+                    let vh = &vals[j * d + h * dh..j * d + (h + 1) * dh];
+                    for (o, v) in oh.iter_mut().zip(vh) {
+                        *o += w * v;
+                    }
                 }
             }
         }
-    }
-    a.o.forward(kern, &b.att[..tq * d], tq, b.proj, b.s);
+    });
+    a.o.forward(ex, &b.att[..tq * d], tq, b.proj, b.s);
 }
 
 /// ReLU feed-forward of `t` tokens: `ff2(relu(ff1(x)))` into `out`.
 #[allow(clippy::too_many_arguments)]
 fn feed_forward(
-    k: &Kernels,
+    k: &Exec,
     ff1: &Linear,
     ff2: &Linear,
     x: &[f32],
