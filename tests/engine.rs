@@ -462,6 +462,51 @@ fn two_cores_give_the_one_core_result() {
     }
 }
 
+/// The worker's protocol: every chunk of every step runs exactly once, the
+/// pieces of `range` tile the rows, and a panicking chunk fails the step
+/// instead of hanging it.
+#[test]
+fn worker_runs_every_chunk_once_and_reports_a_panic() {
+    use egonav::predict::engine::split::{Worker, range};
+    use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+    let w = Worker::start(0).unwrap();
+    let mut by_worker = 0;
+    for step in 0..2000usize {
+        let chunks = 1 + step % 17;
+        let hits: Vec<AtomicUsize> = (0..chunks).map(|_| AtomicUsize::new(0)).collect();
+        let parts = [AtomicUsize::new(0), AtomicUsize::new(0)];
+        w.join(chunks, &|c, p| {
+            hits[c].fetch_add(1, SeqCst);
+            parts[p].fetch_add(1, SeqCst);
+        });
+        assert!(hits.iter().all(|h| h.load(SeqCst) == 1), "step {step}");
+        by_worker += parts[1].load(SeqCst);
+        let n = 100 + step % 900;
+        let mut next = 0;
+        for c in 0..chunks {
+            let (a, b) = range(n, chunks, c, 16);
+            assert!(
+                a == next && b >= a && (b == n || b % 16 == 0),
+                "{n} {chunks} {c}: {a}..{b}"
+            );
+            next = b;
+        }
+        assert_eq!(next, n);
+    }
+    assert!(by_worker > 0, "the worker never took a chunk");
+    // One chunk failing, on whichever thread took it; then every chunk
+    // failing (this thread's first among them).
+    for bad in [Some(5), None] {
+        let w = Worker::start(0).unwrap();
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            w.join(8, &|c, _| {
+                assert!(bad.is_some_and(|b| c != b), "chunk {c} fails");
+            })
+        }));
+        assert!(r.is_err(), "a failed chunk must fail the step ({bad:?})");
+    }
+}
+
 #[test]
 fn bytes_per_prediction_count_the_decoder_on_every_step() {
     let spec = small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal);

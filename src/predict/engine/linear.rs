@@ -1,8 +1,8 @@
 //! A linear layer packed once for the kernels (rows padded to `K_ALIGN`,
 //! the matrix on 64-byte cache lines), in f32 or int8 (per-output-channel
-//! weights, per-token activations). On two cores each part takes a
-//! contiguous half of the rows, so each core streams its own half of the
-//! matrix front to back, the same half every prediction.
+//! weights, per-token activations). On two cores a matrix is cut into
+//! chunks of contiguous rows, so whichever core takes a chunk streams it
+//! front to back.
 
 use super::kernels::{K_ALIGN, pad_k};
 use super::split::{Exec, PerPart, SplitOut, range};
@@ -11,8 +11,13 @@ use crate::model::Tensor;
 /// A matrix is split between the cores only from this size on: below it the
 /// hand-over (about a microsecond) costs more than half the rows save.
 pub const SPLIT_MIN_BYTES: usize = 96 * 1024;
-/// Parts cut at multiples of 16 rows: their outputs never share a cache line.
+/// Bytes of weights per chunk of a split matrix (at most 8 chunks): enough
+/// that claiming one is cheap, few enough that a stalled worker holds little.
+const CHUNK_BYTES: usize = 64 * 1024;
+/// Chunks cut at multiples of 16 rows: their outputs never share a cache line.
 const GRAIN: usize = 16;
+
+const ROUND: f32 = 12_582_912.0;
 
 /// Element types a zeroed allocation is a valid value of.
 pub trait Zeroable: Copy {}
@@ -165,14 +170,18 @@ impl Linear {
         }
     }
 
-    /// Whether a split engine hands half of this matrix to the other core.
-    pub fn splits(&self) -> bool {
-        self.weight_bytes() >= SPLIT_MIN_BYTES && self.rows >= 2 * GRAIN
+    /// Into how many row chunks a split engine cuts this matrix (1: not split).
+    pub fn chunks(&self) -> usize {
+        let bytes = self.weight_bytes();
+        if bytes < SPLIT_MIN_BYTES || self.rows < 2 * GRAIN {
+            return 1;
+        }
+        (bytes / CHUNK_BYTES).clamp(2, 8).min(self.rows / GRAIN)
     }
 
     /// `out[t][o] = Σ_c W[o][c] · x[t][c] + b[o]` for `tokens` rows of `x`
     /// (`x` is `[tokens][cols]`, `out` is `[tokens][rows]`, both dense).
-    /// Activations are prepared once here; each part then runs the kernel
+    /// Activations are prepared once here; each chunk then runs the kernel
     /// over its rows and writes its columns of `out`.
     pub fn forward(&self, ex: &Exec, x: &[f32], tokens: usize, out: &mut [f32], s: &mut Scratch) {
         let (cols, kp, rows) = (self.cols, self.k_pad, self.rows);
@@ -187,8 +196,8 @@ impl Linear {
                     dst[cols..].fill(0.0);
                 }
                 let xf = &xf[..tokens * kp];
-                ex.run(self.splits(), acc, |p, parts, a| {
-                    let (r0, r1) = range(rows, parts, p, GRAIN);
+                ex.run(self.chunks(), acc, |c, chunks, a| {
+                    let (r0, r1) = range(rows, chunks, c, GRAIN);
                     let n = r1 - r0;
                     (k.gemm_f32)(
                         &w[r0 * kp..r1 * kp],
@@ -199,7 +208,7 @@ impl Linear {
                         &mut a.f[..tokens * n],
                     );
                     for t in 0..tokens {
-                        // SAFETY: the parts' row ranges are disjoint.
+                        // SAFETY: the chunks' row ranges are disjoint.
                         let dst = unsafe { out.cols(t, r0, r1) };
                         for ((d, v), b) in dst.iter_mut().zip(&a.f[t * n..]).zip(&self.bias[r0..r1])
                         {
@@ -217,13 +226,17 @@ impl Linear {
                     let inv = 1.0 / sc;
                     let dst = &mut xq[t * kp..(t + 1) * kp];
                     for (d, v) in dst[..cols].iter_mut().zip(src) {
-                        *d = (v * inv).round().clamp(-127.0, 127.0) as i8;
+                        // Adding 1.5 · 2^23 rounds to an integer (ties to even)
+                        // in plain f32 arithmetic: no libm call per element,
+                        // and the loop vectorises.
+                        let r = ((v * inv).clamp(-127.0, 127.0) + ROUND) - ROUND;
+                        *d = r as i8;
                     }
                     dst[cols..].fill(0);
                 }
                 let (xq, xs) = (&xq[..tokens * kp], &xs[..tokens]);
-                ex.run(self.splits(), acc, |p, parts, a| {
-                    let (r0, r1) = range(rows, parts, p, GRAIN);
+                ex.run(self.chunks(), acc, |c, chunks, a| {
+                    let (r0, r1) = range(rows, chunks, c, GRAIN);
                     let n = r1 - r0;
                     (k.gemm_i8)(
                         &w[r0 * kp..r1 * kp],
@@ -234,7 +247,7 @@ impl Linear {
                         &mut a.i[..tokens * n],
                     );
                     for t in 0..tokens {
-                        // SAFETY: the parts' row ranges are disjoint.
+                        // SAFETY: the chunks' row ranges are disjoint.
                         let dst = unsafe { out.cols(t, r0, r1) };
                         let src = &a.i[t * n..(t + 1) * n];
                         for (o, d) in dst.iter_mut().enumerate() {

@@ -8,9 +8,9 @@
 //! T_pred poses greedily, with the cross-attention keys/values of the fused
 //! memory computed once and a key/value cache for its self-attention.
 //!
-//! With `split_onto`, every large matrix and the attention heads are shared
-//! with a worker on the other core (`split`); each output is computed by the
-//! same kernel either way, so one core and two give the same bits.
+//! With `split_onto`, every large matrix (by rows) and the attention heads
+//! are shared with a worker on the other core (`split`); each output is
+//! computed by the same code either way, so one core and two give the same bits.
 
 pub mod kernels;
 pub mod linear;
@@ -782,7 +782,7 @@ enum AttnKv<'a> {
 }
 
 /// Multi-head attention of `tq` query tokens; the result (after W_o) lands in
-/// `b.proj`. Split engines give each core half the heads.
+/// `b.proj`. Split engines share the heads between the cores.
 #[allow(clippy::too_many_arguments)]
 fn attention(
     ex: &Exec,
@@ -807,11 +807,15 @@ fn attention(
     let scale = 1.0 / (dh as f32).sqrt();
     let q = &b.q[..tq * d];
     let att = SplitOut::new(&mut b.att[..tq * d], tq, d);
-    let split = heads >= 2 && tq * n * d >= ATTN_SPLIT_MIN;
-    ex.run(split, b.scores, |p, parts, scores| {
-        let (h0, h1) = range(heads, parts, p, 1);
+    let chunks = if tq * n * d >= ATTN_SPLIT_MIN {
+        heads
+    } else {
+        1
+    };
+    ex.run(chunks, b.scores, |c, chunks, scores| {
+        let (h0, h1) = range(heads, chunks, c, 1);
         for t in 0..tq {
-            // SAFETY: the parts' head ranges (columns) are disjoint.
+            // SAFETY: the chunks' head ranges (columns) are disjoint.
             let out = unsafe { att.cols(t, h0 * dh, h1 * dh) };
             for h in h0..h1 {
                 let qh = &q[t * d + h * dh..t * d + (h + 1) * dh];

@@ -1,91 +1,101 @@
 //! One prediction on two cores: a persistent worker, pinned to the other core
-//! and started once, takes part 1 of every split step while the caller runs
-//! part 0. It spins briefly between steps (a prediction is a few hundred of
-//! them, microseconds apart) and parks between predictions. No step spawns,
-//! locks or allocates: a job is a function pointer and a context pointer in
-//! a slot, published by a sequence number.
+//! and started once, shares every split step with the caller. A step is cut
+//! into chunks (row ranges, or heads) that both threads claim from one atomic
+//! counter, so a worker the OS has descheduled (or that is still waking)
+//! delays a step by one chunk at most: the caller takes the rest. The worker
+//! spins briefly between steps (a prediction is a few hundred of them,
+//! microseconds apart) and parks between predictions. No step spawns, locks
+//! or allocates: a job is a function pointer and a context pointer.
 
 use std::cell::UnsafeCell;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::*};
+use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering::*};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// How long the worker spins for the next step before it parks.
 const SPIN: Duration = Duration::from_micros(200);
 
-#[derive(Clone, Copy)]
-struct Job {
-    call: unsafe fn(*const (), usize),
-    ctx: *const (),
-}
+/// `call(ctx, chunk, part)`: part 0 is the caller, part 1 the worker.
+type Call = unsafe fn(*const (), usize, usize);
 
 struct Shared {
-    /// Jobs posted; the worker runs job `seq` when it sees it change.
-    seq: AtomicU64,
-    /// Jobs the worker has finished.
-    done: AtomicU64,
-    job: UnsafeCell<Job>,
+    /// `seq << 32 | next chunk` of the current job: claiming a chunk is a
+    /// compare-exchange that also proves the job is still the current one.
+    work: AtomicU64,
+    /// Chunks of the current job finished.
+    finished: AtomicUsize,
+    /// The current job (written before `work` publishes it).
+    call: AtomicPtr<()>,
+    ctx: AtomicPtr<()>,
+    chunks: AtomicUsize,
     sleeping: AtomicBool,
     stop: AtomicBool,
     panicked: AtomicBool,
 }
 
-// SAFETY: `job` is written only by the owner while the worker is idle (done ==
-// seq) and read by the worker only after it sees the new `seq` (Acquire after
-// the owner's SeqCst store); the context it points to outlives the job
-// because `join` waits for `done` before returning.
-unsafe impl Sync for Shared {}
-unsafe impl Send for Shared {}
-
 /// The other core's worker (see the module doc).
 pub struct Worker {
     shared: Arc<Shared>,
     thread: Option<JoinHandle<()>>,
+    seq: std::cell::Cell<u64>,
     core: usize,
     pinned: bool,
 }
 
-unsafe fn trampoline<F: Fn(usize) + Sync>(ctx: *const (), part: usize) {
-    // SAFETY: `ctx` is the `&F` that `join` published and is still waiting on.
-    unsafe { (*(ctx as *const F))(part) }
+unsafe fn trampoline<F: Fn(usize, usize) + Sync>(ctx: *const (), chunk: usize, part: usize) {
+    // SAFETY: `ctx` is the `&F` of a job whose `join` is still waiting (a
+    // chunk was claimed, so the job has not finished).
+    unsafe { (*(ctx as *const F))(chunk, part) }
 }
 
-fn nop(_: usize) {}
+/// Claims the next chunk of job `seq`, if it is still current and has one left.
+fn claim(s: &Shared, seq: u64, chunks: usize) -> Option<usize> {
+    let mut v = s.work.load(Acquire);
+    loop {
+        let c = (v & 0xffff_ffff) as usize;
+        if v >> 32 != seq || c >= chunks {
+            return None;
+        }
+        match s.work.compare_exchange_weak(v, v + 1, AcqRel, Acquire) {
+            Ok(_) => return Some(c),
+            Err(now) => v = now,
+        }
+    }
+}
 
 impl Worker {
     /// Starts the worker on `core` (pinning is best effort: `pinned()` says).
     pub fn start(core: usize) -> std::io::Result<Worker> {
         let shared = Arc::new(Shared {
-            seq: AtomicU64::new(0),
-            done: AtomicU64::new(0),
-            job: UnsafeCell::new(Job {
-                call: trampoline::<fn(usize)>,
-                ctx: std::ptr::null(),
-            }),
+            work: AtomicU64::new(0),
+            finished: AtomicUsize::new(0),
+            call: AtomicPtr::new(std::ptr::null_mut()),
+            ctx: AtomicPtr::new(std::ptr::null_mut()),
+            chunks: AtomicUsize::new(0),
             sleeping: AtomicBool::new(false),
             stop: AtomicBool::new(false),
             panicked: AtomicBool::new(false),
         });
         let (s, pin) = (shared.clone(), Arc::new(AtomicBool::new(false)));
-        let pin2 = pin.clone();
+        let (pin2, started) = (pin.clone(), Arc::new(std::sync::Barrier::new(2)));
+        let started2 = started.clone();
         let thread = std::thread::Builder::new()
             .name("egonav-engine".into())
             .spawn(move || {
                 pin2.store(crate::runtime::pin_to(core), SeqCst);
+                started2.wait();
                 run(&s)
             })?;
-        let mut w = Worker {
+        started.wait();
+        Ok(Worker {
             shared,
             thread: Some(thread),
+            seq: std::cell::Cell::new(0),
             core,
-            pinned: false,
-        };
-        // One job first: the thread is up and pinned before the first prediction.
-        w.join(&nop);
-        w.pinned = pin.load(SeqCst);
-        Ok(w)
+            pinned: pin.load(SeqCst),
+        })
     }
 
     pub fn core(&self) -> usize {
@@ -95,32 +105,35 @@ impl Worker {
         self.pinned
     }
 
-    /// Runs `f(0)` here and `f(1)` on the worker; returns when both are done.
-    /// Panics (after both are done) if the worker's part panicked.
-    pub fn join<F: Fn(usize) + Sync>(&self, f: &F) {
+    /// Runs `f(chunk, part)` for every chunk in `0..chunks`, each once, on
+    /// this thread (part 0) and the worker (part 1); returns when all are
+    /// done. Panics (after all are done) if the worker's part panicked.
+    pub fn join<F: Fn(usize, usize) + Sync>(&self, chunks: usize, f: &F) {
         let s = &*self.shared;
-        // SAFETY: the worker is idle (every earlier join waited for `done`),
-        // so nobody reads the slot while it is written.
-        unsafe {
-            *s.job.get() = Job {
-                call: trampoline::<F>,
-                ctx: f as *const F as *const (),
-            }
-        };
-        let seq = s.seq.fetch_add(1, SeqCst) + 1;
+        let seq = self.seq.get() + 1;
+        self.seq.set(seq);
+        assert!(chunks < 1 << 31);
+        // The previous job is finished (its join returned), so nobody reads these.
+        s.call.store(trampoline::<F> as Call as *mut (), Relaxed);
+        s.ctx.store(f as *const F as *mut (), Relaxed);
+        s.chunks.store(chunks, Relaxed);
+        s.finished.store(0, Relaxed);
+        s.work.store(seq << 32, SeqCst);
+        // SeqCst against the worker's `sleeping` store then `work` load: one
+        // of the two sees the other.
         if s.sleeping.load(SeqCst)
             && let Some(t) = &self.thread
         {
             t.thread().unpark();
         }
-        // Waits even if part 0 unwinds: the worker may still be reading `f`.
-        struct Wait<'a>(&'a Shared, u64);
+        // Waits even if a chunk here unwinds: the worker may still run `f`.
+        struct Wait<'a>(&'a Shared, usize);
         impl Drop for Wait<'_> {
             fn drop(&mut self) {
                 let mut n = 0u32;
-                while self.0.done.load(Acquire) < self.1 {
+                while self.0.finished.load(Acquire) < self.1 {
                     n = n.wrapping_add(1);
-                    if n % 1024 == 0 {
+                    if n % 4096 == 0 {
                         std::thread::yield_now();
                     } else {
                         std::hint::spin_loop();
@@ -128,12 +141,23 @@ impl Worker {
                 }
             }
         }
-        let wait = Wait(s, seq);
-        f(0);
+        let wait = Wait(s, chunks);
+        while let Some(c) = claim(s, seq, chunks) {
+            let _done = Done(&s.finished);
+            f(c, 0);
+        }
         drop(wait);
         if s.panicked.load(Acquire) {
             panic!("the engine's worker thread panicked");
         }
+    }
+}
+
+/// Counts a chunk finished when dropped, also when the chunk unwinds.
+struct Done<'a>(&'a AtomicUsize);
+impl Drop for Done<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_add(1, Release);
     }
 }
 
@@ -143,7 +167,7 @@ fn run(s: &Shared) {
         let mut since = Instant::now();
         let mut n = 0u32;
         let seq = loop {
-            let seq = s.seq.load(Acquire);
+            let seq = s.work.load(Acquire) >> 32;
             if seq != seen {
                 break seq;
             }
@@ -158,26 +182,31 @@ fn run(s: &Shared) {
             if since.elapsed() < SPIN {
                 continue;
             }
-            // Park; the owner unparks after posting if it sees `sleeping`
-            // (SeqCst on both sides: one of us sees the other's store).
             s.sleeping.store(true, SeqCst);
-            if s.seq.load(SeqCst) == seen && !s.stop.load(SeqCst) {
+            if s.work.load(SeqCst) >> 32 == seen && !s.stop.load(SeqCst) {
                 std::thread::park();
             }
             s.sleeping.store(false, SeqCst);
             since = Instant::now();
         };
         seen = seq;
-        // SAFETY: published before `seq` (see `Shared`).
-        let job = unsafe { *s.job.get() };
-        if !job.ctx.is_null() {
-            // SAFETY: `ctx` is live until `done` reaches `seq`.
-            let r = catch_unwind(AssertUnwindSafe(|| unsafe { (job.call)(job.ctx, 1) }));
+        // Read after seeing `seq` (Acquire); if the job has moved on, the
+        // claim below fails and these are not used.
+        let (call, ctx, chunks) = (
+            s.call.load(Relaxed),
+            s.ctx.load(Relaxed),
+            s.chunks.load(Relaxed),
+        );
+        while let Some(c) = claim(s, seq, chunks) {
+            // SAFETY: `call` was stored from a `Call` for this job (the claim
+            // succeeded, so the job is current and its `join` waits for us).
+            let call: Call = unsafe { std::mem::transmute::<*mut (), Call>(call) };
+            let r = catch_unwind(AssertUnwindSafe(|| unsafe { call(ctx, c, 1) }));
             if r.is_err() {
                 s.panicked.store(true, Release);
             }
+            drop(Done(&s.finished));
         }
-        s.done.store(seq, Release);
     }
 }
 
@@ -195,7 +224,7 @@ impl Drop for Worker {
 pub struct PerPart<T>([UnsafeCell<T>; 2]);
 
 // SAFETY: part p's cell is only reached through `Exec::run`, which gives it to
-// exactly one running part.
+// the one thread running as part p.
 unsafe impl<T: Send> Sync for PerPart<T> {}
 
 impl<T> PerPart<T> {
@@ -248,32 +277,30 @@ pub struct Exec {
 }
 
 impl Exec {
-    /// Runs `f(part, parts, state)` for each part: on this thread alone
-    /// (`parts` 1) unless `split` and a worker is there (`parts` 2).
+    /// Runs `f(chunk, chunks, state)` over a step cut into `chunks` pieces,
+    /// `state` being the running thread's own: on this thread alone as one
+    /// piece when there is no worker or `chunks` is 1, else shared.
     pub fn run<T: Send, F: Fn(usize, usize, &mut T) + Sync>(
         &self,
-        split: bool,
+        chunks: usize,
         per: &mut PerPart<T>,
         f: F,
     ) {
         match &self.worker {
-            Some(w) if split => {
+            Some(w) if chunks > 1 => {
                 let per = &*per;
-                // SAFETY: `join` calls part 0 and part 1 once each.
-                w.join(&|p| f(p, 2, unsafe { per.part(p) }));
+                // SAFETY: part 0 is this thread and part 1 the worker, and
+                // each runs one chunk at a time.
+                w.join(chunks, &|c, p| f(c, chunks, unsafe { per.part(p) }));
             }
             _ => f(0, 1, per.first()),
         }
     }
 }
 
-/// Part `p` of `parts` of `0..n`, cut at a multiple of `grain` (so parts
+/// Piece `c` of `chunks` of `0..n`, cut at multiples of `grain` (so pieces
 /// do not share the cache lines of their outputs).
-pub fn range(n: usize, parts: usize, p: usize, grain: usize) -> (usize, usize) {
-    if parts == 1 {
-        return (0, n);
-    }
-    let cut = (n / 2).div_ceil(grain) * grain;
-    let cut = cut.min(n);
-    if p == 0 { (0, cut) } else { (cut, n) }
+pub fn range(n: usize, chunks: usize, c: usize, grain: usize) -> (usize, usize) {
+    let cut = |i: usize| ((n * i / chunks).div_ceil(grain) * grain).min(n);
+    (cut(c), cut(c + 1))
 }
