@@ -129,7 +129,9 @@ struct Row {
     p99: f64,
 }
 
-/// Latency of `engine` (ms percentiles of `iters` predictions) and one line of report.
+/// Latency of `engine` (ms percentiles of `iters` predictions) and one line
+/// of report; the floor is the bytes per prediction at `bw_gbs`, the read
+/// bandwidth of a buffer the size of all the weights.
 fn measure(label: &str, engine: &mut Engine, input: &ModelInput, iters: usize, bw_gbs: f64) -> Row {
     let mut out = Forecast::default();
     for _ in 0..5 {
@@ -266,13 +268,34 @@ fn main() {
         let inp = input(&c.file.spec, 2);
         // The bandwidth of a buffer the size of these weights, right before
         // their latency (same cache regime, same load).
-        let (bw1, bw2) = bandwidth(e.weight_bytes(), probe.as_ref(), if quick { 3 } else { 8 });
+        let reps = if quick { 3 } else { 8 };
+        let (bw1, bw2) = bandwidth(e.weight_bytes(), probe.as_ref(), reps);
         println!(
             "{}: {:.2} MB of weights, {:.2} MB read per prediction; read bandwidth {bw1:.1} GB/s on one core{}",
             c.label,
             e.weight_bytes() as f64 / 1e6,
             e.bytes_per_prediction() as f64 / 1e6,
             bw2.map_or(String::new(), |b| format!(", {b:.1} GB/s on both"))
+        );
+        // The decoder re-reads one step's weights T_pred - 1 more times; from
+        // a buffer that size they may come from a nearer cache. Shown, not gated.
+        let (step, again) = (
+            e.decoder_step_bytes(),
+            e.bytes_per_prediction() - e.weight_bytes(),
+        );
+        let (sb1, sb2) = bandwidth(step, probe.as_ref(), reps);
+        let cache_floor =
+            |bw: f64, sbw: f64| (e.weight_bytes() as f64 / bw + again as f64 / sbw) / 1e9 * 1e3;
+        println!(
+            "{:<18}     a decoder step's {:.2} MB read at {sb1:.1} GB/s on one core{}: cache-aware floor {:.3} ms on one core{}",
+            "",
+            step as f64 / 1e6,
+            sb2.map_or(String::new(), |b| format!(", {b:.1} on both")),
+            cache_floor(bw1, sb1),
+            bw2.zip(sb2).map_or(String::new(), |(b, sb)| format!(
+                ", {:.3} ms on both",
+                cache_floor(b, sb)
+            ))
         );
         let r1 = measure(c.label, &mut e, &inp, c.iters, bw1);
         let mut best = r1;

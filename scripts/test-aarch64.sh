@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# The NEON kernels against the scalar reference (and the engine tests) on
-# aarch64 under qemu user emulation. Times under emulation mean nothing.
+# The NEON and sdot kernels against the scalar reference (and the engine
+# tests, two-core split included) on aarch64 under qemu user emulation; qemu's
+# default CPU has dotprod, so the sdot set is detected and tested. Times under
+# emulation mean nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rustup target add aarch64-unknown-linux-gnu

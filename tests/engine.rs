@@ -470,7 +470,6 @@ fn worker_runs_every_chunk_once_and_reports_a_panic() {
     use egonav::predict::engine::split::{Worker, range};
     use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
     let w = Worker::start(0).unwrap();
-    let mut by_worker = 0;
     for step in 0..2000usize {
         let chunks = 1 + step % 17;
         let hits: Vec<AtomicUsize> = (0..chunks).map(|_| AtomicUsize::new(0)).collect();
@@ -480,7 +479,7 @@ fn worker_runs_every_chunk_once_and_reports_a_panic() {
             parts[p].fetch_add(1, SeqCst);
         });
         assert!(hits.iter().all(|h| h.load(SeqCst) == 1), "step {step}");
-        by_worker += parts[1].load(SeqCst);
+        assert_eq!(parts[0].load(SeqCst) + parts[1].load(SeqCst), chunks);
         let n = 100 + step % 900;
         let mut next = 0;
         for c in 0..chunks {
@@ -493,7 +492,21 @@ fn worker_runs_every_chunk_once_and_reports_a_panic() {
         }
         assert_eq!(next, n);
     }
-    assert!(by_worker > 0, "the worker never took a chunk");
+    // Whichever part takes chunk 0 waits for the other part to take one:
+    // both threads run chunks of one step (no timing involved).
+    let seen = [AtomicUsize::new(0), AtomicUsize::new(0)];
+    w.join(4, &|c, p| {
+        seen[p].fetch_add(1, SeqCst);
+        if c == 0 {
+            while seen[1 - p].load(SeqCst) == 0 {
+                std::hint::spin_loop();
+            }
+        }
+    });
+    assert!(
+        seen.iter().all(|s| s.load(SeqCst) > 0),
+        "both parts ran chunks"
+    );
     // One chunk failing, on whichever thread took it; then every chunk
     // failing (this thread's first among them).
     for bad in [Some(5), None] {

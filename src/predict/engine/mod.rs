@@ -173,6 +173,7 @@ pub struct Engine {
     b: Buffers,
     weight_bytes: usize,
     bytes_per_prediction: usize,
+    step_bytes: usize,
     timing: Timing,
 }
 
@@ -339,6 +340,7 @@ impl Engine {
             b,
             weight_bytes: 0,
             bytes_per_prediction: 0,
+            step_bytes: 0,
             timing: Timing::default(),
         };
         e.weight_bytes = e.linears().map(Linear::weight_bytes).sum();
@@ -355,6 +357,7 @@ impl Engine {
             .map(Linear::weight_bytes)
             .sum();
         e.bytes_per_prediction = e.weight_bytes + (t_pred - 1) * per_step;
+        e.step_bytes = per_step;
         Ok(e)
     }
 
@@ -380,6 +383,10 @@ impl Engine {
     /// Bytes of weights read per prediction: the decoder's are read on every step.
     pub fn bytes_per_prediction(&self) -> usize {
         self.bytes_per_prediction
+    }
+    /// Bytes of weights one decoder step reads (again on every step).
+    pub fn decoder_step_bytes(&self) -> usize {
+        self.step_bytes
     }
     /// The encoder / decoder split of the last prediction's time.
     pub fn timing(&self) -> Timing {

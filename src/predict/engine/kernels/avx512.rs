@@ -132,11 +132,41 @@ unsafe fn gemm_i8_vnni(
     tokens: usize,
     out: &mut [i32],
 ) {
-    walk!(block_vnni, w, rows, k_pad, x, tokens, out)
+    let xp = x.as_ptr();
+    let ones = _mm512_set1_epi8(1);
+    let mut t0 = 0;
+    while t0 < tokens {
+        let nt = (tokens - t0).min(4);
+        // 128 · Σx per token, once per call: what the w + 128 adds.
+        let mut corr = [0i32; 4];
+        for (j, c) in corr.iter_mut().enumerate().take(nt) {
+            let mut s = _mm512_setzero_si512();
+            let mut k = 0;
+            while k < k_pad {
+                let xv = unsafe {
+                    _mm512_maskz_loadu_epi8(tail_mask(k, k_pad), xp.add((t0 + j) * k_pad + k))
+                };
+                s = _mm512_dpbusd_epi32(s, ones, xv);
+                k += 64;
+            }
+            *c = 128 * _mm512_reduce_add_epi32(s);
+        }
+        let mut o = 0;
+        while o + NR <= rows {
+            unsafe { by_tokens!(block_vnni, NR, nt, w, rows, k_pad, x, t0, o, &corr, out) };
+            o += NR;
+        }
+        while o < rows {
+            unsafe { by_tokens!(block_vnni, 1, nt, w, rows, k_pad, x, t0, o, &corr, out) };
+            o += 1;
+        }
+        t0 += nt;
+    }
 }
 
 #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
 #[inline]
+#[allow(clippy::too_many_arguments)]
 unsafe fn block_vnni<const R: usize, const T: usize>(
     w: &[i8],
     rows: usize,
@@ -144,13 +174,12 @@ unsafe fn block_vnni<const R: usize, const T: usize>(
     x: &[i8],
     t0: usize,
     o: usize,
+    corr: &[i32; 4],
     out: &mut [i32],
 ) {
     let (wp, xp) = (w.as_ptr(), x.as_ptr());
     let flip = _mm512_set1_epi8(-128);
-    let ones = _mm512_set1_epi8(1);
     let mut acc = [[_mm512_setzero_si512(); T]; R];
-    let mut xsum = [_mm512_setzero_si512(); T];
     let mut k = 0;
     while k < k_pad {
         let m = tail_mask(k, k_pad);
@@ -163,7 +192,6 @@ unsafe fn block_vnni<const R: usize, const T: usize>(
         }
         for j in 0..T {
             let xv = unsafe { _mm512_maskz_loadu_epi8(m, xp.add((t0 + j) * k_pad + k)) };
-            xsum[j] = _mm512_dpbusd_epi32(xsum[j], ones, xv);
             for r in 0..R {
                 acc[r][j] = _mm512_dpbusd_epi32(acc[r][j], wv[r], xv);
             }
@@ -171,9 +199,8 @@ unsafe fn block_vnni<const R: usize, const T: usize>(
         k += 64;
     }
     for j in 0..T {
-        let corr = 128 * _mm512_reduce_add_epi32(xsum[j]);
         for r in 0..R {
-            out[(t0 + j) * rows + o + r] = _mm512_reduce_add_epi32(acc[r][j]) - corr;
+            out[(t0 + j) * rows + o + r] = _mm512_reduce_add_epi32(acc[r][j]) - corr[j];
         }
     }
 }
