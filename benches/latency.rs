@@ -301,17 +301,21 @@ fn main() {
         let mut best = r1;
         if let (Some(core), Some(bw2)) = (other, bw2) {
             e.split_onto(Some(core)).expect("engine worker");
-            best = measure(c.label, &mut e, &inp, c.iters, bw2);
-            e.split_onto(None).expect("one core");
+            if e.split().is_none() {
+                println!("{:<18}     {}", "", e.describe());
+            } else {
+                best = measure(c.label, &mut e, &inp, c.iters, bw2);
+                println!(
+                    "{:<18}     two cores / one (p50): {:.2}x",
+                    "",
+                    r1.p50 / best.p50
+                );
+            }
             let floor2 = e.bytes_per_prediction() as f64 / (bw2 * 1e9) * 1e3;
+            e.split_onto(None).expect("one core");
             if c.label == "paper-size int8" {
                 paper_int8 = Some((best.p99, floor2));
             }
-            println!(
-                "{:<18}     two cores / one (p50): {:.2}x",
-                "",
-                r1.p50 / best.p50
-            );
         } else if c.label == "paper-size int8" {
             paper_int8 = Some((r1.p99, e.bytes_per_prediction() as f64 / (bw1 * 1e9) * 1e3));
         }

@@ -520,6 +520,20 @@ fn worker_runs_every_chunk_once_and_reports_a_panic() {
     }
 }
 
+/// A model too small for any step to be shared keeps to one core and says so.
+#[test]
+fn a_small_model_starts_no_worker() {
+    let spec = small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal);
+    let mut e = Engine::new(&model(&spec, 2), Precision::Int8, kernels::detect()).unwrap();
+    e.split_onto(Some(0)).unwrap();
+    assert!(e.split().is_none());
+    assert!(
+        e.describe().contains("1 core (no step large enough"),
+        "{}",
+        e.describe()
+    );
+}
+
 #[test]
 fn bytes_per_prediction_count_the_decoder_on_every_step() {
     let spec = small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal);

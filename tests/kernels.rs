@@ -99,6 +99,7 @@ fn int8_extremes_over_a_long_row_do_not_saturate() {
 fn detection_picks_the_best_kernel_the_cpu_has() {
     let best = kernels::detect();
     let names: Vec<&str> = kernels::available().iter().map(|k| k.name).collect();
+    println!("kernel sets on this CPU: {names:?}");
     assert_eq!(names[0], "scalar");
     assert_eq!(names.last(), Some(&best.name));
     #[cfg(target_arch = "x86_64")]

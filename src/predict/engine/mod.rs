@@ -175,6 +175,8 @@ pub struct Engine {
     bytes_per_prediction: usize,
     step_bytes: usize,
     timing: Timing,
+    /// The core `split_onto` was given (the worker may not have been needed).
+    split_wanted: Option<usize>,
 }
 
 fn f32s(m: &ModelFile, name: &str) -> Box<[f32]> {
@@ -342,6 +344,7 @@ impl Engine {
             bytes_per_prediction: 0,
             step_bytes: 0,
             timing: Timing::default(),
+            split_wanted: None,
         };
         e.weight_bytes = e.linears().map(Linear::weight_bytes).sum();
         // Every matrix once, and the decoder's per-step matrices (all but
@@ -394,10 +397,16 @@ impl Engine {
     }
 
     /// Shares every prediction with a worker pinned to `core` (started here,
-    /// once); `None` goes back to one core. Results do not change.
+    /// once); `None` goes back to one core. Results do not change. A model
+    /// with no step large enough to share (`Linear::chunks`,
+    /// `ATTN_SPLIT_MIN`) stays on one core: no idle thread.
     pub fn split_onto(&mut self, core: Option<usize>) -> std::io::Result<()> {
         self.ex.worker = None;
-        if let Some(c) = core {
+        self.split_wanted = core;
+        let d = self.d;
+        let useful = self.linears().any(|l| l.chunks() > 1)
+            || (self.heads >= 2 && self.t_obs * self.t_obs * d >= ATTN_SPLIT_MIN);
+        if let Some(c) = core.filter(|_| useful) {
             self.ex.worker = Some(Worker::start(c)?);
         }
         Ok(())
@@ -409,17 +418,18 @@ impl Engine {
     /// "avx512vnni kernels on 2 cores (worker on core 0)" or "avx2 kernels
     /// on 1 core", for summaries.
     pub fn describe(&self) -> String {
-        match self.split() {
-            Some((c, pinned)) => format!(
+        match (self.split(), self.split_wanted) {
+            (Some((c, pinned)), _) => format!(
                 "{} kernels on 2 cores (worker on core {c}{})",
                 self.kernels(),
                 if pinned { "" } else { ", not pinned" }
             ),
-            None => format!("{} kernels on 1 core", self.kernels()),
+            (None, Some(c)) => format!(
+                "{} kernels on 1 core (no step large enough to share with core {c})",
+                self.kernels()
+            ),
+            (None, None) => format!("{} kernels on 1 core", self.kernels()),
         }
-    }
-    pub fn modalities(&self) -> &[Modality] {
-        &self.modalities
     }
 
     fn linears(&self) -> impl Iterator<Item = &Linear> {
