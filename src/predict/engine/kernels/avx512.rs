@@ -199,10 +199,39 @@ unsafe fn block_vnni<const R: usize, const T: usize>(
         k += 64;
     }
     for j in 0..T {
-        for r in 0..R {
-            out[(t0 + j) * rows + o + r] = _mm512_reduce_add_epi32(acc[r][j]) - corr[j];
+        let at = (t0 + j) * rows + o;
+        if R == 4 {
+            // Four rows' sums at once, stored together (they are adjacent in `out`).
+            let sums = reduce4([acc[0][j], acc[1][j], acc[2][j], acc[3][j]]);
+            let v = _mm_sub_epi32(sums, _mm_set1_epi32(corr[j]));
+            let dst = &mut out[at..at + 4];
+            unsafe { _mm_storeu_si128(dst.as_mut_ptr() as *mut __m128i, v) };
+        } else {
+            for r in 0..R {
+                out[at + r] = _mm512_reduce_add_epi32(acc[r][j]) - corr[j];
+            }
         }
     }
+}
+
+/// The lane sums of four vectors, `[Σa0, Σa1, Σa2, Σa3]`, in 15 instructions
+/// instead of four separate reductions (which cost as much as the loop over a
+/// 512-wide row).
+#[target_feature(enable = "avx512f")]
+#[inline]
+fn reduce4(a: [__m512i; 4]) -> __m128i {
+    // Per 128-bit lane: [a0 halves, a1 halves, ...], then [Σa0, Σa1, Σa2, Σa3].
+    let t0 = _mm512_add_epi32(
+        _mm512_unpacklo_epi32(a[0], a[1]),
+        _mm512_unpackhi_epi32(a[0], a[1]),
+    );
+    let t1 = _mm512_add_epi32(
+        _mm512_unpacklo_epi32(a[2], a[3]),
+        _mm512_unpackhi_epi32(a[2], a[3]),
+    );
+    let u = _mm512_add_epi32(_mm512_unpacklo_epi64(t0, t1), _mm512_unpackhi_epi64(t0, t1));
+    let s = _mm256_add_epi32(_mm512_castsi512_si256(u), _mm512_extracti64x4_epi64::<1>(u));
+    _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s))
 }
 
 #[target_feature(enable = "avx512f,avx512bw")]
