@@ -116,7 +116,7 @@ fn bandwidth(bytes: usize, worker: Option<&Worker>, reps: usize) -> (f64, Option
                 w.join(8, &|c, _| {
                     let (a, b) = egonav::predict::engine::split::range(buf.len(), 8, c, 8);
                     std::hint::black_box(read_sum(&buf[a..b]));
-                })
+                });
             })
             / 1e9
     });
@@ -153,6 +153,7 @@ fn measure(label: &str, engine: &mut Engine, input: &ModelInput, iters: usize, b
     let bytes = engine.bytes_per_prediction() as f64;
     let floor = bytes / (bw_gbs * 1e9) * 1e3;
     let cores = if engine.split().is_some() { 2 } else { 1 };
+    let late0 = engine.split_fallbacks();
     println!(
         "{label:<18} {cores}c  p50 {p50:8.3}  p99 {p99:8.3}  max {max:8.3} ms  {:6.2} GB/s  floor {floor:7.3} ms  p50/floor {:5.2}  p99/floor {:5.2}  encoder {:4.1} % / decoder steps {:4.1} %",
         bytes / (p50 * 1e-3) / 1e9,
@@ -161,6 +162,14 @@ fn measure(label: &str, engine: &mut Engine, input: &ModelInput, iters: usize, b
         100.0 * enc / (enc + dec),
         100.0 * dec / (enc + dec),
     );
+    let late = engine.split_fallbacks() - late0;
+    if late > 0 {
+        println!(
+            "{:<18}     the worker was late {late} times: one core for {:?} after each (a loaded machine)",
+            "",
+            egonav::predict::engine::split::BENCH
+        );
+    }
     Row { p50, p99 }
 }
 

@@ -425,6 +425,7 @@ fn two_cores_give_the_one_core_result() {
             let mut one = Engine::new(file, prec, ks).unwrap();
             let mut two = Engine::new(file, prec, ks).unwrap();
             two.split_onto(Some(other)).unwrap();
+            two.split_strict();
             assert_eq!(two.split().map(|s| s.0), Some(other));
             assert!(two.describe().contains("2 cores"), "{}", two.describe());
             let (mut a, mut b) = (Path::default(), Path::default());
@@ -518,6 +519,39 @@ fn worker_runs_every_chunk_once_and_reports_a_panic() {
         }));
         assert!(r.is_err(), "a failed chunk must fail the step ({bad:?})");
     }
+}
+
+/// A worker late with its chunk (here: it sleeps) sends the engine back to
+/// one core for a while: the next step runs here, as one piece.
+#[test]
+fn a_late_worker_sends_the_engine_back_to_one_core() {
+    use egonav::predict::engine::split::{Exec, PerPart, Worker};
+    use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+    let mut ex = Exec::new(kernels::detect());
+    ex.worker = Some(Worker::start(0).unwrap());
+    // Each part's state is its own number.
+    let mut per = PerPart::new(0usize, 1usize);
+    let seen = [AtomicUsize::new(0), AtomicUsize::new(0)];
+    ex.run(4, &mut per, |c, chunks, who| {
+        assert_eq!(chunks, 4);
+        let p = *who;
+        seen[p].fetch_add(1, SeqCst);
+        if c == 0 {
+            while seen[1 - p].load(SeqCst) == 0 {
+                std::hint::spin_loop();
+            }
+        }
+        if p == 1 {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    });
+    assert_eq!(ex.late(), 1);
+    let calls = AtomicUsize::new(0);
+    ex.run(4, &mut per, |c, chunks, who| {
+        assert_eq!((c, chunks, *who), (0, 1, 0));
+        calls.fetch_add(1, SeqCst);
+    });
+    assert_eq!(calls.load(SeqCst), 1);
 }
 
 /// A model too small for any step to be shared keeps to one core and says so.

@@ -52,6 +52,7 @@ fn assert_model_path_allocates_nothing(model: ModelFile, split: bool) {
     let mut engine = Engine::new(&model, Precision::Int8, kernels::detect()).unwrap();
     if split {
         engine.split_onto(Some(cfg.board.cores[0])).unwrap();
+        engine.split_strict();
     }
     let mut predictor = Fallback::new(Box::new(engine), Duration::from_secs(1));
     let frames = common::long_walk(540.0, 10);
@@ -148,6 +149,7 @@ fn two_core_engine_allocates_nothing_parking_and_waking() {
     let m = wide();
     let mut e = Engine::new(&m, Precision::Int8, kernels::detect()).unwrap();
     e.split_onto(Some(0)).unwrap();
+    e.split_strict();
     let mut inp = egonav::predict::ModelInput::zeroed(3, 7, 0.5);
     for t in 0..3 {
         inp.y[t] = [0.1 * t as f32, 0.0, 0.5 * t as f32, 0.0, 0.0, 0.0, 1.0];

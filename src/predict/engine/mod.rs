@@ -318,10 +318,7 @@ impl Engine {
         let mut e = Engine {
             name: if int8 { "cxa-int8" } else { "cxa-f32" },
             precision,
-            ex: Exec {
-                kernels,
-                worker: None,
-            },
+            ex: Exec::new(kernels),
             d,
             heads: s.heads as usize,
             t_obs,
@@ -410,6 +407,16 @@ impl Engine {
             self.ex.worker = Some(Worker::start(c)?);
         }
         Ok(())
+    }
+    /// Keeps the split even when the worker is late (tests that must run
+    /// the two-core path on a loaded machine).
+    pub fn split_strict(&mut self) {
+        self.ex.strict = true;
+    }
+    /// Times the worker was late and the engine fell back to one core for
+    /// `split::BENCH` (a loaded machine; never on an idle board).
+    pub fn split_fallbacks(&self) -> u64 {
+        self.ex.late()
     }
     /// The worker's core, and whether it is pinned there, when split.
     pub fn split(&self) -> Option<(usize, bool)> {

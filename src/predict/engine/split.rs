@@ -107,8 +107,10 @@ impl Worker {
 
     /// Runs `f(chunk, part)` for every chunk in `0..chunks`, each once, on
     /// this thread (part 0) and the worker (part 1); returns when all are
-    /// done. Panics (after all are done) if the worker's part panicked.
-    pub fn join<F: Fn(usize, usize) + Sync>(&self, chunks: usize, f: &F) {
+    /// done, with how long this thread waited for the worker's last chunk
+    /// (zero when it did not wait). Panics (after all are done) if the
+    /// worker's part panicked.
+    pub fn join<F: Fn(usize, usize) + Sync>(&self, chunks: usize, f: &F) -> Duration {
         let s = &*self.shared;
         let seq = self.seq.get() + 1;
         self.seq.set(seq);
@@ -146,10 +148,17 @@ impl Worker {
             let _done = Done(&s.finished);
             f(c, 0);
         }
-        drop(wait);
+        let waited = if s.finished.load(Acquire) < chunks {
+            let t = Instant::now();
+            drop(wait);
+            t.elapsed()
+        } else {
+            Duration::ZERO
+        };
         if s.panicked.load(Acquire) {
             panic!("the engine's worker thread panicked");
         }
+        waited
     }
 }
 
@@ -270,16 +279,44 @@ impl<'a, T> SplitOut<'a, T> {
     }
 }
 
+/// A worker this late with its last chunk (descheduled by the OS, most
+/// likely) sends the engine back to one core for `BENCH`: on a loaded
+/// machine two cores that wait on each other are slower than one.
+pub const LATE: Duration = Duration::from_micros(250);
+pub const BENCH: Duration = Duration::from_secs(1);
+
 /// The kernels and, when the prediction is split, the worker.
 pub struct Exec {
     pub kernels: super::kernels::Kernels,
     pub worker: Option<Worker>,
+    /// One core until then (the worker was `LATE`).
+    benched_until: std::cell::Cell<Option<Instant>>,
+    /// Times the worker was late (for summaries).
+    late: std::cell::Cell<u64>,
+    /// Never go back to one core (tests that must exercise the split).
+    pub strict: bool,
 }
 
 impl Exec {
+    pub fn new(kernels: super::kernels::Kernels) -> Exec {
+        Exec {
+            kernels,
+            worker: None,
+            benched_until: std::cell::Cell::new(None),
+            late: std::cell::Cell::new(0),
+            strict: false,
+        }
+    }
+
+    /// Times the worker was late and the engine went back to one core for a while.
+    pub fn late(&self) -> u64 {
+        self.late.get()
+    }
+
     /// Runs `f(chunk, chunks, state)` over a step cut into `chunks` pieces,
     /// `state` being the running thread's own: on this thread alone as one
-    /// piece when there is no worker or `chunks` is 1, else shared.
+    /// piece when there is no worker, `chunks` is 1 or the worker is benched;
+    /// else shared.
     pub fn run<T: Send, F: Fn(usize, usize, &mut T) + Sync>(
         &self,
         chunks: usize,
@@ -287,13 +324,28 @@ impl Exec {
         f: F,
     ) {
         match &self.worker {
-            Some(w) if chunks > 1 => {
+            Some(w) if chunks > 1 && !self.benched() => {
                 let per = &*per;
                 // SAFETY: part 0 is this thread and part 1 the worker, and
                 // each runs one chunk at a time.
-                w.join(chunks, &|c, p| f(c, chunks, unsafe { per.part(p) }));
+                let waited = w.join(chunks, &|c, p| f(c, chunks, unsafe { per.part(p) }));
+                if waited > LATE && !self.strict {
+                    self.late.set(self.late.get() + 1);
+                    self.benched_until.set(Some(Instant::now() + BENCH));
+                }
             }
             _ => f(0, 1, per.first()),
+        }
+    }
+
+    fn benched(&self) -> bool {
+        match self.benched_until.get() {
+            None => false,
+            Some(t) if Instant::now() < t => true,
+            Some(_) => {
+                self.benched_until.set(None);
+                false
+            }
         }
     }
 }
