@@ -137,6 +137,7 @@ fn measure(label: &str, engine: &mut Engine, input: &ModelInput, iters: usize, b
     for _ in 0..5 {
         engine.predict(input, &mut out).expect("prediction");
     }
+    let late0 = engine.split_fallbacks();
     let mut ts = Vec::with_capacity(iters);
     let (mut enc, mut dec) = (0f64, 0f64);
     for _ in 0..iters {
@@ -153,7 +154,6 @@ fn measure(label: &str, engine: &mut Engine, input: &ModelInput, iters: usize, b
     let bytes = engine.bytes_per_prediction() as f64;
     let floor = bytes / (bw_gbs * 1e9) * 1e3;
     let cores = if engine.split().is_some() { 2 } else { 1 };
-    let late0 = engine.split_fallbacks();
     println!(
         "{label:<18} {cores}c  p50 {p50:8.3}  p99 {p99:8.3}  max {max:8.3} ms  {:6.2} GB/s  floor {floor:7.3} ms  p50/floor {:5.2}  p99/floor {:5.2}  encoder {:4.1} % / decoder steps {:4.1} %",
         bytes / (p50 * 1e-3) / 1e9,
