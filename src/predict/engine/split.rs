@@ -21,15 +21,15 @@ const SPIN: Duration = Duration::from_micros(200);
 type Call = unsafe fn(*const (), usize, usize);
 
 struct Shared {
-    /// `seq << 32 | next chunk` of the current job: claiming a chunk is a
-    /// compare-exchange that also proves the job is still the current one.
+    /// `seq << 32 | chunks << 16 | next chunk` of the current job, in one
+    /// word: claiming a chunk is a compare-exchange that also proves the job
+    /// (and its chunk count) is still the current one.
     work: AtomicU64,
     /// Chunks of the current job finished.
     finished: AtomicUsize,
     /// The current job (written before `work` publishes it).
     call: AtomicPtr<()>,
     ctx: AtomicPtr<()>,
-    chunks: AtomicUsize,
     sleeping: AtomicBool,
     stop: AtomicBool,
     panicked: AtomicBool,
@@ -50,11 +50,13 @@ unsafe fn trampoline<F: Fn(usize, usize) + Sync>(ctx: *const (), chunk: usize, p
     unsafe { (*(ctx as *const F))(chunk, part) }
 }
 
-/// Claims the next chunk of job `seq`, if it is still current and has one left.
-fn claim(s: &Shared, seq: u64, chunks: usize) -> Option<usize> {
+/// Claims the next chunk of job `seq`, if it is still current and has one
+/// left. A claim that succeeds means the job's `join` is still waiting, so
+/// the `call`/`ctx` read after seeing `seq` belong to it.
+fn claim(s: &Shared, seq: u64) -> Option<usize> {
     let mut v = s.work.load(Acquire);
     loop {
-        let c = (v & 0xffff_ffff) as usize;
+        let (c, chunks) = ((v & 0xffff) as usize, ((v >> 16) & 0xffff) as usize);
         if v >> 32 != seq || c >= chunks {
             return None;
         }
@@ -73,7 +75,6 @@ impl Worker {
             finished: AtomicUsize::new(0),
             call: AtomicPtr::new(std::ptr::null_mut()),
             ctx: AtomicPtr::new(std::ptr::null_mut()),
-            chunks: AtomicUsize::new(0),
             sleeping: AtomicBool::new(false),
             stop: AtomicBool::new(false),
             panicked: AtomicBool::new(false),
@@ -112,15 +113,16 @@ impl Worker {
     /// worker's part panicked.
     pub fn join<F: Fn(usize, usize) + Sync>(&self, chunks: usize, f: &F) -> Duration {
         let s = &*self.shared;
-        let seq = self.seq.get() + 1;
+        // 32 bits that wrap: sequence numbers are only compared for equality.
+        let seq = self.seq.get().wrapping_add(1) & 0xffff_ffff;
         self.seq.set(seq);
-        assert!(chunks < 1 << 31);
-        // The previous job is finished (its join returned), so nobody reads these.
+        assert!(chunks < 1 << 16);
+        // The previous job is finished (its join returned): a late reader of
+        // these cannot claim a chunk of it any more.
         s.call.store(trampoline::<F> as Call as *mut (), Relaxed);
         s.ctx.store(f as *const F as *mut (), Relaxed);
-        s.chunks.store(chunks, Relaxed);
         s.finished.store(0, Relaxed);
-        s.work.store(seq << 32, SeqCst);
+        s.work.store(seq << 32 | (chunks as u64) << 16, SeqCst);
         // SeqCst against the worker's `sleeping` store then `work` load: one
         // of the two sees the other.
         if s.sleeping.load(SeqCst)
@@ -144,7 +146,7 @@ impl Worker {
             }
         }
         let wait = Wait(s, chunks);
-        while let Some(c) = claim(s, seq, chunks) {
+        while let Some(c) = claim(s, seq) {
             let _done = Done(&s.finished);
             f(c, 0);
         }
@@ -201,12 +203,8 @@ fn run(s: &Shared) {
         seen = seq;
         // Read after seeing `seq` (Acquire); if the job has moved on, the
         // claim below fails and these are not used.
-        let (call, ctx, chunks) = (
-            s.call.load(Relaxed),
-            s.ctx.load(Relaxed),
-            s.chunks.load(Relaxed),
-        );
-        while let Some(c) = claim(s, seq, chunks) {
+        let (call, ctx) = (s.call.load(Relaxed), s.ctx.load(Relaxed));
+        while let Some(c) = claim(s, seq) {
             // SAFETY: `call` was stored from a `Call` for this job (the claim
             // succeeded, so the job is current and its `join` waits for us).
             let call: Call = unsafe { std::mem::transmute::<*mut (), Call>(call) };
