@@ -246,12 +246,12 @@ impl Linear {
                         tokens,
                         &mut a.i[..tokens * n],
                     );
-                    for t in 0..tokens {
+                    for (t, &sx) in xs.iter().enumerate() {
                         // SAFETY: the chunks' row ranges are disjoint.
                         let dst = unsafe { out.cols(t, r0, r1) };
                         let src = &a.i[t * n..(t + 1) * n];
                         for (o, d) in dst.iter_mut().enumerate() {
-                            *d = src[o] as f32 * (scales[r0 + o] * xs[t]) + self.bias[r0 + o];
+                            *d = src[o] as f32 * (scales[r0 + o] * sx) + self.bias[r0 + o];
                         }
                     }
                 });

@@ -137,7 +137,7 @@ impl Worker {
                 let mut n = 0u32;
                 while self.0.finished.load(Acquire) < self.1 {
                     n = n.wrapping_add(1);
-                    if n % 4096 == 0 {
+                    if n.is_multiple_of(4096) {
                         std::thread::yield_now();
                     } else {
                         std::hint::spin_loop();
@@ -186,7 +186,7 @@ fn run(s: &Shared) {
                 return;
             }
             n = n.wrapping_add(1);
-            if n % 256 != 0 {
+            if !n.is_multiple_of(256) {
                 std::hint::spin_loop();
                 continue;
             }
@@ -238,7 +238,10 @@ impl<T> PerPart<T> {
     pub fn new(a: T, b: T) -> Self {
         PerPart([UnsafeCell::new(a), UnsafeCell::new(b)])
     }
-    /// SAFETY: no other reference to part `p` may be live.
+    /// # Safety
+    /// No other reference to part `p` may be live (`Exec::run` hands each
+    /// part to the one thread running it).
+    #[allow(clippy::mut_from_ref)]
     unsafe fn part(&self, p: usize) -> &mut T {
         unsafe { &mut *self.0[p].get() }
     }
@@ -270,7 +273,11 @@ impl<'a, T> SplitOut<'a, T> {
         }
     }
     /// Columns `c0..c1` of token `t`.
-    /// SAFETY: ranges held by concurrently running parts must not overlap.
+    ///
+    /// # Safety
+    /// Ranges held at the same time (by the chunks running concurrently, or
+    /// by one chunk) must not overlap.
+    #[allow(clippy::mut_from_ref)]
     pub unsafe fn cols(&self, t: usize, c0: usize, c1: usize) -> &mut [T] {
         assert!(t < self.tokens && c0 <= c1 && c1 <= self.cols);
         unsafe { std::slice::from_raw_parts_mut(self.ptr.add(t * self.cols + c0), c1 - c0) }

@@ -11,6 +11,10 @@
 //! reduced the same way, so a row's result does not depend on which rows
 //! share its pass: splitting the rows between cores changes no bit.
 
+// Register blocks are indexed [row][token] on purpose: fixed-size arrays the
+// compiler keeps in registers.
+#![allow(clippy::needless_range_loop)]
+
 use std::arch::x86_64::*;
 
 use super::kernel_set;
