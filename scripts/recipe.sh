@@ -22,6 +22,10 @@ ARCH="--modalities pose,semantics --d-model 64 --ff 128 --enc-layers 2 --dec-lay
 FINE="$ARCH --loss distance --mirror --epochs 4 --batch 256 --lr 3e-4 --lr-final 3e-5 --seed 1"
 
 [ -f "$OUT/synth/manifest.toml" ] || "$BIN" gen --out "$OUT/synth" --seed 1 --jobs 2
+# The synthetic validation set for the pretraining's --select: other walks
+# of the same world (seed 2), never the test split.
+[ -f "$OUT/synth/val/manifest.toml" ] ||
+    "$BIN" gen --out "$OUT/synth/val" --seed 2 --train 2500 --test 0 --jobs 2
 [ -f "$OUT/ethucy/eth/manifest.toml" ] ||
     "$BIN" eth-ucy --data "$SHARED/eth_ucy" --out "$OUT/ethucy" --scenes eth,hotel,zara1,zara2
 [ -f "$OUT/trajnet/manifest.toml" ] || "$BIN" trajnet --data "$SHARED/trajnet" --out "$OUT/trajnet"
@@ -42,10 +46,10 @@ if [ ! -f "$OUT/ethucy-all/all/manifest.toml" ]; then
 fi
 
 "$BIN" train --data "$OUT/synth" --run "$OUT/runs/pretrain" $ARCH \
-    --epochs 14 --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1
+    --epochs ${PRE_EPOCHS:-40} --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1 --select
 for f in eth hotel zara1 zara2; do
     "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/fold-$f" \
         --init "$OUT/runs/pretrain/model.egm" $FINE --select
 done
-"$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:0.2" \
+"$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
     --run "$OUT/runs/ship" --init "$OUT/runs/pretrain/model.egm" $FINE
