@@ -10,7 +10,10 @@
 //! squares fit of ln h over the last `ttc_window_s` (needing at least
 //! `ttc_min_span_s` of history), so single-frame jitter of the box does not
 //! fire. When the box touches the top or bottom image edge its height stops
-//! growing, so the fit then uses the box width instead.
+//! growing, so the fit then uses the box width instead. That times the
+//! camera reaching the person; bodies touch half a metre sooner, so the time
+//! to contact is scaled by (1 - 0.5 m / range): at arm's length the
+//! looming's own figure would be twice the truth.
 //!
 //! In the path: a person counts only if they will be within `path_half_width_m`
 //! of the wearer's walking axis at contact. Their lateral offset is the tangent
@@ -43,6 +46,10 @@ const EDGE_PX: f32 = 1.0;
 
 /// A person in the path further than this in time is not yet a hazard.
 pub(crate) const HAZARD_TTC_S: f32 = 6.0;
+
+/// Centre to centre distance at which two bodies touch (two shoulder
+/// half-widths), metres.
+const CONTACT_M: f32 = 0.5;
 
 /// Height of an adult, for depths from the head top or the box height.
 const PERSON_H_M: f32 = 1.7;
@@ -171,6 +178,9 @@ impl Looming {
             let Some(ttc) = ttc(&track.samples, p.min_span_us) else {
                 continue;
             };
+            // Looming times the camera reaching the person; bodies touch
+            // `CONTACT_M` sooner, at the closing speed range / ttc.
+            let ttc = ttc * (1.0 - CONTACT_M / range.max(CONTACT_M));
             let lateral = |s: &Sample| s.range * (s.bearing - yaw).tan();
             let miss = lateral(&sample) + lateral_rate(&track.samples, lateral) * ttc;
             if miss.abs() > p.path_half_width_m {
@@ -286,6 +296,55 @@ fn ttc(samples: &heapless::Deque<Sample, SAMPLES>, min_span_us: Micros) -> Optio
 
 /// Nearest depth return ahead, metres, or None when unknown.
 pub(crate) fn free_path_m(depth: &Scene, semantics: &Scene, band: f32) -> Option<f32> {
+    let half = 0.5 * band.clamp(0.0, 1.0);
+    nearest_return(depth, semantics, 0.5 - half, 0.5 + half)
+}
+
+/// Nearest depth return in a band as wide as the path band around the
+/// camera bearing `b` (radians, positive right), metres; None when unknown
+/// or out of view.
+pub(crate) fn free_toward_m(
+    depth: &Scene,
+    semantics: &Scene,
+    cam: &Camera,
+    b: f32,
+    band: f32,
+) -> Option<f32> {
+    if !(b.is_finite() && b.abs() < 1.4) || cam.width == 0 {
+        return None;
+    }
+    let u = (cam.cx + cam.fx * b.tan()) / cam.width as f32;
+    let half = 0.5 * band.clamp(0.0, 1.0);
+    if !(u - half >= 0.0 && u + half <= 1.0) {
+        return None;
+    }
+    nearest_return(depth, semantics, u - half, u + half)
+}
+
+/// Which side of the path band is freer: -1 left, +1 right (the side whose
+/// nearest depth return, within two band widths beside it, is further;
+/// right when both are equally free).
+pub(crate) fn freer_side(depth: &Scene, semantics: &Scene, band: f32) -> f32 {
+    let half = 0.5 * band.clamp(0.0, 1.0);
+    let far = |d: Option<f32>| d.unwrap_or(f32::INFINITY);
+    let left = far(nearest_return(
+        depth,
+        semantics,
+        0.5 - 5.0 * half,
+        0.5 - half,
+    ));
+    let right = far(nearest_return(
+        depth,
+        semantics,
+        0.5 + half,
+        0.5 + 5.0 * half,
+    ));
+    if left > right { -1.0 } else { 1.0 }
+}
+
+/// Nearest depth return, metres, in the lower half of the depth map between
+/// the fractions `lo` and `hi` of its width; None when unknown.
+fn nearest_return(depth: &Scene, semantics: &Scene, lo: f32, hi: f32) -> Option<f32> {
     let Scene::Map(d) = depth else {
         return None;
     };
@@ -299,13 +358,13 @@ pub(crate) fn free_path_m(depth: &Scene, semantics: &Scene, band: f32) -> Option
         }
         _ => None,
     };
-    let half = 0.5 * band.clamp(0.0, 1.0) * w as f32;
-    let centre = 0.5 * w as f32;
+    let (lo, hi) = (lo.max(0.0) * w as f32, hi.min(1.0) * w as f32);
     let mut nearest: Option<u8> = None;
     for row in h / 2..h {
         for col in 0..w {
-            // Cell centre within the band.
-            if (col as f32 + 0.5 - centre).abs() > half {
+            // Cell centre within the columns.
+            let c = col as f32 + 0.5;
+            if c < lo || c > hi {
                 continue;
             }
             let i = row * w + col;

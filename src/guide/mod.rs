@@ -39,6 +39,9 @@
 //! * Goal (optional, `with_goal` / `set_goal`, from the navigation app): the
 //!   target bearing comes from the goal instead of the forecast, every frame,
 //!   bent by `goal_bend_deg` away from a person in the path (see `goal`);
+//!   once the wearer stands, a person still coming is not stopped for but
+//!   stepped away from (`goal_step_aside_deg`): a STOP held while they come
+//!   only waits for the contact;
 //!   the forecast still judges the input (UNCERTAIN), and WAIT is not raised
 //!   by the wearer standing still, since the goal says where to go. Without
 //!   a goal nothing changes.
@@ -61,7 +64,7 @@ use crate::predict::cv::ConstantVelocity;
 use crate::predict::{ModelInput, Path, Predictor};
 
 use bearing::{AimParams, Heading, aim};
-use goal::{Goal, GoalParams};
+use goal::{Goal, GoalParams, Pace};
 use hazard::{LoomParams, Looming, free_path_m};
 use zone::{Change, Thresholds, Zones};
 
@@ -128,6 +131,10 @@ pub struct CueConfig {
     pub goal_bend_deg: f32,
     /// With a goal: the bend is kept this long after the person stops being a hazard, seconds.
     pub goal_bend_hold_s: f32,
+    /// With a goal: once the wearer stands, a person still coming in the
+    /// path is not stopped for but stepped away from: the target turns this
+    /// far off the goal, degrees (0: stand, STOP held while they come).
+    pub goal_step_aside_deg: f32,
 }
 
 impl Default for CueConfig {
@@ -161,6 +168,7 @@ impl Default for CueConfig {
             ttc_min_span_s: 0.3,
             goal_bend_deg: 35.0,
             goal_bend_hold_s: 1.5,
+            goal_step_aside_deg: 70.0,
         }
     }
 }
@@ -215,6 +223,7 @@ impl CueConfig {
         )?;
         in_range("goal_bend_deg", self.goal_bend_deg, 0.0, 90.0)?;
         in_range("goal_bend_hold_s", self.goal_bend_hold_s, 0.0, 10.0)?;
+        in_range("goal_step_aside_deg", self.goal_step_aside_deg, 0.0, 110.0)?;
         Ok(())
     }
 }
@@ -337,6 +346,8 @@ pub struct Guide {
     zones: Option<Zones>,
     /// Where the navigation app wants the wearer to go (None: follow the forecast).
     goal: Option<Goal>,
+    /// The wearer's walking speed, from the frame poses.
+    pace: Pace,
 
     /// Since when a hazard has been in view (for "time from hazard to STOP").
     hazard_since: Option<Micros>,
@@ -374,6 +385,9 @@ const MAX_TTC_FALL: f32 = 5.0;
 /// band searched for the free path is about ±12° wide).
 const GOAL_AROUND_OBSTACLE_RAD: f32 = 0.4363;
 
+/// Below this walking speed the wearer stands, m/s (a step is about 0.5 m/s).
+const STAND_MPS: f32 = 0.3;
+
 /// Longest frame interval added to the STOP time-to-contact threshold.
 const MAX_FRAME_GAP_US: Micros = 200_000;
 
@@ -409,6 +423,7 @@ impl Guide {
             },
             goal_params: GoalParams {
                 bend_rad: cfg.goal_bend_deg.to_radians(),
+                aside_rad: cfg.goal_step_aside_deg.to_radians(),
                 hold_us: micros(cfg.goal_bend_hold_s),
             },
             camera: *camera,
@@ -435,6 +450,7 @@ impl Guide {
             heading: Heading::new(),
             zones: None,
             goal: None,
+            pace: Pace::new(),
             hazard_since: None,
             hazard_last: None,
             cv_path: Path::default(),
@@ -505,11 +521,13 @@ impl Guide {
         } else {
             let yaw = yaw_of(&iso_of(&frame.pose).rotation);
             self.heading.on_pose(frame.t_us, yaw);
+            self.pace
+                .on_pose(frame.t_us, [frame.pose.position[0], frame.pose.position[2]]);
             Some(yaw)
         };
-        let nearest = self
-            .looming
-            .observe(&self.loom, &self.camera, frame.t_us, yaw, &frame.people);
+        let nearest =
+            self.looming
+                .observe(&self.loom, &self.camera, frame.t_us, yaw, &frame.people);
         let ttc = nearest.map(|n| n.ttc_s);
         self.person_since = nearest.map(|n| n.since_us);
         // How fast the time to contact of the same person falls per second
@@ -525,6 +543,11 @@ impl Guide {
         };
         self.prev_nearest = nearest.map(|n| (n.id, now, n.ttc_s));
         let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
+        // With a goal and a step aside to give, a standing wearer is not
+        // stopped for a person (they have stopped; the step aside gets them
+        // out of the way); without either, STOP stands as the spec says.
+        let standing = yaw.is_some() && self.pace.speed_mps().is_some_and(|v| v < STAND_MPS);
+        let step_aside = self.goal.is_some() && self.goal_params.aside_rad > 0.0 && standing;
         // With a goal: the target, bent around a person in the path or an
         // obstacle close ahead, and how far it turns from straight ahead.
         let mut goal_turn = None;
@@ -533,11 +556,43 @@ impl Guide {
             let person = nearest
                 .filter(|n| n.ttc_s < hazard::HAZARD_TTC_S)
                 .map(|n| n.miss_m);
-            let obstacle = free
-                .filter(|d| *d < 2.0 * self.cfg.stop_free_m)
-                .map(|_| 0.0);
-            match g.target(&self.goal_params, now, pos, person.or(obstacle)) {
-                Some(t) => {
+            // An obstacle is passed on the side the depth map shows freer
+            // (given as an offset on the other side, as a person's is).
+            let near = free.is_some_and(|d| d < 2.0 * self.cfg.stop_free_m);
+            let side = if near {
+                hazard::freer_side(&frame.depth, &frame.semantics, self.cfg.depth_band)
+            } else {
+                0.0
+            };
+            let obstacle = near.then_some(-0.1 * side);
+            match g.target(&self.goal_params, now, pos, person.or(obstacle), standing) {
+                Some(mut t) => {
+                    // A wearer standing at an obstacle that the target still
+                    // points into is turned away from it, to the freer side.
+                    if step_aside
+                        && free.is_some_and(|d| d < self.cfg.stop_free_m)
+                        && wrap_pi(t - y).abs() < GOAL_AROUND_OBSTACLE_RAD
+                    {
+                        t = wrap_pi(y + side * self.goal_params.aside_rad);
+                    }
+                    // A bend into a wall or an obstacle is turned to the
+                    // other side when that is freer.
+                    let free_at = |t: f32| {
+                        hazard::free_toward_m(
+                            &frame.depth,
+                            &frame.semantics,
+                            &self.camera,
+                            wrap_pi(t - y),
+                            self.cfg.depth_band,
+                        )
+                    };
+                    if let Some(alt) = g.other_side(now, pos)
+                        && free_at(t).is_some_and(|d| d < self.cfg.stop_free_m)
+                        && free_at(alt).is_none_or(|d| d > self.cfg.stop_free_m)
+                    {
+                        g.flip();
+                        t = alt;
+                    }
                     self.heading.set_world(t);
                     goal_turn = Some(wrap_pi(t - y).abs());
                 }
@@ -551,7 +606,7 @@ impl Guide {
             && goal_turn.is_none_or(|a| a < GOAL_AROUND_OBSTACLE_RAD);
         let hazard = if obstacle {
             Some("obstacle ahead")
-        } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + fall * frame_gap_s) {
+        } else if !step_aside && ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + fall * frame_gap_s) {
             Some("person approaching")
         } else {
             None

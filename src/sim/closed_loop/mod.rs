@@ -142,6 +142,9 @@ pub struct WalkResult {
     pub collisions: Vec<Contact>,
     pub near_misses: Vec<Contact>,
     pub stops: Vec<StopInfo>,
+    /// Walk time in each cue state, in the order of `CueState::ALL`, seconds.
+    #[serde(default)]
+    pub state_s: [f32; 8],
     /// Per frame: t (s), x, z, cue state index in `CueState::ALL` (-1: none).
     pub trace: Vec<[f32; 4]>,
     /// The others' paths (for the picture; not kept in the cache).
@@ -495,6 +498,12 @@ pub fn run(
         }
         None => (Vec::new(), 0),
     };
+    let mut state_s = [0.0f32; 8];
+    for w in trace.windows(2) {
+        if let Ok(i) = usize::try_from(w[0][3] as i64) {
+            state_s[i.min(7)] += w[1][0] - w[0][0];
+        }
+    }
     WalkResult {
         scene: scene.to_string(),
         seed,
@@ -515,6 +524,7 @@ pub fn run(
         collisions: tracker.collisions,
         near_misses: tracker.near_misses,
         stops,
+        state_s,
         trace,
         others,
     }

@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::file::write_atomic;
+use crate::guide::CueState;
 use crate::sim::world::{Rng, SceneKind, Site};
 use crate::train::charts::{Series, lines};
 
@@ -333,8 +334,29 @@ pub fn write_report(
         }
         let _ = writeln!(md);
     }
+    let _ = writeln!(md, "\nShare of walk time per cue state:\n");
+    let _ = write!(md, "| guidance |");
+    for c in CueState::ALL {
+        let _ = write!(md, " {} |", c.name());
+    }
+    let _ = writeln!(md, "\n|---|{}", "---|".repeat(CueState::ALL.len()));
+    for &m in modes {
+        let (mut per, mut total) = ([0.0f64; 8], 0.0f64);
+        for r in results.iter().filter(|r| r.guidance == m.name()) {
+            total += f64::from(r.time_s);
+            for (p, v) in per.iter_mut().zip(r.state_s) {
+                *p += f64::from(v);
+            }
+        }
+        let _ = write!(md, "| {} |", m.name());
+        for p in per {
+            let share = if total > 0.0 { 100.0 * p / total } else { 0.0 };
+            let _ = write!(md, " {share:.1} % |");
+        }
+        let _ = writeln!(md);
+    }
     let mut rows = String::from(
-        "scene,seed,guidance,arrived,time_s,straight_m,path_m,stopped_s,collisions,collisions_seen,near_misses,stops,stops_late,stops_sudden,cue_changes,reaction_s\n",
+        "scene,seed,guidance,arrived,time_s,straight_m,path_m,stopped_s,collisions,collisions_seen,near_misses,stops,stops_late,stops_sudden,cue_changes,reaction_s,last_stop_reason\n",
     );
     for r in results {
         let late = r
@@ -349,7 +371,7 @@ pub fn write_report(
             .count();
         let _ = writeln!(
             rows,
-            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{},{},{},{},{},{},{},{:.3}",
+            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{},{},{},{},{},{},{},{:.3},{}",
             r.scene,
             r.seed,
             r.guidance,
@@ -368,7 +390,8 @@ pub fn write_report(
             late,
             sudden,
             r.cue_changes,
-            r.reaction_s
+            r.reaction_s,
+            r.stops.last().map_or("", |s| s.reason.as_str())
         );
     }
     series.push(Series {
