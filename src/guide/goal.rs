@@ -1,15 +1,19 @@
 //! Goal-directed aiming: the target bearing from a goal the navigation app
-//! gives (a point in the SLAM frame), bent away from a person in the path.
+//! gives (a point in the SLAM frame), turned off it around people and
+//! obstacles.
 //!
 //! Why a separate source of direction: without a goal the guide can only
 //! point where the forecast says the wearer will walk, which a blind walker
 //! who follows the cues makes circular. With a goal the map says where to
-//! go; the hazards then bend it (a person in the path, time to contact under
-//! the hazard horizon, moves the target to the side they will not pass on)
-//! or stop it (STOP outranks every direction, as without a goal). Once the
-//! wearer stands, a person still coming is not stopped for (the wearer has
-//! stopped: holding them there only waits for the contact) but stepped
-//! away from: the bend becomes a wider step aside.
+//! go, and the guide chooses the direction to walk: of the directions up to
+//! `goal_bend_deg` either side of the goal, in 15° steps, the one nearest the
+//! goal on which walking on at a walking pace keeps clear of every person
+//! seen (their ground positions and velocities, closest approach within 4 s)
+//! and of the depth map's obstacles. A direction chosen off the goal is kept
+//! for `goal_bend_hold_s` unless it becomes blocked, so the cue does not
+//! flap. STOP outranks every direction, as without a goal; once the wearer
+//! stands, a person coming is not stopped for but walked away from (holding
+//! a wearer in someone's way only waits for the contact).
 //!
 //! `Pace` is the wearer's walking speed from the frame poses, which tells
 //! walking from standing.
@@ -17,26 +21,44 @@
 use crate::frame::Micros;
 use crate::geom::{bearing, wrap_pi};
 
+use super::hazard::Mover;
+
 /// Goal steering parameters (from `CueConfig`).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct GoalParams {
-    /// How far the target is turned off the goal around a person while the
-    /// wearer walks, radians (0: never).
+    /// How far the target may turn off the goal, radians (0: never).
     pub bend_rad: f32,
-    /// ...and while the wearer stands (a step aside out of their way), radians.
-    pub aside_rad: f32,
-    /// A bend is kept this long after the person stops being a hazard.
+    /// A direction chosen off the goal is kept this long unless blocked.
     pub hold_us: Micros,
+    /// Depth returns closer than this block a direction, metres (`stop_free_m`).
+    pub stop_free_m: f32,
 }
 
-/// The goal and the side of the current bend.
+/// Candidate directions are this far apart, radians (15°: people's own
+/// turn-execution error, so finer steps would be noise).
+const STEP_RAD: f32 = 0.2618;
+/// Speed at which the wearer is assumed to walk a candidate direction, m/s.
+const WALK_MPS: f32 = 1.2;
+/// Closest approaches are looked for this far ahead, seconds.
+const HORIZON_S: f32 = 4.0;
+/// Centre to centre distance a direction should keep from everyone, metres
+/// (bodies touch at 0.5).
+const CLEAR_M: f32 = 1.0;
+/// Closer than this within `BLOCK_S` a direction is blocked, metres.
+const BLOCK_M: f32 = 0.7;
+const BLOCK_S: f32 = 3.0;
+/// Cost of a direction's conflict with one person, in radians off the goal
+/// (a head-on conflict outweighs any turn).
+const PERSON_COST: f32 = 4.0;
+/// Directions further than this off the camera axis are out of view, radians.
+const VIEW_RAD: f32 = 0.87;
+
+/// The goal and the direction chosen around hazards.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Goal {
     point: [f32; 2],
-    /// -1 left, +1 right, while `until` is ahead.
-    side: f32,
-    /// The bend's angle, radians: a step aside, once given, lasts its hold.
-    angle: f32,
+    /// Chosen offset from the goal direction, radians, while `until` is ahead.
+    offset: f32,
     until: Micros,
 }
 
@@ -45,66 +67,88 @@ impl Goal {
     pub fn new(point: [f32; 2]) -> Option<Goal> {
         point.iter().all(|v| v.is_finite()).then_some(Goal {
             point,
-            side: 0.0,
-            angle: 0.0,
+            offset: 0.0,
             until: 0,
         })
     }
 
     /// World yaw of the target at frame time `t_us` for a wearer at `pos`
-    /// (x, z in the SLAM frame); `hazard` is the predicted lateral offset,
-    /// metres (positive right), of a person in the path, if there is one;
-    /// `standing` whether the wearer stands (then the bend is a step aside).
+    /// (x, z in the SLAM frame) facing `yaw`, given the people seen and the
+    /// free distance along a camera bearing (`free_at`, None: unknown).
     /// None when the wearer stands on the goal (no direction).
     pub fn target(
         &mut self,
         p: &GoalParams,
         t_us: Micros,
         pos: [f32; 2],
-        hazard: Option<f32>,
-        standing: bool,
+        yaw: f32,
+        people: &[Mover],
+        free_at: impl Fn(f32) -> Option<f32>,
     ) -> Option<f32> {
         let (dx, dz) = (self.point[0] - pos[0], self.point[1] - pos[1]);
         if !(dx.is_finite() && dz.is_finite()) || dx.hypot(dz) < 1e-3 {
             return None;
         }
         let to_goal = bearing(dx, dz);
-        let angle = if standing { p.aside_rad } else { p.bend_rad };
-        if let Some(miss) = hazard.filter(|m| m.is_finite())
-            && angle > 0.0
-        {
-            // Keep the side chosen while the bend lasts: flipping it midway
-            // would walk the wearer back into the person. Keep a step aside's
-            // angle too: the wearer starting to walk is no reason to turn
-            // back towards the person.
-            if t_us >= self.until || self.side == 0.0 {
-                self.side = if miss >= 0.0 { -1.0 } else { 1.0 };
-                self.angle = angle;
-            } else {
-                self.angle = self.angle.max(angle);
+        if p.bend_rad <= 0.0 {
+            return Some(to_goal);
+        }
+        // What walking along world yaw `th` costs: its turn off the goal, and
+        // its conflicts with people and obstacles; and whether it is blocked.
+        let cost = |th: f32| -> (f32, bool) {
+            let (ux, uz) = (WALK_MPS * th.sin(), WALK_MPS * th.cos());
+            let mut c = wrap_pi(th - to_goal).abs();
+            let mut blocked = false;
+            for m in people {
+                let r = [m.pos[0] - pos[0], m.pos[1] - pos[1]];
+                let rv = [m.vel[0] - ux, m.vel[1] - uz];
+                let rv2 = rv[0] * rv[0] + rv[1] * rv[1];
+                let t = if rv2 > 1e-6 {
+                    (-(r[0] * rv[0] + r[1] * rv[1]) / rv2).clamp(0.0, HORIZON_S)
+                } else {
+                    0.0
+                };
+                let d = (r[0] + rv[0] * t).hypot(r[1] + rv[1] * t);
+                if !(d.is_finite() && d < CLEAR_M) {
+                    continue;
+                }
+                c += PERSON_COST * (1.0 - d / CLEAR_M) * (1.0 - 0.5 * t / HORIZON_S);
+                blocked |= d < BLOCK_M && t < BLOCK_S;
             }
+            let cam = wrap_pi(th - yaw);
+            if cam.abs() < VIEW_RAD
+                && let Some(f) = free_at(cam)
+                && f < 2.0 * p.stop_free_m
+            {
+                c += PERSON_COST * (1.0 - f / (2.0 * p.stop_free_m));
+                blocked |= f < p.stop_free_m;
+            }
+            (c, blocked)
+        };
+        // Keep the direction chosen while its hold lasts and it stays clear.
+        if t_us < self.until && self.offset != 0.0 {
+            let th = wrap_pi(to_goal + self.offset);
+            if !cost(th).1 {
+                return Some(th);
+            }
+        }
+        let steps = (p.bend_rad / STEP_RAD + 1e-3).floor() as i32;
+        let mut best = (f32::INFINITY, 0.0f32);
+        for k in 0..=2 * steps {
+            // 0, +1, -1, +2, -2...: ties go to the smaller turn, then right.
+            let n = (k + 1) / 2;
+            let off = if k % 2 == 1 { n } else { -n } as f32 * STEP_RAD;
+            let off = off.clamp(-p.bend_rad, p.bend_rad);
+            let (c, _) = cost(wrap_pi(to_goal + off));
+            if c < best.0 {
+                best = (c, off);
+            }
+        }
+        if best.1 != 0.0 {
             self.until = t_us.saturating_add(p.hold_us);
         }
-        if t_us < self.until && self.side != 0.0 {
-            Some(wrap_pi(to_goal + self.side * self.angle))
-        } else {
-            self.side = 0.0;
-            Some(to_goal)
-        }
-    }
-
-    /// The target of the bend on the other side, if a bend is on at `t_us`.
-    pub fn other_side(&self, t_us: Micros, pos: [f32; 2]) -> Option<f32> {
-        if t_us >= self.until || self.side == 0.0 {
-            return None;
-        }
-        let (dx, dz) = (self.point[0] - pos[0], self.point[1] - pos[1]);
-        Some(wrap_pi(bearing(dx, dz) - self.side * self.angle))
-    }
-
-    /// Bends to the other side for the rest of the hold (the chosen side is blocked).
-    pub fn flip(&mut self) {
-        self.side = -self.side;
+        self.offset = best.1;
+        Some(wrap_pi(to_goal + best.1))
     }
 }
 

@@ -66,7 +66,20 @@ struct Sample {
     range: f32,
     /// Bearing in the world-stable frame (camera bearing + wearer yaw), radians.
     bearing: f32,
+    /// Ground position in the SLAM frame (x, z), when the wearer's pose is known.
+    pos: Option<[f32; 2]>,
 }
+
+/// A person seen on the newest frame: ground position (SLAM frame, x, z)
+/// and velocity fitted over the looming window (zero with too little history).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Mover {
+    pub pos: [f32; 2],
+    pub vel: [f32; 2],
+}
+
+/// People the goal's steering weighs on one frame.
+pub(crate) type Movers = heapless::Vec<Mover, TRACKS>;
 
 struct Track {
     id: u32,
@@ -96,9 +109,6 @@ pub(crate) struct Nearest {
     pub ttc_s: f32,
     /// Since when they have been a hazard.
     pub since_us: Micros,
-    /// Their predicted offset from the wearer's walking axis at contact,
-    /// metres, positive right (a goal-directed guide steers away from it).
-    pub miss_m: f32,
 }
 
 /// Per-track box history.
@@ -122,6 +132,7 @@ impl Looming {
         cam: &Camera,
         t_us: Micros,
         yaw: Option<f32>,
+        at: Option<[f32; 2]>,
         people: &[Person],
     ) -> Option<Nearest> {
         let keep_from = t_us.saturating_sub(p.window_us);
@@ -145,8 +156,15 @@ impl Looming {
             };
             // Without a usable pose the bearing cannot be made world-stable: the
             // camera's own then stands in (sway is not compensated for this frame).
+            let pos = at.filter(|_| yaw.is_some());
             let yaw = yaw.unwrap_or(0.0);
-            let bearing = ((0.5 * (x0 + x1) - cam.cx) / cam.fx).atan() + yaw;
+            let cam_bearing = ((0.5 * (x0 + x1) - cam.cx) / cam.fx).atan();
+            let bearing = cam_bearing + yaw;
+            // Along the ray, range / cos: the ground point in the SLAM frame.
+            let ray = range / cam_bearing.cos().max(0.1);
+            let pos = pos
+                .map(|a| [a[0] + ray * bearing.sin(), a[1] + ray * bearing.cos()])
+                .filter(|p| p.iter().all(|v| v.is_finite()));
             let sample = Sample {
                 t_us,
                 h,
@@ -154,6 +172,7 @@ impl Looming {
                 clipped,
                 range,
                 bearing,
+                pos,
             };
             let Some(track) = self.track(person.track_id, t_us) else {
                 continue;
@@ -199,11 +218,36 @@ impl Looming {
                     id: person.track_id,
                     ttc_s: ttc,
                     since_us: track.hazard_since.unwrap_or(t_us),
-                    miss_m: miss,
                 });
             }
         }
         best
+    }
+
+    /// The people of the frame at `t_us` with a ground position, into `out`.
+    pub fn movers(&self, t_us: Micros, min_span_us: Micros, out: &mut Movers) {
+        out.clear();
+        for tr in self.tracks.iter().filter(|t| t.last_us == t_us) {
+            let Some(pos) = tr.samples.back().and_then(|s| s.pos) else {
+                continue;
+            };
+            let first = tr.samples.iter().find(|s| s.pos.is_some());
+            let vel = match first {
+                Some(f) if t_us.saturating_sub(f.t_us) >= min_span_us && tr.samples.len() >= 3 => {
+                    let rate = |k: usize| {
+                        lateral_rate(&tr.samples, |s| s.pos.map_or(f32::NAN, |p| p[k]))
+                    };
+                    [rate(0), rate(1)]
+                }
+                _ => [0.0, 0.0],
+            };
+            let vel = if vel.iter().all(|v| v.is_finite()) {
+                vel
+            } else {
+                [0.0, 0.0]
+            };
+            let _ = out.push(Mover { pos, vel });
+        }
     }
 
     /// The track of `id`, made if new (replacing the stalest when full).
@@ -231,7 +275,8 @@ impl Looming {
     }
 }
 
-/// Least-squares rate of the lateral offset, m/s (0 with too little history).
+/// Least-squares rate of a per-sample value (the lateral offset, a ground
+/// coordinate), per second (0 with too little history or a non-finite value).
 fn lateral_rate(
     samples: &heapless::Deque<Sample, SAMPLES>,
     lateral: impl Fn(&Sample) -> f32,
@@ -319,27 +364,6 @@ pub(crate) fn free_toward_m(
         return None;
     }
     nearest_return(depth, semantics, u - half, u + half)
-}
-
-/// Which side of the path band is freer: -1 left, +1 right (the side whose
-/// nearest depth return, within two band widths beside it, is further;
-/// right when both are equally free).
-pub(crate) fn freer_side(depth: &Scene, semantics: &Scene, band: f32) -> f32 {
-    let half = 0.5 * band.clamp(0.0, 1.0);
-    let far = |d: Option<f32>| d.unwrap_or(f32::INFINITY);
-    let left = far(nearest_return(
-        depth,
-        semantics,
-        0.5 - 5.0 * half,
-        0.5 - half,
-    ));
-    let right = far(nearest_return(
-        depth,
-        semantics,
-        0.5 + half,
-        0.5 + 5.0 * half,
-    ));
-    if left > right { -1.0 } else { 1.0 }
 }
 
 /// Nearest depth return, metres, in the lower half of the depth map between

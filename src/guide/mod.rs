@@ -38,10 +38,10 @@
 //! * Directional zones: see `zone` (hysteresis, urgency and pulse boundaries).
 //! * Goal (optional, `with_goal` / `set_goal`, from the navigation app): the
 //!   target bearing comes from the goal instead of the forecast, every frame,
-//!   bent by `goal_bend_deg` away from a person in the path (see `goal`);
-//!   once the wearer stands, a person still coming is not stopped for but
-//!   stepped away from (`goal_step_aside_deg`): a STOP held while they come
-//!   only waits for the contact;
+//!   turned up to `goal_bend_deg` off it to keep clear of the people seen
+//!   and of obstacles (see `goal`); once the wearer stands, a person still
+//!   coming is not stopped for but walked away from: a STOP held while they
+//!   come only waits for the contact;
 //!   the forecast still judges the input (UNCERTAIN), and WAIT is not raised
 //!   by the wearer standing still, since the goal says where to go. Without
 //!   a goal nothing changes.
@@ -126,15 +126,11 @@ pub struct CueConfig {
     pub ttc_window_s: f32,
     /// Least history needed before a time to contact is trusted, seconds.
     pub ttc_min_span_s: f32,
-    /// With a goal: the target turns this far off the goal, degrees, away
-    /// from a person in the path (0: no bend, STOP alone).
+    /// With a goal: the target may turn at most this far off the goal,
+    /// degrees, to keep clear of people and obstacles (0: never; STOP alone).
     pub goal_bend_deg: f32,
-    /// With a goal: the bend is kept this long after the person stops being a hazard, seconds.
+    /// With a goal: a direction chosen off the goal is kept this long unless it becomes blocked, seconds.
     pub goal_bend_hold_s: f32,
-    /// With a goal: once the wearer stands, a person still coming in the
-    /// path is not stopped for but stepped away from: the target turns this
-    /// far off the goal, degrees (0: stand, STOP held while they come).
-    pub goal_step_aside_deg: f32,
 }
 
 impl Default for CueConfig {
@@ -168,7 +164,6 @@ impl Default for CueConfig {
             ttc_min_span_s: 0.3,
             goal_bend_deg: 35.0,
             goal_bend_hold_s: 1.5,
-            goal_step_aside_deg: 70.0,
         }
     }
 }
@@ -223,7 +218,6 @@ impl CueConfig {
         )?;
         in_range("goal_bend_deg", self.goal_bend_deg, 0.0, 90.0)?;
         in_range("goal_bend_hold_s", self.goal_bend_hold_s, 0.0, 10.0)?;
-        in_range("goal_step_aside_deg", self.goal_step_aside_deg, 0.0, 110.0)?;
         Ok(())
     }
 }
@@ -348,6 +342,8 @@ pub struct Guide {
     goal: Option<Goal>,
     /// The wearer's walking speed, from the frame poses.
     pace: Pace,
+    /// Scratch: the people of the newest frame, for the goal's steering.
+    movers: hazard::Movers,
 
     /// Since when a hazard has been in view (for "time from hazard to STOP").
     hazard_since: Option<Micros>,
@@ -384,6 +380,8 @@ const MAX_TTC_FALL: f32 = 5.0;
 /// when the target turns at least this far from straight ahead (the depth
 /// band searched for the free path is about ±12° wide).
 const GOAL_AROUND_OBSTACLE_RAD: f32 = 0.4363;
+
+const PERSON_STOP: &str = "person approaching";
 
 /// Below this walking speed the wearer stands, m/s (a step is about 0.5 m/s).
 const STAND_MPS: f32 = 0.3;
@@ -423,7 +421,7 @@ impl Guide {
             },
             goal_params: GoalParams {
                 bend_rad: cfg.goal_bend_deg.to_radians(),
-                aside_rad: cfg.goal_step_aside_deg.to_radians(),
+                stop_free_m: cfg.stop_free_m,
                 hold_us: micros(cfg.goal_bend_hold_s),
             },
             camera: *camera,
@@ -451,6 +449,7 @@ impl Guide {
             zones: None,
             goal: None,
             pace: Pace::new(),
+            movers: hazard::Movers::new(),
             hazard_since: None,
             hazard_last: None,
             cv_path: Path::default(),
@@ -515,6 +514,8 @@ impl Guide {
             now.saturating_sub(l).min(MAX_FRAME_GAP_US) as f32 * 1e-6
         });
         self.last_frame = Some(now);
+        let pos = (!quality.pose_unusable())
+            .then(|| [frame.pose.position[0], frame.pose.position[2]]);
         let yaw = if quality.pose_unusable() {
             self.frame_degraded = true;
             None
@@ -527,7 +528,7 @@ impl Guide {
         };
         let nearest =
             self.looming
-                .observe(&self.loom, &self.camera, frame.t_us, yaw, &frame.people);
+                .observe(&self.loom, &self.camera, frame.t_us, yaw, pos, &frame.people);
         let ttc = nearest.map(|n| n.ttc_s);
         self.person_since = nearest.map(|n| n.since_us);
         // How fast the time to contact of the same person falls per second
@@ -543,56 +544,24 @@ impl Guide {
         };
         self.prev_nearest = nearest.map(|n| (n.id, now, n.ttc_s));
         let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
-        // With a goal and a step aside to give, a standing wearer is not
-        // stopped for a person (they have stopped; the step aside gets them
-        // out of the way); without either, STOP stands as the spec says.
+        // With a goal to steer by, a standing wearer is not stopped (they
+        // have stopped; the steering takes them out of the way); without
+        // one, STOP stands as the spec says.
         let standing = yaw.is_some() && self.pace.speed_mps().is_some_and(|v| v < STAND_MPS);
-        let step_aside = self.goal.is_some() && self.goal_params.aside_rad > 0.0 && standing;
+        let step_aside = self.goal.is_some() && self.goal_params.bend_rad > 0.0 && standing;
         // With a goal: the target, bent around a person in the path or an
         // obstacle close ahead, and how far it turns from straight ahead.
         let mut goal_turn = None;
         if let (Some(g), Some(y)) = (self.goal.as_mut(), yaw) {
             let pos = [frame.pose.position[0], frame.pose.position[2]];
-            let person = nearest
-                .filter(|n| n.ttc_s < hazard::HAZARD_TTC_S)
-                .map(|n| n.miss_m);
-            // An obstacle is passed on the side the depth map shows freer
-            // (given as an offset on the other side, as a person's is).
-            let near = free.is_some_and(|d| d < 2.0 * self.cfg.stop_free_m);
-            let side = if near {
-                hazard::freer_side(&frame.depth, &frame.semantics, self.cfg.depth_band)
-            } else {
-                0.0
+            self.looming
+                .movers(frame.t_us, self.loom.min_span_us, &mut self.movers);
+            let (camera, band) = (self.camera, self.cfg.depth_band);
+            let free_at = |b: f32| {
+                hazard::free_toward_m(&frame.depth, &frame.semantics, &camera, b, band)
             };
-            let obstacle = near.then_some(-0.1 * side);
-            match g.target(&self.goal_params, now, pos, person.or(obstacle), standing) {
-                Some(mut t) => {
-                    // A wearer standing at an obstacle that the target still
-                    // points into is turned away from it, to the freer side.
-                    if step_aside
-                        && free.is_some_and(|d| d < self.cfg.stop_free_m)
-                        && wrap_pi(t - y).abs() < GOAL_AROUND_OBSTACLE_RAD
-                    {
-                        t = wrap_pi(y + side * self.goal_params.aside_rad);
-                    }
-                    // A bend into a wall or an obstacle is turned to the
-                    // other side when that is freer.
-                    let free_at = |t: f32| {
-                        hazard::free_toward_m(
-                            &frame.depth,
-                            &frame.semantics,
-                            &self.camera,
-                            wrap_pi(t - y),
-                            self.cfg.depth_band,
-                        )
-                    };
-                    if let Some(alt) = g.other_side(now, pos)
-                        && free_at(t).is_some_and(|d| d < self.cfg.stop_free_m)
-                        && free_at(alt).is_none_or(|d| d > self.cfg.stop_free_m)
-                    {
-                        g.flip();
-                        t = alt;
-                    }
+            match g.target(&self.goal_params, now, pos, y, &self.movers, free_at) {
+                Some(t) => {
                     self.heading.set_world(t);
                     goal_turn = Some(wrap_pi(t - y).abs());
                 }
@@ -602,12 +571,13 @@ impl Guide {
         // An obstacle ahead that the goal's target turns away from is walked
         // around, not stopped for: STOP gives no direction, and a wearer
         // stopped facing a wall would stand there for ever.
-        let obstacle = free.is_some_and(|d| d < self.cfg.stop_free_m)
+        let obstacle = !step_aside
+            && free.is_some_and(|d| d < self.cfg.stop_free_m)
             && goal_turn.is_none_or(|a| a < GOAL_AROUND_OBSTACLE_RAD);
         let hazard = if obstacle {
             Some("obstacle ahead")
         } else if !step_aside && ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + fall * frame_gap_s) {
-            Some("person approaching")
+            Some(PERSON_STOP)
         } else {
             None
         };
@@ -623,6 +593,13 @@ impl Guide {
             .is_none_or(|l| now.saturating_sub(l) >= self.stop_clear_us)
         {
             self.hazard_since = None;
+        }
+        // With a goal, a STOP ends as soon as the wearer stands: each second
+        // more standing in a person's way is a second less to get out of it,
+        // and the goal's steering turns the wearer away from an obstacle
+        // (STOP gives no direction: held, it would hold them there for ever).
+        if step_aside && hazard.is_none() {
+            self.stop_until = None;
         }
         if let Some(why) = hazard {
             self.stop_until = Some(now.saturating_add(self.stop_clear_us));

@@ -29,6 +29,15 @@ pub struct Contact {
     pub id: u32,
     /// How long the person had been in the camera's view before, seconds (0: never seen).
     pub in_view_s: f32,
+    /// The wearer's speed, m/s, and where the other was, degrees off the
+    /// wearer's heading (positive right): who walked into whom.
+    #[serde(default)]
+    pub speed: f32,
+    #[serde(default)]
+    pub bearing_deg: f32,
+    /// The cue shown (index in `CueState::ALL`, -1: none).
+    #[serde(default)]
+    pub cue: i8,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -53,6 +62,8 @@ pub struct Tracker {
     pub near_misses: Vec<Contact>,
     pub path_m: f32,
     pub stopped_s: f32,
+    /// The cue shown now (index in `CueState::ALL`, -1: none).
+    pub cue: i8,
 }
 
 impl Tracker {
@@ -93,6 +104,12 @@ impl Tracker {
                 pos: [0.5 * (o.pos[0] + me.pos[0]), 0.5 * (o.pos[1] + me.pos[1])],
                 id: o.id,
                 in_view_s: self.in_view_s(o.id, t_s),
+                speed,
+                bearing_deg: crate::geom::wrap_pi(
+                    (o.pos[0] - me.pos[0]).atan2(o.pos[1] - me.pos[1]) - me.heading,
+                )
+                .to_degrees(),
+                cue: self.cue,
             };
             if gap < CONTACT_GAP_M {
                 if !self.touching.contains(&o.id) {

@@ -463,6 +463,7 @@ pub fn run(
             }
             if walking {
                 let st = device.as_ref().and_then(|d| d.seen.0.borrow().state);
+                tracker.cue = state_index(st) as i8;
                 trace.push([t_s, me_pos(&world)[0], me_pos(&world)[1], state_index(st)]);
             }
         }
