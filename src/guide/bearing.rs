@@ -184,6 +184,11 @@ impl Heading {
         }
     }
 
+    /// World yaw of the target, radians.
+    pub fn world_yaw(&self) -> Option<f32> {
+        self.dir.map(|(s, c)| s.atan2(c))
+    }
+
     /// Radians relative to the wearer now, positive right.
     pub fn bearing(&self) -> Option<f32> {
         self.dir.map(|(s, c)| wrap_pi(s.atan2(c) - self.yaw_now))

@@ -123,9 +123,12 @@ impl Looming {
         }
     }
 
-    /// Adds a frame's people (frame clock); returns the smallest time to
+    /// Adds a frame's people (frame clock; `at` the wearer's position and
+    /// `yaw` heading in the SLAM frame); returns the smallest time to
     /// contact, seconds, of the people in the path, and since when that
-    /// person has been a hazard (came into view as one).
+    /// person has been a hazard (came into view as one). The path runs along
+    /// the world yaw `axis` (with a goal: where the wearer is cued to walk),
+    /// else straight ahead.
     pub fn observe(
         &mut self,
         p: &LoomParams,
@@ -133,6 +136,7 @@ impl Looming {
         t_us: Micros,
         yaw: Option<f32>,
         at: Option<[f32; 2]>,
+        axis: Option<f32>,
         people: &[Person],
     ) -> Option<Nearest> {
         let keep_from = t_us.saturating_sub(p.window_us);
@@ -200,7 +204,8 @@ impl Looming {
             // Looming times the camera reaching the person; bodies touch
             // `CONTACT_M` sooner, at the closing speed range / ttc.
             let ttc = ttc * (1.0 - CONTACT_M / range.max(CONTACT_M));
-            let lateral = |s: &Sample| s.range * (s.bearing - yaw).tan();
+            let axis = axis.unwrap_or(yaw);
+            let lateral = |s: &Sample| s.range * (s.bearing - axis).tan();
             let miss = lateral(&sample) + lateral_rate(&track.samples, lateral) * ttc;
             if miss.abs() > p.path_half_width_m {
                 continue;
@@ -234,9 +239,8 @@ impl Looming {
             let first = tr.samples.iter().find(|s| s.pos.is_some());
             let vel = match first {
                 Some(f) if t_us.saturating_sub(f.t_us) >= min_span_us && tr.samples.len() >= 3 => {
-                    let rate = |k: usize| {
-                        lateral_rate(&tr.samples, |s| s.pos.map_or(f32::NAN, |p| p[k]))
-                    };
+                    let rate =
+                        |k: usize| lateral_rate(&tr.samples, |s| s.pos.map_or(f32::NAN, |p| p[k]));
                     [rate(0), rate(1)]
                 }
                 _ => [0.0, 0.0],

@@ -514,8 +514,8 @@ impl Guide {
             now.saturating_sub(l).min(MAX_FRAME_GAP_US) as f32 * 1e-6
         });
         self.last_frame = Some(now);
-        let pos = (!quality.pose_unusable())
-            .then(|| [frame.pose.position[0], frame.pose.position[2]]);
+        let pos =
+            (!quality.pose_unusable()).then(|| [frame.pose.position[0], frame.pose.position[2]]);
         let yaw = if quality.pose_unusable() {
             self.frame_degraded = true;
             None
@@ -526,9 +526,25 @@ impl Guide {
                 .on_pose(frame.t_us, [frame.pose.position[0], frame.pose.position[2]]);
             Some(yaw)
         };
-        let nearest =
-            self.looming
-                .observe(&self.loom, &self.camera, frame.t_us, yaw, pos, &frame.people);
+        // With a goal the path is where the wearer is cued to walk (the
+        // steering has chosen it clear of the people seen): judged along the
+        // camera axis instead, a person the wearer is being turned away from
+        // would be stopped for the moment the wearer starts to walk.
+        let axis = self
+            .goal
+            .is_some()
+            .then(|| self.heading.world_yaw())
+            .flatten()
+            .filter(|_| yaw.is_some());
+        let nearest = self.looming.observe(
+            &self.loom,
+            &self.camera,
+            frame.t_us,
+            yaw,
+            pos,
+            axis,
+            &frame.people,
+        );
         let ttc = nearest.map(|n| n.ttc_s);
         self.person_since = nearest.map(|n| n.since_us);
         // How fast the time to contact of the same person falls per second
@@ -557,9 +573,8 @@ impl Guide {
             self.looming
                 .movers(frame.t_us, self.loom.min_span_us, &mut self.movers);
             let (camera, band) = (self.camera, self.cfg.depth_band);
-            let free_at = |b: f32| {
-                hazard::free_toward_m(&frame.depth, &frame.semantics, &camera, b, band)
-            };
+            let free_at =
+                |b: f32| hazard::free_toward_m(&frame.depth, &frame.semantics, &camera, b, band);
             match g.target(&self.goal_params, now, pos, y, &self.movers, free_at) {
                 Some(t) => {
                     self.heading.set_world(t);

@@ -49,6 +49,9 @@ pub struct StopInfo {
     pub hazard_to_stop_s: Option<f32>,
     /// "in time", "sudden", "LATE" (person STOPs), none for an obstacle.
     pub timing: Option<String>,
+    /// The wearer's speed when it fired, m/s.
+    #[serde(default)]
+    pub speed: f32,
 }
 
 /// Contact and visibility bookkeeping over a walk.

@@ -486,12 +486,16 @@ pub fn run(
                 .stops
                 .iter()
                 .filter(|s| s.t_us >= walk0)
-                .map(|s| StopInfo {
-                    t_s: (s.t_us as f64 - walk0 as f64) as f32 * 1e-6,
-                    reason: s.reason.to_string(),
-                    ttc_s: s.hazard.and_then(|h| h.ttc_s),
-                    hazard_to_stop_s: s.hazard_to_stop_s().map(|v| v as f32),
-                    timing: s.timing().map(|t| t.name().to_string()),
+                .map(|s| {
+                    let t_s = (s.t_us as f64 - walk0 as f64) as f32 * 1e-6;
+                    StopInfo {
+                        t_s,
+                        speed: speed_at(&trace, t_s),
+                        reason: s.reason.to_string(),
+                        ttc_s: s.hazard.and_then(|h| h.ttc_s),
+                        hazard_to_stop_s: s.hazard_to_stop_s().map(|v| v as f32),
+                        timing: s.timing().map(|t| t.name().to_string()),
+                    }
                 })
                 .collect();
             let changes = p.events.iter().filter(|e| e.0 >= walk0).count() as u32;
@@ -528,6 +532,24 @@ pub fn run(
         state_s,
         trace,
         others,
+    }
+}
+
+/// The wearer's speed at `t_s` from the trace (over the frames of the last
+/// 0.2 s), m/s.
+fn speed_at(trace: &[[f32; 4]], t_s: f32) -> f32 {
+    let i = trace.partition_point(|r| r[0] <= t_s);
+    let (Some(b), Some(a)) = (
+        trace.get(i.saturating_sub(1)),
+        trace.get(i.saturating_sub(4)),
+    ) else {
+        return 0.0;
+    };
+    let dt = b[0] - a[0];
+    if dt > 0.0 {
+        (b[1] - a[1]).hypot(b[2] - a[2]) / dt
+    } else {
+        0.0
     }
 }
 
