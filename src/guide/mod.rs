@@ -162,8 +162,8 @@ impl Default for CueConfig {
             depth_band: 0.2,
             ttc_window_s: 0.5,
             ttc_min_span_s: 0.3,
-            goal_bend_deg: 35.0,
-            goal_bend_hold_s: 1.5,
+            goal_bend_deg: 60.0,
+            goal_bend_hold_s: 3.0,
         }
     }
 }
