@@ -10,10 +10,7 @@
 //! squares fit of ln h over the last `ttc_window_s` (needing at least
 //! `ttc_min_span_s` of history), so single-frame jitter of the box does not
 //! fire. When the box touches the top or bottom image edge its height stops
-//! growing, so the fit then uses the box width instead. That times the
-//! camera reaching the person; bodies touch half a metre sooner, so the time
-//! to contact is scaled by (1 - 0.5 m / range): at arm's length the
-//! looming's own figure would be twice the truth.
+//! growing, so the fit then uses the box width instead.
 //!
 //! In the path: a person counts only if they will be within `path_half_width_m`
 //! of the wearer's walking axis at contact. Their lateral offset is the tangent
@@ -46,10 +43,6 @@ const EDGE_PX: f32 = 1.0;
 
 /// A person in the path further than this in time is not yet a hazard.
 pub(crate) const HAZARD_TTC_S: f32 = 6.0;
-
-/// Centre to centre distance at which two bodies touch (two shoulder
-/// half-widths), metres.
-const CONTACT_M: f32 = 0.5;
 
 /// Height of an adult, for depths from the head top or the box height.
 const PERSON_H_M: f32 = 1.7;
@@ -201,9 +194,6 @@ impl Looming {
             let Some(ttc) = ttc(&track.samples, p.min_span_us) else {
                 continue;
             };
-            // Looming times the camera reaching the person; bodies touch
-            // `CONTACT_M` sooner, at the closing speed range / ttc.
-            let ttc = ttc * (1.0 - CONTACT_M / range.max(CONTACT_M));
             let axis = axis.unwrap_or(yaw);
             let lateral = |s: &Sample| s.range * (s.bearing - axis).tan();
             let miss = lateral(&sample) + lateral_rate(&track.samples, lateral) * ttc;
