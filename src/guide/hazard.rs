@@ -59,7 +59,20 @@ struct Sample {
     range: f32,
     /// Bearing in the world-stable frame (camera bearing + wearer yaw), radians.
     bearing: f32,
+    /// Ground position in the SLAM frame (x, z), when the wearer's pose is known.
+    pos: Option<[f32; 2]>,
 }
+
+/// A person seen on the newest frame: ground position (SLAM frame, x, z)
+/// and velocity fitted over the looming window (zero with too little history).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Mover {
+    pub pos: [f32; 2],
+    pub vel: [f32; 2],
+}
+
+/// People the goal's steering weighs on one frame.
+pub(crate) type Movers = heapless::Vec<Mover, TRACKS>;
 
 struct Track {
     id: u32,
@@ -89,9 +102,6 @@ pub(crate) struct Nearest {
     pub ttc_s: f32,
     /// Since when they have been a hazard.
     pub since_us: Micros,
-    /// Their predicted offset from the wearer's walking axis at contact,
-    /// metres, positive right (a goal-directed guide steers away from it).
-    pub miss_m: f32,
 }
 
 /// Per-track box history.
@@ -106,15 +116,20 @@ impl Looming {
         }
     }
 
-    /// Adds a frame's people (frame clock); returns the smallest time to
+    /// Adds a frame's people (frame clock; `at` the wearer's position and
+    /// `yaw` heading in the SLAM frame); returns the smallest time to
     /// contact, seconds, of the people in the path, and since when that
-    /// person has been a hazard (came into view as one).
+    /// person has been a hazard (came into view as one). The path runs along
+    /// the world yaw `axis` (with a goal: where the wearer is cued to walk),
+    /// else straight ahead.
     pub fn observe(
         &mut self,
         p: &LoomParams,
         cam: &Camera,
         t_us: Micros,
         yaw: Option<f32>,
+        at: Option<[f32; 2]>,
+        axis: Option<f32>,
         people: &[Person],
     ) -> Option<Nearest> {
         let keep_from = t_us.saturating_sub(p.window_us);
@@ -138,8 +153,15 @@ impl Looming {
             };
             // Without a usable pose the bearing cannot be made world-stable: the
             // camera's own then stands in (sway is not compensated for this frame).
+            let pos = at.filter(|_| yaw.is_some());
             let yaw = yaw.unwrap_or(0.0);
-            let bearing = ((0.5 * (x0 + x1) - cam.cx) / cam.fx).atan() + yaw;
+            let cam_bearing = ((0.5 * (x0 + x1) - cam.cx) / cam.fx).atan();
+            let bearing = cam_bearing + yaw;
+            // Along the ray, range / cos: the ground point in the SLAM frame.
+            let ray = range / cam_bearing.cos().max(0.1);
+            let pos = pos
+                .map(|a| [a[0] + ray * bearing.sin(), a[1] + ray * bearing.cos()])
+                .filter(|p| p.iter().all(|v| v.is_finite()));
             let sample = Sample {
                 t_us,
                 h,
@@ -147,6 +169,7 @@ impl Looming {
                 clipped,
                 range,
                 bearing,
+                pos,
             };
             let Some(track) = self.track(person.track_id, t_us) else {
                 continue;
@@ -171,7 +194,8 @@ impl Looming {
             let Some(ttc) = ttc(&track.samples, p.min_span_us) else {
                 continue;
             };
-            let lateral = |s: &Sample| s.range * (s.bearing - yaw).tan();
+            let axis = axis.unwrap_or(yaw);
+            let lateral = |s: &Sample| s.range * (s.bearing - axis).tan();
             let miss = lateral(&sample) + lateral_rate(&track.samples, lateral) * ttc;
             if miss.abs() > p.path_half_width_m {
                 continue;
@@ -189,11 +213,35 @@ impl Looming {
                     id: person.track_id,
                     ttc_s: ttc,
                     since_us: track.hazard_since.unwrap_or(t_us),
-                    miss_m: miss,
                 });
             }
         }
         best
+    }
+
+    /// The people of the frame at `t_us` with a ground position, into `out`.
+    pub fn movers(&self, t_us: Micros, min_span_us: Micros, out: &mut Movers) {
+        out.clear();
+        for tr in self.tracks.iter().filter(|t| t.last_us == t_us) {
+            let Some(pos) = tr.samples.back().and_then(|s| s.pos) else {
+                continue;
+            };
+            let first = tr.samples.iter().find(|s| s.pos.is_some());
+            let vel = match first {
+                Some(f) if t_us.saturating_sub(f.t_us) >= min_span_us && tr.samples.len() >= 3 => {
+                    let rate =
+                        |k: usize| lateral_rate(&tr.samples, |s| s.pos.map_or(f32::NAN, |p| p[k]));
+                    [rate(0), rate(1)]
+                }
+                _ => [0.0, 0.0],
+            };
+            let vel = if vel.iter().all(|v| v.is_finite()) {
+                vel
+            } else {
+                [0.0, 0.0]
+            };
+            let _ = out.push(Mover { pos, vel });
+        }
     }
 
     /// The track of `id`, made if new (replacing the stalest when full).
@@ -221,7 +269,8 @@ impl Looming {
     }
 }
 
-/// Least-squares rate of the lateral offset, m/s (0 with too little history).
+/// Least-squares rate of a per-sample value (the lateral offset, a ground
+/// coordinate), per second (0 with too little history or a non-finite value).
 fn lateral_rate(
     samples: &heapless::Deque<Sample, SAMPLES>,
     lateral: impl Fn(&Sample) -> f32,
@@ -286,6 +335,34 @@ fn ttc(samples: &heapless::Deque<Sample, SAMPLES>, min_span_us: Micros) -> Optio
 
 /// Nearest depth return ahead, metres, or None when unknown.
 pub(crate) fn free_path_m(depth: &Scene, semantics: &Scene, band: f32) -> Option<f32> {
+    let half = 0.5 * band.clamp(0.0, 1.0);
+    nearest_return(depth, semantics, 0.5 - half, 0.5 + half)
+}
+
+/// Nearest depth return in a band as wide as the path band around the
+/// camera bearing `b` (radians, positive right), metres; None when unknown
+/// or out of view.
+pub(crate) fn free_toward_m(
+    depth: &Scene,
+    semantics: &Scene,
+    cam: &Camera,
+    b: f32,
+    band: f32,
+) -> Option<f32> {
+    if !(b.is_finite() && b.abs() < 1.4) || cam.width == 0 {
+        return None;
+    }
+    let u = (cam.cx + cam.fx * b.tan()) / cam.width as f32;
+    let half = 0.5 * band.clamp(0.0, 1.0);
+    if !(u - half >= 0.0 && u + half <= 1.0) {
+        return None;
+    }
+    nearest_return(depth, semantics, u - half, u + half)
+}
+
+/// Nearest depth return, metres, in the lower half of the depth map between
+/// the fractions `lo` and `hi` of its width; None when unknown.
+fn nearest_return(depth: &Scene, semantics: &Scene, lo: f32, hi: f32) -> Option<f32> {
     let Scene::Map(d) = depth else {
         return None;
     };
@@ -299,13 +376,13 @@ pub(crate) fn free_path_m(depth: &Scene, semantics: &Scene, band: f32) -> Option
         }
         _ => None,
     };
-    let half = 0.5 * band.clamp(0.0, 1.0) * w as f32;
-    let centre = 0.5 * w as f32;
+    let (lo, hi) = (lo.max(0.0) * w as f32, hi.min(1.0) * w as f32);
     let mut nearest: Option<u8> = None;
     for row in h / 2..h {
         for col in 0..w {
-            // Cell centre within the band.
-            if (col as f32 + 0.5 - centre).abs() > half {
+            // Cell centre within the columns.
+            let c = col as f32 + 0.5;
+            if c < lo || c > hi {
                 continue;
             }
             let i = row * w + col;

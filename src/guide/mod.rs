@@ -38,7 +38,10 @@
 //! * Directional zones: see `zone` (hysteresis, urgency and pulse boundaries).
 //! * Goal (optional, `with_goal` / `set_goal`, from the navigation app): the
 //!   target bearing comes from the goal instead of the forecast, every frame,
-//!   bent by `goal_bend_deg` away from a person in the path (see `goal`);
+//!   turned up to `goal_bend_deg` off it to keep clear of the people seen
+//!   and of obstacles (see `goal`); once the wearer stands, a person still
+//!   coming is not stopped for but walked away from: a STOP held while they
+//!   come only waits for the contact;
 //!   the forecast still judges the input (UNCERTAIN), and WAIT is not raised
 //!   by the wearer standing still, since the goal says where to go. Without
 //!   a goal nothing changes.
@@ -61,7 +64,7 @@ use crate::predict::cv::ConstantVelocity;
 use crate::predict::{ModelInput, Path, Predictor};
 
 use bearing::{AimParams, Heading, aim};
-use goal::{Goal, GoalParams};
+use goal::{Goal, GoalParams, Pace};
 use hazard::{LoomParams, Looming, free_path_m};
 use zone::{Change, Thresholds, Zones};
 
@@ -123,10 +126,10 @@ pub struct CueConfig {
     pub ttc_window_s: f32,
     /// Least history needed before a time to contact is trusted, seconds.
     pub ttc_min_span_s: f32,
-    /// With a goal: the target turns this far off the goal, degrees, away
-    /// from a person in the path (0: no bend, STOP alone).
+    /// With a goal: the target may turn at most this far off the goal,
+    /// degrees, to keep clear of people and obstacles (0: never; STOP alone).
     pub goal_bend_deg: f32,
-    /// With a goal: the bend is kept this long after the person stops being a hazard, seconds.
+    /// With a goal: a direction chosen off the goal is kept this long unless it becomes blocked, seconds.
     pub goal_bend_hold_s: f32,
 }
 
@@ -159,8 +162,8 @@ impl Default for CueConfig {
             depth_band: 0.2,
             ttc_window_s: 0.5,
             ttc_min_span_s: 0.3,
-            goal_bend_deg: 35.0,
-            goal_bend_hold_s: 1.5,
+            goal_bend_deg: 60.0,
+            goal_bend_hold_s: 3.0,
         }
     }
 }
@@ -337,6 +340,10 @@ pub struct Guide {
     zones: Option<Zones>,
     /// Where the navigation app wants the wearer to go (None: follow the forecast).
     goal: Option<Goal>,
+    /// The wearer's walking speed, from the frame poses.
+    pace: Pace,
+    /// Scratch: the people of the newest frame, for the goal's steering.
+    movers: hazard::Movers,
 
     /// Since when a hazard has been in view (for "time from hazard to STOP").
     hazard_since: Option<Micros>,
@@ -374,6 +381,11 @@ const MAX_TTC_FALL: f32 = 5.0;
 /// band searched for the free path is about ±12° wide).
 const GOAL_AROUND_OBSTACLE_RAD: f32 = 0.4363;
 
+const PERSON_STOP: &str = "person approaching";
+
+/// Below this walking speed the wearer stands, m/s (a step is about 0.5 m/s).
+const STAND_MPS: f32 = 0.3;
+
 /// Longest frame interval added to the STOP time-to-contact threshold.
 const MAX_FRAME_GAP_US: Micros = 200_000;
 
@@ -409,6 +421,7 @@ impl Guide {
             },
             goal_params: GoalParams {
                 bend_rad: cfg.goal_bend_deg.to_radians(),
+                stop_free_m: cfg.stop_free_m,
                 hold_us: micros(cfg.goal_bend_hold_s),
             },
             camera: *camera,
@@ -435,6 +448,8 @@ impl Guide {
             heading: Heading::new(),
             zones: None,
             goal: None,
+            pace: Pace::new(),
+            movers: hazard::Movers::new(),
             hazard_since: None,
             hazard_last: None,
             cv_path: Path::default(),
@@ -499,17 +514,37 @@ impl Guide {
             now.saturating_sub(l).min(MAX_FRAME_GAP_US) as f32 * 1e-6
         });
         self.last_frame = Some(now);
+        let pos =
+            (!quality.pose_unusable()).then(|| [frame.pose.position[0], frame.pose.position[2]]);
         let yaw = if quality.pose_unusable() {
             self.frame_degraded = true;
             None
         } else {
             let yaw = yaw_of(&iso_of(&frame.pose).rotation);
             self.heading.on_pose(frame.t_us, yaw);
+            self.pace
+                .on_pose(frame.t_us, [frame.pose.position[0], frame.pose.position[2]]);
             Some(yaw)
         };
-        let nearest = self
-            .looming
-            .observe(&self.loom, &self.camera, frame.t_us, yaw, &frame.people);
+        // With a goal the path is where the wearer is cued to walk (the
+        // steering has chosen it clear of the people seen): judged along the
+        // camera axis instead, a person the wearer is being turned away from
+        // would be stopped for the moment the wearer starts to walk.
+        let axis = self
+            .goal
+            .is_some()
+            .then(|| self.heading.world_yaw())
+            .flatten()
+            .filter(|_| yaw.is_some());
+        let nearest = self.looming.observe(
+            &self.loom,
+            &self.camera,
+            frame.t_us,
+            yaw,
+            pos,
+            axis,
+            &frame.people,
+        );
         let ttc = nearest.map(|n| n.ttc_s);
         self.person_since = nearest.map(|n| n.since_us);
         // How fast the time to contact of the same person falls per second
@@ -525,18 +560,22 @@ impl Guide {
         };
         self.prev_nearest = nearest.map(|n| (n.id, now, n.ttc_s));
         let free = free_path_m(&frame.depth, &frame.semantics, self.cfg.depth_band);
+        // With a goal to steer by, a standing wearer is not stopped (they
+        // have stopped; the steering takes them out of the way); without
+        // one, STOP stands as the spec says.
+        let standing = yaw.is_some() && self.pace.speed_mps().is_some_and(|v| v < STAND_MPS);
+        let step_aside = self.goal.is_some() && self.goal_params.bend_rad > 0.0 && standing;
         // With a goal: the target, bent around a person in the path or an
         // obstacle close ahead, and how far it turns from straight ahead.
         let mut goal_turn = None;
         if let (Some(g), Some(y)) = (self.goal.as_mut(), yaw) {
             let pos = [frame.pose.position[0], frame.pose.position[2]];
-            let person = nearest
-                .filter(|n| n.ttc_s < hazard::HAZARD_TTC_S)
-                .map(|n| n.miss_m);
-            let obstacle = free
-                .filter(|d| *d < 2.0 * self.cfg.stop_free_m)
-                .map(|_| 0.0);
-            match g.target(&self.goal_params, now, pos, person.or(obstacle)) {
+            self.looming
+                .movers(frame.t_us, self.loom.min_span_us, &mut self.movers);
+            let (camera, band) = (self.camera, self.cfg.depth_band);
+            let free_at =
+                |b: f32| hazard::free_toward_m(&frame.depth, &frame.semantics, &camera, b, band);
+            match g.target(&self.goal_params, now, pos, y, &self.movers, free_at) {
                 Some(t) => {
                     self.heading.set_world(t);
                     goal_turn = Some(wrap_pi(t - y).abs());
@@ -547,12 +586,13 @@ impl Guide {
         // An obstacle ahead that the goal's target turns away from is walked
         // around, not stopped for: STOP gives no direction, and a wearer
         // stopped facing a wall would stand there for ever.
-        let obstacle = free.is_some_and(|d| d < self.cfg.stop_free_m)
+        let obstacle = !step_aside
+            && free.is_some_and(|d| d < self.cfg.stop_free_m)
             && goal_turn.is_none_or(|a| a < GOAL_AROUND_OBSTACLE_RAD);
         let hazard = if obstacle {
             Some("obstacle ahead")
-        } else if ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + fall * frame_gap_s) {
-            Some("person approaching")
+        } else if !step_aside && ttc.is_some_and(|t| t < self.cfg.stop_ttc_s + fall * frame_gap_s) {
+            Some(PERSON_STOP)
         } else {
             None
         };
@@ -568,6 +608,13 @@ impl Guide {
             .is_none_or(|l| now.saturating_sub(l) >= self.stop_clear_us)
         {
             self.hazard_since = None;
+        }
+        // With a goal, a STOP ends as soon as the wearer stands: each second
+        // more standing in a person's way is a second less to get out of it,
+        // and the goal's steering turns the wearer away from an obstacle
+        // (STOP gives no direction: held, it would hold them there for ever).
+        if step_aside && hazard.is_none() {
+            self.stop_until = None;
         }
         if let Some(why) = hazard {
             self.stop_until = Some(now.saturating_add(self.stop_clear_us));

@@ -142,6 +142,9 @@ pub struct WalkResult {
     pub collisions: Vec<Contact>,
     pub near_misses: Vec<Contact>,
     pub stops: Vec<StopInfo>,
+    /// Walk time in each cue state, in the order of `CueState::ALL`, seconds.
+    #[serde(default)]
+    pub state_s: [f32; 8],
     /// Per frame: t (s), x, z, cue state index in `CueState::ALL` (-1: none).
     pub trace: Vec<[f32; 4]>,
     /// The others' paths (for the picture; not kept in the cache).
@@ -460,6 +463,7 @@ pub fn run(
             }
             if walking {
                 let st = device.as_ref().and_then(|d| d.seen.0.borrow().state);
+                tracker.cue = state_index(st) as i8;
                 trace.push([t_s, me_pos(&world)[0], me_pos(&world)[1], state_index(st)]);
             }
         }
@@ -482,12 +486,16 @@ pub fn run(
                 .stops
                 .iter()
                 .filter(|s| s.t_us >= walk0)
-                .map(|s| StopInfo {
-                    t_s: (s.t_us as f64 - walk0 as f64) as f32 * 1e-6,
-                    reason: s.reason.to_string(),
-                    ttc_s: s.hazard.and_then(|h| h.ttc_s),
-                    hazard_to_stop_s: s.hazard_to_stop_s().map(|v| v as f32),
-                    timing: s.timing().map(|t| t.name().to_string()),
+                .map(|s| {
+                    let t_s = (s.t_us as f64 - walk0 as f64) as f32 * 1e-6;
+                    StopInfo {
+                        t_s,
+                        speed: speed_at(&trace, t_s),
+                        reason: s.reason.to_string(),
+                        ttc_s: s.hazard.and_then(|h| h.ttc_s),
+                        hazard_to_stop_s: s.hazard_to_stop_s().map(|v| v as f32),
+                        timing: s.timing().map(|t| t.name().to_string()),
+                    }
                 })
                 .collect();
             let changes = p.events.iter().filter(|e| e.0 >= walk0).count() as u32;
@@ -495,6 +503,12 @@ pub fn run(
         }
         None => (Vec::new(), 0),
     };
+    let mut state_s = [0.0f32; 8];
+    for w in trace.windows(2) {
+        if let Ok(i) = usize::try_from(w[0][3] as i64) {
+            state_s[i.min(7)] += w[1][0] - w[0][0];
+        }
+    }
     WalkResult {
         scene: scene.to_string(),
         seed,
@@ -515,8 +529,27 @@ pub fn run(
         collisions: tracker.collisions,
         near_misses: tracker.near_misses,
         stops,
+        state_s,
         trace,
         others,
+    }
+}
+
+/// The wearer's speed at `t_s` from the trace (over the frames of the last
+/// 0.2 s), m/s.
+fn speed_at(trace: &[[f32; 4]], t_s: f32) -> f32 {
+    let i = trace.partition_point(|r| r[0] <= t_s);
+    let (Some(b), Some(a)) = (
+        trace.get(i.saturating_sub(1)),
+        trace.get(i.saturating_sub(4)),
+    ) else {
+        return 0.0;
+    };
+    let dt = b[0] - a[0];
+    if dt > 0.0 {
+        (b[1] - a[1]).hypot(b[2] - a[2]) / dt
+    } else {
+        0.0
     }
 }
 
