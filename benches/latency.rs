@@ -165,7 +165,7 @@ fn measure(label: &str, engine: &mut Engine, input: &ModelInput, iters: usize, b
     let late = engine.split_fallbacks() - late0;
     if late > 0 {
         println!(
-            "{:<18}     the worker was late {late} times: one core for {:?} after each (a loaded machine)",
+            "{:<18}     the worker fell behind {late} times: one core for {:?} after each (a loaded machine)",
             "",
             egonav::predict::engine::split::BENCH
         );

@@ -521,31 +521,36 @@ fn worker_runs_every_chunk_once_and_reports_a_panic() {
     }
 }
 
-/// A worker late with its chunk (here: it sleeps) sends the engine back to
-/// one core for a while: the next step runs here, as one piece.
+/// A worker late with its chunk (here: it sleeps) `STRIKES` times in a row
+/// sends the engine back to one core for a while: the next step runs here, as
+/// one piece. Fewer late steps keep the split (an interrupt now and then on a
+/// quiet machine).
 #[test]
 fn a_late_worker_sends_the_engine_back_to_one_core() {
-    use egonav::predict::engine::split::{Exec, PerPart, Worker};
+    use egonav::predict::engine::split::{Exec, PerPart, STRIKES, Worker};
     use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
     let mut ex = Exec::new(kernels::detect());
     ex.worker = Some(Worker::start(0).unwrap());
     // Each part's state is its own number.
     let mut per = PerPart::new(0usize, 1usize);
-    let seen = [AtomicUsize::new(0), AtomicUsize::new(0)];
-    ex.run(4, &mut per, |c, chunks, who| {
-        assert_eq!(chunks, 4);
-        let p = *who;
-        seen[p].fetch_add(1, SeqCst);
-        if c == 0 {
-            while seen[1 - p].load(SeqCst) == 0 {
-                std::hint::spin_loop();
+    for strike in 1..=STRIKES {
+        let seen = [AtomicUsize::new(0), AtomicUsize::new(0)];
+        ex.run(4, &mut per, |c, chunks, who| {
+            // Still split: the earlier late steps did not bench the worker.
+            assert_eq!(chunks, 4, "strike {strike}");
+            let p = *who;
+            seen[p].fetch_add(1, SeqCst);
+            if c == 0 {
+                while seen[1 - p].load(SeqCst) == 0 {
+                    std::hint::spin_loop();
+                }
             }
-        }
-        if p == 1 {
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-    });
-    assert_eq!(ex.late(), 1);
+            if p == 1 {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+        });
+        assert_eq!(ex.late(), u64::from(strike == STRIKES), "strike {strike}");
+    }
     let calls = AtomicUsize::new(0);
     ex.run(4, &mut per, |c, chunks, who| {
         assert_eq!((c, chunks, *who), (0, 1, 0));

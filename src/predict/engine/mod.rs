@@ -413,8 +413,9 @@ impl Engine {
     pub fn split_strict(&mut self) {
         self.ex.strict = true;
     }
-    /// Times the worker was late and the engine fell back to one core for
-    /// `split::BENCH` (a loaded machine; never on an idle board).
+    /// Times the worker was late `split::STRIKES` times within `split::BENCH`
+    /// and the engine fell back to one core for `split::BENCH` (a loaded
+    /// machine; never on an idle board).
     pub fn split_fallbacks(&self) -> u64 {
         self.ex.late()
     }

@@ -285,8 +285,12 @@ impl<'a, T> SplitOut<'a, T> {
 }
 
 /// A worker this late with its last chunk (descheduled by the OS, most
-/// likely) sends the engine back to one core for `BENCH`: on a loaded
-/// machine two cores that wait on each other are slower than one.
+/// likely) `STRIKES` times within `BENCH` sends the engine back to one core
+/// for `BENCH`: on a loaded machine two cores that wait on each other are
+/// slower than one. One late step alone does not (a quiet machine has an
+/// interrupt or a steal now and then: 1 in about 20,000 steps here, and a
+/// second on one core for each would lose most of the split).
+pub const STRIKES: u32 = 3;
 pub const LATE: Duration = Duration::from_micros(250);
 pub const BENCH: Duration = Duration::from_secs(1);
 
@@ -296,8 +300,10 @@ pub struct Exec {
     pub worker: Option<Worker>,
     /// One core until then (the worker was `LATE`).
     benched_until: std::cell::Cell<Option<Instant>>,
-    /// Times the worker was late (for summaries).
+    /// Times the engine went back to one core (for summaries).
     late: std::cell::Cell<u64>,
+    /// Late steps since `strikes_since`.
+    strikes: std::cell::Cell<(u32, Option<Instant>)>,
     /// Never go back to one core (tests that must exercise the split).
     pub strict: bool,
 }
@@ -309,6 +315,7 @@ impl Exec {
             worker: None,
             benched_until: std::cell::Cell::new(None),
             late: std::cell::Cell::new(0),
+            strikes: std::cell::Cell::new((0, None)),
             strict: false,
         }
     }
@@ -335,8 +342,23 @@ impl Exec {
                 // each runs one chunk at a time.
                 let waited = w.join(chunks, &|c, p| f(c, chunks, unsafe { per.part(p) }));
                 if waited > LATE && !self.strict {
-                    self.late.set(self.late.get() + 1);
-                    self.benched_until.set(Some(Instant::now() + BENCH));
+                    let now = Instant::now();
+                    let n = match self.strikes.get() {
+                        (n, Some(t0)) if now.duration_since(t0) < BENCH => n + 1,
+                        _ => 1,
+                    };
+                    let since = if n == 1 {
+                        now
+                    } else {
+                        self.strikes.get().1.unwrap_or(now)
+                    };
+                    if n >= STRIKES {
+                        self.late.set(self.late.get() + 1);
+                        self.benched_until.set(Some(now + BENCH));
+                        self.strikes.set((0, None));
+                    } else {
+                        self.strikes.set((n, Some(since)));
+                    }
                 }
             }
             _ => f(0, 1, per.first()),
