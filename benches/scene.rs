@@ -61,13 +61,23 @@ fn bench(c: &mut Criterion) {
         ),
     ];
     for (name, input, map) in inputs {
-        let f32_enc = SceneEncoder::random(input, MAP_W, MAP_H, &DEFAULT_CHANNELS, DEFAULT_CODE_DIM, 1);
-        for (precision, enc) in [("f32", f32_enc.clone()), ("int8 dense", f32_enc.quantized())] {
+        let f32_enc =
+            SceneEncoder::random(input, MAP_W, MAP_H, &DEFAULT_CHANNELS, DEFAULT_CODE_DIM, 1);
+        for (precision, enc) in [
+            ("f32", f32_enc.clone()),
+            ("int8 dense", f32_enc.quantized()),
+        ] {
             enc.validate().unwrap();
             let mut scratch = EncoderScratch::new(&enc);
             let mut out = vec![0f32; DEFAULT_CODE_DIM];
-            let label = format!("scene encode {name} {precision} ({} MACs, {} kB)", enc.macs(), enc.weight_bytes() / 1000);
-            c.bench_function(&label, |b| b.iter(|| enc.encode(&map, &mut scratch, &mut out).unwrap()));
+            let label = format!(
+                "scene encode {name} {precision} ({} MACs, {} kB)",
+                enc.macs(),
+                enc.weight_bytes() / 1000
+            );
+            c.bench_function(&label, |b| {
+                b.iter(|| enc.encode(&map, &mut scratch, &mut out).unwrap())
+            });
         }
     }
 }

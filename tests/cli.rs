@@ -211,7 +211,10 @@ fn replay_runs_the_model_named_in_the_config_after_quantize() {
     let line = err.lines().find(|l| l.starts_with("predictions:")).unwrap();
     assert!(line.contains("(0 model failures, 0 over"), "{line}");
     assert!(line.contains(": 0 predictions by the model"), "{line}");
-    assert!(line.contains("arbitration: constant-velocity chosen over the model"), "{line}");
+    assert!(
+        line.contains("arbitration: constant-velocity chosen over the model"),
+        "{line}"
+    );
     assert!(line.contains(" 0 switches"), "{line}");
 }
 
@@ -264,10 +267,16 @@ fn no_stop_on_the_shipped_recordings_is_late() {
         let o = egonav(&["replay", &format!("sim-inputs/{r}.egr")]);
         let err = stderr(&o);
         assert!(o.status.success(), "{err}");
-        for l in err.lines().filter(|l| l.starts_with("hazard to STOP: STOP at")) {
+        for l in err
+            .lines()
+            .filter(|l| l.starts_with("hazard to STOP: STOP at"))
+        {
             if l.contains("person approaching") {
                 person_stops += 1;
-                assert!(l.ends_with(": in time") || l.ends_with(": sudden"), "{r}: {l}");
+                assert!(
+                    l.ends_with(": in time") || l.ends_with(": sudden"),
+                    "{r}: {l}"
+                );
             }
         }
     }

@@ -11,7 +11,17 @@ use egonav::predict::{ModelInput, Path, Predictor};
 
 fn samples() -> Vec<egonav::data::Sample> {
     let dir = tempfile::tempdir().unwrap();
-    generate(&GenConfig { seed: 3, train: 60, test: 10, ..GenConfig::default() }, dir.path(), &mut |_, _, _| {}).unwrap();
+    generate(
+        &GenConfig {
+            seed: 3,
+            train: 60,
+            test: 10,
+            ..GenConfig::default()
+        },
+        dir.path(),
+        &mut |_, _, _| {},
+    )
+    .unwrap();
     let m = Manifest::load(dir.path()).unwrap();
     let (r, _) = m.open_split(dir.path(), Split::Train).unwrap();
     r.map(|s| s.unwrap()).collect()
@@ -41,17 +51,36 @@ fn mirror_is_an_involution_and_commutes_with_constant_velocity() {
         assert!(back.poses == s.poses && back.semantics == s.semantics && back.depth == s.depth);
         assert!(back.truth == s.truth, "{}: truth", s.meta.id);
         let px = |t: &egonav::data::Track| -> Vec<f32> {
-            t.obs.iter().flatten().flat_map(|o| o.center.iter().chain(&o.bbox).chain(o.keypoints.iter().flatten()).copied().collect::<Vec<_>>()).collect()
+            t.obs
+                .iter()
+                .flatten()
+                .flat_map(|o| {
+                    o.center
+                        .iter()
+                        .chain(&o.bbox)
+                        .chain(o.keypoints.iter().flatten())
+                        .copied()
+                        .collect::<Vec<_>>()
+                })
+                .collect()
         };
         for (a, b) in back.people.iter().zip(&s.people) {
-            assert!(px(a).iter().zip(px(b)).all(|(x, y)| (x - y).abs() < 1e-3), "{}: people", s.meta.id);
+            assert!(
+                px(a).iter().zip(px(b)).all(|(x, y)| (x - y).abs() < 1e-3),
+                "{}: people",
+                s.meta.id
+            );
         }
 
         // The mirrored walk's forecast is the mirror of the forecast.
         for (a, b) in cv(&m).iter().zip(cv(s)) {
             let want = [-b[0], b[1], b[2], b[3], -b[4], -b[5], b[6]];
             for j in 0..7 {
-                assert!((a[j] - want[j]).abs() < 1e-5, "{}: {a:?} vs {want:?}", s.meta.id);
+                assert!(
+                    (a[j] - want[j]).abs() < 1e-5,
+                    "{}: {a:?} vs {want:?}",
+                    s.meta.id
+                );
             }
         }
         for (tm, ts) in m.people.iter().zip(&s.people) {
@@ -65,7 +94,10 @@ fn mirror_is_an_involution_and_commutes_with_constant_velocity() {
                 assert!(om.bbox[0] <= om.bbox[2] && om.bbox[0] == 2.0 * cx - os.bbox[2]);
                 for (l, r) in LEFT_RIGHT {
                     if os.keypoints[r] != [0.0, 0.0] {
-                        assert_eq!(om.keypoints[l], [2.0 * cx - os.keypoints[r][0], os.keypoints[r][1]]);
+                        assert_eq!(
+                            om.keypoints[l],
+                            [2.0 * cx - os.keypoints[r][0], os.keypoints[r][1]]
+                        );
                     }
                 }
             }
@@ -82,7 +114,11 @@ fn mirror_is_an_involution_and_commutes_with_constant_velocity() {
 
     let mut coded = all[0].clone();
     coded.semantics = SceneSeq::Codes(vec![vec![0.0; 4]; 3]);
-    assert!(mirrored(&coded, cx).unwrap_err().contains("cannot be mirrored"));
+    assert!(
+        mirrored(&coded, cx)
+            .unwrap_err()
+            .contains("cannot be mirrored")
+    );
 }
 
 /// Constant velocity plus a fixed step to the right: a predictor with a
@@ -95,7 +131,11 @@ impl Predictor for RightBiased {
     fn name(&self) -> &'static str {
         "right-biased"
     }
-    fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), egonav::predict::PredictError> {
+    fn predict(
+        &mut self,
+        input: &ModelInput,
+        out: &mut Path,
+    ) -> Result<(), egonav::predict::PredictError> {
         ConstantVelocity.predict(input, out)?;
         out.poses[..out.len].iter_mut().for_each(|p| p[0] += 0.3);
         Ok(())
@@ -112,11 +152,19 @@ fn test_time_mirroring_cancels_a_left_right_bias_and_keeps_symmetric_forecasts()
     let mut out = Path::default();
     for (s, m) in all.iter().zip(&mirrors) {
         let want = cv(s);
-        for p in [&mut ConstantVelocity as &mut dyn Predictor, &mut RightBiased] {
+        for p in [
+            &mut ConstantVelocity as &mut dyn Predictor,
+            &mut RightBiased,
+        ] {
             predict_mirrored(p, s, m, &mut out).unwrap();
             assert_eq!(out.len, want.len());
             for (a, b) in out.poses().iter().zip(&want) {
-                assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5), "{} {}: {a:?} vs {b:?}", p.name(), s.meta.id);
+                assert!(
+                    a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5),
+                    "{} {}: {a:?} vs {b:?}",
+                    p.name(),
+                    s.meta.id
+                );
             }
         }
     }
@@ -124,6 +172,16 @@ fn test_time_mirroring_cancels_a_left_right_bias_and_keeps_symmetric_forecasts()
     let (cv_plain, _) = evaluate(&mut ConstantVelocity, &all);
     let (tta, failed) = evaluate_mirrored(&mut RightBiased, &all, &mirrors);
     assert_eq!(failed, 0);
-    assert!(plain.ade_m > cv_plain.ade_m + 0.05, "the bias costs: {} vs {}", plain.ade_m, cv_plain.ade_m);
-    assert!((tta.ade_m - cv_plain.ade_m).abs() < 1e-5, "{} vs {}", tta.ade_m, cv_plain.ade_m);
+    assert!(
+        plain.ade_m > cv_plain.ade_m + 0.05,
+        "the bias costs: {} vs {}",
+        plain.ade_m,
+        cv_plain.ade_m
+    );
+    assert!(
+        (tta.ade_m - cv_plain.ade_m).abs() < 1e-5,
+        "{} vs {}",
+        tta.ade_m,
+        cv_plain.ade_m
+    );
 }

@@ -35,8 +35,16 @@ fn hot_path_allocates_nothing_for_1000_predictions() {
     let c = drive(&mut p, bytes, &cfg, 20);
     let (stats, _, err) = p.finish();
     assert!(err.is_none());
-    assert!(c.predictions >= 1000, "only {} predictions counted", c.predictions);
+    assert!(
+        c.predictions >= 1000,
+        "only {} predictions counted",
+        c.predictions
+    );
     assert!(c.frames > 7_500, "{} frames counted", c.frames);
     assert!(stats.cues.events > 0, "the cue machine must have run");
-    assert_eq!((c.allocs, c.frees), (0, 0), "allocations / frees on the hot path");
+    assert_eq!(
+        (c.allocs, c.frees),
+        (0, 0),
+        "allocations / frees on the hot path"
+    );
 }

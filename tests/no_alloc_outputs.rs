@@ -78,8 +78,16 @@ fn outputs_allocate_nothing_for_1000_predictions() {
     // 540 s of 16 kHz stereo 16-bit audio, less the first frame's offset.
     assert!(wav > 500 * 16_000 * 4, "{wav} bytes of audio");
     assert!(outs.plot().unwrap().predictions().len() >= 1000);
-    assert!(c.predictions >= 1000, "only {} predictions counted", c.predictions);
+    assert!(
+        c.predictions >= 1000,
+        "only {} predictions counted",
+        c.predictions
+    );
     assert!(c.frames > 7_500, "{} frames counted", c.frames);
     assert!(stats.cues.events > 0, "the cue machine must have run");
-    assert_eq!((c.allocs, c.frees), (0, 0), "allocations / frees on the hot path");
+    assert_eq!(
+        (c.allocs, c.frees),
+        (0, 0),
+        "allocations / frees on the hot path"
+    );
 }

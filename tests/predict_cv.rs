@@ -109,12 +109,18 @@ fn check_turn_not_continued(r: f32, omega: f32) {
         let want = b.translation.vector + step * (k + 1) as f32;
         let err = (got.translation.vector - want).norm();
         assert!(err < 1e-4, "step {k}: {err} m off the straight line");
-        assert!(got.rotation.angle_to(&b.rotation) < 1e-5, "step {k}: orientation not held");
+        assert!(
+            got.rotation.angle_to(&b.rotation) < 1e-5,
+            "step {k}: orientation not held"
+        );
     }
     // And that straight line does leave the circle: the turn really is dropped.
     let last = geom::iso_of7(&out.poses[6]).translation.vector;
     let dist_to_centre = (last - Vector3::new(r * omega.signum(), 0.0, 0.0)).norm();
-    assert!(dist_to_centre > r + 0.5, "still on the circle ({dist_to_centre} vs {r})");
+    assert!(
+        dist_to_centre > r + 0.5,
+        "still on the circle ({dist_to_centre} vs {r})"
+    );
 }
 
 #[test]
@@ -137,7 +143,13 @@ fn relative_input_from_a_moved_start_works() {
         Translation3::new(3.0, 0.1, -2.0),
         UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 1.0),
     );
-    let at = |t: f32| world * Isometry3::from_parts(Translation3::new(0.2 * t, 0.0, 1.3 * t), geom::yaw_rotation(0.15));
+    let at = |t: f32| {
+        world
+            * Isometry3::from_parts(
+                Translation3::new(0.2 * t, 0.0, 1.3 * t),
+                geom::yaw_rotation(0.15),
+            )
+    };
     let t0 = at(2.0);
     let obs: Vec<Pose7> = (0..3)
         .map(|i| geom::pose7_of(&(t0.inverse() * at(2.0 + i as f32 * DT))))

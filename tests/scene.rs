@@ -15,8 +15,7 @@ use egonav::model::random::SplitMix;
 use egonav::model::scene::{EncoderScratch, Input, Layer, MapKind, NoReturn, SceneEncoder};
 use egonav::sim::camera::{Agent, Layout, MAP_H, MAP_W, Wearer, render_maps};
 use egonav::train::scene_ae::{
-    Recon,
-    AeConfig, AeTrainer, distinct_maps, encode_samples, per_cell_baseline,
+    AeConfig, AeTrainer, Recon, distinct_maps, encode_samples, per_cell_baseline,
 };
 
 // Counts allocations per thread, for the allocation-free encode.
@@ -271,15 +270,25 @@ fn encode_refuses_wrong_maps_and_bad_encoders_without_panicking() {
 fn an_int8_dense_layer_encodes_like_f32_in_a_third_of_the_bytes() {
     let (sem, dep) = rendered(8, 5);
     let inputs = [
-        Input::OneHot { classes: SemanticClass::COUNT },
-        Input::Depth { scale: 0.2, no_return: NoReturn::Channel },
+        Input::OneHot {
+            classes: SemanticClass::COUNT,
+        },
+        Input::Depth {
+            scale: 0.2,
+            no_return: NoReturn::Channel,
+        },
     ];
     for (input, maps) in inputs.into_iter().zip([&sem, &dep]) {
         let f = SceneEncoder::random(input, MAP_W, MAP_H, &[16, 32, 32], 648, 9);
         let q = f.quantized();
         q.validate().unwrap();
         assert!(matches!(q.layers.last(), Some(Layer::DenseI8 { .. })));
-        assert!(q.weight_bytes() * 3 < f.weight_bytes(), "{} vs {} bytes", q.weight_bytes(), f.weight_bytes());
+        assert!(
+            q.weight_bytes() * 3 < f.weight_bytes(),
+            "{} vs {} bytes",
+            q.weight_bytes(),
+            f.weight_bytes()
+        );
         let back: SceneEncoder = postcard::from_bytes(&postcard::to_allocvec(&q).unwrap()).unwrap();
         assert_eq!(back, q);
         let (mut sf, mut sq) = (EncoderScratch::new(&f), EncoderScratch::new(&q));
@@ -287,10 +296,21 @@ fn an_int8_dense_layer_encodes_like_f32_in_a_third_of_the_bytes() {
         for m in maps {
             f.encode(m, &mut sf, &mut a).unwrap();
             q.encode(m, &mut sq, &mut b).unwrap();
-            let err: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).powi(2)).sum::<f32>().sqrt();
+            let err: f32 = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f32>()
+                .sqrt();
             let mag: f32 = a.iter().map(|x| x * x).sum::<f32>().sqrt();
-            assert!(mag > 0.0 && err < 0.01 * mag, "int8 code off by {err} (norm {mag})");
-            assert_ne!(a, b, "quantisation changed nothing: is the int8 layer used?");
+            assert!(
+                mag > 0.0 && err < 0.01 * mag,
+                "int8 code off by {err} (norm {mag})"
+            );
+            assert_ne!(
+                a, b,
+                "quantisation changed nothing: is the int8 layer used?"
+            );
         }
         let mut bad = q.clone();
         if let Some(Layer::DenseI8 { scales, .. }) = bad.layers.last_mut() {
@@ -298,7 +318,10 @@ fn an_int8_dense_layer_encodes_like_f32_in_a_third_of_the_bytes() {
         }
         assert!(bad.validate().unwrap_err().contains("scales"));
         let mut out = vec![0f32; 648];
-        assert!(bad.encode(&maps[0], &mut EncoderScratch::new(&bad), &mut out).is_err());
+        assert!(
+            bad.encode(&maps[0], &mut EncoderScratch::new(&bad), &mut out)
+                .is_err()
+        );
         let mut bad = q.clone();
         if let Some(Layer::DenseI8 { scales, .. }) = bad.layers.last_mut() {
             scales[3] = f32::INFINITY;
@@ -333,7 +356,12 @@ fn encode_allocates_nothing() {
             2,
         ),
     ];
-    let encs = [encs[0].clone(), encs[1].clone(), encs[0].quantized(), encs[1].quantized()];
+    let encs = [
+        encs[0].clone(),
+        encs[1].clone(),
+        encs[0].quantized(),
+        encs[1].quantized(),
+    ];
     for (enc, maps) in encs.iter().zip([&sem, &dep, &sem, &dep]) {
         enc.validate().unwrap();
         let mut scratch = EncoderScratch::new(enc);
@@ -521,6 +549,9 @@ fn encode_samples_swaps_maps_for_the_runtime_codes() {
 fn assert_beats_baseline(kind: MapKind, got: &Recon, base: &Recon) {
     match kind {
         MapKind::Semantics => assert!(got.accuracy > base.accuracy + 0.03, "{got:?} vs {base:?}"),
-        MapKind::Depth => assert!(got.depth_mae_m < 0.85 * base.depth_mae_m, "{got:?} vs {base:?}"),
+        MapKind::Depth => assert!(
+            got.depth_mae_m < 0.85 * base.depth_mae_m,
+            "{got:?} vs {base:?}"
+        ),
     }
 }

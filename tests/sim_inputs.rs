@@ -45,6 +45,11 @@ fn scripted_people_are_tracked_with_persistent_ids_and_valid_boxes() {
             .map(|p| p.bbox[3] - p.bbox[1])
     };
     let early = frames.iter().find_map(h).unwrap();
-    let late = frames.iter().take(15 * 8).filter_map(h).next_back().unwrap();
+    let late = frames
+        .iter()
+        .take(15 * 8)
+        .filter_map(h)
+        .next_back()
+        .unwrap();
     assert!(late > 2.0 * early, "box height {early} -> {late}");
 }

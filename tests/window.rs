@@ -597,7 +597,9 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
     use egonav::frame::SemanticClass;
     use egonav::model::scene::{EncoderScratch, Input, SceneEncoder};
     let enc = SceneEncoder::random(
-        Input::OneHot { classes: SemanticClass::COUNT },
+        Input::OneHot {
+            classes: SemanticClass::COUNT,
+        },
         4,
         2,
         &[4],
@@ -614,7 +616,8 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
     };
     let code_of = |m: &SceneMap| {
         let mut out = vec![0.0; 8];
-        enc.encode(m, &mut EncoderScratch::new(&enc), &mut out).unwrap();
+        enc.encode(m, &mut EncoderScratch::new(&enc), &mut out)
+            .unwrap();
         out
     };
     // 10 Hz frames 70 ms before the ticks (the later frame is nearer), 10 Hz
@@ -644,15 +647,34 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
                 checked[1] += 1;
                 after
             };
-            assert_eq!(&tick[..8], &code_of(&map_of(nearest, 4))[..], "tick at {t_k} µs");
+            assert_eq!(
+                &tick[..8],
+                &code_of(&map_of(nearest, 4))[..],
+                "tick at {t_k} µs"
+            );
             assert!(tick[8..].iter().all(|v| *v == 0.0));
         }
     }
-    assert!(checked[0] > 10 && checked[1] > 10, "both sides exercised: {checked:?}");
+    assert!(
+        checked[0] > 10 && checked[1] > 10,
+        "both sides exercised: {checked:?}"
+    );
     // Only the maps ticks took were encoded: about one per tick, not one per frame.
     let note = w.scene_note().unwrap();
-    let encoded: usize = note.split(": ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-    assert!(encoded < times.len() / 2 && !note.contains("refused"), "{note} ({} frames)", times.len());
+    let encoded: usize = note
+        .split(": ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        encoded < times.len() / 2 && !note.contains("refused"),
+        "{note} ({} frames)",
+        times.len()
+    );
 
     let mut w = Window::new(&cfg(3), 0).with_scene_encoders(vec![enc.clone()]);
     let mut predicted = 0;
@@ -666,6 +688,11 @@ fn scene_maps_become_codes_of_the_nearest_frame() {
     }
     assert!(predicted > 0);
     let note = w.scene_note().unwrap();
-    assert!(note.contains("0 encoded") && note.contains("refused") && note.contains("the last was 3×2, the encoder takes 4×2"), "{note}");
+    assert!(
+        note.contains("0 encoded")
+            && note.contains("refused")
+            && note.contains("the last was 3×2, the encoder takes 4×2"),
+        "{note}"
+    );
     assert_eq!(Window::new(&cfg(3), 0).scene_note(), None);
 }

@@ -477,7 +477,10 @@ fn run_eth_ucy(
         let reps = convert_scene(data, scene, out, cfg, &mut |m| eprintln!("  {m}"))
             .map_err(|e| e.to_string())?;
         if reps.is_empty() {
-            return Err(format!("{}: no trajectory files", data.join(scene).display()));
+            return Err(format!(
+                "{}: no trajectory files",
+                data.join(scene).display()
+            ));
         }
         println!("{scene} ({:.1} s):", t.elapsed().as_secs_f32());
         for r in &reps {
@@ -510,7 +513,11 @@ fn run_eth_ucy(
             }
         }
     }
-    println!("done in {:.1} s into {}", t0.elapsed().as_secs_f32(), out.display());
+    println!(
+        "done in {:.1} s into {}",
+        t0.elapsed().as_secs_f32(),
+        out.display()
+    );
     Ok(())
 }
 
@@ -535,11 +542,13 @@ fn write_walks(
     let dir = out.join("recordings");
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     for scene in scenes {
-        let recs = load_part(data, scene, "test", &mut Default::default())
-            .map_err(|e| e.to_string())?;
+        let recs =
+            load_part(data, scene, "test", &mut Default::default()).map_err(|e| e.to_string())?;
         for (rec, geo, path) in &recs {
             // The file as the dataset names it (`zara1/test/crowds_zara01.txt`).
-            let file = Path::new(path).strip_prefix(data).unwrap_or(Path::new(path));
+            let file = Path::new(path)
+                .strip_prefix(data)
+                .unwrap_or(Path::new(path));
             let file = file.display();
             for c in choose_walkers(rec, WALK_FPS, n, MIN_WALK_S) {
                 let frames = walk_frames(rec, geo, cfg, WALK_FPS, c.track, max_s);
@@ -553,14 +562,20 @@ fn write_walks(
                         c.ped
                     ),
                 );
-                let f = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                let f =
+                    std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
                 let mut w = RecordingWriter::new(std::io::BufWriter::new(f), &header)
                     .map_err(|e| format!("{}: {e}", path.display()))?;
                 for f in &frames {
-                    w.write_frame(f).map_err(|e| format!("{}: {e}", path.display()))?;
+                    w.write_frame(f)
+                        .map_err(|e| format!("{}: {e}", path.display()))?;
                 }
                 w.finish().map_err(|e| format!("{}: {e}", path.display()))?;
-                println!("  walk {} ({secs:.1} s, {} frames)", path.display(), frames.len());
+                println!(
+                    "  walk {} ({secs:.1} s, {} frames)",
+                    path.display(),
+                    frames.len()
+                );
             }
         }
     }
@@ -616,7 +631,11 @@ fn run_trajnet(
         );
         println!("  {}", r.coverage.report());
     }
-    println!("done in {:.1} s into {}", t0.elapsed().as_secs_f32(), out.display());
+    println!(
+        "done in {:.1} s into {}",
+        t0.elapsed().as_secs_f32(),
+        out.display()
+    );
     Ok(())
 }
 
@@ -700,7 +719,9 @@ fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
     let cfg = egonav::config::Config::load(&a.config).map_err(|e| e.to_string())?;
     let model_path = a.model.clone().or_else(|| cfg.model_path(&a.config));
     let model = match &model_path {
-        Some(p) => Some(egonav::model::ModelFile::load(p).map_err(|e| format!("{}: {e}", p.display()))?),
+        Some(p) => {
+            Some(egonav::model::ModelFile::load(p).map_err(|e| format!("{}: {e}", p.display()))?)
+        }
         None => None,
     };
     let modes = match &a.modes {
@@ -732,7 +753,9 @@ fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
         "seed={} config={} model={} walk_m={} reaction_s={:?} aim_noise_deg={} miss_chance={} goal={} noise={}\n",
         a.seed,
         a.config.display(),
-        model_path.as_ref().map_or("none".into(), |p| p.display().to_string()),
+        model_path
+            .as_ref()
+            .map_or("none".into(), |p| p.display().to_string()),
         lc.walk_m[1],
         lc.wearer.reaction_s,
         a.aim_noise_deg,
@@ -743,10 +766,22 @@ fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
     let t0 = Instant::now();
     let mut progress = |done: usize, total: usize, line: &str| {
         let el = t0.elapsed().as_secs_f64();
-        let eta = if done > 0 { el / done as f64 * (total - done) as f64 } else { 0.0 };
+        let eta = if done > 0 {
+            el / done as f64 * (total - done) as f64
+        } else {
+            0.0
+        };
         eprintln!("[{done}/{total}] {el:.0} s, ETA {eta:.0} s: {line}");
     };
-    let results = report::run_all(&lc, a.walks, a.seed, &modes, &settings, &a.out, &mut progress)?;
+    let results = report::run_all(
+        &lc,
+        a.walks,
+        a.seed,
+        &modes,
+        &settings,
+        &a.out,
+        &mut progress,
+    )?;
     let md = std::fs::read_to_string(a.out.join("summary.md")).map_err(|e| e.to_string())?;
     println!("{md}");
     println!("{} walk runs; report in {}", results.len(), a.out.display());

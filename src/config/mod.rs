@@ -89,7 +89,6 @@ pub struct ModelConfig {
     pub path: Option<PathBuf>,
 }
 
-
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputConfig {

@@ -32,9 +32,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
-use super::format::{
-    DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION,
-};
+use super::format::{DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION};
 use super::{
     CODE_DIM, Modality, Sample, SceneSeq, Snapshot, SnapshotPerson, Split, T_OBS, T_PRED, TICK_HZ,
 };

@@ -448,7 +448,13 @@ pub struct SplitEntry {
 
 impl SplitEntry {
     /// The entry of a written split file: its samples per scene as counted.
-    pub fn new(split: Split, file: String, episodes: u64, samples: u64, per_scene: &[(String, u64)]) -> Self {
+    pub fn new(
+        split: Split,
+        file: String,
+        episodes: u64,
+        samples: u64,
+        per_scene: &[(String, u64)],
+    ) -> Self {
         SplitEntry {
             split,
             file,

@@ -11,7 +11,7 @@
 //! ground truth negates x and headings. Precomputed scene codes cannot be
 //! mirrored (the encoder is not equivariant), so a sample with codes is refused.
 
-use super::{Observation, SceneSeq, Sample};
+use super::{Observation, Sample, SceneSeq};
 use crate::frame::SceneMap;
 
 /// The 26-keypoint layout's left/right pairs (Halpe 26: eyes, ears,
@@ -106,7 +106,10 @@ fn mirror_map(m: &mut SceneMap) {
 
 /// Appends the mirror image of every sample (see [`mirrored`]).
 pub fn add_mirrors(samples: &mut Vec<Sample>, cx: f32) -> Result<(), String> {
-    let m = samples.iter().map(|s| mirrored(s, cx)).collect::<Result<Vec<_>, _>>()?;
+    let m = samples
+        .iter()
+        .map(|s| mirrored(s, cx))
+        .collect::<Result<Vec<_>, _>>()?;
     samples.extend(m);
     Ok(())
 }

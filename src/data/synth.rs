@@ -6,9 +6,7 @@
 use std::path::Path;
 
 use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
-use super::format::{
-    DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION,
-};
+use super::format::{DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION};
 use super::{CODE_DIM, Modality, Sample, Split, T_OBS, T_PRED, TICK_HZ};
 use crate::sim::world::{
     Episode, EpisodeConfig, MapPolicy, NoiseConfig, Rng, SceneKind, WorldStats,
@@ -298,7 +296,13 @@ pub fn generate(
         let rep = generate_split(cfg, split, count, &dir.join(&file), &mut |d, n| {
             progress(split, d, n)
         })?;
-        entries.push(SplitEntry::new(split, file, rep.episodes, rep.samples, &rep.per_scene));
+        entries.push(SplitEntry::new(
+            split,
+            file,
+            rep.episodes,
+            rep.samples,
+            &rep.per_scene,
+        ));
         reports.push((split, rep));
     }
     let manifest = Manifest {

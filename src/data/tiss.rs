@@ -1200,7 +1200,13 @@ pub fn convert(
             w.write(s).map_err(|e| e.to_string())?;
         }
         let (_, footer) = w.finish().map_err(|e| e.to_string())?;
-        entries.push(SplitEntry::new(split, file, footer.samples, footer.samples, &footer.per_scene));
+        entries.push(SplitEntry::new(
+            split,
+            file,
+            footer.samples,
+            footer.samples,
+            &footer.per_scene,
+        ));
     }
     let counts = entries.iter().map(|e| (e.split, e.samples)).collect();
     Manifest {

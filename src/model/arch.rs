@@ -177,12 +177,12 @@ impl ModelSpec {
             t.insert(format!("{name}.g"), vec![d]);
             t.insert(format!("{name}.b"), vec![d]);
         };
-        let attn = |t: &mut Shapes, lin: &mut dyn FnMut(&mut Shapes, &str, u32, u32),
-                    name: &str| {
-            for p in ["q", "k", "v", "o"] {
-                lin(t, &format!("{name}.{p}"), d, d);
-            }
-        };
+        let attn =
+            |t: &mut Shapes, lin: &mut dyn FnMut(&mut Shapes, &str, u32, u32), name: &str| {
+                for p in ["q", "k", "v", "o"] {
+                    lin(t, &format!("{name}.{p}"), d, d);
+                }
+            };
         let mut streams = vec![("y".to_string(), 7u32)];
         streams.extend(
             self.modalities
@@ -266,5 +266,9 @@ pub fn is_quantised(name: &str) -> bool {
 pub fn sinusoid(pos: usize, i: usize, d: usize) -> f32 {
     let pair = (i / 2) as f32;
     let angle = pos as f32 / 10000f32.powf(2.0 * pair / d as f32);
-    if i.is_multiple_of(2) { angle.sin() } else { angle.cos() }
+    if i.is_multiple_of(2) {
+        angle.sin()
+    } else {
+        angle.cos()
+    }
 }

@@ -328,7 +328,11 @@ impl ModelFile {
     /// Bytes of weights as stored, the scene encoders' included.
     pub fn weight_bytes(&self) -> usize {
         self.tensors.values().map(Tensor::bytes).sum::<usize>()
-            + self.scene.iter().map(SceneEncoder::weight_bytes).sum::<usize>()
+            + self
+                .scene
+                .iter()
+                .map(SceneEncoder::weight_bytes)
+                .sum::<usize>()
     }
 
     /// Quantises the linear weight matrices to int8 per output channel (see

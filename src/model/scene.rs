@@ -225,7 +225,12 @@ struct Walk {
 
 /// A dense layer's lengths (`[weights, biases, scales]`, scales = outputs
 /// for an f32 layer) against the values it receives.
-fn dense_shape(ni: usize, no: usize, [weights, biases, scales]: [usize; 3], receives: usize) -> Result<(), &'static str> {
+fn dense_shape(
+    ni: usize,
+    no: usize,
+    [weights, biases, scales]: [usize; 3],
+    receives: usize,
+) -> Result<(), &'static str> {
     if ni != receives {
         return Err("dense inputs differ from the values it receives");
     }

@@ -23,7 +23,9 @@ use super::baselines::lstm::{LipLstm, TripleLstm};
 use super::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
 use super::baselines::{Baseline, FitOptions, canonical, score};
 use super::charts::{Series, lines};
-use super::cli::{DataArg, DataSet, ModelArgs, describe_all, fit_cxa, load_split, modality, weighted};
+use super::cli::{
+    DataArg, DataSet, ModelArgs, describe_all, fit_cxa, load_split, modality, weighted,
+};
 use super::eval::{Mean, evaluate_all, evaluate_mirrored_all, input_of, predict_mirrored};
 use super::features::{Features, missing};
 use super::fit::Init;
@@ -181,8 +183,18 @@ fn fusion_name(f: Fusion) -> &'static str {
 }
 
 fn cxa_row(table: u8, f: Fusion, ms: Vec<Modality>, label: String) -> Row {
-    let key = format!("cxa-{}-{}", fusion_name(f), short(&ms).to_lowercase().replace('+', ""));
-    Row { table, key, label, method: Method::Cxa(f, ms.clone()), modalities: ms }
+    let key = format!(
+        "cxa-{}-{}",
+        fusion_name(f),
+        short(&ms).to_lowercase().replace('+', "")
+    );
+    Row {
+        table,
+        key,
+        label,
+        method: Method::Cxa(f, ms.clone()),
+        modalities: ms,
+    }
 }
 
 fn rows(tables: &[u8], full: &[Modality]) -> Vec<Row> {
@@ -197,14 +209,34 @@ fn rows(tables: &[u8], full: &[Modality]) -> Vec<Row> {
             ("triple", format!("Triple-Stream LSTM {tag}"), true),
             ("lip", format!("LIP-LSTM {tag}"), true),
         ] {
-            let key = if uses { format!("{key}-{}", tag.to_lowercase().replace('+', "")) } else { key.to_string() };
+            let key = if uses {
+                format!("{key}-{}", tag.to_lowercase().replace('+', ""))
+            } else {
+                key.to_string()
+            };
             let name = key.split('-').next().unwrap_or_default().to_string();
-            out.push(Row { table: 1, key, label, method: Method::Baseline(name), modalities: if uses { full.to_vec() } else { vec![] } });
+            out.push(Row {
+                table: 1,
+                key,
+                label,
+                method: Method::Baseline(name),
+                modalities: if uses { full.to_vec() } else { vec![] },
+            });
         }
-        out.push(cxa_row(1, Fusion::Cxa, full.to_vec(), format!("CXA-Transformer {tag}")));
+        out.push(cxa_row(
+            1,
+            Fusion::Cxa,
+            full.to_vec(),
+            format!("CXA-Transformer {tag}"),
+        ));
     }
     if tables.contains(&2) {
-        for f in [Fusion::Cxa, Fusion::AvgPool, Fusion::MaxPool, Fusion::Linear] {
+        for f in [
+            Fusion::Cxa,
+            Fusion::AvgPool,
+            Fusion::MaxPool,
+            Fusion::Linear,
+        ] {
             let name = match f {
                 Fusion::Cxa => "cascaded cross-attention",
                 Fusion::AvgPool => "average pooling",
@@ -216,7 +248,14 @@ fn rows(tables: &[u8], full: &[Modality]) -> Vec<Row> {
     }
     if tables.contains(&3) {
         use Modality::*;
-        let mut sets: Vec<Vec<Modality>> = vec![vec![], vec![Center], vec![Box], vec![Pose], vec![Semantics], vec![Depth]];
+        let mut sets: Vec<Vec<Modality>> = vec![
+            vec![],
+            vec![Center],
+            vec![Box],
+            vec![Pose],
+            vec![Semantics],
+            vec![Depth],
+        ];
         for p in [Center, Box, Pose] {
             for s in [Semantics, Depth] {
                 sets.push(vec![p, s]);
@@ -256,7 +295,10 @@ fn example_indices(test: &[Sample]) -> Vec<usize> {
     if off.is_empty() {
         return vec![];
     }
-    [0.5, 0.9, 0.99].iter().map(|q| off[((off.len() - 1) as f64 * q) as usize].1).collect()
+    [0.5, 0.9, 0.99]
+        .iter()
+        .map(|q| off[((off.len() - 1) as f64 * q) as usize].1)
+        .collect()
 }
 
 fn rows_of(flat: &[f32], t_pred: usize) -> Vec<Pose7> {
@@ -285,11 +327,22 @@ struct Dataset {
     test_mirror: Vec<Sample>,
 }
 
-fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, init: Option<&Init>, out: &Path) -> Result<RowResult, String> {
+fn run_row(
+    row: &Row,
+    ds: &Dataset,
+    a: &AblateArgs,
+    init: Option<&Init>,
+    out: &Path,
+) -> Result<RowResult, String> {
     let t0 = Instant::now();
     let k = crate::data::CODE_DIM;
     let (t_obs, t_pred) = (crate::data::T_OBS, crate::data::T_PRED);
-    let opts = FitOptions { epochs: a.baseline_epochs, batch: a.model.batch, lr: 1e-3, seed: a.model.seed };
+    let opts = FitOptions {
+        epochs: a.baseline_epochs,
+        batch: a.model.batch,
+        lr: 1e-3,
+        seed: a.model.seed,
+    };
     let ex_samples: Vec<Sample> = ds.examples.iter().map(|&i| ds.test[i].clone()).collect();
     let mut res = RowResult {
         label: row.label.clone(),
@@ -304,44 +357,89 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, init: Option<&Init>, out: &P
     match &row.method {
         Method::Baseline(name) if name == "random" => {
             let f = Features::new(&ds.test, &[], k, t_obs, t_pred);
-            let runs: Vec<Summary> = (0..10).map(|seed| score(&RandomSampling { seed }.predict(&f), &f)).collect();
+            let runs: Vec<Summary> = (0..10)
+                .map(|seed| score(&RandomSampling { seed }.predict(&f), &f))
+                .collect();
             let e: Vec<f64> = runs.iter().map(|s| s.e_mse).collect();
             let mean = e.iter().sum::<f64>() / e.len() as f64;
-            res.e_mse_std = Some((e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (e.len() - 1) as f64).sqrt());
+            res.e_mse_std = Some(
+                (e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (e.len() - 1) as f64).sqrt(),
+            );
             res.summary = Summary::mean(&runs);
             res.runs = runs.len();
             let fx = Features::new(&ex_samples, &[], k, t_obs, t_pred);
             let p = RandomSampling { seed: 0 }.predict(&fx);
-            res.examples = p.chunks_exact(t_pred * 7).map(|c| rows_of(c, t_pred)).collect();
+            res.examples = p
+                .chunks_exact(t_pred * 7)
+                .map(|c| rows_of(c, t_pred))
+                .collect();
         }
         Method::Baseline(key) => {
             let mut b = baseline(key, a).ok_or_else(|| format!("unknown baseline `{key}`"))?;
             let ftrain = Features::new(&ds.train, &row.modalities, k, t_obs, t_pred);
-            b.fit(&ftrain, &opts, &mut |line| eprintln!("  {}: {line}", row.label))?;
+            b.fit(&ftrain, &opts, &mut |line| {
+                eprintln!("  {}: {line}", row.label)
+            })?;
             let f = Features::new(&ds.test, &row.modalities, k, t_obs, t_pred);
             res.summary = score(&b.predict(&f), &f);
             let fx = Features::new(&ex_samples, &row.modalities, k, t_obs, t_pred);
-            res.examples = b.predict(&fx).chunks_exact(t_pred * 7).map(|c| rows_of(c, t_pred)).collect();
+            res.examples = b
+                .predict(&fx)
+                .chunks_exact(t_pred * 7)
+                .map(|c| rows_of(c, t_pred))
+                .collect();
         }
         Method::Cxa(f, ms) => {
             let spec = a.model.spec(ms.clone(), *f)?;
-            let scene: Vec<SceneEncoder> = ds.scene.iter().filter(|e| ms.iter().any(|m| m.map() == Some(e.kind()))).cloned().collect();
+            let scene: Vec<SceneEncoder> = ds
+                .scene
+                .iter()
+                .filter(|e| ms.iter().any(|m| m.map() == Some(e.kind())))
+                .cloned()
+                .collect();
             let mut members = Vec::new();
             for seed in a.model.seed..a.model.seed + a.ensemble.max(1) {
-                let cfg = ModelArgs { seed, ..a.model.clone() }.config(spec.clone(), ds.described.clone())?;
-                let dir = if seed == a.model.seed { row.key.clone() } else { format!("{}-s{seed}", row.key) };
-                let model = fit_cxa(&out.join("runs").join(dir), &cfg, init, &ds.train, &ds.test, &ds.val, scene.clone())?;
-                members.push(Engine::new(&model, Precision::F32, kernels::detect()).map_err(|e| e.to_string())?);
+                let cfg = ModelArgs {
+                    seed,
+                    ..a.model.clone()
+                }
+                .config(spec.clone(), ds.described.clone())?;
+                let dir = if seed == a.model.seed {
+                    row.key.clone()
+                } else {
+                    format!("{}-s{seed}", row.key)
+                };
+                let model = fit_cxa(
+                    &out.join("runs").join(dir),
+                    &cfg,
+                    init,
+                    &ds.train,
+                    &ds.test,
+                    &ds.val,
+                    scene.clone(),
+                )?;
+                members.push(
+                    Engine::new(&model, Precision::F32, kernels::detect())
+                        .map_err(|e| e.to_string())?,
+                );
             }
             let mut e = Mean(members);
             let mirrored = !ds.test_mirror.is_empty();
-            let s = if mirrored { evaluate_mirrored_all(&mut e, &ds.test, &ds.test_mirror) } else { evaluate_all(&mut e, &ds.test) };
+            let s = if mirrored {
+                evaluate_mirrored_all(&mut e, &ds.test, &ds.test_mirror)
+            } else {
+                evaluate_all(&mut e, &ds.test)
+            };
             res.summary = s.map_err(|f| f.describe(&row.label, &ds.test))?;
             let mut path = Forecast::default();
             for &i in &ds.examples {
                 let s = &ds.test[i];
-                if mirrored { predict_mirrored(&mut e, s, &ds.test_mirror[i], &mut path) } else { e.predict(&input_of(s), &mut path) }
-                    .map_err(|e| format!("{}: {e:?}", row.label))?;
+                if mirrored {
+                    predict_mirrored(&mut e, s, &ds.test_mirror[i], &mut path)
+                } else {
+                    e.predict(&input_of(s), &mut path)
+                }
+                .map_err(|e| format!("{}: {e:?}", row.label))?;
                 res.examples.push(path.poses().to_vec());
             }
         }
@@ -352,10 +450,19 @@ fn run_row(row: &Row, ds: &Dataset, a: &AblateArgs, init: Option<&Init>, out: &P
 
 pub fn ablate(a: &AblateArgs) -> Result<(), String> {
     super::selected_backend()?;
-    let full = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
+    let full = a
+        .modalities
+        .iter()
+        .filter(|m| !m.is_empty())
+        .map(|m| modality(m))
+        .collect::<Result<Vec<_>, _>>()?;
     let init = a.init.as_deref().map(Init::load).transpose()?;
     let init = init.as_ref();
-    let extra = a.extra_data.iter().map(DataSet::open).collect::<Result<Vec<_>, _>>()?;
+    let extra = a
+        .extra_data
+        .iter()
+        .map(DataSet::open)
+        .collect::<Result<Vec<_>, _>>()?;
     let recipe = recipe(&extra, init);
     let mut all_rows = rows(&a.tables, &full);
     for r in all_rows.iter_mut() {
@@ -369,7 +476,9 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
     if let Some(i) = init {
         for r in all_rows.iter().filter(|r| !skipped(r)) {
             if let Method::Cxa(f, ms) = &r.method {
-                i.check_spec(&a.model.spec(ms.clone(), *f)?).map_err(|e| format!("row {}: {e}; choose its rows with --tables / --skip", r.key))?;
+                i.check_spec(&a.model.spec(ms.clone(), *f)?).map_err(|e| {
+                    format!("row {}: {e}; choose its rows with --tables / --skip", r.key)
+                })?;
             }
         }
     }
@@ -397,11 +506,18 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         }
         let mut test = load_split(dir, Split::Test, a.test_limit)?;
         let mut test_mirror = match a.mirror_test {
-            true => test.iter().map(|s| mirrored(s, crate::frame::Camera::default().cx)).collect::<Result<Vec<_>, _>>()?,
+            true => test
+                .iter()
+                .map(|s| mirrored(s, crate::frame::Camera::default().cx))
+                .collect::<Result<Vec<_>, _>>()?,
             false => Vec::new(),
         };
         // Autoencoders only for the map streams of rows that will run.
-        let ms: Vec<Modality> = all_rows.iter().filter(|r| !skipped(r)).flat_map(|r| r.modalities.iter().copied()).collect();
+        let ms: Vec<Modality> = all_rows
+            .iter()
+            .filter(|r| !skipped(r))
+            .flat_map(|r| r.modalities.iter().copied())
+            .collect();
         // (With --init, its encoders: codes mean what they meant in pretraining.)
         let scene = match init {
             Some(i) => {
@@ -409,7 +525,13 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
                 encode_with(&mut test, &i.file.scene)?;
                 i.file.scene.clone()
             }
-            None => codes_from_maps(&out.join("scene-encoders.postcard"), &mut train, &mut test, &ms, a.scene_epochs)?,
+            None => codes_from_maps(
+                &out.join("scene-encoders.postcard"),
+                &mut train,
+                &mut test,
+                &ms,
+                a.scene_epochs,
+            )?,
         };
         for t in extras.iter_mut() {
             encode_with(t, &scene)?;
@@ -422,7 +544,15 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
             v.dedup();
             v
         };
-        let have: Vec<Modality> = wanted.iter().copied().filter(|m| train.iter().any(|s| missing(s, &[*m], crate::data::CODE_DIM).is_none())).collect();
+        let have: Vec<Modality> = wanted
+            .iter()
+            .copied()
+            .filter(|m| {
+                train
+                    .iter()
+                    .any(|s| missing(s, &[*m], crate::data::CODE_DIM).is_none())
+            })
+            .collect();
         train.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         for (x, mut t) in extra.iter().zip(extras) {
             t.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
@@ -434,17 +564,51 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
         encode_with(&mut val, &scene)?;
         val.retain(|s| missing(s, &have, crate::data::CODE_DIM).is_none());
         encode_with(&mut test_mirror, &scene)?;
-        let keep: Vec<bool> = test.iter().map(|s| missing(s, &have, crate::data::CODE_DIM).is_none()).collect();
-        let kept = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().zip(&keep).filter(|(_, k)| **k).map(|(s, _)| s).collect() };
+        let keep: Vec<bool> = test
+            .iter()
+            .map(|s| missing(s, &have, crate::data::CODE_DIM).is_none())
+            .collect();
+        let kept = |v: Vec<Sample>| -> Vec<Sample> {
+            v.into_iter()
+                .zip(&keep)
+                .filter(|(_, k)| **k)
+                .map(|(s, _)| s)
+                .collect()
+        };
         let test = kept(test);
-        let test_mirror = if test_mirror.is_empty() { test_mirror } else { kept(test_mirror) };
+        let test_mirror = if test_mirror.is_empty() {
+            test_mirror
+        } else {
+            kept(test_mirror)
+        };
         if train.is_empty() || test.is_empty() {
-            return Err(format!("{}: no train or test samples with {have:?}", dir.display()));
+            return Err(format!(
+                "{}: no train or test samples with {have:?}",
+                dir.display()
+            ));
         }
-        eprintln!("{}: {} train, {} test samples; modalities available {have:?}", dir.display(), train.len(), test.len());
+        eprintln!(
+            "{}: {} train, {} test samples; modalities available {have:?}",
+            dir.display(),
+            train.len(),
+            test.len()
+        );
         let examples = example_indices(&test);
-        let described = describe_all(&std::iter::once(set).chain(extra.iter().cloned()).collect::<Vec<_>>());
-        let ds = Dataset { name: name.clone(), described, train, test, examples, scene, val, test_mirror };
+        let described = describe_all(
+            &std::iter::once(set)
+                .chain(extra.iter().cloned())
+                .collect::<Vec<_>>(),
+        );
+        let ds = Dataset {
+            name: name.clone(),
+            described,
+            train,
+            test,
+            examples,
+            scene,
+            val,
+            test_mirror,
+        };
         let mut results: Vec<Outcome> = Vec::new();
         let mut done_keys: Vec<String> = Vec::new();
         for row in &all_rows {
@@ -453,26 +617,44 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
                 continue;
             }
             if let Some(m) = row.modalities.iter().find(|m| !have.contains(m)) {
-                results.push((row.clone(), None, format!("skipped: the data has no {m:?} input")));
+                results.push((
+                    row.clone(),
+                    None,
+                    format!("skipped: the data has no {m:?} input"),
+                ));
                 continue;
             }
             let cache = out.join("rows").join(format!("{}.toml", row.key));
             // A cached row counts only if it was scored the same way.
-            let cached = std::fs::read_to_string(&cache).ok().and_then(|t| toml::from_str::<RowResult>(&t).ok());
-            let res = match cached.filter(|r| r.scoring == scoring(a, row, init) && r.recipe == recipe) {
-                Some(r) => r,
-                None => {
-                    if done_keys.contains(&row.key) {
-                        continue;
+            let cached = std::fs::read_to_string(&cache)
+                .ok()
+                .and_then(|t| toml::from_str::<RowResult>(&t).ok());
+            let res =
+                match cached.filter(|r| r.scoring == scoring(a, row, init) && r.recipe == recipe) {
+                    Some(r) => r,
+                    None => {
+                        if done_keys.contains(&row.key) {
+                            continue;
+                        }
+                        eprintln!("{name}: {} ({})", row.label, row.key);
+                        let r = RowResult {
+                            recipe: recipe.clone(),
+                            ..run_row(row, &ds, a, init, &out)?
+                        };
+                        std::fs::write(&cache, toml::to_string(&r).map_err(|e| e.to_string())?)
+                            .map_err(|e| format!("{}: {e}", cache.display()))?;
+                        r
                     }
-                    eprintln!("{name}: {} ({})", row.label, row.key);
-                    let r = RowResult { recipe: recipe.clone(), ..run_row(row, &ds, a, init, &out)? };
-                    std::fs::write(&cache, toml::to_string(&r).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", cache.display()))?;
-                    r
-                }
-            };
+                };
             done_keys.push(row.key.clone());
-            results.push((row.clone(), Some(RowResult { label: row.label.clone(), ..res }), String::new()));
+            results.push((
+                row.clone(),
+                Some(RowResult {
+                    label: row.label.clone(),
+                    ..res
+                }),
+                String::new(),
+            ));
         }
         write_tables(&out, &name, &recipe, &results)?;
         write_charts(&out, &ds, &results)?;
@@ -488,15 +670,26 @@ pub fn ablate(a: &AblateArgs) -> Result<(), String> {
 const CSV_HEADER: &str = "table,method,n,p_mse,o_mse,e_mse,e_mse_std,f_mse,mse_1.0s,mse_1.5s,mse_2.0s,mse_2.5s,mse_3.0s,ade_m,fde_m,heading_deg,seconds";
 
 fn write_tables(out: &Path, name: &str, recipe: &str, results: &[Outcome]) -> Result<(), String> {
-    let titles = [(1, "Table I: methods"), (2, "Table II: fusion"), (3, "Table III: modalities")];
+    let titles = [
+        (1, "Table I: methods"),
+        (2, "Table II: fusion"),
+        (3, "Table III: modalities"),
+    ];
     let mut csv = String::from(CSV_HEADER) + "\n";
     for (t, title) in titles {
         let rows: Vec<_> = results.iter().filter(|r| r.0.table == t).collect();
         if rows.is_empty() {
             continue;
         }
-        let trained = if recipe.is_empty() { String::new() } else { format!("Training: {recipe}.\n\n") };
-        let mut md = format!("# {title} ({name})\n\n{trained}{}\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n", Summary::HEADER);
+        let trained = if recipe.is_empty() {
+            String::new()
+        } else {
+            format!("Training: {recipe}.\n\n")
+        };
+        let mut md = format!(
+            "# {title} ({name})\n\n{trained}{}\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            Summary::HEADER
+        );
         for (row, res, why) in rows {
             match res {
                 Some(r) => {
@@ -507,12 +700,25 @@ fn write_tables(out: &Path, name: &str, recipe: &str, results: &[Outcome]) -> Re
                     md += &r.summary.row(&label);
                     md.push('\n');
                     let s = &r.summary;
-                    let _ =
-                        write!(csv, "{t},{},{},{:e},{:e},{:e},{},{:e}", r.label, s.n, s.p_mse, s.o_mse, s.e_mse, r.e_mse_std.map_or(String::new(), |v| format!("{v:e}")), s.f_mse);
+                    let _ = write!(
+                        csv,
+                        "{t},{},{},{:e},{:e},{:e},{},{:e}",
+                        r.label,
+                        s.n,
+                        s.p_mse,
+                        s.o_mse,
+                        s.e_mse,
+                        r.e_mse_std.map_or(String::new(), |v| format!("{v:e}")),
+                        s.f_mse
+                    );
                     for v in &s.mse_at {
                         let _ = write!(csv, ",{v:e}");
                     }
-                    let _ = writeln!(csv, ",{:.4},{:.4},{:.2},{:.0}", s.ade_m, s.fde_m, s.heading_deg, r.seconds);
+                    let _ = writeln!(
+                        csv,
+                        ",{:.4},{:.4},{:.2},{:.0}",
+                        s.ade_m, s.fde_m, s.heading_deg, r.seconds
+                    );
                 }
                 None => {
                     let _ = writeln!(md, "| {} | {why} |||||||||||||", row.label);
@@ -531,30 +737,89 @@ fn write_charts(out: &Path, ds: &Dataset, results: &[Outcome]) -> Result<(), Str
         let p = out.join(name);
         std::fs::write(&p, svg).map_err(|e| format!("{}: {e}", p.display()))
     };
-    let table1: Vec<&RowResult> = results.iter().filter(|r| r.0.table == 1).filter_map(|r| r.1.as_ref()).collect();
+    let table1: Vec<&RowResult> = results
+        .iter()
+        .filter(|r| r.0.table == 1)
+        .filter_map(|r| r.1.as_ref())
+        .collect();
     // Fig. 6b: error against the prediction horizon.
     let series: Vec<Series> = table1
         .iter()
-        .map(|r| Series { name: r.label.clone(), points: r.summary.mse_at.iter().enumerate().map(|(i, v)| (1.0 + 0.5 * i as f64, *v)).collect(), dots: true, dashed: false })
+        .map(|r| Series {
+            name: r.label.clone(),
+            points: r
+                .summary
+                .mse_at
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (1.0 + 0.5 * i as f64, *v))
+                .collect(),
+            dots: true,
+            dashed: false,
+        })
         .collect();
-    write("fig6b-horizon.svg", lines(&format!("MSE against horizon ({})", ds.name), "horizon s", "MSE", &series, false))?;
+    write(
+        "fig6b-horizon.svg",
+        lines(
+            &format!("MSE against horizon ({})", ds.name),
+            "horizon s",
+            "MSE",
+            &series,
+            false,
+        ),
+    )?;
     // Fig. 7: observed, true and predicted paths, x-z (top view) and z-y (side view).
     for (e, &i) in ds.examples.iter().enumerate() {
         let s = &ds.test[i];
-        for (plane, (u, v), (xl, yl)) in [("xz", (0usize, 2usize), ("x m", "z m")), ("zy", (2, 1), ("z m", "y m"))] {
-            let pts = |ps: &[Pose7]| ps.iter().map(|p| (p[u] as f64, p[v] as f64)).collect::<Vec<_>>();
+        for (plane, (u, v), (xl, yl)) in [
+            ("xz", (0usize, 2usize), ("x m", "z m")),
+            ("zy", (2, 1), ("z m", "y m")),
+        ] {
+            let pts = |ps: &[Pose7]| {
+                ps.iter()
+                    .map(|p| (p[u] as f64, p[v] as f64))
+                    .collect::<Vec<_>>()
+            };
             let last = s.observed()[s.t_obs() - 1];
-            let with_start = |ps: &[Pose7]| std::iter::once(last).chain(ps.iter().copied()).collect::<Vec<_>>();
+            let with_start = |ps: &[Pose7]| {
+                std::iter::once(last)
+                    .chain(ps.iter().copied())
+                    .collect::<Vec<_>>()
+            };
             let mut series = vec![
-                Series { name: "observed".into(), points: pts(s.observed()), dots: true, dashed: false },
-                Series { name: "ground truth".into(), points: pts(&with_start(s.future())), dots: true, dashed: true },
+                Series {
+                    name: "observed".into(),
+                    points: pts(s.observed()),
+                    dots: true,
+                    dashed: false,
+                },
+                Series {
+                    name: "ground truth".into(),
+                    points: pts(&with_start(s.future())),
+                    dots: true,
+                    dashed: true,
+                },
             ];
             for r in &table1 {
                 if let Some(p) = r.examples.get(e) {
-                    series.push(Series { name: r.label.clone(), points: pts(&with_start(p)), dots: false, dashed: false });
+                    series.push(Series {
+                        name: r.label.clone(),
+                        points: pts(&with_start(p)),
+                        dots: false,
+                        dashed: false,
+                    });
                 }
             }
-            write(&format!("fig7-{e}-{plane}.svg"), lines(&format!("{} sample {} ({plane})", ds.name, s.meta.id), xl, yl, &series, plane == "xz"))?;
+            write(
+                &format!("fig7-{e}-{plane}.svg"),
+                lines(
+                    &format!("{} sample {} ({plane})", ds.name, s.meta.id),
+                    xl,
+                    yl,
+                    &series,
+                    plane == "xz",
+                ),
+            )?;
         }
     }
     // Training curves of the CXA runs.
@@ -563,18 +828,47 @@ fn write_charts(out: &Path, ds: &Dataset, results: &[Outcome]) -> Result<(), Str
             continue;
         }
         let log = out.join("runs").join(&row.key).join("log.csv");
-        let Ok(text) = std::fs::read_to_string(&log) else { continue };
+        let Ok(text) = std::fs::read_to_string(&log) else {
+            continue;
+        };
         let (mut tr, mut te) = (Vec::new(), Vec::new());
         for line in text.lines().skip(1) {
             let f: Vec<&str> = line.split(',').collect();
-            let (Some(ep), Some(a)) = (f.first().and_then(|v| v.parse::<f64>().ok()), f.get(1).and_then(|v| v.parse::<f64>().ok())) else { continue };
+            let (Some(ep), Some(a)) = (
+                f.first().and_then(|v| v.parse::<f64>().ok()),
+                f.get(1).and_then(|v| v.parse::<f64>().ok()),
+            ) else {
+                continue;
+            };
             tr.push((ep, a));
             if let Some(b) = f.get(2).and_then(|v| v.parse::<f64>().ok()) {
                 te.push((ep, b));
             }
         }
-        let series = vec![Series { name: "train".into(), points: tr, dots: false, dashed: false }, Series { name: "test".into(), points: te, dots: false, dashed: true }];
-        write(&format!("training-{}.svg", row.key), lines(&format!("{} ({})", row.label, ds.name), "epoch", "normalised MSE", &series, false))?;
+        let series = vec![
+            Series {
+                name: "train".into(),
+                points: tr,
+                dots: false,
+                dashed: false,
+            },
+            Series {
+                name: "test".into(),
+                points: te,
+                dots: false,
+                dashed: true,
+            },
+        ];
+        write(
+            &format!("training-{}.svg", row.key),
+            lines(
+                &format!("{} ({})", row.label, ds.name),
+                "epoch",
+                "normalised MSE",
+                &series,
+                false,
+            ),
+        )?;
     }
     Ok(())
 }
@@ -585,11 +879,21 @@ fn write_charts(out: &Path, ds: &Dataset, results: &[Outcome]) -> Result<(), Str
 /// and E-MSE, and the mean's change against the table's reference row
 /// (constant velocity, CXA fusion, Y alone). Rows that ran nowhere are left out.
 fn write_average(out: &Path, per: &[(String, Vec<Outcome>)]) -> Result<(), String> {
-    for (table, title, first, first_key) in [(1u8, "I", "CV", "cv"), (2, "II", "CXA", "cxa-cxa-"), (3, "III", "Y", "cxa-cxa-y")] {
+    for (table, title, first, first_key) in [
+        (1u8, "I", "CV", "cv"),
+        (2, "II", "CXA", "cxa-cxa-"),
+        (3, "III", "Y", "cxa-cxa-y"),
+    ] {
         let keys: Vec<(String, String)> = per[0]
             .1
             .iter()
-            .filter(|r| r.0.table == table && per.iter().any(|(_, rows)| rows.iter().any(|x| x.0.table == table && x.0.key == r.0.key && x.1.is_some())))
+            .filter(|r| {
+                r.0.table == table
+                    && per.iter().any(|(_, rows)| {
+                        rows.iter()
+                            .any(|x| x.0.table == table && x.0.key == r.0.key && x.1.is_some())
+                    })
+            })
             .map(|r| (r.0.key.clone(), r.0.label.clone()))
             .collect();
         if keys.is_empty() {
@@ -600,22 +904,42 @@ fn write_average(out: &Path, per: &[(String, Vec<Outcome>)]) -> Result<(), Strin
         let mean_of = |key: &str| -> Option<Means> {
             let mut v = Vec::new();
             for (_, rows) in per {
-                let r = rows.iter().find(|r| r.0.table == table && r.0.key == key)?.1.as_ref()?;
+                let r = rows
+                    .iter()
+                    .find(|r| r.0.table == table && r.0.key == key)?
+                    .1
+                    .as_ref()?;
                 v.push((r.summary.ade_m, r.summary.e_mse));
             }
             let n = v.len() as f64;
-            Some((v.iter().map(|x| x.0).sum::<f64>() / n, v.iter().map(|x| x.1).sum::<f64>() / n, v))
+            Some((
+                v.iter().map(|x| x.0).sum::<f64>() / n,
+                v.iter().map(|x| x.1).sum::<f64>() / n,
+                v,
+            ))
         };
         let mut md = format!("# Table {title} averaged over the datasets\n\n| method |");
         for (n, _) in per {
             let _ = write!(md, " {n} ADE m | {n} E-MSE |");
         }
-        let _ = writeln!(md, " mean ADE m | mean E-MSE | ADE vs {first} | E-MSE vs {first} |");
+        let _ = writeln!(
+            md,
+            " mean ADE m | mean E-MSE | ADE vs {first} | E-MSE vs {first} |"
+        );
         md += "|---|";
         md += &"---|---|".repeat(per.len());
         md += "---|---|---|---|\n";
         // The reference row: CV, the CXA fusion, Y alone (none when skipped).
-        let reference = keys.iter().find(|(k, _)| if table == 2 { k.starts_with(first_key) } else { k == first_key }).and_then(|(k, _)| mean_of(k));
+        let reference = keys
+            .iter()
+            .find(|(k, _)| {
+                if table == 2 {
+                    k.starts_with(first_key)
+                } else {
+                    k == first_key
+                }
+            })
+            .and_then(|(k, _)| mean_of(k));
         for (key, label) in &keys {
             match mean_of(key) {
                 Some((ade, e, v)) => {
@@ -623,8 +947,15 @@ fn write_average(out: &Path, per: &[(String, Vec<Outcome>)]) -> Result<(), Strin
                     for (a, e) in v {
                         let _ = write!(md, " {a:.3} | {e:.3e} |");
                     }
-                    let rel = |x: f64, r: Option<f64>| r.map_or("-".into(), |r| format!("{:+.1} %", 100.0 * (x / r - 1.0)));
-                    let _ = writeln!(md, " {ade:.3} | {e:.3e} | {} | {} |", rel(ade, reference.as_ref().map(|r| r.0)), rel(e, reference.as_ref().map(|r| r.1)));
+                    let rel = |x: f64, r: Option<f64>| {
+                        r.map_or("-".into(), |r| format!("{:+.1} %", 100.0 * (x / r - 1.0)))
+                    };
+                    let _ = writeln!(
+                        md,
+                        " {ade:.3} | {e:.3e} | {} | {} |",
+                        rel(ade, reference.as_ref().map(|r| r.0)),
+                        rel(e, reference.as_ref().map(|r| r.1))
+                    );
                 }
                 None => {
                     let _ = writeln!(md, "| {label} | not on every dataset |");

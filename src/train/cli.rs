@@ -67,17 +67,28 @@ impl DataArg {
             && let Ok(weight) = w.parse::<f64>()
         {
             if !(weight.is_finite() && weight > 0.0) || dir.is_empty() {
-                return Err(format!("`{text}`: the weight after `:` must be a positive number, and a directory before it"));
+                return Err(format!(
+                    "`{text}`: the weight after `:` must be a positive number, and a directory before it"
+                ));
             }
-            return Ok(DataArg { dir: dir.into(), weight });
+            return Ok(DataArg {
+                dir: dir.into(),
+                weight,
+            });
         }
-        Ok(DataArg { dir: text.into(), weight: 1.0 })
+        Ok(DataArg {
+            dir: text.into(),
+            weight: 1.0,
+        })
     }
 }
 
 impl From<&Path> for DataArg {
     fn from(dir: &Path) -> DataArg {
-        DataArg { dir: dir.to_path_buf(), weight: 1.0 }
+        DataArg {
+            dir: dir.to_path_buf(),
+            weight: 1.0,
+        }
     }
 }
 
@@ -105,22 +116,49 @@ impl DataSet {
         let manifest = Manifest::load(&arg.dir).map_err(|e| e.to_string())?;
         // Read as a plain table, so a licence key is found whatever the
         // manifest's version calls it.
-        let table: toml::Table = std::str::from_utf8(&text).ok().and_then(|t| t.parse().ok()).unwrap_or_default();
-        let licence = ["licence", "license", "licenses", "licences"].iter().find_map(|k| match table.get(*k)? {
-            toml::Value::String(s) => Some(s.clone()),
-            toml::Value::Array(v) => Some(v.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join("; ")),
-            _ => None,
-        });
+        let table: toml::Table = std::str::from_utf8(&text)
+            .ok()
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_default();
+        let licence = ["licence", "license", "licenses", "licences"]
+            .iter()
+            .find_map(|k| match table.get(*k)? {
+                toml::Value::String(s) => Some(s.clone()),
+                toml::Value::Array(v) => Some(
+                    v.iter()
+                        .filter_map(|x| x.as_str())
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                ),
+                _ => None,
+            });
         // Or a `licences=...` word of its settings (what the trajnet converter writes).
         let licence = licence.or_else(|| {
-            manifest.settings.split_whitespace().find_map(|w| ["licences=", "licence=", "licenses=", "license="].iter().find_map(|p| w.strip_prefix(p)).map(str::to_string))
+            manifest.settings.split_whitespace().find_map(|w| {
+                ["licences=", "licence=", "licenses=", "license="]
+                    .iter()
+                    .find_map(|p| w.strip_prefix(p))
+                    .map(str::to_string)
+            })
         });
         // The name as given (a symlinked fold keeps its own); `.` and the like by the real folder.
         let name = match arg.dir.file_name() {
             Some(n) => n.to_string_lossy().into_owned(),
-            None => arg.dir.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).unwrap_or_else(|| "data".into()),
+            None => arg
+                .dir
+                .canonicalize()
+                .ok()
+                .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+                .unwrap_or_else(|| "data".into()),
         };
-        Ok(DataSet { dir: arg.dir.clone(), weight: arg.weight, name, manifest, sha256: super::sha256::hex(&text), licence })
+        Ok(DataSet {
+            dir: arg.dir.clone(),
+            weight: arg.weight,
+            name,
+            manifest,
+            sha256: super::sha256::hex(&text),
+            licence,
+        })
     }
 
     pub fn has(&self, split: Split) -> bool {
@@ -129,7 +167,10 @@ impl DataSet {
 
     /// `zara1 (eth-ucy, manifest sha256 …[, licence …][, weight 2])`.
     pub fn describe(&self) -> String {
-        let mut s = format!("{} ({}, manifest sha256 {}", self.name, self.manifest.source, self.sha256);
+        let mut s = format!(
+            "{} ({}, manifest sha256 {}",
+            self.name, self.manifest.source, self.sha256
+        );
         if let Some(l) = &self.licence {
             s += &format!(", licence {l}");
         }
@@ -142,7 +183,10 @@ impl DataSet {
 
 /// The datasets of a run as its provenance names them.
 pub fn describe_all(sets: &[DataSet]) -> String {
-    sets.iter().map(DataSet::describe).collect::<Vec<_>>().join(" + ")
+    sets.iter()
+        .map(DataSet::describe)
+        .collect::<Vec<_>>()
+        .join(" + ")
 }
 
 /// `samples` sampled `weight` times their number: index ⌊i / weight⌋ for
@@ -152,7 +196,9 @@ pub fn weighted(samples: Vec<Sample>, weight: f64) -> Vec<Sample> {
         return samples;
     }
     let n = ((samples.len() as f64 * weight).round() as usize).max(1);
-    (0..n).map(|i| samples[((i as f64 / weight) as usize).min(samples.len() - 1)].clone()).collect()
+    (0..n)
+        .map(|i| samples[((i as f64 / weight) as usize).min(samples.len() - 1)].clone())
+        .collect()
 }
 
 /// The CXA-Transformer's size and training, shared by `train` and `ablate`.
@@ -225,10 +271,20 @@ impl ModelArgs {
         if !self.select {
             return Ok(Vec::new());
         }
-        let dirs: Vec<PathBuf> = data.iter().map(|d| d.join("val")).filter(|d| d.join(MANIFEST).exists()).collect();
+        let dirs: Vec<PathBuf> = data
+            .iter()
+            .map(|d| d.join("val"))
+            .filter(|d| d.join(MANIFEST).exists())
+            .collect();
         if dirs.is_empty() {
-            let names: Vec<String> = data.iter().map(|d| d.join("val").display().to_string()).collect();
-            return Err(format!("--select: no validation set in {} (egonav-train eth-ucy writes one)", names.join(", ")));
+            let names: Vec<String> = data
+                .iter()
+                .map(|d| d.join("val").display().to_string())
+                .collect();
+            return Err(format!(
+                "--select: no validation set in {} (egonav-train eth-ucy writes one)",
+                names.join(", ")
+            ));
         }
         let mut out = Vec::new();
         for d in dirs {
@@ -268,7 +324,17 @@ impl ModelArgs {
     /// training data ([`describe_all`]).
     pub fn config(&self, spec: ModelSpec, data: String) -> Result<TrainConfig, String> {
         let loss = Loss::parse(&self.loss)?;
-        Ok(TrainConfig { spec, epochs: self.epochs, batch: self.batch, lr: self.lr, lr_final: self.lr_final, loss, seed: self.seed, dropout: self.dropout, data })
+        Ok(TrainConfig {
+            spec,
+            epochs: self.epochs,
+            batch: self.batch,
+            lr: self.lr,
+            lr_final: self.lr_final,
+            loss,
+            seed: self.seed,
+            dropout: self.dropout,
+            data,
+        })
     }
 }
 
@@ -295,7 +361,11 @@ pub fn modality(name: &str) -> Result<Modality, String> {
         "pose" | "p" => Modality::Pose,
         "semantics" | "s" => Modality::Semantics,
         "depth" | "d" => Modality::Depth,
-        _ => return Err(format!("unknown modality `{name}` (center, box, pose, semantics, depth)")),
+        _ => {
+            return Err(format!(
+                "unknown modality `{name}` (center, box, pose, semantics, depth)"
+            ));
+        }
     })
 }
 
@@ -339,7 +409,12 @@ fn split_back(mut all: Vec<Sample>, lens: &[usize]) -> Vec<Vec<Sample>> {
 pub fn train(a: &TrainCmd) -> Result<(), String> {
     // The backend (EGONAV_TRAIN_BACKEND), checked before any data is loaded.
     super::selected_backend()?;
-    let modalities = a.modalities.iter().filter(|m| !m.is_empty()).map(|m| modality(m)).collect::<Result<Vec<_>, _>>()?;
+    let modalities = a
+        .modalities
+        .iter()
+        .filter(|m| !m.is_empty())
+        .map(|m| modality(m))
+        .collect::<Result<Vec<_>, _>>()?;
     let spec = a.model.spec(modalities.clone(), fusion(&a.fusion)?)?;
     let init = a.init.as_deref().map(Init::load).transpose()?;
     if let Some(i) = &init {
@@ -347,14 +422,22 @@ pub fn train(a: &TrainCmd) -> Result<(), String> {
     }
     // Before any data is read: a begun run resumes only with the start it had.
     Run { dir: a.run.clone() }.check_init(init.as_ref())?;
-    let sets = a.data.iter().map(DataSet::open).collect::<Result<Vec<_>, _>>()?;
+    let sets = a
+        .data
+        .iter()
+        .map(DataSet::open)
+        .collect::<Result<Vec<_>, _>>()?;
     let mut trains = Vec::with_capacity(sets.len());
     let mut tests = Vec::with_capacity(sets.len());
     for d in &sets {
         let mut train = load_split(&d.dir, Split::Train, a.limit)?;
         a.model.augment(&mut train)?;
         trains.push(train);
-        tests.push(if d.has(Split::Test) { load_split(&d.dir, Split::Test, 0)? } else { Vec::new() });
+        tests.push(if d.has(Split::Test) {
+            load_split(&d.dir, Split::Test, 0)?
+        } else {
+            Vec::new()
+        });
     }
     std::fs::create_dir_all(&a.run).map_err(|e| format!("{}: {e}", a.run.display()))?;
     let scene = match &init {
@@ -366,14 +449,30 @@ pub fn train(a: &TrainCmd) -> Result<(), String> {
             i.file.scene.clone()
         }
         None => {
-            let (ltrain, ltest): (Vec<usize>, Vec<usize>) = (trains.iter().map(Vec::len).collect(), tests.iter().map(Vec::len).collect());
-            let (mut all_train, mut all_test): (Vec<Sample>, Vec<Sample>) = (trains.into_iter().flatten().collect(), tests.into_iter().flatten().collect());
-            let scene = codes_from_maps(&a.run.join("scene-encoders.postcard"), &mut all_train, &mut all_test, &modalities, a.scene_epochs)?;
+            let (ltrain, ltest): (Vec<usize>, Vec<usize>) = (
+                trains.iter().map(Vec::len).collect(),
+                tests.iter().map(Vec::len).collect(),
+            );
+            let (mut all_train, mut all_test): (Vec<Sample>, Vec<Sample>) = (
+                trains.into_iter().flatten().collect(),
+                tests.into_iter().flatten().collect(),
+            );
+            let scene = codes_from_maps(
+                &a.run.join("scene-encoders.postcard"),
+                &mut all_train,
+                &mut all_test,
+                &modalities,
+                a.scene_epochs,
+            )?;
             (trains, tests) = (split_back(all_train, &ltrain), split_back(all_test, &ltest));
             scene
         }
     };
-    let keep = |v: Vec<Sample>| -> Vec<Sample> { v.into_iter().filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none()).collect() };
+    let keep = |v: Vec<Sample>| -> Vec<Sample> {
+        v.into_iter()
+            .filter(|s| missing(s, &modalities, spec.code_dim as usize).is_none())
+            .collect()
+    };
     let dirs: Vec<&Path> = sets.iter().map(|d| d.dir.as_path()).collect();
     let mut val = a.model.val_set(&dirs)?;
     encode_with(&mut val, &scene)?;
@@ -383,18 +482,38 @@ pub fn train(a: &TrainCmd) -> Result<(), String> {
         let n_all = t.len();
         let t = keep(t);
         let w = weighted(t, d.weight);
-        eprintln!("data {}: {n_all} train samples, {} in each epoch (weight {})", d.name, w.len(), d.weight);
+        eprintln!(
+            "data {}: {n_all} train samples, {} in each epoch (weight {})",
+            d.name,
+            w.len(),
+            d.weight
+        );
         train.extend(w);
     }
     if train.is_empty() {
-        return Err(format!("{}: no training sample has the inputs {:?} need", dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", "), a.modalities));
+        return Err(format!(
+            "{}: no training sample has the inputs {:?} need",
+            dirs.iter()
+                .map(|d| d.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            a.modalities
+        ));
     }
     let tests: Vec<Vec<Sample>> = tests.into_iter().map(keep).collect();
     let test_all: Vec<Sample> = tests.iter().flatten().cloned().collect();
-    eprintln!("{} train samples in each epoch, {} test, {} validation", train.len(), test_all.len(), val.len());
+    eprintln!(
+        "{} train samples in each epoch, {} test, {} validation",
+        train.len(),
+        test_all.len(),
+        val.len()
+    );
     let cfg = a.model.config(spec, describe_all(&sets))?;
     let model = fit_cxa(&a.run, &cfg, init.as_ref(), &train, &test_all, &val, scene)?;
-    let rows = [("model f32", &model, Precision::F32), ("model int8", &model.quantized(), Precision::Int8)];
+    let rows = [
+        ("model f32", &model, Precision::F32),
+        ("model int8", &model.quantized(), Precision::Int8),
+    ];
     let mut tables = 0;
     for (d, test) in sets.iter().zip(&tests) {
         if d.has(Split::Test) {
@@ -413,7 +532,15 @@ pub fn train(a: &TrainCmd) -> Result<(), String> {
 /// one line per epoch; returns the exported model (the epoch with the lowest
 /// loss on `val` when it is not empty), `scene` (the encoders that made the
 /// samples' codes) embedded. With `init`, a fresh run starts from that model.
-pub fn fit_cxa(run: &Path, cfg: &TrainConfig, init: Option<&Init>, train: &[Sample], test: &[Sample], val: &[Sample], scene: Vec<SceneEncoder>) -> Result<ModelFile, String> {
+pub fn fit_cxa(
+    run: &Path,
+    cfg: &TrainConfig,
+    init: Option<&Init>,
+    train: &[Sample],
+    test: &[Sample],
+    val: &[Sample],
+    scene: Vec<SceneEncoder>,
+) -> Result<ModelFile, String> {
     let spec = &cfg.spec;
     eprintln!(
         "{}: spec d {} ff {} heads {} enc {} dec {} {:?} {:?} {:?}; {} parameters",
@@ -428,15 +555,23 @@ pub fn fit_cxa(run: &Path, cfg: &TrainConfig, init: Option<&Init>, train: &[Samp
         spec.output,
         spec.parameters()
     );
-    let (t_obs, t_pred, k) = (spec.t_obs as usize, spec.t_pred as usize, spec.code_dim as usize);
+    let (t_obs, t_pred, k) = (
+        spec.t_obs as usize,
+        spec.t_pred as usize,
+        spec.code_dim as usize,
+    );
     let ftrain = Features::new(train, &spec.modalities, k, t_obs, t_pred);
     let ftest = Features::new(test, &spec.modalities, k, t_obs, t_pred);
     let fval = (!val.is_empty()).then(|| Features::new(val, &spec.modalities, k, t_obs, t_pred));
-    let run = Run { dir: run.to_path_buf() };
+    let run = Run {
+        dir: run.to_path_buf(),
+    };
     let bar = indicatif::ProgressBar::new(0);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("epoch {msg} [{bar:30}] {pos}/{len} batches, {elapsed} elapsed, ETA {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "epoch {msg} [{bar:30}] {pos}/{len} batches, {elapsed} elapsed, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let epoch_no = std::cell::Cell::new(0usize);
     let model = run.train_from(
@@ -452,7 +587,8 @@ pub fn fit_cxa(run: &Path, cfg: &TrainConfig, init: Option<&Init>, train: &[Samp
                     e.epoch,
                     e.train_loss,
                     e.test_loss.map_or("-".into(), |v| format!("{v:.5}")),
-                    e.val_loss.map_or(String::new(), |v| format!("  val {v:.5}")),
+                    e.val_loss
+                        .map_or(String::new(), |v| format!("  val {v:.5}")),
                     e.seconds,
                     e.samples_per_s
                 )
@@ -473,7 +609,9 @@ pub fn fit_cxa(run: &Path, cfg: &TrainConfig, init: Option<&Init>, train: &[Samp
     if !scene.is_empty() {
         model.scene = scene;
         model.validate()?;
-        model.save(&run.dir.join("model.egm")).map_err(|e| e.to_string())?;
+        model
+            .save(&run.dir.join("model.egm"))
+            .map_err(|e| e.to_string())?;
     }
     eprintln!("wrote {}", run.dir.join("model.egm").display());
     Ok(model)
@@ -492,13 +630,32 @@ fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) -> Resul
         sets.push(set);
     }
     // Only samples every model can take, so all rows are over the same ones.
-    let usable: Vec<bool> =
-        (0..samples.len()).map(|i| models.iter().zip(&sets).all(|((_, m, _), set)| missing(&set[i], &m.spec.modalities, m.spec.code_dim as usize).is_none())).collect();
-    let pick = |set: &[Sample]| -> Vec<Sample> { set.iter().zip(&usable).filter(|(_, u)| **u).map(|(s, _)| s.clone()).collect() };
+    let usable: Vec<bool> = (0..samples.len())
+        .map(|i| {
+            models.iter().zip(&sets).all(|((_, m, _), set)| {
+                missing(&set[i], &m.spec.modalities, m.spec.code_dim as usize).is_none()
+            })
+        })
+        .collect();
+    let pick = |set: &[Sample]| -> Vec<Sample> {
+        set.iter()
+            .zip(&usable)
+            .filter(|(_, u)| **u)
+            .map(|(s, _)| s.clone())
+            .collect()
+    };
     let base = pick(samples);
-    eprintln!("{} of {} test samples usable by every model", base.len(), samples.len());
-    let mut lines = vec![super::metrics::Summary::HEADER.to_string(), "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|".to_string()];
-    let cv = evaluate_all(&mut ConstantVelocity, &base).map_err(|f| f.describe("constant velocity", &base))?;
+    eprintln!(
+        "{} of {} test samples usable by every model",
+        base.len(),
+        samples.len()
+    );
+    let mut lines = vec![
+        super::metrics::Summary::HEADER.to_string(),
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|".to_string(),
+    ];
+    let cv = evaluate_all(&mut ConstantVelocity, &base)
+        .map_err(|f| f.describe("constant velocity", &base))?;
     lines.push(cv.row("constant velocity"));
     for ((name, m, prec), set) in models.iter().zip(&sets) {
         let mut e = Engine::new(m, *prec, kernels::detect()).map_err(|e| format!("{name}: {e}"))?;
@@ -512,12 +669,19 @@ fn report(models: &[(&str, &ModelFile, Precision)], samples: &[Sample]) -> Resul
 }
 
 pub fn eval(a: &EvalArgs) -> Result<(), String> {
-    let split = if a.on_train { Split::Train } else { Split::Test };
+    let split = if a.on_train {
+        Split::Train
+    } else {
+        Split::Test
+    };
     let test = load_split(&a.data, split, a.limit)?;
     let mut files = Vec::new();
     for p in &a.model {
         let m = ModelFile::load(p).map_err(|e| e.to_string())?;
-        let int8 = m.tensors.values().any(|t| matches!(t, crate::model::Tensor::I8 { .. }));
+        let int8 = m
+            .tensors
+            .values()
+            .any(|t| matches!(t, crate::model::Tensor::I8 { .. }));
         files.push((p.display().to_string(), m, int8));
     }
     let mut rows: Vec<(String, &ModelFile, Precision)> = Vec::new();
@@ -527,7 +691,13 @@ pub fn eval(a: &EvalArgs) -> Result<(), String> {
         }
         rows.push((format!("{name} int8"), m, Precision::Int8));
     }
-    let refs: Vec<(&str, &ModelFile, Precision)> = rows.iter().map(|(n, m, p)| (n.as_str(), *m, *p)).collect();
-    eprintln!("{}: {} {} samples", a.data.display(), test.len(), split.name());
+    let refs: Vec<(&str, &ModelFile, Precision)> =
+        rows.iter().map(|(n, m, p)| (n.as_str(), *m, *p)).collect();
+    eprintln!(
+        "{}: {} {} samples",
+        a.data.display(),
+        test.len(),
+        split.name()
+    );
     report(&refs, &test)
 }

@@ -62,7 +62,12 @@ impl Failure {
     /// One line naming the predictor (`who`) and the first failed sample.
     pub fn describe(&self, who: &str, samples: &[Sample]) -> String {
         let id = samples.get(self.first).map_or("?", |s| s.meta.id.as_str());
-        format!("{who}: {} of {} samples could not be predicted, the first sample {id} ({}); every row must be scored on the same samples", self.count, samples.len(), self.error)
+        format!(
+            "{who}: {} of {} samples could not be predicted, the first sample {id} ({}); every row must be scored on the same samples",
+            self.count,
+            samples.len(),
+            self.error
+        )
     }
 }
 
@@ -76,7 +81,10 @@ pub fn evaluate_all(p: &mut dyn Predictor, samples: &[Sample]) -> Result<Summary
 }
 
 /// Errors of `forecast(i, ..)` against sample i's future, and the failures.
-fn score_each(samples: &[Sample], mut forecast: impl FnMut(usize, &mut Path) -> Result<(), PredictError>) -> (Summary, Option<Failure>) {
+fn score_each(
+    samples: &[Sample],
+    mut forecast: impl FnMut(usize, &mut Path) -> Result<(), PredictError>,
+) -> (Summary, Option<Failure>) {
     let mut m = Metrics::default();
     let mut out = Path::default();
     let mut failed: Option<Failure> = None;
@@ -85,7 +93,13 @@ fn score_each(samples: &[Sample], mut forecast: impl FnMut(usize, &mut Path) -> 
             Ok(()) => m.add(out.poses(), s.future()),
             Err(error) => match &mut failed {
                 Some(f) => f.count += 1,
-                None => failed = Some(Failure { count: 1, first: i, error }),
+                None => {
+                    failed = Some(Failure {
+                        count: 1,
+                        first: i,
+                        error,
+                    })
+                }
             },
         }
     }
@@ -130,7 +144,17 @@ struct PoseSum {
 impl PoseSum {
     fn add(&mut self, poses: &[[f32; 7]]) {
         for (acc, q) in self.sum.iter_mut().zip(poses) {
-            let sign = if acc[3..].iter().zip(&q[3..]).map(|(a, b)| a * b).sum::<f32>() < 0.0 { -1.0 } else { 1.0 };
+            let sign = if acc[3..]
+                .iter()
+                .zip(&q[3..])
+                .map(|(a, b)| a * b)
+                .sum::<f32>()
+                < 0.0
+            {
+                -1.0
+            } else {
+                1.0
+            };
             for i in 0..7 {
                 acc[i] += if i < 3 { q[i] } else { sign * q[i] };
             }
@@ -154,32 +178,53 @@ impl PoseSum {
 /// mirror image of its forecast for `m`, the mirror of `s`
 /// ([`crate::data::mirror::mirrored`], encoded like `s`). A model trained on
 /// mirrored data should be left-right symmetric; the average makes it so.
-pub fn predict_mirrored(p: &mut dyn Predictor, s: &Sample, m: &Sample, out: &mut Path) -> Result<(), PredictError> {
+pub fn predict_mirrored(
+    p: &mut dyn Predictor,
+    s: &Sample,
+    m: &Sample,
+    out: &mut Path,
+) -> Result<(), PredictError> {
     let mut sum = PoseSum::default();
     p.predict(&input_of(s), out)?;
     sum.add(out.poses());
     p.predict(&input_of(m), out)?;
-    out.poses[..out.len].iter_mut().for_each(crate::data::mirror::mirror_pose);
+    out.poses[..out.len]
+        .iter_mut()
+        .for_each(crate::data::mirror::mirror_pose);
     sum.add(out.poses());
     sum.mean_into(out);
     Ok(())
 }
 
 /// [`evaluate`] with test-time mirroring; `mirrors[i]` is the mirror of `samples[i]`.
-pub fn evaluate_mirrored(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> (Summary, usize) {
+pub fn evaluate_mirrored(
+    p: &mut dyn Predictor,
+    samples: &[Sample],
+    mirrors: &[Sample],
+) -> (Summary, usize) {
     let (s, failed) = mirrored_scores(p, samples, mirrors);
     (s, failed.map_or(0, |f| f.count))
 }
 
 /// [`evaluate_all`] with test-time mirroring.
-pub fn evaluate_mirrored_all(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> Result<Summary, Failure> {
+pub fn evaluate_mirrored_all(
+    p: &mut dyn Predictor,
+    samples: &[Sample],
+    mirrors: &[Sample],
+) -> Result<Summary, Failure> {
     match mirrored_scores(p, samples, mirrors) {
         (s, None) => Ok(s),
         (_, Some(f)) => Err(f),
     }
 }
 
-fn mirrored_scores(p: &mut dyn Predictor, samples: &[Sample], mirrors: &[Sample]) -> (Summary, Option<Failure>) {
+fn mirrored_scores(
+    p: &mut dyn Predictor,
+    samples: &[Sample],
+    mirrors: &[Sample],
+) -> (Summary, Option<Failure>) {
     assert_eq!(samples.len(), mirrors.len(), "one mirror per sample");
-    score_each(samples, |i, out| predict_mirrored(p, &samples[i], &mirrors[i], out))
+    score_each(samples, |i, out| {
+        predict_mirrored(p, &samples[i], &mirrors[i], out)
+    })
 }

@@ -15,7 +15,10 @@ use super::model::{Attn, Cxa};
 use crate::model::{ModelFile, ModelSpec, Norm, Tensor as FileTensor};
 
 fn values<B: Backend, const D: usize>(t: Tensor<B, D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().to_vec::<f32>().unwrap_or_default()
+    t.into_data()
+        .convert::<f32>()
+        .to_vec::<f32>()
+        .unwrap_or_default()
 }
 
 /// What a walk shows each parameter to, by its name in the file: read for
@@ -101,24 +104,62 @@ impl<B: Backend> Read<B> for Out {
         let w = l.weight.val();
         let [i, o] = w.dims();
         let data = values(w.transpose());
-        self.0.insert(format!("{name}.w"), FileTensor::F32 { shape: vec![o as u32, i as u32], data });
-        let b = l.bias.as_ref().map(|b| values(b.val())).unwrap_or_else(|| vec![0.0; o]);
-        self.0.insert(format!("{name}.b"), FileTensor::F32 { shape: vec![o as u32], data: b });
+        self.0.insert(
+            format!("{name}.w"),
+            FileTensor::F32 {
+                shape: vec![o as u32, i as u32],
+                data,
+            },
+        );
+        let b = l
+            .bias
+            .as_ref()
+            .map(|b| values(b.val()))
+            .unwrap_or_else(|| vec![0.0; o]);
+        self.0.insert(
+            format!("{name}.b"),
+            FileTensor::F32 {
+                shape: vec![o as u32],
+                data: b,
+            },
+        );
         Ok(())
     }
     fn ln(&mut self, name: &str, l: &LayerNorm<B>) -> Result<(), String> {
         let g = values(l.gamma.val());
         let d = g.len();
-        self.0.insert(format!("{name}.g"), FileTensor::F32 { shape: vec![d as u32], data: g });
-        let b = l.beta.as_ref().map(|b| values(b.val())).unwrap_or_else(|| vec![0.0; d]);
-        self.0.insert(format!("{name}.b"), FileTensor::F32 { shape: vec![d as u32], data: b });
+        self.0.insert(
+            format!("{name}.g"),
+            FileTensor::F32 {
+                shape: vec![d as u32],
+                data: g,
+            },
+        );
+        let b = l
+            .beta
+            .as_ref()
+            .map(|b| values(b.val()))
+            .unwrap_or_else(|| vec![0.0; d]);
+        self.0.insert(
+            format!("{name}.b"),
+            FileTensor::F32 {
+                shape: vec![d as u32],
+                data: b,
+            },
+        );
         Ok(())
     }
     fn pos(&mut self, name: &str, p: &Option<Param<Tensor<B, 2>>>) -> Result<(), String> {
         if let Some(p) = p {
             let t = p.val();
             let [n, d] = t.dims();
-            self.0.insert(name.to_string(), FileTensor::F32 { shape: vec![n as u32, d as u32], data: values(t) });
+            self.0.insert(
+                name.to_string(),
+                FileTensor::F32 {
+                    shape: vec![n as u32, d as u32],
+                    data: values(t),
+                },
+            );
         }
         Ok(())
     }
@@ -134,9 +175,18 @@ impl<B: Backend> In<'_, B> {
     /// The file's f32 tensor `name`, which must have `shape`.
     fn get<const D: usize>(&self, name: &str, shape: [usize; D]) -> Result<Tensor<B, D>, String> {
         match self.file.tensors.get(name) {
-            Some(FileTensor::F32 { shape: s, data }) if s.iter().map(|&v| v as usize).eq(shape) => Ok(Tensor::from_data(TensorData::new(data.clone(), shape), &self.dev)),
-            Some(FileTensor::F32 { shape: s, .. }) => Err(format!("tensor `{name}` has shape {s:?}, the spec needs {shape:?}")),
-            Some(FileTensor::I8 { .. }) => Err(format!("tensor `{name}` is int8; fine-tuning starts from the f32 file the trainer exported")),
+            Some(FileTensor::F32 { shape: s, data }) if s.iter().map(|&v| v as usize).eq(shape) => {
+                Ok(Tensor::from_data(
+                    TensorData::new(data.clone(), shape),
+                    &self.dev,
+                ))
+            }
+            Some(FileTensor::F32 { shape: s, .. }) => Err(format!(
+                "tensor `{name}` has shape {s:?}, the spec needs {shape:?}"
+            )),
+            Some(FileTensor::I8 { .. }) => Err(format!(
+                "tensor `{name}` is int8; fine-tuning starts from the f32 file the trainer exported"
+            )),
             None => Err(format!("no tensor `{name}`")),
         }
     }
@@ -166,17 +216,40 @@ impl<B: Backend> Write<B> for In<'_, B> {
 
 /// The burn model of an f32 model file (its own spec), on `B`: the inverse of
 /// [`export`]. A missing, misshapen or int8 tensor is an error naming it.
-pub fn import<B: Backend>(file: &ModelFile, dev: &burn::tensor::Device<B>) -> Result<Cxa<B>, String> {
+pub fn import<B: Backend>(
+    file: &ModelFile,
+    dev: &burn::tensor::Device<B>,
+) -> Result<Cxa<B>, String> {
     let mut m = Cxa::<B>::new(&file.spec, dev);
-    walk_write(&mut m, &file.spec, &mut In { file, dev: dev.clone() })?;
+    walk_write(
+        &mut m,
+        &file.spec,
+        &mut In {
+            file,
+            dev: dev.clone(),
+        },
+    )?;
     Ok(m)
 }
 
 /// The model file of a trained model; validated before it is returned.
-pub fn export<B: Backend>(m: &Cxa<B>, spec: &ModelSpec, norm_y: Norm, norm: Vec<Norm>, provenance: String) -> Result<ModelFile, String> {
+pub fn export<B: Backend>(
+    m: &Cxa<B>,
+    spec: &ModelSpec,
+    norm_y: Norm,
+    norm: Vec<Norm>,
+    provenance: String,
+) -> Result<ModelFile, String> {
     let mut out = Out(BTreeMap::new());
     walk_read(m, spec, &mut out)?;
-    let file = ModelFile { spec: spec.clone(), norm_y, norm, tensors: out.0, provenance, scene: Vec::new() };
+    let file = ModelFile {
+        spec: spec.clone(),
+        norm_y,
+        norm,
+        tensors: out.0,
+        provenance,
+        scene: Vec::new(),
+    };
     file.validate()?;
     Ok(file)
 }

@@ -29,7 +29,8 @@ pub fn missing(s: &Sample, modalities: &[Modality], code_dim: usize) -> Option<&
             _ => continue,
         };
         match seq {
-            SceneSeq::Codes(c) if c.len() >= s.t_obs() && c.iter().all(|r| r.len() == code_dim) => {}
+            SceneSeq::Codes(c) if c.len() >= s.t_obs() && c.iter().all(|r| r.len() == code_dim) => {
+            }
             SceneSeq::Codes(_) => return Some("scene codes of the wrong size"),
             _ => return Some("no scene codes (maps need the scene encoder)"),
         }
@@ -38,14 +39,23 @@ pub fn missing(s: &Sample, modalities: &[Modality], code_dim: usize) -> Option<&
 }
 
 impl Features {
-    pub fn new(samples: &[Sample], modalities: &[Modality], code_dim: usize, t_obs: usize, t_pred: usize) -> Features {
+    pub fn new(
+        samples: &[Sample],
+        modalities: &[Modality],
+        code_dim: usize,
+        t_obs: usize,
+        t_pred: usize,
+    ) -> Features {
         let dims: Vec<usize> = modalities.iter().map(|m| m.dim(code_dim)).collect();
         let mut f = Features {
             n: samples.len(),
             t_obs,
             t_pred,
             y: Vec::with_capacity(samples.len() * t_obs * 7),
-            mods: dims.iter().map(|d| Vec::with_capacity(samples.len() * t_obs * d)).collect(),
+            mods: dims
+                .iter()
+                .map(|d| Vec::with_capacity(samples.len() * t_obs * d))
+                .collect(),
             dims: dims.clone(),
             target: Vec::with_capacity(samples.len() * t_pred * 7),
         };
@@ -64,7 +74,11 @@ impl Features {
                         Modality::Box => out.extend_from_slice(&s.b_row(t)),
                         Modality::Pose => out.extend_from_slice(&s.p_row(t)),
                         Modality::Semantics | Modality::Depth => {
-                            let seq = if *m == Modality::Semantics { &s.semantics } else { &s.depth };
+                            let seq = if *m == Modality::Semantics {
+                                &s.semantics
+                            } else {
+                                &s.depth
+                            };
                             match seq {
                                 SceneSeq::Codes(c) => out.extend_from_slice(&c[t][..code_dim]),
                                 _ => out.extend(std::iter::repeat_n(0.0, code_dim)),
@@ -89,12 +103,19 @@ impl Features {
                 sq[j] += (r[j] as f64) * (r[j] as f64);
             }
         }
-        let mut n = Norm { mean: vec![0.0; dim], std: vec![1.0; dim] };
+        let mut n = Norm {
+            mean: vec![0.0; dim],
+            std: vec![1.0; dim],
+        };
         for j in 0..dim {
             let m = mean[j] / rows;
             let var = (sq[j] / rows - m * m).max(0.0);
             n.mean[j] = m as f32;
-            n.std[j] = if var.sqrt() < 1e-6 { 1.0 } else { (var.sqrt() as f32).max(1e-3) };
+            n.std[j] = if var.sqrt() < 1e-6 {
+                1.0
+            } else {
+                (var.sqrt() as f32).max(1e-3)
+            };
         }
         n
     }
@@ -104,12 +125,23 @@ impl Features {
         let mut all_y = self.y.clone();
         all_y.extend_from_slice(&self.target);
         let ny = Features::norm_of(&all_y, 7);
-        let nm = self.mods.iter().zip(&self.dims).map(|(d, &dim)| Features::norm_of(d, dim)).collect();
+        let nm = self
+            .mods
+            .iter()
+            .zip(&self.dims)
+            .map(|(d, &dim)| Features::norm_of(d, dim))
+            .collect();
         (ny, nm)
     }
 
     /// Rows `idx` of one array, normalised: `[idx.len()][rows_per][dim]` flat.
-    pub fn gather(data: &[f32], rows_per: usize, dim: usize, idx: &[usize], norm: &Norm) -> Vec<f32> {
+    pub fn gather(
+        data: &[f32],
+        rows_per: usize,
+        dim: usize,
+        idx: &[usize],
+        norm: &Norm,
+    ) -> Vec<f32> {
         let per = rows_per * dim;
         let mut out = Vec::with_capacity(idx.len() * per);
         for &i in idx {

@@ -79,7 +79,10 @@ impl Loss {
     pub fn parse(name: &str) -> Result<Loss, String> {
         match name {
             "normalized" => Ok(Loss::Normalised),
-            _ => Loss::ALL.into_iter().find(|l| l.name() == name).ok_or_else(|| format!("unknown --loss `{name}` (raw, normalised, distance)")),
+            _ => Loss::ALL
+                .into_iter()
+                .find(|l| l.name() == name)
+                .ok_or_else(|| format!("unknown --loss `{name}` (raw, normalised, distance)")),
         }
     }
 
@@ -134,21 +137,41 @@ pub fn batch_tensors<B: burn::tensor::backend::Backend>(
     dev: &burn::tensor::Device<B>,
 ) -> (Vec<Tensor<B, 3>>, Tensor<B, 3>) {
     let b = idx.len();
-    let t = |v: Vec<f32>, rows: usize, dim: usize| Tensor::<B, 3>::from_data(TensorData::new(v, [b, rows, dim]), dev);
-    let mut inputs = vec![t(Features::gather(&f.y, f.t_obs, 7, idx, norm_y), f.t_obs, 7)];
+    let t = |v: Vec<f32>, rows: usize, dim: usize| {
+        Tensor::<B, 3>::from_data(TensorData::new(v, [b, rows, dim]), dev)
+    };
+    let mut inputs = vec![t(
+        Features::gather(&f.y, f.t_obs, 7, idx, norm_y),
+        f.t_obs,
+        7,
+    )];
     for ((data, &dim), n) in f.mods.iter().zip(&f.dims).zip(norm) {
-        inputs.push(t(Features::gather(data, f.t_obs, dim, idx, n), f.t_obs, dim));
+        inputs.push(t(
+            Features::gather(data, f.t_obs, dim, idx, n),
+            f.t_obs,
+            dim,
+        ));
     }
-    let target = t(Features::gather(&f.target, f.t_pred, 7, idx, norm_y), f.t_pred, 7);
+    let target = t(
+        Features::gather(&f.target, f.t_pred, 7, idx, norm_y),
+        f.t_pred,
+        7,
+    );
     (inputs, target)
 }
 
 /// The L2 loss of normalised predictions against normalised targets, in
 /// normalised or raw units.
-pub fn l2<B: burn::tensor::backend::Backend>(pred: Tensor<B, 3>, target: Tensor<B, 3>, loss: Loss, norm_y: &Norm) -> Tensor<B, 1> {
+pub fn l2<B: burn::tensor::backend::Backend>(
+    pred: Tensor<B, 3>,
+    target: Tensor<B, 3>,
+    loss: Loss,
+    norm_y: &Norm,
+) -> Tensor<B, 1> {
     let d = pred - target;
     let raw = |d: Tensor<B, 3>| {
-        let std = Tensor::<B, 1>::from_data(TensorData::new(norm_y.std.clone(), [7]), &d.device()).reshape([1, 1, 7]);
+        let std = Tensor::<B, 1>::from_data(TensorData::new(norm_y.std.clone(), [7]), &d.device())
+            .reshape([1, 1, 7]);
         d * std
     };
     match loss {
@@ -161,13 +184,21 @@ pub fn l2<B: burn::tensor::backend::Backend>(pred: Tensor<B, 3>, target: Tensor<
             let xz = sq.clone().slice([0..b, 0..t, 0..1]) + sq.clone().slice([0..b, 0..t, 2..3]);
             // The ε keeps the gradient finite at a perfect prediction.
             let dist = (xz + 1e-6).sqrt().mean();
-            dist + sq.clone().slice([0..b, 0..t, 1..2]).mean() * (1.0 / 7.0) + sq.slice([0..b, 0..t, 3..7]).mean() * (4.0 / 7.0)
+            dist + sq.clone().slice([0..b, 0..t, 1..2]).mean() * (1.0 / 7.0)
+                + sq.slice([0..b, 0..t, 3..7]).mean() * (4.0 / 7.0)
         }
     }
 }
 
 /// Mean loss of a model on a whole feature set.
-pub fn loss_on<B: burn::tensor::backend::Backend>(m: &Cxa<B>, f: &Features, norm_y: &Norm, norm: &[Norm], batch: usize, loss: Loss) -> f64 {
+pub fn loss_on<B: burn::tensor::backend::Backend>(
+    m: &Cxa<B>,
+    f: &Features,
+    norm_y: &Norm,
+    norm: &[Norm],
+    batch: usize,
+    loss: Loss,
+) -> f64 {
     let dev = burn::tensor::Device::<B>::default();
     let (mut sum, mut n) = (0f64, 0usize);
     let all: Vec<usize> = (0..f.n).collect();
@@ -237,7 +268,11 @@ pub fn train_step<B: AutodiffBackendT, O: Optimizer<Cxa<B>, B>>(
     if let Some(t) = times {
         // The step is eager on the CPU backends; read one value back so an
         // asynchronous backend is timed to the end of the step.
-        let _ = model.head.bias.as_ref().map(|b| b.val().slice([0..1]).into_data());
+        let _ = model
+            .head
+            .bias
+            .as_ref()
+            .map(|b| b.val().slice([0..1]).into_data());
         let t4 = Instant::now();
         t.batch += (t1 - t0).as_secs_f64();
         t.forward += (t2 - t1).as_secs_f64();
@@ -249,11 +284,18 @@ pub fn train_step<B: AutodiffBackendT, O: Optimizer<Cxa<B>, B>>(
 
 /// A model moved between backends through its record (full precision:
 /// the values are bit for bit the same).
-pub fn to_backend<A: BackendT, B: BackendT>(m: Cxa<A>, spec: &ModelSpec, dev: &burn::tensor::Device<B>) -> Cxa<B> {
+pub fn to_backend<A: BackendT, B: BackendT>(
+    m: Cxa<A>,
+    spec: &ModelSpec,
+    dev: &burn::tensor::Device<B>,
+) -> Cxa<B> {
     let rec = BinBytesRecorder::<FullPrecisionSettings>::default();
     let drop = m.drop.clone();
-    let bytes = rec.record(m.into_record(), ()).expect("a model record serialises");
-    let mut out = Cxa::<B>::new(spec, dev).load_record(rec.load(bytes, dev).expect("the record just written loads"));
+    let bytes = rec
+        .record(m.into_record(), ())
+        .expect("a model record serialises");
+    let mut out = Cxa::<B>::new(spec, dev)
+        .load_record(rec.load(bytes, dev).expect("the record just written loads"));
     out.drop = drop;
     out
 }
@@ -261,7 +303,11 @@ pub fn to_backend<A: BackendT, B: BackendT>(m: Cxa<A>, spec: &ModelSpec, dev: &b
 /// The untrained model of `spec` for `seed`, on `B`: initialised on ndarray
 /// (what the seed has always meant), then moved to `B` when `B` is another
 /// backend (which is then seeded too, for dropout).
-pub fn init_model<B: AutodiffBackendT>(spec: &ModelSpec, seed: u64, dev: &burn::tensor::Device<B>) -> Cxa<B> {
+pub fn init_model<B: AutodiffBackendT>(
+    spec: &ModelSpec,
+    seed: u64,
+    dev: &burn::tensor::Device<B>,
+) -> Cxa<B> {
     use std::any::TypeId;
     if TypeId::of::<B>() == TypeId::of::<AutodiffBackend>() {
         B::seed(dev, seed);
@@ -301,15 +347,36 @@ impl Init {
     /// Reads `path`: a model file, or a run directory (its `model.egm`).
     /// An int8 file is refused: fine-tuning needs the f32 weights.
     pub fn load(path: &Path) -> Result<Init, String> {
-        let path = if path.is_dir() { path.join("model.egm") } else { path.to_path_buf() };
+        let path = if path.is_dir() {
+            path.join("model.egm")
+        } else {
+            path.to_path_buf()
+        };
         let bytes = std::fs::read(&path).map_err(|e| format!("--init {}: {e}", path.display()))?;
-        let file = ModelFile::from_bytes(&bytes, &path.display().to_string()).map_err(|e| format!("--init {e}"))?;
-        if file.tensors.values().any(|t| matches!(t, crate::model::Tensor::I8 { .. })) {
-            return Err(format!("--init {}: an int8 model; fine-tuning starts from the f32 file the trainer exported", path.display()));
+        let file = ModelFile::from_bytes(&bytes, &path.display().to_string())
+            .map_err(|e| format!("--init {e}"))?;
+        if file
+            .tensors
+            .values()
+            .any(|t| matches!(t, crate::model::Tensor::I8 { .. }))
+        {
+            return Err(format!(
+                "--init {}: an int8 model; fine-tuning starts from the f32 file the trainer exported",
+                path.display()
+            ));
         }
-        let parts: Vec<String> = path.components().rev().take(2).map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+        let parts: Vec<String> = path
+            .components()
+            .rev()
+            .take(2)
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            .collect();
         let name = parts.into_iter().rev().collect::<Vec<_>>().join("/");
-        Ok(Init { file, name, sha256: super::sha256::hex(&bytes) })
+        Ok(Init {
+            file,
+            name,
+            sha256: super::sha256::hex(&bytes),
+        })
     }
 
     /// The run's architecture must be the init model's; the first key that
@@ -318,17 +385,24 @@ impl Init {
         if self.file.spec == *spec {
             return Ok(());
         }
-        let (key, theirs, ours) = first_difference(&self.file.spec, spec).unwrap_or_else(|| ("spec".into(), "another".into(), "this".into()));
+        let (key, theirs, ours) = first_difference(&self.file.spec, spec)
+            .unwrap_or_else(|| ("spec".into(), "another".into(), "this".into()));
         // The options that set a spec key (`modalities`, `fusion`, `d_model` ...).
         let option = match key.as_str() {
             "t_obs" | "t_pred" | "code_dim" => String::new(),
             k => format!("; set --{}", k.replace('_', "-")),
         };
-        Err(format!("--init {}: its `{key}` is {theirs}, this run's is {ours} (fine-tuning keeps the architecture{option})", self.name))
+        Err(format!(
+            "--init {}: its `{key}` is {theirs}, this run's is {ours} (fine-tuning keeps the architecture{option})",
+            self.name
+        ))
     }
 
     fn id(&self) -> InitId {
-        InitId { name: self.name.clone(), sha256: self.sha256.clone() }
+        InitId {
+            name: self.name.clone(),
+            sha256: self.sha256.clone(),
+        }
     }
 }
 
@@ -342,7 +416,9 @@ pub fn first_difference<T: Serialize>(a: &T, b: &T) -> Option<(String, String, S
     let (ta, tb) = (table(a), table(b));
     let keys: std::collections::BTreeSet<&String> = ta.keys().chain(tb.keys()).collect();
     let show = |v: Option<&toml::Value>| v.map_or("unset".to_string(), |v| v.to_string());
-    keys.into_iter().find(|k| ta.get(*k) != tb.get(*k)).map(|k| (k.clone(), show(ta.get(k)), show(tb.get(k))))
+    keys.into_iter()
+        .find(|k| ta.get(*k) != tb.get(*k))
+        .map(|k| (k.clone(), show(ta.get(k)), show(tb.get(k))))
 }
 
 pub struct Run {
@@ -368,8 +444,18 @@ impl Run {
         };
         let asked = init.map(Init::id);
         if started.as_ref().map(|i| &i.sha256) != asked.as_ref().map(|i| &i.sha256) {
-            let say = |i: &Option<InitId>| i.as_ref().map_or("no --init (from scratch)".to_string(), |i| format!("--init {} (sha256 {})", i.name, i.sha256));
-            return Err(format!("{}: this run started from {}, not {}; --init applies to a fresh run only", self.dir.display(), say(&started), say(&asked)));
+            let say = |i: &Option<InitId>| {
+                i.as_ref()
+                    .map_or("no --init (from scratch)".to_string(), |i| {
+                        format!("--init {} (sha256 {})", i.name, i.sha256)
+                    })
+            };
+            return Err(format!(
+                "{}: this run started from {}, not {}; --init applies to a fresh run only",
+                self.dir.display(),
+                say(&started),
+                say(&asked)
+            ));
         }
         Ok(())
     }
@@ -405,9 +491,13 @@ impl Run {
         on_batch: impl FnMut(usize, usize),
     ) -> Result<ModelFile, String> {
         match super::selected_backend()? {
-            BackendKind::NdArray => self.train_on::<AutodiffBackend>(cfg, init, train, test, val, on_epoch, on_batch),
+            BackendKind::NdArray => {
+                self.train_on::<AutodiffBackend>(cfg, init, train, test, val, on_epoch, on_batch)
+            }
             #[cfg(feature = "train-tch")]
-            BackendKind::Tch => self.train_on::<super::TchAutodiff>(cfg, init, train, test, val, on_epoch, on_batch),
+            BackendKind::Tch => {
+                self.train_on::<super::TchAutodiff>(cfg, init, train, test, val, on_epoch, on_batch)
+            }
         }
     }
 
@@ -429,13 +519,22 @@ impl Run {
         let cfg_path = self.path("config.toml");
         let cfg_text = toml::to_string(cfg).map_err(|e| e.to_string())?;
         if cfg_path.exists() {
-            let old = std::fs::read_to_string(&cfg_path).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
-            let old: TrainConfig = toml::from_str(&old).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+            let old = std::fs::read_to_string(&cfg_path)
+                .map_err(|e| format!("{}: {e}", cfg_path.display()))?;
+            let old: TrainConfig =
+                toml::from_str(&old).map_err(|e| format!("{}: {e}", cfg_path.display()))?;
             // Resuming only makes sense for the same run; more epochs may be asked for.
-            let old = TrainConfig { epochs: cfg.epochs, ..old };
+            let old = TrainConfig {
+                epochs: cfg.epochs,
+                ..old
+            };
             if old != *cfg {
-                let (key, theirs, ours) = first_difference(&old, cfg).unwrap_or_else(|| ("config".into(), "another".into(), "this".into()));
-                return Err(format!("{}: a different run lives here (its config's `{key}` is {theirs}, this one's {ours}); use another run directory", cfg_path.display()));
+                let (key, theirs, ours) = first_difference(&old, cfg)
+                    .unwrap_or_else(|| ("config".into(), "another".into(), "this".into()));
+                return Err(format!(
+                    "{}: a different run lives here (its config's `{key}` is {theirs}, this one's {ours}); use another run directory",
+                    cfg_path.display()
+                ));
             }
         }
         if let Some(i) = init {
@@ -446,7 +545,11 @@ impl Run {
         self.check_init(init)?;
         if !state_path.exists() {
             match init {
-                Some(i) => std::fs::write(&init_path, toml::to_string(&i.id()).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", init_path.display()))?,
+                Some(i) => std::fs::write(
+                    &init_path,
+                    toml::to_string(&i.id()).map_err(|e| e.to_string())?,
+                )
+                .map_err(|e| format!("{}: {e}", init_path.display()))?,
                 None => {
                     let _ = std::fs::remove_file(&init_path);
                 }
@@ -459,7 +562,11 @@ impl Run {
         let mut model = match init {
             Some(i) => {
                 let ndev = burn::tensor::Device::<Backend>::default();
-                to_backend::<Backend, B>(super::export::import::<Backend>(&i.file, &ndev)?, &cfg.spec, &dev)
+                to_backend::<Backend, B>(
+                    super::export::import::<Backend>(&i.file, &ndev)?,
+                    &cfg.spec,
+                    &dev,
+                )
             }
             None => init_model::<B>(&cfg.spec, cfg.seed, &dev),
         }
@@ -467,9 +574,14 @@ impl Run {
         let mut optim = AdamConfig::new().init::<B, Cxa<B>>();
         let (mut state, resumed) = match std::fs::read_to_string(&state_path) {
             Ok(text) => {
-                let st: State = toml::from_str(&text).map_err(|e| format!("{}: {e}", state_path.display()))?;
-                model = model.load_file(self.path("checkpoint"), &recorder, &dev).map_err(|e| format!("checkpoint: {e}"))?;
-                let rec = recorder.load(self.path("optimizer"), &dev).map_err(|e| format!("optimizer state: {e}"))?;
+                let st: State =
+                    toml::from_str(&text).map_err(|e| format!("{}: {e}", state_path.display()))?;
+                model = model
+                    .load_file(self.path("checkpoint"), &recorder, &dev)
+                    .map_err(|e| format!("checkpoint: {e}"))?;
+                let rec = recorder
+                    .load(self.path("optimizer"), &dev)
+                    .map_err(|e| format!("optimizer state: {e}"))?;
                 optim = optim.load_record(rec);
                 (st, true)
             }
@@ -478,12 +590,27 @@ impl Run {
                     Some(i) => (i.file.norm_y.clone(), i.file.norm.clone()),
                     None => train.norms(),
                 };
-                (State { epochs_done: 0, norm_y, norm, best: None }, false)
+                (
+                    State {
+                        epochs_done: 0,
+                        norm_y,
+                        norm,
+                        best: None,
+                    },
+                    false,
+                )
             }
         };
-        let mut log = std::fs::OpenOptions::new().create(true).append(true).open(self.path("log.csv")).map_err(|e| format!("log: {e}"))?;
+        let mut log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.path("log.csv"))
+            .map_err(|e| format!("log: {e}"))?;
         if !resumed {
-            let _ = writeln!(log, "epoch,train_loss,test_loss,seconds,samples_per_s,val_loss");
+            let _ = writeln!(
+                log,
+                "epoch,train_loss,test_loss,seconds,samples_per_s,val_loss"
+            );
         }
         for epoch in state.epochs_done..cfg.epochs {
             let start = Instant::now();
@@ -493,39 +620,89 @@ impl Run {
             for (bi, idx) in order.chunks(cfg.batch.max(1)).enumerate() {
                 let lr = cfg.lr_at(epoch * batches + bi, cfg.epochs * batches);
                 let l;
-                (model, l) = train_step(model, &mut optim, train, idx, &state.norm_y, &state.norm, cfg.loss, lr, &dev, None);
+                (model, l) = train_step(
+                    model,
+                    &mut optim,
+                    train,
+                    idx,
+                    &state.norm_y,
+                    &state.norm,
+                    cfg.loss,
+                    lr,
+                    &dev,
+                    None,
+                );
                 sum += l * idx.len() as f64;
                 seen += idx.len();
                 on_batch(bi + 1, batches);
             }
             let secs = start.elapsed().as_secs_f64();
             let valid = model.valid();
-            let test_loss = test.map(|t| loss_on::<B::InnerBackend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
-            let val_loss = val.map(|v| loss_on::<B::InnerBackend>(&valid, v, &state.norm_y, &state.norm, 512, cfg.loss));
-            let e = EpochLog { epoch: epoch + 1, train_loss: sum / seen.max(1) as f64, test_loss, val_loss, seconds: secs, samples_per_s: seen as f64 / secs };
+            let test_loss = test.map(|t| {
+                loss_on::<B::InnerBackend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss)
+            });
+            let val_loss = val.map(|v| {
+                loss_on::<B::InnerBackend>(&valid, v, &state.norm_y, &state.norm, 512, cfg.loss)
+            });
+            let e = EpochLog {
+                epoch: epoch + 1,
+                train_loss: sum / seen.max(1) as f64,
+                test_loss,
+                val_loss,
+                seconds: secs,
+                samples_per_s: seen as f64 / secs,
+            };
             let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
-            let _ = writeln!(log, "{},{:.6},{},{:.2},{:.1},{}", e.epoch, e.train_loss, opt(e.test_loss), e.seconds, e.samples_per_s, opt(e.val_loss));
+            let _ = writeln!(
+                log,
+                "{},{:.6},{},{:.2},{:.1},{}",
+                e.epoch,
+                e.train_loss,
+                opt(e.test_loss),
+                e.seconds,
+                e.samples_per_s,
+                opt(e.val_loss)
+            );
             if let Some(v) = val_loss
                 && state.best.is_none_or(|(_, b)| v < b)
             {
-                valid.clone().save_file(self.path("best"), &recorder).map_err(|e| format!("best checkpoint: {e}"))?;
+                valid
+                    .clone()
+                    .save_file(self.path("best"), &recorder)
+                    .map_err(|e| format!("best checkpoint: {e}"))?;
                 state.best = Some((epoch + 1, v));
             }
-            model.clone().save_file(self.path("checkpoint"), &recorder).map_err(|e| format!("checkpoint: {e}"))?;
-            recorder.record(optim.to_record(), self.path("optimizer")).map_err(|e| format!("optimizer state: {e}"))?;
+            model
+                .clone()
+                .save_file(self.path("checkpoint"), &recorder)
+                .map_err(|e| format!("checkpoint: {e}"))?;
+            recorder
+                .record(optim.to_record(), self.path("optimizer"))
+                .map_err(|e| format!("optimizer state: {e}"))?;
             state.epochs_done = epoch + 1;
-            std::fs::write(&state_path, toml::to_string(&state).map_err(|e| e.to_string())?).map_err(|e| format!("{}: {e}", state_path.display()))?;
+            std::fs::write(
+                &state_path,
+                toml::to_string(&state).map_err(|e| e.to_string())?,
+            )
+            .map_err(|e| format!("{}: {e}", state_path.display()))?;
             on_epoch(&e, cfg.epochs);
         }
         let (valid, chosen) = match (val, state.best) {
             (Some(_), Some((epoch, v))) => {
                 let dev = burn::tensor::Device::<B::InnerBackend>::default();
-                let best = Cxa::<B::InnerBackend>::new(&cfg.spec, &dev).load_file(self.path("best"), &recorder, &dev).map_err(|e| format!("best checkpoint: {e}"))?;
-                (best, format!(" (epoch {epoch} kept: lowest validation loss, {v:.5})"))
+                let best = Cxa::<B::InnerBackend>::new(&cfg.spec, &dev)
+                    .load_file(self.path("best"), &recorder, &dev)
+                    .map_err(|e| format!("best checkpoint: {e}"))?;
+                (
+                    best,
+                    format!(" (epoch {epoch} kept: lowest validation loss, {v:.5})"),
+                )
             }
             _ => (model.valid(), String::new()),
         };
-        let final_test = test.map(|t| loss_on::<B::InnerBackend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss));
+        let final_test = test.map(|t| {
+            loss_on::<B::InnerBackend>(&valid, t, &state.norm_y, &state.norm, 512, cfg.loss)
+        });
         let provenance = format!(
             "egonav-train on {}: {} train samples, {} epochs{chosen}, batch {}, Adam lr {}{}, {:?} L2 loss, seed {}; final test loss {}",
             cfg.data,
@@ -533,17 +710,28 @@ impl Run {
             state.epochs_done,
             cfg.batch,
             cfg.lr,
-            cfg.lr_final.map_or(String::new(), |e| format!(" (cosine to {e})")),
+            cfg.lr_final
+                .map_or(String::new(), |e| format!(" (cosine to {e})")),
             cfg.loss,
             cfg.seed,
             final_test.map_or("n/a".into(), |v| format!("{v:.5}"))
         );
         let provenance = match init {
-            Some(i) => format!("{provenance}; fine-tuned from {} (sha256 {}), whose provenance: {}", i.name, i.sha256, i.file.provenance),
+            Some(i) => format!(
+                "{provenance}; fine-tuned from {} (sha256 {}), whose provenance: {}",
+                i.name, i.sha256, i.file.provenance
+            ),
             None => provenance,
         };
-        let file = export(&valid, &cfg.spec, state.norm_y.clone(), state.norm.clone(), provenance)?;
-        file.save(&self.path("model.egm")).map_err(|e| e.to_string())?;
+        let file = export(
+            &valid,
+            &cfg.spec,
+            state.norm_y.clone(),
+            state.norm.clone(),
+            provenance,
+        )?;
+        file.save(&self.path("model.egm"))
+            .map_err(|e| e.to_string())?;
         Ok(file)
     }
 }
@@ -552,5 +740,7 @@ impl Run {
 pub fn load_checkpoint(dir: &Path, spec: &ModelSpec) -> Result<Cxa<Backend>, String> {
     let dev = burn::tensor::Device::<Backend>::default();
     let recorder = BinFileRecorder::<FullPrecisionSettings>::new();
-    Cxa::<Backend>::new(spec, &dev).load_file(dir.join("checkpoint"), &recorder, &dev).map_err(|e| e.to_string())
+    Cxa::<Backend>::new(spec, &dev)
+        .load_file(dir.join("checkpoint"), &recorder, &dev)
+        .map_err(|e| e.to_string())
 }

@@ -3,7 +3,7 @@
 //! quaternions, F-MSE at the final tick, MSE at 1.0–3.0 s; plus ADE/FDE in
 //! metres on the walking plane and the final heading error in degrees.
 
-use crate::geom::{iso_of7, yaw_of, wrap_pi};
+use crate::geom::{iso_of7, wrap_pi, yaw_of};
 use crate::predict::Pose7;
 
 #[derive(Clone, Debug, Default)]
@@ -79,7 +79,9 @@ impl Metrics {
             p_mse: self.p / n,
             o_mse: self.o / n,
             f_mse: self.f / n,
-            mse_at: (2..=6).map(|t| self.at.get(t - 1).map_or(f64::NAN, |v| v / n)).collect(),
+            mse_at: (2..=6)
+                .map(|t| self.at.get(t - 1).map_or(f64::NAN, |v| v / n))
+                .collect(),
             ade_m: self.ade / n,
             fde_m: self.fde / n,
             heading_deg: self.heading / n,
@@ -99,7 +101,9 @@ impl Summary {
             p_mse: avg(|s| s.p_mse),
             o_mse: avg(|s| s.o_mse),
             f_mse: avg(|s| s.f_mse),
-            mse_at: (0..k).map(|i| runs.iter().map(|r| r.mse_at[i]).sum::<f64>() / n).collect(),
+            mse_at: (0..k)
+                .map(|i| runs.iter().map(|r| r.mse_at[i]).sum::<f64>() / n)
+                .collect(),
             ade_m: avg(|s| s.ade_m),
             fde_m: avg(|s| s.fde_m),
             heading_deg: avg(|s| s.heading_deg),
@@ -109,11 +113,17 @@ impl Summary {
     pub const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
 
     pub fn row(&self, name: &str) -> String {
-        let mut s = format!("| {name} | {} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |", self.n, self.p_mse, self.o_mse, self.e_mse, self.f_mse);
+        let mut s = format!(
+            "| {name} | {} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
+            self.n, self.p_mse, self.o_mse, self.e_mse, self.f_mse
+        );
         for v in &self.mse_at {
             s += &format!(" {v:.3e} |");
         }
-        s += &format!(" {:.3} | {:.3} | {:.1} |", self.ade_m, self.fde_m, self.heading_deg);
+        s += &format!(
+            " {:.3} | {:.3} | {:.1} |",
+            self.ade_m, self.fde_m, self.heading_deg
+        );
         s
     }
 }

@@ -5,10 +5,10 @@
 pub mod ablate;
 pub mod baselines;
 pub mod charts;
-pub mod export;
-pub mod features;
 pub mod cli;
 pub mod eval;
+pub mod export;
+pub mod features;
 pub mod fit;
 pub mod metrics;
 pub mod model;
@@ -46,7 +46,10 @@ impl BackendKind {
             #[cfg(feature = "train-tch")]
             "tch" | "libtorch" => Ok(BackendKind::Tch),
             #[cfg(not(feature = "train-tch"))]
-            "tch" | "libtorch" => Err("backend `tch` needs a build with `--features train-tch` (docs/trainer-speed.md)".into()),
+            "tch" | "libtorch" => Err(
+                "backend `tch` needs a build with `--features train-tch` (docs/trainer-speed.md)"
+                    .into(),
+            ),
             other => Err(format!("unknown backend `{other}` (ndarray, tch)")),
         }
     }
@@ -82,7 +85,9 @@ pub fn selected_backend() -> Result<BackendKind, String> {
         #[cfg(feature = "train-tch")]
         2 => Ok(BackendKind::Tch),
         _ => match std::env::var("EGONAV_TRAIN_BACKEND") {
-            Ok(v) if !v.is_empty() => BackendKind::parse(&v).map_err(|e| format!("EGONAV_TRAIN_BACKEND: {e}")),
+            Ok(v) if !v.is_empty() => {
+                BackendKind::parse(&v).map_err(|e| format!("EGONAV_TRAIN_BACKEND: {e}"))
+            }
             _ => Ok(BackendKind::NdArray),
         },
     }

@@ -87,11 +87,24 @@ fn ln<B: Backend>(d: usize, dev: &burn::tensor::Device<B>) -> LayerNorm<B> {
 }
 
 fn attn<B: Backend>(d: usize, dev: &burn::tensor::Device<B>) -> Attn<B> {
-    Attn { q: lin(d, d, dev), k: lin(d, d, dev), v: lin(d, d, dev), o: lin(d, d, dev) }
+    Attn {
+        q: lin(d, d, dev),
+        k: lin(d, d, dev),
+        v: lin(d, d, dev),
+        o: lin(d, d, dev),
+    }
 }
 
-fn learned_pos<B: Backend>(n: usize, d: usize, dev: &burn::tensor::Device<B>) -> Param<Tensor<B, 2>> {
-    Param::from_tensor(Tensor::random([n, d], burn::tensor::Distribution::Normal(0.0, 0.02), dev))
+fn learned_pos<B: Backend>(
+    n: usize,
+    d: usize,
+    dev: &burn::tensor::Device<B>,
+) -> Param<Tensor<B, 2>> {
+    Param::from_tensor(Tensor::random(
+        [n, d],
+        burn::tensor::Distribution::Normal(0.0, 0.02),
+        dev,
+    ))
 }
 
 pub fn fusion_code(f: Fusion) -> usize {
@@ -108,24 +121,41 @@ impl<B: Backend> Cxa<B> {
         let (d, ff) = (spec.d_model as usize, spec.ff as usize);
         let learned = spec.pos == PosEncoding::Learned;
         let mut dims = vec![7usize];
-        dims.extend(spec.modalities.iter().map(|m| m.dim(spec.code_dim as usize)));
+        dims.extend(
+            spec.modalities
+                .iter()
+                .map(|m| m.dim(spec.code_dim as usize)),
+        );
         let streams = dims
             .iter()
             .map(|&dim| Stream {
                 embed: lin(dim, d, dev),
                 pos: learned.then(|| learned_pos(spec.t_obs as usize, d, dev)),
                 layers: (0..spec.enc_layers)
-                    .map(|_| EncLayer { ln1: ln(d, dev), attn: attn(d, dev), ln2: ln(d, dev), ff1: lin(d, ff, dev), ff2: lin(ff, d, dev) })
+                    .map(|_| EncLayer {
+                        ln1: ln(d, dev),
+                        attn: attn(d, dev),
+                        ln2: ln(d, dev),
+                        ff1: lin(d, ff, dev),
+                        ff2: lin(ff, d, dev),
+                    })
                     .collect(),
                 ln: ln(d, dev),
             })
             .collect();
         let fuse = if spec.fusion == Fusion::Cxa {
-            spec.modalities.iter().map(|_| FuseBlock { ln: ln(d, dev), attn: attn(d, dev) }).collect()
+            spec.modalities
+                .iter()
+                .map(|_| FuseBlock {
+                    ln: ln(d, dev),
+                    attn: attn(d, dev),
+                })
+                .collect()
         } else {
             Vec::new()
         };
-        let fuse_lin = (spec.fusion == Fusion::Linear).then(|| lin(d * (1 + spec.modalities.len()), d, dev));
+        let fuse_lin =
+            (spec.fusion == Fusion::Linear).then(|| lin(d * (1 + spec.modalities.len()), d, dev));
         Cxa {
             streams,
             fuse,
@@ -167,7 +197,12 @@ impl<B: Backend> Cxa<B> {
         self
     }
 
-    fn positions(&self, learned: &Option<Param<Tensor<B, 2>>>, n: usize, dev: &burn::tensor::Device<B>) -> Tensor<B, 3> {
+    fn positions(
+        &self,
+        learned: &Option<Param<Tensor<B, 2>>>,
+        n: usize,
+        dev: &burn::tensor::Device<B>,
+    ) -> Tensor<B, 3> {
         let d = self.d;
         let p = match learned {
             Some(p) => p.val().slice([0..n, 0..d]),
@@ -182,7 +217,8 @@ impl<B: Backend> Cxa<B> {
     /// `x` split into heads: `[b, t, d]` to `[b, heads, t, d / heads]`.
     fn heads(&self, x: Tensor<B, 3>) -> Tensor<B, 4> {
         let [b, t, _] = x.dims();
-        x.reshape([b, t, self.heads, self.d / self.heads]).swap_dims(1, 2)
+        x.reshape([b, t, self.heads, self.d / self.heads])
+            .swap_dims(1, 2)
     }
 
     /// Scaled dot-product attention of per-head `q` `[b, h, tq, dh]` over
@@ -191,16 +227,29 @@ impl<B: Backend> Cxa<B> {
     /// batched matrix products: with a few tokens these are `b·h` products
     /// of a few rows each, which cost the ndarray backend more than the
     /// arithmetic (issue 16; docs/trainer-speed.md).
-    fn attend(&self, q: Tensor<B, 4>, k: Tensor<B, 4>, v: Tensor<B, 4>, mask: Option<Tensor<B, 2>>) -> Tensor<B, 3> {
+    fn attend(
+        &self,
+        q: Tensor<B, 4>,
+        k: Tensor<B, 4>,
+        v: Tensor<B, 4>,
+        mask: Option<Tensor<B, 2>>,
+    ) -> Tensor<B, 3> {
         let [b, h, tq, dh] = q.dims();
         let tk = k.dims()[2];
         // [b, h, tq, 1, dh] · [b, h, 1, tk, dh], summed over dh: [b, h, tq, tk].
-        let mut s = (q.reshape([b, h, tq, 1, dh]) * k.reshape([b, h, 1, tk, dh])).sum_dim(4).reshape([b, h, tq, tk]) / (dh as f32).sqrt();
+        let mut s = (q.reshape([b, h, tq, 1, dh]) * k.reshape([b, h, 1, tk, dh]))
+            .sum_dim(4)
+            .reshape([b, h, tq, tk])
+            / (dh as f32).sqrt();
         if let Some(m) = mask {
             s = s + m.reshape([1, 1, tq, tk]);
         }
         let p = softmax(s, 3).reshape([b, h, tq, tk, 1]);
-        (p * v.reshape([b, h, 1, tk, dh])).sum_dim(3).reshape([b, h, tq, dh]).swap_dims(1, 2).reshape([b, tq, self.d])
+        (p * v.reshape([b, h, 1, tk, dh]))
+            .sum_dim(3)
+            .reshape([b, h, tq, dh])
+            .swap_dims(1, 2)
+            .reshape([b, tq, self.d])
     }
 
     fn mha(&self, a: &Attn<B>, xq: Tensor<B, 3>, xkv: Tensor<B, 3>, causal: bool) -> Tensor<B, 3> {
@@ -210,7 +259,9 @@ impl<B: Backend> Cxa<B> {
         let k = self.heads(lin3(&a.k, xkv.clone()));
         let v = self.heads(lin3(&a.v, xkv));
         let mask = causal.then(|| {
-            let mask: Vec<f32> = (0..tq * tk).map(|i| if i % tk > i / tk { -1e9 } else { 0.0 }).collect();
+            let mask: Vec<f32> = (0..tq * tk)
+                .map(|i| if i % tk > i / tk { -1e9 } else { 0.0 })
+                .collect();
             Tensor::<B, 2>::from_data(TensorData::new(mask, [tq, tk]), &q.device())
         });
         lin3(&a.o, self.attend(q, k, v, mask))
@@ -226,11 +277,16 @@ impl<B: Backend> Cxa<B> {
         let t_obs = inputs[0].dims()[1];
         let mut enc = Vec::with_capacity(self.streams.len());
         for (s, x) in self.streams.iter().zip(inputs) {
-            let mut e = self.drop.forward(lin3(&s.embed, x.clone()) + self.positions(&s.pos, t_obs, &dev));
+            let mut e = self
+                .drop
+                .forward(lin3(&s.embed, x.clone()) + self.positions(&s.pos, t_obs, &dev));
             for l in &s.layers {
                 let h = l.ln1.forward(e.clone());
                 e = e + self.drop.forward(self.mha(&l.attn, h.clone(), h, false));
-                e = e.clone() + self.drop.forward(Self::ff(&l.ff1, &l.ff2, l.ln2.forward(e)));
+                e = e.clone()
+                    + self
+                        .drop
+                        .forward(Self::ff(&l.ff1, &l.ff2, l.ln2.forward(e)));
             }
             enc.push(s.ln.forward(e));
         }
@@ -245,7 +301,10 @@ impl<B: Backend> Cxa<B> {
             }
             1 => Tensor::stack::<4>(enc, 0).mean_dim(0).squeeze_dim::<3>(0),
             2 => Tensor::stack::<4>(enc, 0).max_dim(0).squeeze_dim::<3>(0),
-            _ => relu(lin3(self.fuse_lin.as_ref().expect("linear fusion layer"), Tensor::cat(enc, 2))),
+            _ => relu(lin3(
+                self.fuse_lin.as_ref().expect("linear fusion layer"),
+                Tensor::cat(enc, 2),
+            )),
         }
     }
 
@@ -265,31 +324,57 @@ impl<B: Backend> Cxa<B> {
         let y = &inputs[0];
         let mut token = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
         let step_cv = self.residual.then(|| {
-            let keep = Tensor::<B, 1>::from_data(TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]), &dev).reshape([1, 1, 7]);
+            let keep = Tensor::<B, 1>::from_data(
+                TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]),
+                &dev,
+            )
+            .reshape([1, 1, 7]);
             (token.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
         });
         let pos = self.positions(&self.dec_pos, self.t_pred, &dev);
-        let cross: Vec<(Tensor<B, 4>, Tensor<B, 4>)> =
-            self.dec.iter().map(|l| (self.heads(lin3(&l.cross.k, fused.clone())), self.heads(lin3(&l.cross.v, fused.clone())))).collect();
+        let cross: Vec<(Tensor<B, 4>, Tensor<B, 4>)> = self
+            .dec
+            .iter()
+            .map(|l| {
+                (
+                    self.heads(lin3(&l.cross.k, fused.clone())),
+                    self.heads(lin3(&l.cross.v, fused.clone())),
+                )
+            })
+            .collect();
         let mut cache: Vec<Option<(Tensor<B, 4>, Tensor<B, 4>)>> = vec![None; self.dec.len()];
         let mut outs = Vec::with_capacity(self.t_pred);
         for step in 0..self.t_pred {
-            let mut x = self.drop.forward(lin3(&self.dec_embed, token.clone()) + pos.clone().slice([0..1, step..step + 1, 0..self.d]));
+            let mut x = self.drop.forward(
+                lin3(&self.dec_embed, token.clone())
+                    + pos.clone().slice([0..1, step..step + 1, 0..self.d]),
+            );
             for (i, l) in self.dec.iter().enumerate() {
                 let h = l.ln1.forward(x.clone());
                 let q = self.heads(lin3(&l.self_attn.q, h.clone()));
-                let (k, v) = (self.heads(lin3(&l.self_attn.k, h.clone())), self.heads(lin3(&l.self_attn.v, h)));
+                let (k, v) = (
+                    self.heads(lin3(&l.self_attn.k, h.clone())),
+                    self.heads(lin3(&l.self_attn.v, h)),
+                );
                 let (k, v) = match cache[i].take() {
                     Some((kc, vc)) => (Tensor::cat(vec![kc, k], 2), Tensor::cat(vec![vc, v], 2)),
                     None => (k, v),
                 };
                 cache[i] = Some((k.clone(), v.clone()));
-                x = x + self.drop.forward(lin3(&l.self_attn.o, self.attend(q, k, v, None)));
+                x = x + self
+                    .drop
+                    .forward(lin3(&l.self_attn.o, self.attend(q, k, v, None)));
                 let h = l.ln2.forward(x.clone());
                 let q = self.heads(lin3(&l.cross.q, h));
                 let (mk, mv) = &cross[i];
-                x = x + self.drop.forward(lin3(&l.cross.o, self.attend(q, mk.clone(), mv.clone(), None)));
-                x = x.clone() + self.drop.forward(Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x)));
+                x = x + self.drop.forward(lin3(
+                    &l.cross.o,
+                    self.attend(q, mk.clone(), mv.clone(), None),
+                ));
+                x = x.clone()
+                    + self
+                        .drop
+                        .forward(Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x)));
             }
             let mut o = lin3(&self.head, self.dec_ln.forward(x));
             if let Some(cv) = &step_cv {
@@ -312,19 +397,32 @@ impl<B: Backend> Cxa<B> {
         let mut tokens = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
         // CvResidual: the last observed step in the walking plane (x, z), as the fallback.
         let step_cv = self.residual.then(|| {
-            let keep = Tensor::<B, 1>::from_data(TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]), &dev).reshape([1, 1, 7]);
+            let keep = Tensor::<B, 1>::from_data(
+                TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]),
+                &dev,
+            )
+            .reshape([1, 1, 7]);
             (tokens.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
         });
         let mut outs = Vec::with_capacity(self.t_pred);
         for step in 0..self.t_pred {
             let n = step + 1;
-            let mut x = self.drop.forward(lin3(&self.dec_embed, tokens.clone()) + self.positions(&self.dec_pos, n, &dev));
+            let mut x = self.drop.forward(
+                lin3(&self.dec_embed, tokens.clone()) + self.positions(&self.dec_pos, n, &dev),
+            );
             for l in &self.dec {
                 let h = l.ln1.forward(x.clone());
-                x = x + self.drop.forward(self.mha(&l.self_attn, h.clone(), h, true));
+                x = x + self
+                    .drop
+                    .forward(self.mha(&l.self_attn, h.clone(), h, true));
                 let h = l.ln2.forward(x.clone());
-                x = x + self.drop.forward(self.mha(&l.cross, h, fused.clone(), false));
-                x = x.clone() + self.drop.forward(Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x)));
+                x = x + self
+                    .drop
+                    .forward(self.mha(&l.cross, h, fused.clone(), false));
+                x = x.clone()
+                    + self
+                        .drop
+                        .forward(Self::ff(&l.ff1, &l.ff2, l.ln3.forward(x)));
             }
             let last = self.dec_ln.forward(x.slice([0..b, step..n, 0..self.d]));
             let mut o = lin3(&self.head, last);

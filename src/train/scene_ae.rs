@@ -855,7 +855,11 @@ pub fn codes_from_maps(
             p
         }
     };
-    let encoders: Vec<SceneEncoder> = sem.into_iter().chain(depth).filter(|e| kinds.contains(&e.kind())).collect();
+    let encoders: Vec<SceneEncoder> = sem
+        .into_iter()
+        .chain(depth)
+        .filter(|e| kinds.contains(&e.kind()))
+        .collect();
     for set in [train, test] {
         encode_with(set, &encoders)?;
     }

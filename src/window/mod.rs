@@ -185,7 +185,9 @@ impl Encoders {
     fn note(&self) -> Option<String> {
         let mut lines = Vec::new();
         for (slot, kind) in [MapKind::Semantics, MapKind::Depth].into_iter().enumerate() {
-            let Some((e, _)) = &self.enc[slot] else { continue };
+            let Some((e, _)) = &self.enc[slot] else {
+                continue;
+            };
             let mut line = format!("{} maps: {} encoded", kind.name(), self.encoded[slot]);
             if let Some((why, w, h)) = self.last_refusal[slot] {
                 line += &format!(
@@ -408,8 +410,12 @@ impl Window {
             s.degraded = !effective.is_good();
             s.ctx.people.clone_from(&frame.people);
             let [sem, depth] = &mut s.maps;
-            s.ctx.semantics.load(&frame.semantics, dim, enc.has(MapKind::Semantics), sem);
-            s.ctx.depth.load(&frame.depth, dim, enc.has(MapKind::Depth), depth);
+            s.ctx
+                .semantics
+                .load(&frame.semantics, dim, enc.has(MapKind::Semantics), sem);
+            s.ctx
+                .depth
+                .load(&frame.depth, dim, enc.has(MapKind::Depth), depth);
         }
 
         let period = shape.period_us;

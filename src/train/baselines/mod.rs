@@ -23,7 +23,12 @@ pub struct FitOptions {
 
 impl Default for FitOptions {
     fn default() -> Self {
-        FitOptions { epochs: 20, batch: 256, lr: 1e-3, seed: 1 }
+        FitOptions {
+            epochs: 20,
+            batch: 256,
+            lr: 1e-3,
+            seed: 1,
+        }
     }
 }
 
@@ -32,7 +37,12 @@ pub trait Baseline {
     fn name(&self) -> String;
     /// Learns from the training set (a no-op for the rule-based baselines).
     /// `progress` gets one line per epoch or stage.
-    fn fit(&mut self, train: &Features, opts: &FitOptions, progress: &mut dyn FnMut(&str)) -> Result<(), String>;
+    fn fit(
+        &mut self,
+        train: &Features,
+        opts: &FitOptions,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<(), String>;
     /// Future poses for every sample of `f`: `[n][t_pred][7]` flat, raw units.
     fn predict(&self, f: &Features) -> Vec<f32>;
 }
@@ -55,10 +65,20 @@ pub fn canonical(p: &mut Pose7) {
 pub fn score(pred: &[f32], f: &Features) -> Summary {
     let mut m = Metrics::default();
     let per = f.t_pred * 7;
-    for (p, t) in pred.chunks_exact(per).zip(f.target.chunks_exact(per)).take(f.n) {
-        let mut poses: Vec<Pose7> = p.chunks_exact(7).map(|c| c.try_into().expect("7 values")).collect();
+    for (p, t) in pred
+        .chunks_exact(per)
+        .zip(f.target.chunks_exact(per))
+        .take(f.n)
+    {
+        let mut poses: Vec<Pose7> = p
+            .chunks_exact(7)
+            .map(|c| c.try_into().expect("7 values"))
+            .collect();
         poses.iter_mut().for_each(canonical);
-        let truth: Vec<Pose7> = t.chunks_exact(7).map(|c| c.try_into().expect("7 values")).collect();
+        let truth: Vec<Pose7> = t
+            .chunks_exact(7)
+            .map(|c| c.try_into().expect("7 values"))
+            .collect();
         m.add(&poses, &truth);
     }
     m.summary()

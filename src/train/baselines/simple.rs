@@ -25,7 +25,11 @@ impl Baseline for ConstantVelocity {
             let (last, prev) = (pose(f, i, f.t_obs - 1), pose(f, i, f.t_obs - 2));
             for k in 1..=f.t_pred {
                 for j in 0..7 {
-                    let step = if j == 0 || j == 2 { last[j] - prev[j] } else { 0.0 };
+                    let step = if j == 0 || j == 2 {
+                        last[j] - prev[j]
+                    } else {
+                        0.0
+                    };
                     out.push(last[j] + k as f32 * step);
                 }
             }
@@ -94,22 +98,47 @@ pub struct Gpr {
 
 impl Gpr {
     pub fn new(m: usize) -> Self {
-        Gpr { m, x_mean: vec![], x_std: vec![], y_mean: vec![], xs: DMatrix::zeros(0, 0), alpha: DMatrix::zeros(0, 0), length: 1.0 }
+        Gpr {
+            m,
+            x_mean: vec![],
+            x_std: vec![],
+            y_mean: vec![],
+            xs: DMatrix::zeros(0, 0),
+            alpha: DMatrix::zeros(0, 0),
+            length: 1.0,
+        }
     }
 
     fn input(f: &Features, i: usize) -> Vec<f64> {
         let last = pose(f, i, f.t_obs - 1);
-        (0..f.t_obs - 1).flat_map(|t| pose(f, i, t).iter().zip(last).map(|(a, b)| (a - b) as f64).collect::<Vec<_>>()).collect()
+        (0..f.t_obs - 1)
+            .flat_map(|t| {
+                pose(f, i, t)
+                    .iter()
+                    .zip(last)
+                    .map(|(a, b)| (a - b) as f64)
+                    .collect::<Vec<_>>()
+            })
+            .collect()
     }
 
     fn output(f: &Features, i: usize) -> Vec<f64> {
         let last = pose(f, i, f.t_obs - 1);
         let per = f.t_pred * 7;
-        f.target[i * per..(i + 1) * per].iter().enumerate().map(|(j, v)| (v - last[j % 7]) as f64).collect()
+        f.target[i * per..(i + 1) * per]
+            .iter()
+            .enumerate()
+            .map(|(j, v)| (v - last[j % 7]) as f64)
+            .collect()
     }
 
     fn standard(&self, x: &[f64]) -> DVector<f64> {
-        DVector::from_iterator(x.len(), x.iter().enumerate().map(|(j, v)| (v - self.x_mean[j]) / self.x_std[j]))
+        DVector::from_iterator(
+            x.len(),
+            x.iter()
+                .enumerate()
+                .map(|(j, v)| (v - self.x_mean[j]) / self.x_std[j]),
+        )
     }
 
     fn kernel(a: &DVector<f64>, b: &DVector<f64>, length: f64) -> f64 {
@@ -117,14 +146,31 @@ impl Gpr {
     }
 
     /// Solves for the weights on `rows` with `length` and `noise`; None if not positive definite.
-    fn solve(xs: &[DVector<f64>], ys: &DMatrix<f64>, length: f64, noise: f64) -> Option<DMatrix<f64>> {
+    fn solve(
+        xs: &[DVector<f64>],
+        ys: &DMatrix<f64>,
+        length: f64,
+        noise: f64,
+    ) -> Option<DMatrix<f64>> {
         let m = xs.len();
-        let k = DMatrix::from_fn(m, m, |r, c| Self::kernel(&xs[r], &xs[c], length) + if r == c { noise } else { 0.0 });
+        let k = DMatrix::from_fn(m, m, |r, c| {
+            Self::kernel(&xs[r], &xs[c], length) + if r == c { noise } else { 0.0 }
+        });
         Some(k.cholesky()?.solve(ys))
     }
 
-    fn mean_at(&self, x: &DVector<f64>, xs: &DMatrix<f64>, alpha: &DMatrix<f64>, length: f64) -> DVector<f64> {
-        let k = DVector::from_iterator(xs.ncols(), xs.column_iter().map(|c| Self::kernel(x, &c.into_owned(), length)));
+    fn mean_at(
+        &self,
+        x: &DVector<f64>,
+        xs: &DMatrix<f64>,
+        alpha: &DMatrix<f64>,
+        length: f64,
+    ) -> DVector<f64> {
+        let k = DVector::from_iterator(
+            xs.ncols(),
+            xs.column_iter()
+                .map(|c| Self::kernel(x, &c.into_owned(), length)),
+        );
         alpha.tr_mul(&k)
     }
 }
@@ -134,9 +180,17 @@ impl Baseline for Gpr {
         "Gaussian process regression".into()
     }
 
-    fn fit(&mut self, train: &Features, opts: &FitOptions, progress: &mut dyn FnMut(&str)) -> Result<(), String> {
+    fn fit(
+        &mut self,
+        train: &Features,
+        opts: &FitOptions,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<(), String> {
         if train.n < 4 {
-            return Err(format!("GPR needs at least 4 training samples, got {}", train.n));
+            return Err(format!(
+                "GPR needs at least 4 training samples, got {}",
+                train.n
+            ));
         }
         let order = crate::train::fit::shuffled(train.n, opts.seed, 0);
         // Held-out quarter (at most 500) for the hyper-parameters; m fit points.
@@ -145,16 +199,24 @@ impl Baseline for Gpr {
         let fit_idx = &rest[..rest.len().min(self.m)];
         let dim_x = (train.t_obs - 1) * 7;
         let xs_raw: Vec<Vec<f64>> = fit_idx.iter().map(|&i| Self::input(train, i)).collect();
-        self.x_mean = (0..dim_x).map(|j| xs_raw.iter().map(|x| x[j]).sum::<f64>() / xs_raw.len() as f64).collect();
+        self.x_mean = (0..dim_x)
+            .map(|j| xs_raw.iter().map(|x| x[j]).sum::<f64>() / xs_raw.len() as f64)
+            .collect();
         self.x_std = (0..dim_x)
             .map(|j| {
-                let v = xs_raw.iter().map(|x| (x[j] - self.x_mean[j]).powi(2)).sum::<f64>() / xs_raw.len() as f64;
+                let v = xs_raw
+                    .iter()
+                    .map(|x| (x[j] - self.x_mean[j]).powi(2))
+                    .sum::<f64>()
+                    / xs_raw.len() as f64;
                 v.sqrt().max(1e-6)
             })
             .collect();
         let per = train.t_pred * 7;
         let ys_raw: Vec<Vec<f64>> = fit_idx.iter().map(|&i| Self::output(train, i)).collect();
-        self.y_mean = (0..per).map(|j| ys_raw.iter().map(|y| y[j]).sum::<f64>() / ys_raw.len() as f64).collect();
+        self.y_mean = (0..per)
+            .map(|j| ys_raw.iter().map(|y| y[j]).sum::<f64>() / ys_raw.len() as f64)
+            .collect();
         let ys = DMatrix::from_fn(ys_raw.len(), per, |r, c| ys_raw[r][c] - self.y_mean[c]);
         let xs: Vec<DVector<f64>> = xs_raw.iter().map(|x| self.standard(x)).collect();
         let y_var = ys.iter().map(|v| v * v).sum::<f64>() / ys.len().max(1) as f64;
@@ -162,23 +224,36 @@ impl Baseline for Gpr {
         for length in [0.5, 1.0, 2.0, 4.0] {
             for rel_noise in [1e-3, 1e-2, 1e-1] {
                 // Only noise / signal variance matters for the posterior mean.
-                let Some(alpha) = Self::solve(&xs, &ys, length, rel_noise) else { continue };
+                let Some(alpha) = Self::solve(&xs, &ys, length, rel_noise) else {
+                    continue;
+                };
                 let xs_m = DMatrix::from_columns(&xs);
                 let err: f64 = val
                     .iter()
                     .map(|&i| {
-                        let mu = self.mean_at(&self.standard(&Self::input(train, i)), &xs_m, &alpha, length);
+                        let mu = self.mean_at(
+                            &self.standard(&Self::input(train, i)),
+                            &xs_m,
+                            &alpha,
+                            length,
+                        );
                         let truth = Self::output(train, i);
-                        (0..per).map(|j| (mu[j] + self.y_mean[j] - truth[j]).powi(2)).sum::<f64>()
+                        (0..per)
+                            .map(|j| (mu[j] + self.y_mean[j] - truth[j]).powi(2))
+                            .sum::<f64>()
                     })
                     .sum();
-                progress(&format!("GPR length {length} noise {rel_noise}: held-out squared error {:.4e} (output variance {y_var:.3e})", err / (val.len() * per).max(1) as f64));
+                progress(&format!(
+                    "GPR length {length} noise {rel_noise}: held-out squared error {:.4e} (output variance {y_var:.3e})",
+                    err / (val.len() * per).max(1) as f64
+                ));
                 if best.as_ref().is_none_or(|b| err < b.0) {
                     best = Some((err, length, alpha));
                 }
             }
         }
-        let (_, length, alpha) = best.ok_or("GPR: the kernel matrix was never positive definite")?;
+        let (_, length, alpha) =
+            best.ok_or("GPR: the kernel matrix was never positive definite")?;
         self.length = length;
         self.alpha = alpha;
         self.xs = DMatrix::from_columns(&xs);
@@ -194,7 +269,12 @@ impl Baseline for Gpr {
                 out.extend((0..per).map(|j| last[j % 7]));
                 continue;
             }
-            let mu = self.mean_at(&self.standard(&Self::input(f, i)), &self.xs, &self.alpha, self.length);
+            let mu = self.mean_at(
+                &self.standard(&Self::input(f, i)),
+                &self.xs,
+                &self.alpha,
+                self.length,
+            );
             out.extend((0..per).map(|j| (mu[j] + self.y_mean[j]) as f32 + last[j % 7]));
         }
         out
