@@ -208,6 +208,34 @@ fn walkers_pass_a_person_standing_in_their_way() {
 }
 
 #[test]
+fn walkers_pass_a_person_who_stopped_without_a_pause() {
+    // A person held still from outside the world's own habits (the closed
+    // loop's wearer on a STOP cue): passers-by judge standing by speed, as
+    // people do, and step around rather than walk into them.
+    let me = World::walker(0, [0.0, 0.0], [0.0, 51.0], 1.3);
+    let held = World::walker(1, [0.0, 8.0], [0.0, 52.0], 1.3);
+    let mut w = World::with_walkers(hall(vec![]), 3, vec![me, held]);
+    let (mut max_x, mut min_gap) = (0.0f32, f32::INFINITY);
+    for _ in 0..(14.0 * 30.0) as usize {
+        w.walkers[1].pos = [0.0, 8.0];
+        w.walkers[1].vel = [0.0, 0.0];
+        w.step(1.0 / 30.0);
+        let (a, b) = (w.walkers[0].pos, [0.0, 8.0]);
+        if (4.0..12.0).contains(&a[1]) {
+            max_x = max_x.max(a[0].abs());
+        }
+        min_gap = min_gap.min(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() - 0.5);
+    }
+    assert!(
+        !w.walkers[1].paused(w.time),
+        "not on the world's pause schedule"
+    );
+    assert!(max_x > 0.5, "the walker steps around (max |x| {max_x})");
+    assert!(min_gap > 0.1, "without touching (gap {min_gap})");
+    assert!(w.walkers[0].pos[1] > 15.0, "and walks on");
+}
+
+#[test]
 fn wearer_bends_around_an_obstacle_in_its_way() {
     let go = |pillars: Vec<[f32; 3]>| {
         let me = World::walker(0, [0.0, 0.0], [0.0, 51.0], 1.3);

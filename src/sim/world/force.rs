@@ -137,13 +137,21 @@ fn target(world: &World, i: usize) -> V2 {
     })
 }
 
+/// Below this speed (m/s) a person is passed like a pillar. Judged from the
+/// speed, as a passer-by sees it, and not only from the world's own pause
+/// schedule: a person who stops for another reason (a wearer on a STOP cue
+/// in the closed loop) is stepped around too, not walked into.
+const STANDING_SPEED: f32 = 0.2;
+
 /// Desired direction after steering around round obstacles in the way:
 /// pillars, and people standing still (they are passed like a pillar).
 fn steer_obstacles(world: &World, i: usize, e: V2, reach: f32, p: &SocialParams) -> V2 {
     let w = &world.walkers[i];
     let mut best: Option<(f32, f32)> = None; // (distance ahead, rotation)
     let standing = world.walkers.iter().enumerate().filter(|(j, o)| {
-        *j != i && (w.group.is_none() || w.group != o.group) && o.paused(world.time)
+        *j != i
+            && (w.group.is_none() || w.group != o.group)
+            && (o.paused(world.time) || len(o.vel) < STANDING_SPEED)
     });
     let round = world
         .site
