@@ -1,5 +1,5 @@
 //! Guidance: from predicted paths and hazards to the cue state machine of
-//! `shared/notes/cues.md` (v1: states and transitions; rendering them as
+//! `docs/cues.md` (v1: states and transitions; rendering them as
 //! haptics and audio is a later stage).
 //!
 //! Why a single state machine fed by three calls: frames arrive at camera rate
@@ -50,13 +50,15 @@
 //! directional zone; only directional events carry a bearing.
 
 mod bearing;
+mod config;
+mod cue;
 mod goal;
 mod hazard;
 mod zone;
 
-use serde::Deserialize;
+pub use config::CueConfig;
+pub use cue::{CueEvent, CueState, Events};
 
-use crate::config::{Invalid, in_range};
 use crate::frame::validate::Quality;
 use crate::frame::{Camera, Frame, Micros};
 use crate::geom::{iso_of, wrap_pi, yaw_of};
@@ -67,222 +69,6 @@ use bearing::{AimParams, Heading, aim};
 use goal::{Goal, GoalParams, Pace};
 use hazard::{LoomParams, Looming, free_path_m};
 use zone::{Change, Thresholds, Zones};
-
-/// `[cues]` section. Defaults are the target spec of `cues.md`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CueConfig {
-    /// ON zone half-width on entry, degrees (user setting, 5–20).
-    pub on_axis_deg: f32,
-    /// ON is left above this, degrees; also where BEAR starts.
-    pub on_axis_leave_deg: f32,
-    /// TURN starts here, degrees.
-    pub turn_deg: f32,
-    /// BACK is entered above this, degrees.
-    pub back_deg: f32,
-    /// BACK is left below this, degrees.
-    pub back_leave_deg: f32,
-    /// Lowering urgency needs this long in the less urgent zone, seconds.
-    pub lower_hold_s: f32,
-    /// FAIL after this long without a frame or without a prediction, seconds.
-    pub fail_after_s: f32,
-    /// FAIL is left after input has kept arriving this long, seconds.
-    pub fail_recover_s: f32,
-    /// STOP when the free path ahead is shorter, metres.
-    pub stop_free_m: f32,
-    /// STOP when a person in the path would be reached sooner, seconds.
-    pub stop_ttc_s: f32,
-    /// STOP is left after this long without a hazard, seconds.
-    pub stop_clear_s: f32,
-    /// Bad predictions in a row that make the guide UNCERTAIN.
-    pub uncertain_after: u32,
-    /// Good predictions in a row that end UNCERTAIN.
-    pub certain_after: u32,
-    /// A path implying a faster walk is implausible, metres per second.
-    pub max_path_speed_mps: f32,
-    /// A path whose first predicted pose is further than this from the
-    /// constant-velocity fallback's is not trusted, metres (0.5 s ahead a
-    /// walker cannot change velocity by more than about 1.5 m/s).
-    pub max_cv_gap_m: f32,
-    /// WAIT when the predicted travel over the horizon is shorter, metres.
-    pub wait_travel_m: f32,
-    /// WAIT is left when the predicted travel reaches this, metres.
-    pub wait_leave_m: f32,
-    /// Weight of the newest prediction in the circular average of the bearing (1 = none).
-    pub bearing_smoothing: f32,
-    /// Aim at the first waypoint this many seconds of walking ahead...
-    pub lookahead_s: f32,
-    /// ...but at least this far, metres...
-    pub lookahead_min_m: f32,
-    /// ...and at most this far, metres.
-    pub lookahead_max_m: f32,
-    /// A person whose predicted lateral offset at contact is within this, metres, is in the path.
-    pub path_half_width_m: f32,
-    /// Height of the chest camera above the floor, metres (depth of people from their feet).
-    pub camera_height_m: f32,
-    /// Fraction of the depth map width, centred, searched for the free path.
-    pub depth_band: f32,
-    /// History used to fit a track's looming, seconds.
-    pub ttc_window_s: f32,
-    /// Least history needed before a time to contact is trusted, seconds.
-    pub ttc_min_span_s: f32,
-    /// With a goal: the target may turn at most this far off the goal,
-    /// degrees, to keep clear of people and obstacles (0: never; STOP alone).
-    pub goal_bend_deg: f32,
-    /// With a goal: a direction chosen off the goal is kept this long unless it becomes blocked, seconds.
-    pub goal_bend_hold_s: f32,
-}
-
-impl Default for CueConfig {
-    fn default() -> Self {
-        CueConfig {
-            on_axis_deg: 10.0,
-            on_axis_leave_deg: 20.0,
-            turn_deg: 45.0,
-            back_deg: 110.0,
-            back_leave_deg: 100.0,
-            lower_hold_s: 1.0,
-            fail_after_s: 1.0,
-            fail_recover_s: 1.0,
-            stop_free_m: 1.5,
-            stop_ttc_s: 2.0,
-            stop_clear_s: 1.0,
-            uncertain_after: 2,
-            certain_after: 2,
-            max_path_speed_mps: 3.0,
-            max_cv_gap_m: 1.5,
-            wait_travel_m: 0.5,
-            wait_leave_m: 0.75,
-            bearing_smoothing: 0.5,
-            lookahead_s: 1.5,
-            lookahead_min_m: 1.0,
-            lookahead_max_m: 3.0,
-            path_half_width_m: 0.6,
-            camera_height_m: 1.3,
-            depth_band: 0.2,
-            ttc_window_s: 0.5,
-            ttc_min_span_s: 0.3,
-            goal_bend_deg: 60.0,
-            goal_bend_hold_s: 3.0,
-        }
-    }
-}
-
-impl CueConfig {
-    pub fn validate(&self) -> Result<(), Invalid> {
-        in_range("on_axis_deg", self.on_axis_deg, 5.0, 20.0)?;
-        in_range("turn_deg", self.turn_deg, 25.0, 90.0)?;
-        in_range(
-            "on_axis_leave_deg",
-            self.on_axis_leave_deg,
-            self.on_axis_deg,
-            self.turn_deg - 5.0,
-        )?;
-        in_range("back_deg", self.back_deg, self.turn_deg + 10.0, 170.0)?;
-        in_range(
-            "back_leave_deg",
-            self.back_leave_deg,
-            self.turn_deg + 5.0,
-            self.back_deg,
-        )?;
-        in_range("lower_hold_s", self.lower_hold_s, 0.0, 5.0)?;
-        in_range("fail_after_s", self.fail_after_s, 0.1, 10.0)?;
-        in_range("fail_recover_s", self.fail_recover_s, 0.0, 10.0)?;
-        in_range("stop_free_m", self.stop_free_m, 0.3, 5.0)?;
-        in_range("stop_ttc_s", self.stop_ttc_s, 0.5, 10.0)?;
-        in_range("stop_clear_s", self.stop_clear_s, 0.1, 10.0)?;
-        in_range("uncertain_after", self.uncertain_after, 1, 10)?;
-        in_range("certain_after", self.certain_after, 1, 10)?;
-        in_range("max_path_speed_mps", self.max_path_speed_mps, 1.0, 10.0)?;
-        in_range("max_cv_gap_m", self.max_cv_gap_m, 0.3, 10.0)?;
-        in_range("wait_travel_m", self.wait_travel_m, 0.1, 3.0)?;
-        in_range("wait_leave_m", self.wait_leave_m, self.wait_travel_m, 5.0)?;
-        in_range("bearing_smoothing", self.bearing_smoothing, 0.05, 1.0)?;
-        in_range("lookahead_s", self.lookahead_s, 0.5, 5.0)?;
-        in_range("lookahead_min_m", self.lookahead_min_m, 0.3, 5.0)?;
-        in_range(
-            "lookahead_max_m",
-            self.lookahead_max_m,
-            self.lookahead_min_m,
-            10.0,
-        )?;
-        in_range("path_half_width_m", self.path_half_width_m, 0.2, 3.0)?;
-        in_range("camera_height_m", self.camera_height_m, 0.3, 2.5)?;
-        in_range("depth_band", self.depth_band, 0.05, 1.0)?;
-        in_range("ttc_window_s", self.ttc_window_s, 0.2, 2.0)?;
-        in_range(
-            "ttc_min_span_s",
-            self.ttc_min_span_s,
-            0.1,
-            self.ttc_window_s,
-        )?;
-        in_range("goal_bend_deg", self.goal_bend_deg, 0.0, 90.0)?;
-        in_range("goal_bend_hold_s", self.goal_bend_hold_s, 0.0, 10.0)?;
-        Ok(())
-    }
-}
-
-/// Guidance states, highest priority first.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum CueState {
-    Fail,
-    Stop,
-    Uncertain,
-    Wait,
-    On,
-    Bear,
-    Turn,
-    Back,
-}
-
-impl CueState {
-    pub const ALL: [CueState; 8] = [
-        CueState::Fail,
-        CueState::Stop,
-        CueState::Uncertain,
-        CueState::Wait,
-        CueState::On,
-        CueState::Bear,
-        CueState::Turn,
-        CueState::Back,
-    ];
-    pub fn name(self) -> &'static str {
-        match self {
-            CueState::Fail => "FAIL",
-            CueState::Stop => "STOP",
-            CueState::Uncertain => "UNCERTAIN",
-            CueState::Wait => "WAIT",
-            CueState::On => "ON",
-            CueState::Bear => "BEAR",
-            CueState::Turn => "TURN",
-            CueState::Back => "BACK",
-        }
-    }
-    /// Only the bearing states point anywhere.
-    pub fn is_directional(self) -> bool {
-        matches!(
-            self,
-            CueState::On | CueState::Bear | CueState::Turn | CueState::Back
-        )
-    }
-}
-
-/// One timestamped cue: the state entered, and for directional states the bearing.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CueEvent {
-    pub t_us: Micros,
-    pub state: CueState,
-    /// Degrees, positive to the right; `None` for non-directional states.
-    pub bearing_deg: Option<f32>,
-    pub reason: &'static str,
-    /// The predictor whose path gave a directional cue (set by the pipeline).
-    pub by: Option<&'static str>,
-}
-
-/// Events produced by one call. Should one call ever produce more (a very
-/// late `on_time` after many expiries), the oldest are dropped, so the last
-/// event always tells the state the guide is in.
-pub type Events = heapless::Vec<CueEvent, 8>;
 
 /// Bounds the timeouts fired by one call, so no input can make it spin.
 const MAX_STEPS: usize = 64;

@@ -6,7 +6,7 @@
 //! pulse boundary of the pattern being played. Together these stop a bearing
 //! that dithers around a threshold from making the cues stutter.
 //!
-//! Pulse periods follow the haptic patterns of `cues.md`: BEAR and TURN repeat
+//! Pulse periods follow the haptic patterns of `docs/cues.md`: BEAR and TURN repeat
 //! every 1 s, BACK every 2 s. ON is silent on the haptics, so its period is its
 //! audio beat (1 per second); taking the optional 3 s front tick instead would
 //! delay a raise out of ON by up to 3 s, too slow for a walker.
