@@ -18,7 +18,7 @@ use std::io::{self, Read};
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Select, Sender, TrySendError};
 
 use crate::config::Config;
 use crate::frame::codec::{CodecError, CodecErrorKind, RecordingReader};
@@ -73,10 +73,21 @@ enum Msg {
 }
 
 /// crossbeam allocates a thread's wait context and the channel's waiter slot
-/// on the first blocking send or receive. Both threads block once here, at
-/// start-up, so that a wait in the middle of a run allocates nothing.
+/// on the first blocking send or receive. Both threads register a wait here,
+/// at start-up, so that a wait in the middle of a run allocates nothing. A
+/// select with a zero timeout registers and returns at once, whatever the
+/// machine's load; a timed `recv_timeout` does not: it spins and yields
+/// before it registers, and a loaded machine's yields outlast a short
+/// timeout (seen: the first wait of a run then allocated, one run in ten
+/// under load).
 fn warm_up_receiver(rx: &Receiver<Msg>, ready: &Barrier) {
-    let _ = rx.recv_timeout(WARM_WAIT);
+    let mut sel = Select::new();
+    sel.recv(rx);
+    // The channel is empty (the sender waits at `ready`): this times out.
+    if let Ok(op) = sel.select_timeout(Duration::ZERO) {
+        let _ = op.recv(rx);
+    }
+    drop(sel);
     ready.wait();
 }
 
@@ -85,10 +96,13 @@ fn warm_up_sender(tx: &Sender<Msg>, ready: &Barrier) {
     for _ in 0..QUEUE {
         let _ = tx.try_send(Msg::Warm);
     }
-    let _ = tx.send_timeout(Msg::Warm, WARM_WAIT);
+    let mut sel = Select::new();
+    sel.send(tx);
+    // The channel is full (the receiver waits at the next barrier).
+    if let Ok(op) = sel.select_timeout(Duration::ZERO) {
+        let _ = op.send(tx, Msg::Warm);
+    }
 }
-
-const WARM_WAIT: Duration = Duration::from_millis(2);
 
 /// What a run did.
 pub struct Report {
