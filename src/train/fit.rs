@@ -267,7 +267,9 @@ pub fn train_step<B: AutodiffBackendT, O: Optimizer<Cxa<B>, B>>(
     let model = optim.step(lr, model, grads);
     if let Some(t) = times {
         // The step is eager on the CPU backends; read one value back so an
-        // asynchronous backend is timed to the end of the step.
+        // asynchronous backend is timed to the end of the step. (`[0..1]` is
+        // burn's one-dimension slice, not a one-element array of ranges.)
+        #[allow(clippy::single_range_in_vec_init)]
         let _ = model
             .head
             .bias
