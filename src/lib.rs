@@ -11,8 +11,14 @@
 //! `runtime` runs that flow on two threads joined by bounded channels, with the
 //! clock passed in so replays and tests are deterministic. Everything on the
 //! per-frame path is fixed capacity and allocated once at start-up.
+//!
+//! The tooling sits behind cargo features, so the board's build compiles only
+//! the runtime: `data` (dataset formats and converters) and `sim` (the crowd
+//! world and virtual camera) behind `data`, the trainer (`train`, burn) behind
+//! `train`, which enables `data`.
 
 pub mod config;
+#[cfg(feature = "data")]
 pub mod data;
 pub mod file;
 pub mod frame;
@@ -23,6 +29,7 @@ pub mod plot;
 pub mod predict;
 pub mod render;
 pub mod runtime;
+#[cfg(feature = "data")]
 pub mod sim;
 pub mod sink;
 #[cfg(feature = "train")]
