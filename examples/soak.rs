@@ -29,11 +29,11 @@ use egonav::config::Config;
 use egonav::frame::codec::{RecordingReader, RecordingWriter};
 use egonav::guide::{CueEvent, CueState};
 use egonav::model::ModelFile;
+use egonav::output::{CueSink, JsonLines};
 use egonav::predict::Predictor;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
-use egonav::sink::{CueSink, JsonLines};
 
 const FPS: u32 = 30;
 

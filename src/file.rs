@@ -65,3 +65,13 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
         _ => false,
     }
 }
+
+/// For an output written at the end of a run: the line to say now when the
+/// folder it goes in does not exist.
+pub fn missing_folder(path: &Path) -> Option<String> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    (!dir.is_dir()).then(|| format!("{}: no folder {}", path.display(), dir.display()))
+}

@@ -3,7 +3,7 @@
 //! One frame's way through the runtime, a folder per stage:
 //!
 //! ```text
-//! source ──frames──▶ frame::validate ──▶ window (2 Hz ticks) ──▶ predict ──path──▶ guide ──cues──▶ sink
+//! source ──frames──▶ frame::validate ──▶ window (2 Hz ticks) ──▶ predict ──path──▶ guide ──cues──▶ output
 //! (recording, socket,  (typed errors,      (fixed history,        (CXA engine,       (state machine,    (JSON lines, ...)
 //!  serial: frame::codec) degraded flags)     model inputs)          CV fallback)       hysteresis, rates)
 //! ```
@@ -17,6 +17,7 @@
 //! world and virtual camera) behind `data`, the trainer (`train`, burn) behind
 //! `train`, which enables `data`.
 
+pub mod check;
 pub mod config;
 #[cfg(feature = "data")]
 pub mod data;
@@ -25,13 +26,11 @@ pub mod frame;
 pub mod geom;
 pub mod guide;
 pub mod model;
-pub mod plot;
+pub mod output;
 pub mod predict;
-pub mod render;
 pub mod runtime;
 #[cfg(feature = "data")]
 pub mod sim;
-pub mod sink;
 #[cfg(feature = "train")]
 pub mod train;
 pub mod window;

@@ -6,8 +6,8 @@
 
 use std::process::{Command, Stdio};
 
-use egonav::render::AudioOut;
-use egonav::sink::alsa::AlsaSink;
+use egonav::output::AudioOut;
+use egonav::output::alsa::AlsaSink;
 
 const NO_SUCH: &str = "egonav-no-such-device";
 

@@ -11,13 +11,13 @@ use std::time::Duration;
 use egonav::config::Config;
 use egonav::frame::codec::{RecordingReader, RecordingWriter};
 use egonav::frame::{Camera, Frame, TrackState, WearerPose};
+use egonav::output::JsonLines;
 use egonav::predict::arbiter::{Arbiter, ArbiterConfig, CV, MODEL, Source, USED};
 use egonav::predict::cv::ConstantVelocity;
 use egonav::predict::fallback::Fallback;
 use egonav::predict::{ModelInput, Path as Forecast, PredictError, Predictor};
 use egonav::runtime::{self, Clock, Mode, Report, VirtualClock};
 use egonav::sim::scripted::{self, Script};
-use egonav::sink::JsonLines;
 
 /// A walker accelerating along z from rest: z(t) = a t² / 2.
 fn z(t: f32) -> f32 {

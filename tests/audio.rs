@@ -12,12 +12,12 @@ use std::sync::{Arc, Mutex};
 use egonav::config::Config;
 use egonav::frame::codec::RecordingReader;
 use egonav::guide::{CueEvent, CueState, Guide};
+use egonav::output::audio::pan_gains;
+use egonav::output::wav::{WavWriter, read_stereo};
+use egonav::output::{AudioOut, AudioRenderer};
+use egonav::output::{CueSink, Outputs};
 use egonav::predict::cv::ConstantVelocity;
-use egonav::render::audio::pan_gains;
-use egonav::render::{AudioOut, AudioRenderer};
 use egonav::runtime::{self, Clock, Mode, VirtualClock};
-use egonav::sink::wav::{WavWriter, read_stereo};
-use egonav::sink::{CueSink, Outputs};
 
 #[derive(Default)]
 struct Log {

@@ -2,7 +2,8 @@
 
 use std::path::Path;
 
-use egonav::config::{Config, HapticLayout};
+use egonav::config::Config;
+use egonav::output::HapticLayout;
 
 const DEFAULT: &str = include_str!("../firmware-config/default.toml");
 

@@ -9,8 +9,8 @@ use egonav::frame::{
 };
 use egonav::geom::yaw_rotation;
 use egonav::guide::{CueConfig, CueEvent, CueState, Events, Guide};
+use egonav::output::{CueSink, JsonLines};
 use egonav::predict::{ModelInput, Path};
-use egonav::sink::{CueSink, JsonLines};
 
 const S: u64 = 1_000_000;
 /// Frame period of the scripts (10 Hz) and prediction period (2 Hz).

@@ -6,13 +6,13 @@
 
 use std::io;
 
-use egonav::config::{HapticConfig, HapticLayout};
 use egonav::frame::validate::Quality;
 use egonav::frame::{Frame, TrackState, WearerPose};
 use egonav::geom::yaw_rotation;
 use egonav::guide::{CueConfig, CueState, Events, Guide};
+use egonav::output::{HapticConfig, HapticLayout};
+use egonav::output::{HapticRenderer, MotorOut};
 use egonav::predict::{ModelInput, Path};
-use egonav::render::{HapticRenderer, MotorOut};
 
 const MS: u64 = 1000;
 const S: u64 = 1_000_000;
@@ -532,7 +532,7 @@ fn turning_path(final_yaw_deg: f32) -> Path {
 
 #[test]
 fn a_turn_ahead_is_seen_from_the_predicted_yaw_at_2_5_to_3_5_s() {
-    use egonav::render::haptic::turn_ahead;
+    use egonav::output::haptic::turn_ahead;
     let input = walk_input(0);
     assert_eq!(turn_ahead(&input, &turning_path(70.0)), Some(1));
     assert_eq!(turn_ahead(&input, &turning_path(-70.0)), Some(-1));

@@ -17,11 +17,11 @@ use std::time::Duration;
 use egonav::config::Config;
 use egonav::frame::codec::{RecordingReader, RecordingWriter};
 use egonav::frame::{Camera, Frame};
+use egonav::output::{HapticRenderer, MotorOut};
+use egonav::output::{JsonLines, Outputs};
 use egonav::predict::cv::ConstantVelocity;
-use egonav::render::{HapticRenderer, MotorOut};
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source, VirtualClock};
 use egonav::sim::scripted::{self, Script};
-use egonav::sink::{JsonLines, Outputs};
 
 fn config() -> Config {
     Config::load(Path::new("firmware-config/default.toml")).unwrap()

@@ -9,9 +9,9 @@ use std::time::Duration;
 use common::counting::{Counting, drive};
 use egonav::config::Config;
 use egonav::guide::Guide;
+use egonav::output::JsonLines;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::{Deadline, Pipeline};
-use egonav::sink::JsonLines;
 use egonav::window::Window;
 
 #[global_allocator]

@@ -14,11 +14,11 @@ use egonav::config::Config;
 use egonav::guide::Guide;
 use egonav::model::scene::{DEFAULT_CHANNELS, DEFAULT_DEPTH_SCALE, Input, NoReturn};
 use egonav::model::{Fusion, Modality, ModelFile, ModelSpec, PosEncoding, SceneEncoder};
+use egonav::output::JsonLines;
 use egonav::predict::Predictor;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{Deadline, Pipeline};
-use egonav::sink::JsonLines;
 use egonav::window::Window;
 
 #[global_allocator]

@@ -11,16 +11,16 @@ use common::counting::{Counting, drive};
 use std::time::Duration;
 
 use egonav::config::Config;
-use egonav::config::{HapticConfig, HapticLayout};
 use egonav::guide::Guide;
-use egonav::plot::PlotRecorder;
+use egonav::output::log::{MotorLog, SpeechLog};
+use egonav::output::plot::PlotRecorder;
+use egonav::output::speech::Limits;
+use egonav::output::wav::WavWriter;
+use egonav::output::{AudioRenderer, HapticRenderer, Speaker, Verbosity};
+use egonav::output::{HapticConfig, HapticLayout};
+use egonav::output::{JsonLines, Outputs, Tee};
 use egonav::predict::cv::ConstantVelocity;
-use egonav::render::speech::Limits;
-use egonav::render::{AudioRenderer, HapticRenderer, Speaker, Verbosity};
 use egonav::runtime::{Deadline, Pipeline};
-use egonav::sink::log::{MotorLog, SpeechLog};
-use egonav::sink::wav::WavWriter;
-use egonav::sink::{JsonLines, Outputs};
 use egonav::window::Window;
 
 #[global_allocator]
@@ -49,7 +49,7 @@ fn outputs_allocate_nothing_for_1000_predictions() {
         on_tick: true,
         pwm: None,
     };
-    let sink = Outputs::new()
+    let outputs = Outputs::new()
         .with_events(JsonLines::new(std::io::sink()))
         .with_haptic(HapticRenderer::new(&belt), MotorLog::new(std::io::sink()))
         .with_audio(
@@ -59,8 +59,9 @@ fn outputs_allocate_nothing_for_1000_predictions() {
         .with_speech(
             Speaker::new(Verbosity::Verbose, Limits::default()),
             SpeechLog::new(std::io::sink()),
-        )
-        .with_plot(PlotRecorder::with_capacity_s(600));
+        );
+    // The plot as the binary has it: a tee sink beside the wearer's outputs.
+    let sink = Tee(outputs, PlotRecorder::with_capacity_s(600));
     let mut p = Pipeline::new(
         Window::new(&cfg.window, code_dim),
         Box::new(ConstantVelocity),
@@ -77,7 +78,7 @@ fn outputs_allocate_nothing_for_1000_predictions() {
         .len();
     // 540 s of 16 kHz stereo 16-bit audio, less the first frame's offset.
     assert!(wav > 500 * 16_000 * 4, "{wav} bytes of audio");
-    assert!(outs.plot().unwrap().predictions().len() >= 1000);
+    assert!(outs.1.predictions().len() >= 1000);
     assert!(
         c.predictions >= 1000,
         "only {} predictions counted",

@@ -12,9 +12,9 @@ use std::sync::atomic::Ordering;
 
 use egonav::config::Config;
 use egonav::frame::codec::RecordingReader;
+use egonav::output::JsonLines;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::{self, Mode, VirtualClock};
-use egonav::sink::JsonLines;
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;

@@ -8,12 +8,13 @@ use std::io;
 use std::path::Path;
 use std::process::Command;
 
-use egonav::config::{Config, PwmConfig};
+use egonav::config::Config;
 use egonav::guide::CueState;
-use egonav::render::speech::Limits;
-use egonav::render::{MotorOut, Speaker, SpeechOut, Verbosity};
-use egonav::sink::log::{MotorLog, SpeechLog};
-use egonav::sink::pwm::SysfsPwm;
+use egonav::output::PwmConfig;
+use egonav::output::log::{MotorLog, SpeechLog};
+use egonav::output::pwm::SysfsPwm;
+use egonav::output::speech::Limits;
+use egonav::output::{MotorOut, Speaker, SpeechOut, Verbosity};
 
 const S: u64 = 1_000_000;
 const MS: u64 = 1000;
@@ -349,7 +350,7 @@ fn replay_prints_counts_and_hazard_to_stop_and_writes_wav_and_svg() {
 
 #[test]
 fn speech_command_gets_each_phrase_on_its_own_thread() {
-    use egonav::sink::speech::SpeechCommand;
+    use egonav::output::tts::SpeechCommand;
     let dir = tempfile::tempdir().unwrap();
     let said = dir.path().join("said.txt");
     // The phrase arrives as the last argument: `$0` of the shell's script.
@@ -367,7 +368,7 @@ fn speech_command_gets_each_phrase_on_its_own_thread() {
 
 #[test]
 fn a_missing_speech_command_is_not_an_error_for_the_caller() {
-    use egonav::sink::speech::SpeechCommand;
+    use egonav::output::tts::SpeechCommand;
     let mut tts = SpeechCommand::spawn("/nonexistent/espeak-ng", &[]).unwrap();
     // The predict thread must carry on: every call succeeds (a full queue drops).
     for k in 0..100 {
@@ -377,8 +378,8 @@ fn a_missing_speech_command_is_not_an_error_for_the_caller() {
 
 #[test]
 fn pipe_player_streams_the_samples_to_its_program() {
-    use egonav::render::AudioOut;
-    use egonav::sink::player::PipePlayer;
+    use egonav::output::AudioOut;
+    use egonav::output::player::PipePlayer;
     let dir = tempfile::tempdir().unwrap();
     let pcm = dir.path().join("out.pcm");
     let argv = vec![

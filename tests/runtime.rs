@@ -13,11 +13,11 @@ use std::time::Duration;
 use egonav::config::Config;
 use egonav::frame::Camera;
 use egonav::frame::codec::{RecordingReader, RecordingWriter};
+use egonav::output::JsonLines;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::predict::{ModelInput, Path as Forecast, PredictError, Predictor};
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source, VirtualClock};
 use egonav::sim::scripted::{self, Script};
-use egonav::sink::JsonLines;
 
 fn config() -> Config {
     Config::load(Path::new("firmware-config/default.toml")).unwrap()

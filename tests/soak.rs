@@ -13,9 +13,9 @@ use std::time::{Duration, Instant};
 
 use egonav::config::Config;
 use egonav::frame::codec::{RecordingReader, RecordingWriter};
+use egonav::output::JsonLines;
 use egonav::predict::cv::ConstantVelocity;
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
-use egonav::sink::JsonLines;
 
 fn config() -> Config {
     Config::load(Path::new("firmware-config/default.toml")).unwrap()

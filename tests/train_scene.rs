@@ -16,10 +16,10 @@ use egonav::data::synth::{GenConfig, generate};
 use egonav::frame::codec::RecordingReader;
 use egonav::model::scene::MapKind;
 use egonav::model::{Modality, ModelFile};
+use egonav::output::JsonLines;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, VirtualClock};
-use egonav::sink::JsonLines;
 use egonav::train::cli::{DataArg, TrainCmd, train};
 
 /// Predictions by the model in a replay of `recording` (panics if any failed).

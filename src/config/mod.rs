@@ -10,43 +10,12 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::check::{Invalid, in_range};
 use crate::frame::Camera;
 use crate::frame::validate::InputConfig;
 use crate::guide::CueConfig;
+use crate::output::{OutputConfig, UserConfig};
 use crate::window::WindowConfig;
-
-/// A range or consistency problem in one section, `key` relative to it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Invalid {
-    pub key: &'static str,
-    pub msg: String,
-}
-
-impl Invalid {
-    pub fn new(key: &'static str, msg: impl Into<String>) -> Self {
-        Invalid {
-            key,
-            msg: msg.into(),
-        }
-    }
-}
-
-/// Checks `lo <= v <= hi` for a config value.
-pub fn in_range<T: PartialOrd + fmt::Display + Copy>(
-    key: &'static str,
-    v: T,
-    lo: T,
-    hi: T,
-) -> Result<(), Invalid> {
-    if v >= lo && v <= hi {
-        Ok(())
-    } else {
-        Err(Invalid::new(
-            key,
-            format!("must be between {lo} and {hi}, got {v}"),
-        ))
-    }
-}
 
 /// The whole board profile.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -87,152 +56,6 @@ pub struct BoardConfig {
 pub struct ModelConfig {
     /// Model file, relative to the config file's folder's parent (the project root) when relative.
     pub path: Option<PathBuf>,
-}
-
-#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct OutputConfig {
-    pub haptic: Option<HapticConfig>,
-    pub audio: Option<AudioConfig>,
-    pub speech: Option<SpeechConfig>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum HapticLayout {
-    /// Two actuators, left and right (the minimum board).
-    Pair,
-    /// A belt of `motors` evenly spaced motors, motor 0 at the front.
-    Belt,
-}
-
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct HapticConfig {
-    pub layout: HapticLayout,
-    pub motors: u32,
-    /// Overall intensity in [0, 1].
-    #[serde(default = "one")]
-    pub intensity: f32,
-    /// Motor frames per second of the pattern scheduler.
-    #[serde(default = "hundred")]
-    pub tick_hz: f32,
-    /// Belt: a bearing between two motors drives both (else one motor, switched with hysteresis).
-    #[serde(default = "yes")]
-    pub blend: bool,
-    /// ON: the optional 60 ms front tick every 3 s.
-    #[serde(default)]
-    pub on_tick: bool,
-    /// Linux sysfs PWM channels driving the motors (none: the log sink only).
-    #[serde(default)]
-    pub pwm: Option<PwmConfig>,
-}
-
-/// `/sys/class/pwm/pwmchipN/pwmM/{period,duty_cycle,enable}`, one channel per motor.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PwmConfig {
-    #[serde(default = "sys_pwm")]
-    pub root: PathBuf,
-    #[serde(default)]
-    pub chip: u32,
-    /// PWM channel of each motor, in motor order.
-    pub channels: Vec<u32>,
-    /// PWM period, nanoseconds (default 40 µs: 25 kHz, above hearing).
-    #[serde(default = "pwm_period")]
-    pub period_ns: u32,
-}
-
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AudioConfig {
-    pub sample_rate: u32,
-    /// Overall volume in [0, 1].
-    #[serde(default = "one")]
-    pub volume: f32,
-    /// Live runs: a program playing raw 16-bit stereo PCM from stdin, with its
-    /// arguments (e.g. `["aplay", "-q", "-t", "raw", "-f", "S16_LE", "-c", "2", "-r", "16000"]`).
-    #[serde(default)]
-    pub player: Option<Vec<String>>,
-    /// Live runs, builds with the `alsa` feature: the ALSA PCM device to play
-    /// on (e.g. `"default"`, `"plughw:CARD=Device"`); used instead of `player`.
-    #[serde(default)]
-    pub device: Option<String>,
-}
-
-/// Text to speech: a command run per phrase on its own thread, or a log.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SpeechConfig {
-    /// Program given each phrase as its last argument (e.g. `espeak-ng`); none: phrases are logged.
-    pub command: Option<String>,
-    pub args: Vec<String>,
-    /// Least time between two utterances, seconds.
-    pub min_gap_s: f32,
-    /// Least time before the same message again, seconds.
-    pub same_gap_s: f32,
-}
-
-impl Default for SpeechConfig {
-    fn default() -> Self {
-        SpeechConfig {
-            command: None,
-            args: Vec::new(),
-            min_gap_s: 5.0,
-            same_gap_s: 15.0,
-        }
-    }
-}
-
-/// `[user]`: what the wearer may change (the on-axis width is `cues.on_axis_deg`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct UserConfig {
-    /// Channels on or off.
-    pub haptic: bool,
-    pub audio: bool,
-    pub speech: bool,
-    /// Scales haptic intensity and audio volume, [0, 1].
-    pub intensity: f32,
-    pub verbosity: crate::render::Verbosity,
-    /// A button replays the last phrase.
-    pub repeat_last: bool,
-    /// Start paused: outputs silent (the state machine still runs and logs).
-    pub paused: bool,
-}
-
-impl Default for UserConfig {
-    fn default() -> Self {
-        UserConfig {
-            haptic: true,
-            audio: true,
-            speech: true,
-            intensity: 1.0,
-            verbosity: crate::render::Verbosity::Normal,
-            repeat_last: true,
-            paused: false,
-        }
-    }
-}
-
-fn yes() -> bool {
-    true
-}
-
-fn hundred() -> f32 {
-    100.0
-}
-
-fn sys_pwm() -> PathBuf {
-    PathBuf::from("/sys/class/pwm")
-}
-
-fn pwm_period() -> u32 {
-    40_000
-}
-
-fn one() -> f32 {
-    1.0
 }
 
 /// A config file that cannot be used: the file, the dotted key, what is wrong.
@@ -327,86 +150,21 @@ impl Config {
         self.window.validate().map_err(|i| ("window", i))?;
         self.arbiter.validate().map_err(|i| ("arbiter", i))?;
         self.cues.validate().map_err(|i| ("cues", i))?;
-        if let Some(h) = &self.output.haptic {
-            let hap = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic", i));
-            match h.layout {
-                HapticLayout::Pair if h.motors != 2 => {
-                    return Err((
-                        "output.haptic",
-                        Invalid::new(
-                            "motors",
-                            format!("layout \"pair\" has 2 motors, got {}", h.motors),
-                        ),
-                    ));
-                }
-                HapticLayout::Belt => hap(in_range("motors", h.motors, 3, 32))?,
-                _ => {}
-            }
-            hap(in_range("intensity", h.intensity, 0.0, 1.0))?;
-            hap(in_range("tick_hz", h.tick_hz, 10.0, 1000.0))?;
-            if let Some(p) = &h.pwm {
-                let pwm = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic.pwm", i));
-                if p.channels.len() != h.motors as usize {
-                    return Err((
-                        "output.haptic.pwm",
-                        Invalid::new(
-                            "channels",
-                            format!(
-                                "must list one channel per motor ({}), got {}",
-                                h.motors,
-                                p.channels.len()
-                            ),
-                        ),
-                    ));
-                }
-                pwm(in_range("period_ns", p.period_ns, 1000, 100_000_000))?;
-            }
-        }
-        if let Some(a) = &self.output.audio {
-            let au = |r: Result<(), Invalid>| r.map_err(|i| ("output.audio", i));
-            au(in_range("sample_rate", a.sample_rate, 8000, 192_000))?;
-            au(in_range("volume", a.volume, 0.0, 1.0))?;
-            if a.player
-                .as_ref()
-                .is_some_and(|p| p.is_empty() || p[0].trim().is_empty())
-            {
-                return Err((
-                    "output.audio",
-                    Invalid::new("player", "must name a program, or be left out"),
-                ));
-            }
-            if let Some(d) = &a.device
-                && (d.trim().is_empty()
-                    || d.trim() != d
-                    || d.len() > 256
-                    || d.chars().any(char::is_control))
-            {
-                return Err((
-                    "output.audio",
-                    Invalid::new(
-                        "device",
-                        format!(
-                            "must be an ALSA device name (1 to 256 characters, no control \
-                             characters or surrounding spaces), or be left out; got {d:?}"
-                        ),
-                    ),
-                ));
-            }
-        }
-        if let Some(sp) = &self.output.speech {
-            let spk = |r: Result<(), Invalid>| r.map_err(|i| ("output.speech", i));
-            spk(in_range("min_gap_s", sp.min_gap_s, 0.5, 60.0))?;
-            spk(in_range("same_gap_s", sp.same_gap_s, sp.min_gap_s, 600.0))?;
-            if sp.command.as_deref().is_some_and(|c| c.trim().is_empty()) {
-                return Err((
-                    "output.speech",
-                    Invalid::new("command", "must name a program, or be left out"),
-                ));
-            }
-        }
-        let user = |r: Result<(), Invalid>| r.map_err(|i| ("user", i));
-        user(in_range("intensity", self.user.intensity, 0.0, 1.0))?;
+        self.output.validate()?;
+        self.user.validate().map_err(|i| ("user", i))?;
         Ok(())
+    }
+
+    /// What the predictor must be (`predict::select` chooses it).
+    pub fn predictor(&self, config_file: &Path) -> crate::predict::select::Wanted<'_> {
+        crate::predict::select::Wanted {
+            model: self.model_path(config_file),
+            t_obs: self.window.t_obs,
+            t_pred: self.window.t_pred,
+            arbiter: &self.arbiter,
+            cores: &self.board.cores,
+            budget: std::time::Duration::from_secs_f32(self.board.frame_budget_ms / 1000.0),
+        }
     }
 
     /// The model path resolved against the project root (the config folder's parent).

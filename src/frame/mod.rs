@@ -6,6 +6,7 @@
 //! format.
 
 pub mod codec;
+pub mod inspect;
 pub mod validate;
 
 use serde::{Deserialize, Serialize};

@@ -10,7 +10,7 @@ use std::fmt;
 
 use serde::Deserialize;
 
-use crate::config::Invalid;
+use crate::check::Invalid;
 use crate::frame::{
     Camera, Frame, KEYPOINTS, MAX_MAP_CELLS, MAX_PEOPLE, Micros, Scene, SemanticClass, TrackState,
 };
@@ -48,17 +48,17 @@ impl Default for InputConfig {
 
 impl InputConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
-        crate::config::in_range("max_gap_ms", self.max_gap_ms, 50, 10_000)?;
-        crate::config::in_range("max_speed_mps", self.max_speed_mps, 0.5, 50.0)?;
-        crate::config::in_range("quaternion_tolerance", self.quaternion_tolerance, 1e-6, 0.5)?;
-        crate::config::in_range("reconnect_ms", self.reconnect_ms, 10, 10_000)?;
-        crate::config::in_range(
+        crate::check::in_range("max_gap_ms", self.max_gap_ms, 50, 10_000)?;
+        crate::check::in_range("max_speed_mps", self.max_speed_mps, 0.5, 50.0)?;
+        crate::check::in_range("quaternion_tolerance", self.quaternion_tolerance, 1e-6, 0.5)?;
+        crate::check::in_range("reconnect_ms", self.reconnect_ms, 10, 10_000)?;
+        crate::check::in_range(
             "reconnect_max_ms",
             self.reconnect_max_ms,
             self.reconnect_ms,
             60_000,
         )?;
-        crate::config::in_range(
+        crate::check::in_range(
             "reconnect_give_up_s",
             self.reconnect_give_up_s,
             0.0,

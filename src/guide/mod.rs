@@ -56,7 +56,7 @@ mod zone;
 
 use serde::Deserialize;
 
-use crate::config::{Invalid, in_range};
+use crate::check::{Invalid, in_range};
 use crate::frame::validate::Quality;
 use crate::frame::{Camera, Frame, Micros};
 use crate::geom::{iso_of, wrap_pi, yaw_of};

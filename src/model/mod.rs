@@ -360,4 +360,26 @@ impl ModelFile {
         }
         m
     }
+
+    /// `egonav quantize`: reads `input`, writes its int8 twin to `output`
+    /// (whole, then renamed, so the output must not be the input); one line
+    /// saying what was done, or what went wrong.
+    pub fn quantize_file(input: &Path, output: &Path) -> Result<String, String> {
+        if input == output || crate::file::same_file(input, output) {
+            return Err(format!(
+                "{}: the output must not be the input (it is written whole, then renamed)",
+                output.display()
+            ));
+        }
+        let m = ModelFile::load(input).map_err(|e| e.to_string())?;
+        let q = m.quantized();
+        q.save(output).map_err(|e| e.to_string())?;
+        Ok(format!(
+            "{} ({:.2} MB of weights) -> {} ({:.2} MB, int8 per output channel)",
+            input.display(),
+            m.weight_bytes() as f64 / 1e6,
+            output.display(),
+            q.weight_bytes() as f64 / 1e6
+        ))
+    }
 }

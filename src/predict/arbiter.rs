@@ -43,7 +43,7 @@ use nalgebra::Isometry3;
 use serde::Deserialize;
 
 use super::{MAX_PRED, ModelInput, Path};
-use crate::config::Invalid;
+use crate::check::Invalid;
 use crate::geom;
 
 /// `[arbiter]`: online arbitration between the model and constant velocity.
@@ -85,11 +85,11 @@ impl Default for ArbiterConfig {
 
 impl ArbiterConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
-        crate::config::in_range("tau_s", self.tau_s, 0.5, 600.0)?;
-        crate::config::in_range("clip_mps", self.clip_mps, 0.01, 10.0)?;
-        crate::config::in_range("to_cv", self.to_cv, 0.0, 10.0)?;
-        crate::config::in_range("to_model", self.to_model, -0.9, self.to_cv)?;
-        crate::config::in_range("min_pairs", self.min_pairs, 0, 10_000)?;
+        crate::check::in_range("tau_s", self.tau_s, 0.5, 600.0)?;
+        crate::check::in_range("clip_mps", self.clip_mps, 0.01, 10.0)?;
+        crate::check::in_range("to_cv", self.to_cv, 0.0, 10.0)?;
+        crate::check::in_range("to_model", self.to_model, -0.9, self.to_cv)?;
+        crate::check::in_range("min_pairs", self.min_pairs, 0, 10_000)?;
         Ok(())
     }
 }
@@ -120,6 +120,30 @@ pub struct Score {
 impl Score {
     pub fn mean(&self, sums: &[f64; ROWS], row: usize) -> Option<f64> {
         (self.n > 0).then(|| sums[row] / self.n as f64)
+    }
+
+    /// `replay --score-json`: one object, the three rows with their means.
+    pub fn json(&self, recording: &str) -> String {
+        let row = |r: usize| {
+            let v = |sums: &[f64; ROWS]| {
+                self.mean(sums, r)
+                    .map_or("null".to_string(), |m| format!("{m:.6}"))
+            };
+            format!(
+                "{{\"ade_m\":{},\"fde_m\":{},\"final_heading_deg\":{}}}",
+                v(&self.ade_m),
+                v(&self.fde_m),
+                v(&self.heading_deg)
+            )
+        };
+        format!(
+            "{{\"recording\":\"{}\",\"predictions\":{},\"used\":{},\"model\":{},\"constant_velocity\":{}}}\n",
+            recording.replace('\\', "\\\\").replace('"', "\\\""),
+            self.n,
+            row(USED),
+            row(MODEL),
+            row(CV)
+        )
     }
 }
 

@@ -8,6 +8,7 @@ pub mod arbiter;
 pub mod cv;
 pub mod engine;
 pub mod fallback;
+pub mod select;
 
 use crate::frame::{KEYPOINTS, MAX_CODE, MAX_PEOPLE};
 

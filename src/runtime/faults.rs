@@ -30,8 +30,8 @@ use std::time::{Duration, Instant};
 use crate::frame::codec::{Header, RecordingReader, RecordingWriter};
 use crate::frame::{Frame, Micros, TrackState};
 use crate::guide::{CueEvent, Guide};
+use crate::output::CueSink;
 use crate::predict::{ModelInput, Path, PredictError, Predictor};
-use crate::sink::CueSink;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Kind {
@@ -417,7 +417,7 @@ pub fn outcome(
     predictor: Box<dyn Predictor + Send>,
 ) -> Result<Outcome, String> {
     use crate::frame::validate::Validator;
-    use crate::sink::Outputs;
+    use crate::output::Outputs;
 
     let faults = Faults::parse(spec)?;
     let t0 = frames.first().map_or(0, |f| f.t_us);

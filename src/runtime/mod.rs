@@ -25,8 +25,8 @@ use crate::frame::codec::{CodecError, CodecErrorKind, RecordingReader};
 use crate::frame::validate::{FrameError, Quality, Validator};
 use crate::frame::{Frame, Micros};
 use crate::guide::Guide;
+use crate::output::CueSink;
 use crate::predict::Predictor;
-use crate::sink::CueSink;
 use crate::window::Window;
 
 pub use clock::{Clock, MonotonicClock, VirtualClock};
@@ -112,6 +112,24 @@ pub struct Report {
     pub stalls: [u32; 2],
     /// The predictions scored against the recorded future (model runs).
     pub score: Option<crate::predict::arbiter::Score>,
+}
+
+impl Report {
+    /// The run's exit code (0 ok; 3 a recording damaged part-way; 2 a live
+    /// source that was lost for good; 1 an output failed), with the line to
+    /// say when the summary has not said it already.
+    pub fn exit_code(&self, name: &str) -> (u8, Option<String>) {
+        if self.damage.is_some() {
+            (3, None)
+        } else if self.ingest.gave_up {
+            let line = format!("{name}: the source was lost and did not come back");
+            (2, Some(line))
+        } else if self.sink_error.is_some() {
+            (1, None)
+        } else {
+            (0, None)
+        }
+    }
 }
 
 /// Opens the live source again after it closed or failed.

@@ -10,9 +10,9 @@ use std::time::{Duration, Instant};
 use crate::frame::validate::Quality;
 use crate::frame::{Frame, Micros};
 use crate::guide::{Events, Guide};
+use crate::output::CueSink;
 use crate::predict::{Path, Predictor};
 use crate::runtime::stats::PredictStats;
-use crate::sink::CueSink;
 use crate::window::Window;
 
 /// Which latency the frame budget applies to.

@@ -7,6 +7,21 @@ use std::os::unix::fs::FileTypeExt;
 use std::os::unix::net::UnixStream;
 use std::path::PathBuf;
 
+use crate::config::Config;
+use crate::frame::Micros;
+use crate::frame::codec::RecordingReader;
+use crate::runtime::faults::Faults;
+use crate::runtime::{MonotonicClock, Reopen, connect};
+
+/// A run's input, open and past its header.
+pub struct Opened {
+    pub reader: RecordingReader<Box<dyn Read + Send>>,
+    /// How to open a live socket or serial device again when it closes.
+    pub reopen: Option<Reopen<Box<dyn Read + Send>>>,
+    /// The replay's first frame time, where injected faults count from.
+    pub t0_us: Micros,
+}
+
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Source {
     /// A recording file or a FIFO.
@@ -53,5 +68,79 @@ impl Source {
             Source::Socket(p) => format!("socket {}", p.display()),
             Source::Serial(p) => format!("serial {}", p.display()),
         }
+    }
+}
+
+impl Source {
+    /// Opens the input of a run named `name` in messages. A live socket or
+    /// serial device is waited for (with backoff, `[input]`), and opened again
+    /// whenever it closes; a file or stdin is read once, with `faults` applied
+    /// to a replay; a header whose camera is not the config's is a note.
+    /// Errors carry the exit code (2 unusable, 3 damaged).
+    pub fn open_run(
+        &self,
+        live: bool,
+        cfg: &Config,
+        name: &str,
+        faults: Option<&Faults>,
+        notes: &mut Vec<String>,
+    ) -> Result<Opened, (u8, String)> {
+        let mut reopen: Option<Reopen<Box<dyn Read + Send>>> = match self {
+            Source::Socket(_) | Source::Serial(_) if live => {
+                let s = self.clone();
+                Some(Box::new(move || s.open()))
+            }
+            _ => None,
+        };
+        let opened = if reopen.is_some() {
+            let clock = MonotonicClock::default();
+            match connect(reopen.as_mut(), &cfg.input, &clock, name, notes) {
+                Some(reader) => Opened {
+                    reader,
+                    reopen,
+                    t0_us: 0,
+                },
+                None => return Err((2, format!("{name}: no connection; gave up"))),
+            }
+        } else {
+            self.open_file(name, faults, notes)?
+        };
+        let camera = opened.reader.header().camera;
+        if camera != cfg.camera {
+            notes.push(format!(
+                "{name}: recording camera {camera:?} differs from the config's [camera]; \
+                 validating against the config"
+            ));
+        }
+        Ok(opened)
+    }
+
+    /// A file or stdin, read once, with `faults` applied.
+    fn open_file(
+        &self,
+        name: &str,
+        faults: Option<&Faults>,
+        notes: &mut Vec<String>,
+    ) -> Result<Opened, (u8, String)> {
+        let bytes = self
+            .open()
+            .map_err(|e| (2, format!("{name}: cannot open: {e}")))?;
+        let reader = RecordingReader::open(bytes).map_err(|e| (2, format!("{name}: {e}")))?;
+        let Some(f) = faults else {
+            return Ok(Opened {
+                reader,
+                reopen: None,
+                t0_us: 0,
+            });
+        };
+        let (reader, t0_us, note) = f
+            .apply_to_recording(reader)
+            .map_err(|e| (3, format!("{name}: {e}")))?;
+        notes.push(note);
+        Ok(Opened {
+            reader,
+            reopen: None,
+            t0_us,
+        })
     }
 }

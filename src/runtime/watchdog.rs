@@ -17,10 +17,35 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crate::frame::Micros;
+use crate::output::MotorOut;
 use crate::runtime::Clock;
 
 /// Called from the watchdog thread when a stage stalls: the stage's name and how long it has been busy.
 pub type OnStall = Box<dyn FnMut(&'static str, Duration) + Send>;
+
+/// The live run's stall hook: motors off at once, through the watchdog's own
+/// handle on them (a stuck predict thread cannot stop a direction it left on,
+/// this thread can), and one line on stderr for each of the first three stalls.
+pub fn motors_off(mut motors: Option<impl MotorOut + Send + 'static>) -> OnStall {
+    let mut said = 0u32;
+    Box::new(move |stage, busy| {
+        if let Some(m) = motors.as_mut() {
+            let _ = m.set(0, &[0.0; 16]);
+        }
+        said += 1;
+        if said <= 3 {
+            eprintln!(
+                "egonav: watchdog: the {stage} stage was busy {:.0} ms, past the frame budget; motors off, cues to FAIL{}",
+                busy.as_secs_f64() * 1e3,
+                if said == 3 {
+                    " (further stalls are counted in the summary)"
+                } else {
+                    ""
+                }
+            );
+        }
+    })
+}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {

@@ -43,7 +43,7 @@ pub(crate) mod interp;
 use nalgebra::Isometry3;
 use serde::Deserialize;
 
-use crate::config::Invalid;
+use crate::check::Invalid;
 use crate::frame::validate::Quality;
 use crate::frame::{Frame, MAX_CODE, MAX_PEOPLE, Person, Scene, SceneMap};
 use crate::model::scene::{EncoderScratch, MapKind, SceneEncoder};
@@ -73,9 +73,9 @@ impl Default for WindowConfig {
 
 impl WindowConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
-        crate::config::in_range("tick_hz", self.tick_hz, 0.5, 10.0)?;
-        crate::config::in_range("t_obs", self.t_obs, 2, crate::predict::MAX_OBS)?;
-        crate::config::in_range("t_pred", self.t_pred, 1, crate::predict::MAX_PRED)?;
+        crate::check::in_range("tick_hz", self.tick_hz, 0.5, 10.0)?;
+        crate::check::in_range("t_obs", self.t_obs, 2, crate::predict::MAX_OBS)?;
+        crate::check::in_range("t_pred", self.t_pred, 1, crate::predict::MAX_PRED)?;
         Ok(())
     }
 }

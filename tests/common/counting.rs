@@ -42,7 +42,7 @@ pub struct Counted {
 /// Decodes, validates and runs a recording through the pipeline on this
 /// thread, with time passing between frames; from the `warm`-th prediction on,
 /// every allocation and free of the process is counted.
-pub fn drive<S: egonav::sink::CueSink>(
+pub fn drive<S: egonav::output::CueSink>(
     p: &mut egonav::runtime::Pipeline<S>,
     bytes: Vec<u8>,
     cfg: &egonav::config::Config,

@@ -12,8 +12,8 @@ use std::rc::Rc;
 
 use crate::frame::Micros;
 use crate::guide::{CueEvent, CueState, Guide};
-use crate::sink::CueSink;
-use crate::sink::outputs::StopRecord;
+use crate::output::CueSink;
+use crate::output::fanout::StopRecord;
 
 #[derive(Debug, Default)]
 pub struct Perceived {

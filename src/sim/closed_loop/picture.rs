@@ -6,7 +6,7 @@
 use std::fmt::Write as _;
 
 use crate::guide::CueState;
-use crate::plot::colour;
+use crate::output::plot::colour;
 use crate::sim::world::Site;
 
 use super::WalkResult;

@@ -2,17 +2,21 @@
 //! cue state along the way in colour, and each prediction's latency, so a
 //! person can see why each cue fired.
 //!
-//! The recorder keeps fixed-capacity tables reserved at start-up (a push past
+//! It is a tee sink beside the wearer's outputs (`Tee(outputs, plot)`), seeing
+//! the same events, frames and predictions. The recorder keeps fixed-capacity tables reserved at start-up (a push past
 //! capacity is counted, not grown), so recording stays off the allocator on
 //! the predict thread; the SVG text is built once, after the run.
 
 use std::fmt::Write as _;
+use std::io;
+use std::time::Duration;
 
 use nalgebra::{Isometry3, Point3};
 
 use crate::frame::{Frame, Micros};
 use crate::geom::{iso_of, iso_of7};
-use crate::guide::CueState;
+use crate::guide::{CueEvent, CueState};
+use crate::output::CueSink;
 use crate::predict::{MAX_PRED, ModelInput, Path};
 
 #[derive(Clone, Copy, Debug)]
@@ -30,6 +34,29 @@ pub struct PlotRecorder {
     events: Vec<(Micros, CueState)>,
     world_now: Option<Isometry3<f32>>,
     pub dropped: u64,
+}
+
+impl CueSink for PlotRecorder {
+    fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
+        self.on_event(ev.t_us, ev.state);
+        Ok(())
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+    fn on_frame(&mut self, frame: &Frame) {
+        PlotRecorder::on_frame(self, frame);
+    }
+    fn on_prediction(
+        &mut self,
+        t_us: Micros,
+        input: &ModelInput,
+        path: Option<&Path>,
+        latency: Duration,
+    ) {
+        let us = latency.as_micros().min(u32::MAX as u128) as u32;
+        PlotRecorder::on_prediction(self, t_us, input, path, us);
+    }
 }
 
 impl PlotRecorder {
@@ -113,6 +140,18 @@ impl PlotRecorder {
             }
         }
         s
+    }
+
+    /// Writes the SVG picture of the walk `name` to `path` (whole, then
+    /// renamed); the line to say, or why it could not be written.
+    pub fn write(&self, path: &std::path::Path, name: &str) -> Result<String, String> {
+        crate::file::write_atomic(path, self.svg(name).as_bytes())
+            .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+        Ok(format!(
+            "plot: {} ({} predictions drawn)",
+            path.display(),
+            self.preds.len()
+        ))
     }
 
     /// The SVG picture.

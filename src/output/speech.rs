@@ -14,6 +14,8 @@ use super::audio::{FAIL_FIGURE_MS, STOP_BURST_MS};
 use crate::frame::Micros;
 use crate::guide::CueState;
 
+use crate::check::{Invalid, in_range};
+
 /// How much is said (user setting).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -195,5 +197,52 @@ impl Speaker {
             let _ = self.said.push((p.phrase, at));
         }
         Ok(Some((at, p.phrase)))
+    }
+}
+
+/// Text to speech: a command run per phrase on its own thread, or a log.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpeechConfig {
+    /// Program given each phrase as its last argument (e.g. `espeak-ng`); none: phrases are logged.
+    pub command: Option<String>,
+    pub args: Vec<String>,
+    /// Least time between two utterances, seconds.
+    pub min_gap_s: f32,
+    /// Least time before the same message again, seconds.
+    pub same_gap_s: f32,
+}
+
+impl Default for SpeechConfig {
+    fn default() -> Self {
+        SpeechConfig {
+            command: None,
+            args: Vec::new(),
+            min_gap_s: 5.0,
+            same_gap_s: 15.0,
+        }
+    }
+}
+
+impl SpeechConfig {
+    /// `[output.speech]`: the gaps, and a command that can be named.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        in_range("min_gap_s", self.min_gap_s, 0.5, 60.0)?;
+        in_range("same_gap_s", self.same_gap_s, self.min_gap_s, 600.0)?;
+        if self.command.as_deref().is_some_and(|c| c.trim().is_empty()) {
+            return Err(Invalid::new(
+                "command",
+                "must name a program, or be left out",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The speaker's rate limits in the frame clock's microseconds.
+    pub fn limits(&self) -> Limits {
+        Limits {
+            min_gap_us: (self.min_gap_s as f64 * 1e6) as u64,
+            same_gap_us: (self.same_gap_s as f64 * 1e6) as u64,
+        }
     }
 }

@@ -15,12 +15,15 @@
 
 use std::io;
 
-use super::{Playing, freshness};
-use crate::config::{HapticConfig, HapticLayout};
 use crate::frame::Micros;
 use crate::geom::{iso_of7, yaw_of};
 use crate::guide::CueState;
+use crate::output::playing::{Playing, freshness};
 use crate::predict::{ModelInput, Path};
+use serde::Deserialize;
+
+use crate::check::{Invalid, in_range};
+use crate::output::PwmConfig;
 
 /// Largest belt the renderer keeps buffers for.
 pub const MAX_MOTORS: usize = 32;
@@ -452,4 +455,71 @@ fn previewable(s: CueState) -> bool {
 fn wrap_deg(a: f32) -> f32 {
     let a = a.rem_euclid(360.0);
     if a > 180.0 { a - 360.0 } else { a }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HapticLayout {
+    /// Two actuators, left and right (the minimum board).
+    Pair,
+    /// A belt of `motors` evenly spaced motors, motor 0 at the front.
+    Belt,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HapticConfig {
+    pub layout: HapticLayout,
+    pub motors: u32,
+    /// Overall intensity in [0, 1].
+    #[serde(default = "one")]
+    pub intensity: f32,
+    /// Motor frames per second of the pattern scheduler.
+    #[serde(default = "hundred")]
+    pub tick_hz: f32,
+    /// Belt: a bearing between two motors drives both (else one motor, switched with hysteresis).
+    #[serde(default = "yes")]
+    pub blend: bool,
+    /// ON: the optional 60 ms front tick every 3 s.
+    #[serde(default)]
+    pub on_tick: bool,
+    /// Linux sysfs PWM channels driving the motors (none: the log sink only).
+    #[serde(default)]
+    pub pwm: Option<PwmConfig>,
+}
+
+impl HapticConfig {
+    /// `[output.haptic]` and its `pwm` table, with the section of a problem.
+    pub fn validate(&self) -> Result<(), (&'static str, Invalid)> {
+        let hap = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic", i));
+        match self.layout {
+            HapticLayout::Pair if self.motors != 2 => {
+                return hap(Err(Invalid::new(
+                    "motors",
+                    format!("layout \"pair\" has 2 motors, got {}", self.motors),
+                )));
+            }
+            HapticLayout::Belt => hap(in_range("motors", self.motors, 3, 32))?,
+            _ => {}
+        }
+        hap(in_range("intensity", self.intensity, 0.0, 1.0))?;
+        hap(in_range("tick_hz", self.tick_hz, 10.0, 1000.0))?;
+        if let Some(p) = &self.pwm {
+            p.validate(self.motors)
+                .map_err(|i| ("output.haptic.pwm", i))?;
+        }
+        Ok(())
+    }
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+fn hundred() -> f32 {
+    100.0
+}
+
+fn yes() -> bool {
+    true
 }

@@ -13,7 +13,7 @@ use std::thread::JoinHandle;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 
 use crate::frame::Micros;
-use crate::render::SpeechOut;
+use crate::output::SpeechOut;
 
 const QUEUE: usize = 4;
 

@@ -29,7 +29,7 @@ use alsa::{Direction, Output, ValueOr};
 use crossbeam_channel::Sender;
 
 use super::player::{CHUNK, Chunk, QUEUE, queue_blocks};
-use crate::render::AudioOut;
+use crate::output::AudioOut;
 
 /// Device buffer: room for a few frames' bursts of sound.
 const BUFFER_US: u32 = 300_000;

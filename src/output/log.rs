@@ -5,7 +5,7 @@
 use std::io::{self, Write};
 
 use crate::frame::Micros;
-use crate::render::{MAX_MOTORS, MotorOut, SpeechOut};
+use crate::output::{MAX_MOTORS, MotorOut, SpeechOut};
 
 fn write_t<W: Write>(w: &mut W, t: Micros) -> io::Result<()> {
     write!(w, "{}.{:06}", t / 1_000_000, t % 1_000_000)

@@ -11,9 +11,12 @@ use std::io::{self, Write};
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
-use crate::config::PwmConfig;
 use crate::frame::Micros;
-use crate::render::{MAX_MOTORS, MotorOut};
+use crate::output::{MAX_MOTORS, MotorOut};
+
+use serde::Deserialize;
+
+use crate::check::{Invalid, in_range};
 
 struct Channel {
     duty: File,
@@ -131,4 +134,44 @@ impl Drop for SysfsPwm {
             let _ = self.stop();
         }
     }
+}
+
+/// `/sys/class/pwm/pwmchipN/pwmM/{period,duty_cycle,enable}`, one channel per motor.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PwmConfig {
+    #[serde(default = "sys_pwm")]
+    pub root: PathBuf,
+    #[serde(default)]
+    pub chip: u32,
+    /// PWM channel of each motor, in motor order.
+    pub channels: Vec<u32>,
+    /// PWM period, nanoseconds (default 40 µs: 25 kHz, above hearing).
+    #[serde(default = "pwm_period")]
+    pub period_ns: u32,
+}
+
+impl PwmConfig {
+    /// One channel per motor, and a period a PWM chip can take.
+    pub fn validate(&self, motors: u32) -> Result<(), Invalid> {
+        if self.channels.len() != motors as usize {
+            return Err(Invalid::new(
+                "channels",
+                format!(
+                    "must list one channel per motor ({}), got {}",
+                    motors,
+                    self.channels.len()
+                ),
+            ));
+        }
+        in_range("period_ns", self.period_ns, 1000, 100_000_000)
+    }
+}
+
+fn sys_pwm() -> PathBuf {
+    PathBuf::from("/sys/class/pwm")
+}
+
+fn pwm_period() -> u32 {
+    40_000
 }

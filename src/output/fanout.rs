@@ -2,8 +2,7 @@
 //! log and to the haptic, audio and speech renderers at its exact time, and
 //! `advance` lets them play on to `now` with the guide's live bearing.
 //!
-//! Everything is built at start-up (renderer buffers, the plot's tables, the
-//! STOP records), so playing cues on the predict thread allocates nothing.
+//! Everything is built at start-up (renderer buffers, the STOP records), so playing cues on the predict thread allocates nothing.
 //! It also keeps what a person wants to know after a replay: entries per
 //! state and, for each STOP, how long after the hazard came into view it fired.
 
@@ -13,11 +12,11 @@ use std::time::Duration;
 
 use crate::frame::{Frame, Micros};
 use crate::guide::{CueEvent, CueState, Guide, HazardView};
-use crate::plot::PlotRecorder;
+use crate::output::haptic::turn_ahead;
+use crate::output::{
+    AudioOut, AudioRenderer, CueSink, HapticRenderer, MotorOut, Speaker, SpeechOut,
+};
 use crate::predict::{ModelInput, Path};
-use crate::render::haptic::turn_ahead;
-use crate::render::{AudioOut, AudioRenderer, HapticRenderer, MotorOut, Speaker, SpeechOut};
-use crate::sink::CueSink;
 
 /// STOP records kept for the summary.
 const STOPS: usize = 64;
@@ -159,7 +158,6 @@ pub struct Outputs {
     haptic: Option<(HapticRenderer, Box<dyn MotorOut + Send>)>,
     audio: Option<(AudioRenderer, Box<dyn AudioOut + Send>)>,
     speech: Option<(Speaker, Box<dyn SpeechOut + Send>)>,
-    plot: Option<PlotRecorder>,
     paused: bool,
     /// Per channel (`Channel` order): its name for the user, and whether it failed.
     names: [Option<String>; 4],
@@ -205,10 +203,6 @@ impl Outputs {
     }
     pub fn with_speech(mut self, s: Speaker, out: impl SpeechOut + Send + 'static) -> Self {
         self.speech = Some((s, Box::new(out)));
-        self
-    }
-    pub fn with_plot(mut self, p: PlotRecorder) -> Self {
-        self.plot = Some(p);
         self
     }
     /// Names a channel for the user, e.g. `cue log out.jsonl` or `haptics /sys/class/pwm/pwmchip0`.
@@ -258,10 +252,6 @@ impl Outputs {
         &self.summary
     }
 
-    pub fn plot(&self) -> Option<&PlotRecorder> {
-        self.plot.as_ref()
-    }
-
     /// The wearer pressed repeat-last.
     pub fn repeat_last(&mut self, t_us: Micros) {
         if let Some((s, _)) = &mut self.speech {
@@ -269,9 +259,9 @@ impl Outputs {
         }
     }
 
-    /// Takes the plot recorder and summary out (after `finish`).
-    pub fn into_parts(self) -> (Option<PlotRecorder>, OutputSummary) {
-        (self.plot, self.summary)
+    /// The summary, after the run.
+    pub fn into_summary(self) -> OutputSummary {
+        self.summary
     }
 }
 
@@ -295,9 +285,6 @@ impl CueSink for Outputs {
             } else {
                 self.summary.stops_dropped += 1;
             }
-        }
-        if let Some(p) = &mut self.plot {
-            p.on_event(ev.t_us, ev.state);
         }
         if !self.paused {
             if self.live(Channel::Haptic)
@@ -370,9 +357,6 @@ impl CueSink for Outputs {
         if let Some(s) = &mut self.events {
             s.on_frame(frame);
         }
-        if let Some(p) = &mut self.plot {
-            p.on_frame(frame);
-        }
     }
 
     fn on_prediction(
@@ -389,10 +373,6 @@ impl CueSink for Outputs {
             && let Some(side) = turn_ahead(input, path)
         {
             r.preview(t_us, side);
-        }
-        if let Some(p) = &mut self.plot {
-            let us = latency.as_micros().min(u32::MAX as u128) as u32;
-            p.on_prediction(t_us, input, path, us);
         }
     }
 

@@ -7,7 +7,7 @@ use std::fs::File;
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::Path;
 
-use crate::render::AudioOut;
+use crate::output::AudioOut;
 
 pub struct WavWriter<W: Write + Seek> {
     w: BufWriter<W>,

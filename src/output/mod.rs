@@ -1,4 +1,12 @@
-//! Cue outputs behind one trait.
+//! The output stage: cue events in, what the wearer feels and hears (and the
+//! logs and pictures a person reads afterwards) out. It owns the cue-sink
+//! trait, the fan-out (`fanout::Outputs`), the renderers (`haptic`, `audio`,
+//! `speech`: pure schedulers on the frame clock), the devices they write
+//! through small traits (`pwm`, `wav`, `player`, `alsa`, `tts`, `log`), the
+//! replay picture (`plot`, a tee sink), each with its config section, and
+//! `build`, which makes the outputs a config names. It must not reach back
+//! into the runtime, the window or the predictor: it sees only events,
+//! frames and predicted paths.
 //!
 //! `JsonLines` is the log and replay format: one JSON object per cue, written
 //! by hand with `write!` so emitting allocates nothing and the text is
@@ -9,17 +17,20 @@
 //! Renderers need more than events: `advance` lets time run to `now` with the
 //! guide's live (world-stable) bearing, and `on_frame` / `on_prediction` let
 //! a sink draw the walk. All default to nothing, so a plain log ignores them.
-//! `Outputs` plays events on haptics, audio and speech (`outputs.rs`); the
-//! hardware and file ends are `pwm`, `wav`, `speech`, `log`, the `player`
-//! pipe and (feature `alsa`) the `alsa` sound device.
 
 #[cfg(feature = "alsa")]
 pub mod alsa;
+pub mod audio;
+pub mod build;
+pub mod fanout;
+pub mod haptic;
 pub mod log;
-pub mod outputs;
 pub mod player;
+pub mod playing;
+pub mod plot;
 pub mod pwm;
 pub mod speech;
+pub mod tts;
 pub mod wav;
 
 use std::io::{self, Write};
@@ -29,7 +40,13 @@ use crate::frame::{Frame, Micros};
 use crate::guide::{CueEvent, Guide};
 use crate::predict::{ModelInput, Path};
 
-pub use outputs::Outputs;
+pub use audio::{AudioConfig, AudioOut, AudioRenderer};
+pub use build::{OutputConfig, UserConfig};
+pub use fanout::Outputs;
+pub use haptic::{HapticConfig, HapticLayout, HapticRenderer, MAX_MOTORS, MotorOut};
+pub use plot::PlotRecorder;
+pub use pwm::PwmConfig;
+pub use speech::{Speaker, SpeechConfig, SpeechOut, Verbosity};
 
 pub trait CueSink {
     fn emit(&mut self, ev: &CueEvent) -> io::Result<()>;
@@ -64,6 +81,30 @@ pub fn find_program(program: &str) -> bool {
     }
     std::env::var_os("PATH")
         .is_some_and(|paths| std::env::split_paths(&paths).any(|d| runnable(&d.join(program))))
+}
+
+impl<S: CueSink + ?Sized> CueSink for Box<S> {
+    fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
+        (**self).emit(ev)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        (**self).flush()
+    }
+    fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
+        (**self).advance(now, guide)
+    }
+    fn on_frame(&mut self, frame: &Frame) {
+        (**self).on_frame(frame)
+    }
+    fn on_prediction(
+        &mut self,
+        t_us: Micros,
+        input: &ModelInput,
+        path: Option<&Path>,
+        latency: Duration,
+    ) {
+        (**self).on_prediction(t_us, input, path, latency)
+    }
 }
 
 /// Discards cues.
@@ -134,4 +175,69 @@ fn write_escaped<W: Write>(w: &mut W, s: &str) -> io::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Two sinks fed the same calls, the first first (e.g. the wearer's outputs
+/// and the replay picture). Errors of both are reported, the first's first.
+pub struct Tee<A, B>(pub A, pub B);
+
+impl<A: CueSink, B: CueSink> CueSink for Tee<A, B> {
+    fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
+        let a = self.0.emit(ev);
+        let b = self.1.emit(ev);
+        a.and(b)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        let a = self.0.flush();
+        let b = self.1.flush();
+        a.and(b)
+    }
+    fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
+        let a = self.0.advance(now, guide);
+        let b = self.1.advance(now, guide);
+        a.and(b)
+    }
+    fn on_frame(&mut self, frame: &Frame) {
+        self.0.on_frame(frame);
+        self.1.on_frame(frame);
+    }
+    fn on_prediction(
+        &mut self,
+        t_us: Micros,
+        input: &ModelInput,
+        path: Option<&Path>,
+        latency: Duration,
+    ) {
+        self.0.on_prediction(t_us, input, path, latency);
+        self.1.on_prediction(t_us, input, path, latency);
+    }
+}
+
+/// A sink that may be absent (an output the flags did not ask for).
+impl<S: CueSink> CueSink for Option<S> {
+    fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
+        self.as_mut().map_or(Ok(()), |s| s.emit(ev))
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.as_mut().map_or(Ok(()), |s| s.flush())
+    }
+    fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
+        self.as_mut().map_or(Ok(()), |s| s.advance(now, guide))
+    }
+    fn on_frame(&mut self, frame: &Frame) {
+        if let Some(s) = self {
+            s.on_frame(frame);
+        }
+    }
+    fn on_prediction(
+        &mut self,
+        t_us: Micros,
+        input: &ModelInput,
+        path: Option<&Path>,
+        latency: Duration,
+    ) {
+        if let Some(s) = self {
+            s.on_prediction(t_us, input, path, latency);
+        }
+    }
 }

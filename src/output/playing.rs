@@ -1,22 +1,8 @@
-//! Rendering: from the cue state machine's events and live bearing to what a
-//! wearer feels and hears (haptic pattern frames, stereo audio, phrases).
-//!
-//! Renderers are pure schedulers driven by timestamps on the frame clock: the
-//! caller tells them about each cue event at its exact time and then lets time
-//! run to `now`; they never read a clock, own every buffer they use, and write
-//! through small traits (`MotorOut`, `AudioOut`, `SpeechOut`) so hardware and
-//! files stay at the edge (`sink`).
-
-pub mod audio;
-pub mod haptic;
-pub mod speech;
+//! What the renderers share: the cue being played, and how directional
+//! output fades when frames stop coming.
 
 use crate::frame::Micros;
 use crate::guide::CueState;
-
-pub use audio::{AudioOut, AudioRenderer};
-pub use haptic::{HapticRenderer, MAX_MOTORS, MotorOut};
-pub use speech::{Speaker, SpeechOut, Verbosity};
 
 /// The cue being played: state, when it started (its pattern's phase), and
 /// for directional states the side (-1 left, +1 right) the guide chose.

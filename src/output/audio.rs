@@ -11,9 +11,13 @@
 use std::f32::consts::{FRAC_PI_4, TAU};
 use std::io;
 
-use super::{Playing, freshness};
 use crate::frame::Micros;
 use crate::guide::CueState;
+use crate::output::playing::{Playing, freshness};
+
+use serde::Deserialize;
+
+use crate::check::{Invalid, in_range};
 
 /// Stereo frames rendered per block.
 const BLOCK: usize = 256;
@@ -286,4 +290,58 @@ impl AudioRenderer {
 
 fn to_i16(v: f32) -> i16 {
     (v.clamp(-1.0, 1.0) * 32767.0) as i16
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AudioConfig {
+    pub sample_rate: u32,
+    /// Overall volume in [0, 1].
+    #[serde(default = "one")]
+    pub volume: f32,
+    /// Live runs: a program playing raw 16-bit stereo PCM from stdin, with its
+    /// arguments (e.g. `["aplay", "-q", "-t", "raw", "-f", "S16_LE", "-c", "2", "-r", "16000"]`).
+    #[serde(default)]
+    pub player: Option<Vec<String>>,
+    /// Live runs, builds with the `alsa` feature: the ALSA PCM device to play
+    /// on (e.g. `"default"`, `"plughw:CARD=Device"`); used instead of `player`.
+    #[serde(default)]
+    pub device: Option<String>,
+}
+
+impl AudioConfig {
+    /// `[output.audio]`: rate, volume, and a player or device that can be named.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        in_range("sample_rate", self.sample_rate, 8000, 192_000)?;
+        in_range("volume", self.volume, 0.0, 1.0)?;
+        if self
+            .player
+            .as_ref()
+            .is_some_and(|p| p.is_empty() || p[0].trim().is_empty())
+        {
+            return Err(Invalid::new(
+                "player",
+                "must name a program, or be left out",
+            ));
+        }
+        if let Some(d) = &self.device
+            && (d.trim().is_empty()
+                || d.trim() != d
+                || d.len() > 256
+                || d.chars().any(char::is_control))
+        {
+            return Err(Invalid::new(
+                "device",
+                format!(
+                    "must be an ALSA device name (1 to 256 characters, no control \
+                     characters or surrounding spaces), or be left out; got {d:?}"
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn one() -> f32 {
+    1.0
 }

@@ -15,7 +15,7 @@ use std::thread::JoinHandle;
 
 use crossbeam_channel::{Sender, TrySendError};
 
-use crate::render::AudioOut;
+use crate::output::AudioOut;
 
 /// Interleaved samples per message (256 stereo frames, 16 ms at 16 kHz).
 pub(super) const CHUNK: usize = 512;

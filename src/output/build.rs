@@ -1,0 +1,239 @@
+//! From the config's `[output.*]` and `[user]` sections to the running
+//! outputs: which renderers, on which devices, for a live run or a replay.
+//! The binary asks for what a config names; the choices live here.
+
+use std::fs::File;
+use std::io::{self, BufWriter, LineWriter, Write};
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::check::{Invalid, in_range};
+#[cfg(feature = "alsa")]
+use crate::output::alsa::AlsaSink;
+use crate::output::fanout::Channel;
+use crate::output::log::SpeechLog;
+use crate::output::player::PipePlayer;
+use crate::output::pwm::SysfsPwm;
+use crate::output::tts::SpeechCommand;
+use crate::output::wav::WavWriter;
+use crate::output::{
+    AudioConfig, AudioRenderer, CueSink, HapticConfig, HapticRenderer, JsonLines, Outputs,
+    PlotRecorder, Speaker, SpeechConfig, Verbosity, find_program,
+};
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    pub haptic: Option<HapticConfig>,
+    pub audio: Option<AudioConfig>,
+    pub speech: Option<SpeechConfig>,
+}
+
+/// `[user]`: what the wearer may change (the on-axis width is `cues.on_axis_deg`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UserConfig {
+    /// Channels on or off.
+    pub haptic: bool,
+    pub audio: bool,
+    pub speech: bool,
+    /// Scales haptic intensity and audio volume, [0, 1].
+    pub intensity: f32,
+    pub verbosity: Verbosity,
+    /// A button replays the last phrase.
+    pub repeat_last: bool,
+    /// Start paused: outputs silent (the state machine still runs and logs).
+    pub paused: bool,
+}
+
+impl Default for UserConfig {
+    fn default() -> Self {
+        UserConfig {
+            haptic: true,
+            audio: true,
+            speech: true,
+            intensity: 1.0,
+            verbosity: Verbosity::Normal,
+            repeat_last: true,
+            paused: false,
+        }
+    }
+}
+
+impl OutputConfig {
+    /// Each device section, with the dotted section of a problem.
+    pub fn validate(&self) -> Result<(), (&'static str, Invalid)> {
+        if let Some(h) = &self.haptic {
+            h.validate()?;
+        }
+        if let Some(a) = &self.audio {
+            a.validate().map_err(|i| ("output.audio", i))?;
+        }
+        if let Some(sp) = &self.speech {
+            sp.validate().map_err(|i| ("output.speech", i))?;
+        }
+        Ok(())
+    }
+}
+
+impl UserConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        in_range("intensity", self.intensity, 0.0, 1.0)
+    }
+}
+
+/// The wearer's outputs the config and flags ask for: audio to a WAV file
+/// (`audio_out`, replay), haptics on sysfs PWM and speech through its command
+/// (`live` only, so a replay on a desk drives no hardware), cue events to
+/// `events` (named `log_name` in messages).
+pub fn build(
+    out: &OutputConfig,
+    u: &UserConfig,
+    live: bool,
+    events: impl CueSink + Send + 'static,
+    log_name: &str,
+    audio_out: Option<&Path>,
+) -> Result<Outputs, String> {
+    let mut outs = Outputs::new()
+        .with_events(events)
+        .named(Channel::Log, format!("cue log {log_name}"))
+        .paused(u.paused);
+    if let Some(p) = audio_out {
+        let (rate, volume) = out
+            .audio
+            .as_ref()
+            .map_or((16_000, 0.7), |a| (a.sample_rate, a.volume));
+        let wav = WavWriter::create(p, rate)
+            .map_err(|e| format!("{}: cannot create: {e}", p.display()))?;
+        outs = outs
+            .with_audio(AudioRenderer::new(rate, volume * u.intensity), wav)
+            .named(Channel::Audio, format!("audio {}", p.display()));
+    }
+    if live {
+        if let Some(a) = out.audio.as_ref().filter(|_| u.audio) {
+            outs = live_audio(outs, a, a.volume * u.intensity)?;
+        }
+        if let Some(h) = out.haptic.as_ref().filter(|_| u.haptic)
+            && let Some(pwm) = &h.pwm
+        {
+            let dev = SysfsPwm::open(pwm).map_err(|e| format!("haptics: {e}"))?;
+            outs = outs
+                .with_haptic(haptic_renderer(h, u), dev)
+                .named(Channel::Haptic, format!("haptics {}", pwm.root.display()));
+        }
+        if let Some(sp) = out.speech.as_ref().filter(|_| u.speech) {
+            outs = live_speech(outs, sp, u)?;
+        }
+    } else if let Some(sp) = out.speech.as_ref().filter(|_| u.speech) {
+        // A replay says nothing aloud; the summary lists what would have been said.
+        outs = outs.with_speech(
+            Speaker::new(u.verbosity, sp.limits()),
+            SpeechLog::new(io::sink()),
+        );
+    }
+    Ok(outs)
+}
+
+/// The cue event log (JSON lines) to `path` or stdout, and its name for
+/// messages: line-buffered live, so each cue is out at once; block-buffered
+/// in a replay.
+pub fn event_log(
+    path: Option<&Path>,
+    live: bool,
+) -> Result<(JsonLines<Box<dyn Write + Send>>, String), String> {
+    let w: Box<dyn Write + Send> = match path {
+        Some(p) => match File::create(p) {
+            Ok(f) if live => Box::new(LineWriter::new(f)),
+            Ok(f) => Box::new(BufWriter::new(f)),
+            Err(e) => return Err(format!("{}: cannot create: {e}", p.display())),
+        },
+        None if live => Box::new(LineWriter::new(io::stdout())),
+        None => Box::new(BufWriter::new(io::stdout())),
+    };
+    let name = path.map_or("stdout".to_string(), |p| p.display().to_string());
+    Ok((JsonLines::new(w), name))
+}
+
+/// The haptic renderer at the config's intensity scaled by the wearer's.
+pub fn haptic_renderer(h: &HapticConfig, u: &UserConfig) -> HapticRenderer {
+    let mut r = HapticRenderer::new(h);
+    r.set_intensity(h.intensity * u.intensity);
+    r
+}
+
+/// The replay picture's recorder: two hours of walk; beyond that the
+/// picture keeps the first two.
+pub fn plot_recorder() -> PlotRecorder {
+    PlotRecorder::with_capacity_s(7200)
+}
+
+/// The watchdog's own handle on the motors (live runs with haptics on PWM):
+/// a stuck predict thread cannot stop a direction it left on, the watchdog can.
+pub fn watchdog_motors(out: &OutputConfig, u: &UserConfig, live: bool) -> Option<SysfsPwm> {
+    match &out.haptic {
+        Some(h) if live && u.haptic => h.pwm.as_ref().and_then(|p| SysfsPwm::open(p).ok()),
+        _ => None,
+    }
+}
+
+/// Live speech: the configured program (a missing one is one line, and the
+/// run goes on without speech), or the phrases logged on stderr.
+fn live_speech(outs: Outputs, sp: &SpeechConfig, u: &UserConfig) -> Result<Outputs, String> {
+    let speaker = Speaker::new(u.verbosity, sp.limits());
+    Ok(match &sp.command {
+        Some(cmd) if !find_program(cmd) => {
+            eprintln!("egonav: speech: `{cmd}` not found; running without speech");
+            outs.off(format!("speech (`{cmd}` not found)"))
+        }
+        Some(cmd) => {
+            let tts =
+                SpeechCommand::spawn(cmd, &sp.args).map_err(|e| format!("speech: {cmd}: {e}"))?;
+            outs.with_speech(speaker, tts)
+                .named(Channel::Speech, format!("speech {cmd}"))
+        }
+        // No program: the phrases are logged on stderr.
+        None => outs.with_speech(speaker, SpeechLog::new(io::stderr())),
+    })
+}
+
+/// Live sound: the ALSA device when the build has the `alsa` feature and the
+/// config names one (a device that cannot be opened is one line, and the run
+/// goes on without sound), else the player program, else none.
+fn live_audio(out: Outputs, a: &AudioConfig, volume: f32) -> Result<Outputs, String> {
+    let renderer = AudioRenderer::new(a.sample_rate, volume);
+    #[cfg(feature = "alsa")]
+    if let Some(d) = &a.device {
+        return Ok(match AlsaSink::open(d, a.sample_rate) {
+            Ok(dev) => out.with_audio(renderer, dev),
+            Err(e) => {
+                eprintln!("egonav: audio: {e}; running without sound");
+                out
+            }
+        });
+    }
+    #[cfg(not(feature = "alsa"))]
+    if a.device.is_some() {
+        eprintln!(
+            "egonav: audio: `[output.audio] device` needs a build with the `alsa` feature; {}",
+            if a.player.is_some() {
+                "playing through `player`"
+            } else {
+                "running without sound"
+            }
+        );
+    }
+    match a.player.as_deref() {
+        Some([prog, ..]) if !find_program(prog) => {
+            eprintln!("egonav: audio: player `{prog}` not found; running without sound");
+            Ok(out.off(format!("audio (player `{prog}` not found)")))
+        }
+        Some(argv) => {
+            let dev = PipePlayer::spawn(argv).map_err(|e| format!("audio: {e}"))?;
+            Ok(out
+                .with_audio(renderer, dev)
+                .named(Channel::Audio, format!("audio player {}", argv.join(" "))))
+        }
+        None => Ok(out),
+    }
+}

@@ -1,0 +1,91 @@
+//! Which predictor a run uses: the model a config names, run by the engine
+//! with constant velocity behind it (`Fallback`, arbitrated), or constant
+//! velocity alone with the reason. The policy lives here so every binary and
+//! test chooses the same way; it takes plain values, not the config type, so
+//! `predict` does not import `config`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use crate::model::ModelFile;
+use crate::predict::Predictor;
+use crate::predict::arbiter::ArbiterConfig;
+use crate::predict::cv::ConstantVelocity;
+use crate::predict::engine::{Engine, Precision, kernels};
+use crate::predict::fallback::Fallback;
+
+/// What the config asks of the predictor.
+pub struct Wanted<'a> {
+    /// The model file (resolved against the project root), if any.
+    pub model: Option<PathBuf>,
+    /// The window's observed and predicted ticks the model must be made for.
+    pub t_obs: usize,
+    pub t_pred: usize,
+    pub arbiter: &'a ArbiterConfig,
+    /// The board's cores: with two, the engine shares each prediction with the first.
+    pub cores: &'a [usize],
+    /// Arrival to cues, per prediction.
+    pub budget: Duration,
+}
+
+/// The predictor, and one line for the run's notes saying what it is (or why
+/// the model is not in use).
+pub fn select(w: &Wanted) -> (Box<dyn Predictor + Send>, String) {
+    let cv = |why: String| -> (Box<dyn Predictor + Send>, String) {
+        (
+            Box::new(ConstantVelocity),
+            format!("{why}; predicting with constant velocity"),
+        )
+    };
+    let Some(path) = &w.model else {
+        return cv("no model in the config".into());
+    };
+    if !path.exists() {
+        return cv(format!("model {} not found", path.display()));
+    }
+    let model = match ModelFile::load(path) {
+        Ok(m) => m,
+        Err(e) => return cv(format!("model {e}")),
+    };
+    if model.spec.t_obs as usize != w.t_obs || model.spec.t_pred as usize != w.t_pred {
+        return cv(format!(
+            "model {}: made for t_obs {} / t_pred {}, the config's window is {} / {}",
+            path.display(),
+            model.spec.t_obs,
+            model.spec.t_pred,
+            w.t_obs,
+            w.t_pred
+        ));
+    }
+    let precision = Precision::of(&model);
+    match Engine::new(&model, precision, kernels::detect()) {
+        Ok(mut e) => {
+            // Two cores in the profile: the worker shares each prediction
+            // from the first (ingest) core; the predict thread has the last.
+            if let [first, _] = w.cores[..]
+                && let Err(err) = e.split_onto(Some(first))
+            {
+                eprintln!("egonav: engine worker on core {first}: {err}; predicting on one core");
+            }
+            let maps: Vec<&str> = model.scene.iter().map(|s| s.kind().name()).collect();
+            let note = format!(
+                "model {} ({:?}, {}, {:.1} MB of weights{}; {})",
+                path.display(),
+                precision,
+                e.describe(),
+                e.weight_bytes() as f64 / 1e6,
+                if maps.is_empty() {
+                    String::new()
+                } else {
+                    format!(", encodes {} maps", maps.join(" and "))
+                },
+                model.provenance
+            );
+            (
+                Box::new(Fallback::new(Box::new(e), w.budget).with_arbiter(w.arbiter)),
+                note,
+            )
+        }
+        Err(e) => cv(format!("model {}: {e}", path.display())),
+    }
+}
