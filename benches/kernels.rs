@@ -56,7 +56,7 @@ fn bench(c: &mut Criterion) {
 /// (the engine's worker on core 0, this thread on core 1 when pinnable).
 fn join(c: &mut Criterion) {
     use egonav::predict::engine::split::Worker;
-    egonav::runtime::pin_to(1);
+    egonav::cpu::pin_to(1);
     let w = Worker::start(0).expect("worker");
     let mut g = c.benchmark_group("split join (empty)");
     for chunks in [1usize, 2, 8] {

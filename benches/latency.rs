@@ -205,7 +205,7 @@ fn main() {
     // names; the split worker on the first.
     let core = *cfg.board.cores.last().unwrap_or(&0);
     let other = (cfg.board.cores.len() == 2).then(|| cfg.board.cores[0]);
-    let pinned = egonav::runtime::pin_to(core);
+    let pinned = egonav::cpu::pin_to(core);
     let iters = if quick { 20 } else { 200 };
     println!(
         "CPU: {}; kernels available {:?}, chosen {}; predict on core {core} (pinned: {pinned}), worker on {other:?}; load {}",

@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use crate::frame::WearerPose;
-use crate::predict::Pose7;
+use crate::io::Pose7;
 
 /// Camera-to-world transform of a frame's pose (quaternion normalised).
 pub fn iso_of(p: &WearerPose) -> Isometry3<f32> {

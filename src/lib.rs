@@ -17,14 +17,18 @@
 //! world and virtual camera) behind `data`, the trainer (`train`, burn) behind
 //! `train`, which enables `data`.
 
+#[cfg(feature = "data")]
+pub mod charts;
 pub mod check;
 pub mod config;
+pub mod cpu;
 #[cfg(feature = "data")]
 pub mod data;
 pub mod file;
 pub mod frame;
 pub mod geom;
 pub mod guide;
+pub mod io;
 pub mod model;
 pub mod output;
 pub mod predict;
@@ -33,4 +37,6 @@ pub mod runtime;
 pub mod sim;
 #[cfg(feature = "train")]
 pub mod train;
+#[cfg(feature = "data")]
+pub mod truth;
 pub mod window;

@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::frame::{KEYPOINTS, MAX_CODE, MAX_MAP_CELLS, MAX_PEOPLE, SceneMap};
 use crate::predict::{B_DIM, C_DIM, P_DIM, Pose7};
+pub use crate::truth::{Snapshot, SnapshotPerson};
 
 /// Observed ticks (the paper: 1.5 s).
 pub const T_OBS: usize = 3;
@@ -129,24 +130,6 @@ pub struct TruthTrack {
     pub radius: f32,
     /// Position at every tick; None where the person was out of range.
     pub xz: Vec<Option<[f32; 2]>>,
-}
-
-/// The ground truth of one frame, in world coordinates, handed to the sample
-/// builder alongside the frame.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Snapshot {
-    /// `[x, z, heading]` of the wearer's body.
-    pub wearer: [f32; 3],
-    pub wearer_radius: f32,
-    /// Sorted by id.
-    pub people: Vec<SnapshotPerson>,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SnapshotPerson {
-    pub id: u32,
-    pub pos: [f32; 2],
-    pub radius: f32,
 }
 
 /// One training/evaluation example.

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::predict::{B_DIM, C_DIM, MAX_OBS, MAX_PRED, P_DIM};
+use crate::io::{B_DIM, C_DIM, MAX_OBS, MAX_PRED, P_DIM};
 
 /// An input stream besides the wearer's own poses Y.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -21,6 +21,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 
 use crate::config::Config;
+use crate::cpu::pin_to;
 use crate::frame::codec::{CodecError, CodecErrorKind, RecordingReader};
 use crate::frame::validate::{FrameError, Quality, Validator};
 use crate::frame::{Frame, Micros};
@@ -589,19 +590,6 @@ fn keep_error(kept: &mut heapless::Vec<ErrorLine, KEEP_ERRORS>, e: &FrameError) 
     let mut line = ErrorLine::new();
     let _ = write!(line, "{e}");
     let _ = kept.push(line);
-}
-
-/// Pins the calling thread to `core`; false when the OS refused.
-pub fn pin_to(core: usize) -> bool {
-    // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against its size.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if core >= libc::CPU_SETSIZE as usize {
-            return false;
-        }
-        libc::CPU_SET(core, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-    }
 }
 
 impl Report {

@@ -22,7 +22,6 @@ use super::baselines::conv::ConvDeconv;
 use super::baselines::lstm::{LipLstm, TripleLstm};
 use super::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
 use super::baselines::{Baseline, FitOptions, canonical, score};
-use super::charts::{Series, lines};
 use super::cli::{
     DataArg, DataSet, ModelArgs, describe_all, fit_cxa, load_split, modality, weighted,
 };
@@ -31,6 +30,7 @@ use super::features::{Features, missing};
 use super::fit::Init;
 use super::metrics::Summary;
 use super::scene_ae::{codes_from_maps, encode_with};
+use crate::charts::{Series, lines};
 use crate::data::mirror::mirrored;
 use crate::data::{Sample, Split};
 use crate::model::{Fusion, Modality, SceneEncoder};

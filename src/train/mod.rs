@@ -4,7 +4,6 @@
 
 pub mod ablate;
 pub mod baselines;
-pub mod charts;
 pub mod cli;
 pub mod eval;
 pub mod export;

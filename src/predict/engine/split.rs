@@ -85,7 +85,7 @@ impl Worker {
         let thread = std::thread::Builder::new()
             .name("egonav-engine".into())
             .spawn(move || {
-                pin2.store(crate::runtime::pin_to(core), SeqCst);
+                pin2.store(crate::cpu::pin_to(core), SeqCst);
                 started2.wait();
                 run(&s)
             })?;

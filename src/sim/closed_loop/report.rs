@@ -6,10 +6,10 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use crate::charts::{Series, lines};
 use crate::file::write_atomic;
 use crate::guide::CueState;
 use crate::sim::world::{Rng, SceneKind, Site};
-use crate::train::charts::{Series, lines};
 
 use super::{Guidance, LoopConfig, WalkResult, picture, plan, run};
 

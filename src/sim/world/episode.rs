@@ -2,9 +2,9 @@
 //! world stepped between frames, people projected with occlusion, scene
 //! maps ray cast, and the SLAM/detector noise applied on top.
 
-use crate::data::Snapshot;
 use crate::frame::{Camera, Frame, Scene};
 use crate::sim::camera::{Wearer, observe_people, observe_people_occluded, render_maps};
+use crate::truth::Snapshot;
 
 use super::layout::{SceneKind, Site};
 use super::noise::{NoiseConfig, NoiseState};

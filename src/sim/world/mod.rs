@@ -22,8 +22,8 @@ pub use layout::{SceneKind, Site};
 pub use noise::NoiseConfig;
 pub use rng::Rng;
 
-use crate::data::{Snapshot, SnapshotPerson};
 use crate::sim::camera::Agent;
+use crate::truth::{Snapshot, SnapshotPerson};
 
 pub(crate) type V2 = [f32; 2];
 

@@ -1,6 +1,7 @@
-//! Minimal SVG charts for the experiment reports: lines over shared axes
-//! with a legend. Hand-written like `plot`, so the trainer pulls in no
-//! plotting stack for three kinds of figure.
+//! Minimal SVG charts for the experiment reports (the trainer's ablations,
+//! the closed-loop report): lines over shared axes with a legend.
+//! Hand-written like `output::plot`, so the tooling pulls in no plotting
+//! stack for three kinds of figure. Below `train` and `sim`, which both draw.
 
 use std::fmt::Write as _;
 
