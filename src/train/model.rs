@@ -308,6 +308,30 @@ impl<B: Backend> Cxa<B> {
         }
     }
 
+    /// What both decodes start from: the encoded memory, the first decoder
+    /// token (the last observed pose) and, with the CV residual, the last
+    /// observed step in the walking plane (x, z) that each output adds.
+    #[allow(clippy::type_complexity)]
+    fn decode_start(
+        &self,
+        inputs: &[Tensor<B, 3>],
+    ) -> (Tensor<B, 3>, Tensor<B, 3>, Option<Tensor<B, 3>>) {
+        let dev = inputs[0].device();
+        let [b, t_obs, _] = inputs[0].dims();
+        let fused = self.encode(inputs);
+        let y = &inputs[0];
+        let token = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
+        let step_cv = self.residual.then(|| {
+            let keep = Tensor::<B, 1>::from_data(
+                TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]),
+                &dev,
+            )
+            .reshape([1, 1, 7]);
+            (token.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
+        });
+        (fused, token, step_cv)
+    }
+
     /// [`Cxa::forward`] with a key/value cache: each step feeds only the new
     /// token through the decoder, attending to the cached keys and values of
     /// the earlier ones, and the cross-attention's keys and values of the
@@ -319,18 +343,7 @@ impl<B: Backend> Cxa<B> {
     /// decode on every backend (docs/trainer-speed.md).
     pub fn forward_cached(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
         let dev = inputs[0].device();
-        let [b, t_obs, _] = inputs[0].dims();
-        let fused = self.encode(inputs);
-        let y = &inputs[0];
-        let mut token = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
-        let step_cv = self.residual.then(|| {
-            let keep = Tensor::<B, 1>::from_data(
-                TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]),
-                &dev,
-            )
-            .reshape([1, 1, 7]);
-            (token.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
-        });
+        let (fused, mut token, step_cv) = self.decode_start(inputs);
         let pos = self.positions(&self.dec_pos, self.t_pred, &dev);
         let cross: Vec<(Tensor<B, 4>, Tensor<B, 4>)> = self
             .dec
@@ -391,19 +404,8 @@ impl<B: Backend> Cxa<B> {
     /// Every decode step runs all the tokens so far through the decoder.
     pub fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3> {
         let dev = inputs[0].device();
-        let [b, t_obs, _] = inputs[0].dims();
-        let fused = self.encode(inputs);
-        let y = &inputs[0];
-        let mut tokens = y.clone().slice([0..b, t_obs - 1..t_obs, 0..7]);
-        // CvResidual: the last observed step in the walking plane (x, z), as the fallback.
-        let step_cv = self.residual.then(|| {
-            let keep = Tensor::<B, 1>::from_data(
-                TensorData::new(vec![1f32, 0., 1., 0., 0., 0., 0.], [7]),
-                &dev,
-            )
-            .reshape([1, 1, 7]);
-            (tokens.clone() - y.clone().slice([0..b, t_obs - 2..t_obs - 1, 0..7])) * keep
-        });
+        let b = inputs[0].dims()[0];
+        let (fused, mut tokens, step_cv) = self.decode_start(inputs);
         let mut outs = Vec::with_capacity(self.t_pred);
         for step in 0..self.t_pred {
             let n = step + 1;

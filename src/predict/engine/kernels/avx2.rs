@@ -6,7 +6,7 @@
 
 use std::arch::x86_64::*;
 
-use super::kernel_set;
+use super::{kernel_set, row_kernel};
 
 kernel_set! {
     pub KERNELS = "avx2" if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
@@ -39,128 +39,65 @@ unsafe fn hsum_epi32(v: __m256i) -> i32 {
     _mm_cvtsi128_si32(s)
 }
 
-#[target_feature(enable = "avx2,fma")]
-unsafe fn gemm_f32_avx2(
-    w: &[f32],
-    rows: usize,
-    k_pad: usize,
-    x: &[f32],
-    tokens: usize,
-    out: &mut [f32],
-) {
-    let wp = w.as_ptr();
-    let xp = x.as_ptr();
-    let mut t0 = 0;
-    while t0 < tokens {
-        let nt = (tokens - t0).min(4);
-        for o in 0..rows {
-            let wr = unsafe { wp.add(o * k_pad) };
-            let mut acc = [_mm256_setzero_ps(); 4];
-            let mut k = 0;
-            while k < k_pad {
-                let wv = unsafe { _mm256_loadu_ps(wr.add(k)) };
-                for (j, a) in acc.iter_mut().enumerate().take(nt) {
-                    let xv = unsafe { _mm256_loadu_ps(xp.add((t0 + j) * k_pad + k)) };
-                    *a = _mm256_fmadd_ps(wv, xv, *a);
-                }
-                k += 8;
-            }
-            for (j, a) in acc.iter().enumerate().take(nt) {
-                out[(t0 + j) * rows + o] = unsafe { hsum_ps(*a) };
-            }
-        }
-        t0 += nt;
+row_kernel! {
+    #[target_feature(enable = "avx2,fma")]
+    fn gemm_f32_avx2(w: &[f32], rows, k_pad, x, tokens, out: &mut [f32]) {
+        setup: {}
+        step: 8, zero: _mm256_setzero_ps(),
+        group: |t0, nt| {}
+        row: |wr, k| wv = unsafe { _mm256_loadu_ps(wr.add(k)) };
+        token: |xk, a| *a = _mm256_fmadd_ps(wv, unsafe { _mm256_loadu_ps(xk) }, *a);
+        reduce: |j, a| unsafe { hsum_ps(*a) }
     }
 }
 
-#[target_feature(enable = "avx2")]
-unsafe fn gemm_i8_avx2(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    tokens: usize,
-    out: &mut [i32],
-) {
-    let wp = w.as_ptr();
-    let xp = x.as_ptr();
-    let ones = _mm256_set1_epi16(1);
-    let mut t0 = 0;
-    while t0 < tokens {
-        let nt = (tokens - t0).min(4);
-        for o in 0..rows {
-            let wr = unsafe { wp.add(o * k_pad) };
-            let mut acc = [_mm256_setzero_si256(); 4];
-            let mut k = 0;
-            while k < k_pad {
-                let wv = unsafe { _mm256_loadu_si256(wr.add(k) as *const __m256i) };
-                // |w| as unsigned, and x carrying w's sign: |w|·(sign(w)·x) = w·x.
-                let aw = _mm256_sign_epi8(wv, wv);
-                for (j, a) in acc.iter_mut().enumerate().take(nt) {
-                    let xv = unsafe {
-                        _mm256_loadu_si256(xp.add((t0 + j) * k_pad + k) as *const __m256i)
-                    };
-                    let sx = _mm256_sign_epi8(xv, wv);
-                    let p16 = _mm256_maddubs_epi16(aw, sx);
-                    *a = _mm256_add_epi32(*a, _mm256_madd_epi16(p16, ones));
-                }
-                k += 32;
-            }
-            for (j, a) in acc.iter().enumerate().take(nt) {
-                out[(t0 + j) * rows + o] = unsafe { hsum_epi32(*a) };
-            }
-        }
-        t0 += nt;
+row_kernel! {
+    #[target_feature(enable = "avx2")]
+    fn gemm_i8_avx2(w: &[i8], rows, k_pad, x, tokens, out: &mut [i32]) {
+        setup: { let ones = _mm256_set1_epi16(1); }
+        step: 32, zero: _mm256_setzero_si256(),
+        group: |t0, nt| {}
+        // |w| as unsigned, and x carrying w's sign: |w|·(sign(w)·x) = w·x.
+        row: |wr, k| (wv, aw) = {
+            let wv = unsafe { _mm256_loadu_si256(wr.add(k) as *const __m256i) };
+            (wv, _mm256_sign_epi8(wv, wv))
+        };
+        token: |xk, a| {
+            let xv = unsafe { _mm256_loadu_si256(xk as *const __m256i) };
+            let p16 = _mm256_maddubs_epi16(aw, _mm256_sign_epi8(xv, wv));
+            *a = _mm256_add_epi32(*a, _mm256_madd_epi16(p16, ones));
+        };
+        reduce: |j, a| unsafe { hsum_epi32(*a) }
     }
 }
 
-#[target_feature(enable = "avx2,avxvnni")]
-unsafe fn gemm_i8_avxvnni(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    tokens: usize,
-    out: &mut [i32],
-) {
-    let wp = w.as_ptr();
-    let xp = x.as_ptr();
-    let flip = _mm256_set1_epi8(-128);
-    let ones = _mm256_set1_epi8(1);
-    let mut t0 = 0;
-    while t0 < tokens {
-        let nt = (tokens - t0).min(4);
-        let mut corr = [0i32; 4];
-        for (j, c) in corr.iter_mut().enumerate().take(nt) {
-            let mut s = _mm256_setzero_si256();
-            let mut k = 0;
-            while k < k_pad {
-                let xv =
-                    unsafe { _mm256_loadu_si256(xp.add((t0 + j) * k_pad + k) as *const __m256i) };
-                s = _mm256_dpbusd_avx_epi32(s, ones, xv);
-                k += 32;
-            }
-            *c = 128 * unsafe { hsum_epi32(s) };
+row_kernel! {
+    #[target_feature(enable = "avx2,avxvnni")]
+    fn gemm_i8_avxvnni(w: &[i8], rows, k_pad, x, tokens, out: &mut [i32]) {
+        setup: {
+            let flip = _mm256_set1_epi8(-128);
+            let ones = _mm256_set1_epi8(1);
         }
-        for o in 0..rows {
-            let wr = unsafe { wp.add(o * k_pad) };
-            let mut acc = [_mm256_setzero_si256(); 4];
-            let mut k = 0;
-            while k < k_pad {
-                let wv = unsafe { _mm256_loadu_si256(wr.add(k) as *const __m256i) };
-                let uw = _mm256_xor_si256(wv, flip);
-                for (j, a) in acc.iter_mut().enumerate().take(nt) {
-                    let xv = unsafe {
-                        _mm256_loadu_si256(xp.add((t0 + j) * k_pad + k) as *const __m256i)
-                    };
-                    *a = _mm256_dpbusd_avx_epi32(*a, uw, xv);
+        step: 32, zero: _mm256_setzero_si256(),
+        // 128 · Σx per token of the group: what the w + 128 adds.
+        group: |t0, nt| {
+            let corr = {
+                let mut corr = [0i32; 4];
+                for (j, c) in corr.iter_mut().enumerate().take(nt) {
+                    let mut s = _mm256_setzero_si256();
+                    let mut k = 0;
+                    while k < k_pad {
+                        let xk = unsafe { x.as_ptr().add((t0 + j) * k_pad + k) };
+                        s = _mm256_dpbusd_avx_epi32(s, ones, unsafe { _mm256_loadu_si256(xk as *const __m256i) });
+                        k += 32;
+                    }
+                    *c = 128 * unsafe { hsum_epi32(s) };
                 }
-                k += 32;
-            }
-            for (j, a) in acc.iter().enumerate().take(nt) {
-                out[(t0 + j) * rows + o] = unsafe { hsum_epi32(*a) } - corr[j];
-            }
+                corr
+            };
         }
-        t0 += nt;
+        row: |wr, k| uw = _mm256_xor_si256(unsafe { _mm256_loadu_si256(wr.add(k) as *const __m256i) }, flip);
+        token: |xk, a| *a = _mm256_dpbusd_avx_epi32(*a, uw, unsafe { _mm256_loadu_si256(xk as *const __m256i) });
+        reduce: |j, a| unsafe { hsum_epi32(*a) } - corr[j]
     }
 }

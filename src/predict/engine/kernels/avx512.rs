@@ -58,36 +58,33 @@ macro_rules! by_tokens {
     };
 }
 
-/// Walks rows in blocks of `NR` (then single rows) and tokens in groups of 4.
+/// A kernel that walks rows in blocks of `NR` (then single rows) and tokens
+/// in groups of 4, handing each block to `$blk`.
 macro_rules! walk {
-    ($blk:ident, $w:expr, $rows:expr, $k_pad:expr, $x:expr, $tokens:expr, $out:expr) => {{
-        let mut t0 = 0;
-        while t0 < $tokens {
-            let nt = ($tokens - t0).min(4);
-            let mut o = 0;
-            while o + NR <= $rows {
-                unsafe { by_tokens!($blk, NR, nt, $w, $rows, $k_pad, $x, t0, o, $out) };
-                o += NR;
+    ($(#[$m:meta])* fn $name:ident($t:ident => $o:ident) by $blk:ident) => {
+        $(#[$m])*
+        unsafe fn $name(w: &[$t], rows: usize, k_pad: usize, x: &[$t], tokens: usize, out: &mut [$o]) {
+            let mut t0 = 0;
+            while t0 < tokens {
+                let nt = (tokens - t0).min(4);
+                let mut o = 0;
+                while o + NR <= rows {
+                    unsafe { by_tokens!($blk, NR, nt, w, rows, k_pad, x, t0, o, out) };
+                    o += NR;
+                }
+                while o < rows {
+                    unsafe { by_tokens!($blk, 1, nt, w, rows, k_pad, x, t0, o, out) };
+                    o += 1;
+                }
+                t0 += nt;
             }
-            while o < $rows {
-                unsafe { by_tokens!($blk, 1, nt, $w, $rows, $k_pad, $x, t0, o, $out) };
-                o += 1;
-            }
-            t0 += nt;
         }
-    }};
+    };
 }
 
-#[target_feature(enable = "avx512f")]
-unsafe fn gemm_f32_512(
-    w: &[f32],
-    rows: usize,
-    k_pad: usize,
-    x: &[f32],
-    tokens: usize,
-    out: &mut [f32],
-) {
-    walk!(block_f32, w, rows, k_pad, x, tokens, out)
+walk! {
+    #[target_feature(enable = "avx512f")]
+    fn gemm_f32_512(f32 => f32) by block_f32
 }
 
 #[target_feature(enable = "avx512f")]
@@ -238,16 +235,9 @@ fn reduce4(a: [__m512i; 4]) -> __m128i {
     _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s))
 }
 
-#[target_feature(enable = "avx512f,avx512bw")]
-unsafe fn gemm_i8_bw(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    tokens: usize,
-    out: &mut [i32],
-) {
-    walk!(block_bw, w, rows, k_pad, x, tokens, out)
+walk! {
+    #[target_feature(enable = "avx512f,avx512bw")]
+    fn gemm_i8_bw(i8 => i32) by block_bw
 }
 
 #[target_feature(enable = "avx512f,avx512bw")]

@@ -70,6 +70,58 @@ macro_rules! kernel_set {
 }
 pub(crate) use kernel_set;
 
+/// The loop the one-row-at-a-time kernels share (AVX2, AVX-VNNI, NEON, sdot),
+/// written once: tokens in groups of up to four (`group` runs once per
+/// group); for each weight row, each `step`-wide chunk is loaded once
+/// (`row`) and multiplied into one accumulator per token of the group
+/// (`token`, given the token's chunk `xk`), and each accumulator is reduced
+/// into `out` at the row's end (`reduce`). The pieces are expanded inside the
+/// kernel's own `#[target_feature]` function, so they inline as before.
+macro_rules! row_kernel {
+    (
+        $(#[$m:meta])*
+        fn $name:ident($w:ident: &[$t:ident], $rows:ident, $k_pad:ident, $x:ident, $tokens:ident, $out:ident: &mut [$o:ident]) {
+            setup: { $($setup:stmt;)* }
+            step: $step:expr, zero: $zero:expr,
+            group: |$t0:ident, $nt:ident| { $($group:stmt;)* }
+            row: |$wr:ident, $k:ident| $wv:pat = $load_w:expr;
+            token: |$xk:ident, $a:ident| $fma:expr;
+            reduce: |$j:ident, $acc:ident| $reduce:expr
+        }
+    ) => {
+        $(#[$m])*
+        unsafe fn $name($w: &[$t], $rows: usize, $k_pad: usize, $x: &[$t], $tokens: usize, $out: &mut [$o]) {
+            $($setup)*
+            let wp = $w.as_ptr();
+            let xp = $x.as_ptr();
+            let mut $t0 = 0;
+            while $t0 < $tokens {
+                let $nt = ($tokens - $t0).min(4);
+                $($group)*
+                for o in 0..$rows {
+                    let $wr = unsafe { wp.add(o * $k_pad) };
+                    let mut acc = [$zero; 4];
+                    let mut $k = 0;
+                    while $k < $k_pad {
+                        let $wv = $load_w;
+                        for (j, $a) in acc.iter_mut().enumerate().take($nt) {
+                            let $xk = unsafe { xp.add(($t0 + j) * $k_pad + $k) };
+                            $fma;
+                        }
+                        $k += $step;
+                    }
+                    for ($j, $acc) in acc.iter().enumerate().take($nt) {
+                        $out[($t0 + $j) * $rows + o] = $reduce;
+                    }
+                }
+                $t0 += $nt;
+            }
+        }
+    };
+}
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
+pub(crate) use row_kernel;
+
 /// Every kernel set this CPU can run, scalar first and the fastest last
 /// (for tests and benches; `detect` takes the last).
 pub fn available() -> Vec<Kernels> {

@@ -7,7 +7,7 @@ use std::arch::aarch64::*;
 
 use std::arch::asm;
 
-use super::kernel_set;
+use super::{kernel_set, row_kernel};
 
 kernel_set! {
     pub KERNELS = "neon" if std::arch::is_aarch64_feature_detected!("neon");
@@ -20,116 +20,56 @@ kernel_set! {
     f32: gemm_f32_neon, i8: gemm_i8_sdot
 }
 
-#[target_feature(enable = "neon")]
-unsafe fn gemm_f32_neon(
-    w: &[f32],
-    rows: usize,
-    k_pad: usize,
-    x: &[f32],
-    tokens: usize,
-    out: &mut [f32],
-) {
-    let wp = w.as_ptr();
-    let xp = x.as_ptr();
-    let mut t0 = 0;
-    while t0 < tokens {
-        let nt = (tokens - t0).min(4);
-        for o in 0..rows {
-            let wr = unsafe { wp.add(o * k_pad) };
-            let mut acc = [vdupq_n_f32(0.0); 4];
-            let mut k = 0;
-            while k < k_pad {
-                let wv = unsafe { vld1q_f32(wr.add(k)) };
-                for (j, a) in acc.iter_mut().enumerate().take(nt) {
-                    let xv = unsafe { vld1q_f32(xp.add((t0 + j) * k_pad + k)) };
-                    *a = vfmaq_f32(*a, wv, xv);
-                }
-                k += 4;
-            }
-            for (j, a) in acc.iter().enumerate().take(nt) {
-                out[(t0 + j) * rows + o] = vaddvq_f32(*a);
-            }
-        }
-        t0 += nt;
+row_kernel! {
+    #[target_feature(enable = "neon")]
+    fn gemm_f32_neon(w: &[f32], rows, k_pad, x, tokens, out: &mut [f32]) {
+        setup: {}
+        step: 4, zero: vdupq_n_f32(0.0),
+        group: |t0, nt| {}
+        row: |wr, k| wv = unsafe { vld1q_f32(wr.add(k)) };
+        token: |xk, a| *a = vfmaq_f32(*a, wv, unsafe { vld1q_f32(xk) });
+        reduce: |j, a| vaddvq_f32(*a)
     }
 }
 
-#[target_feature(enable = "neon")]
-unsafe fn gemm_i8_neon(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    tokens: usize,
-    out: &mut [i32],
-) {
-    let wp = w.as_ptr();
-    let xp = x.as_ptr();
-    let mut t0 = 0;
-    while t0 < tokens {
-        let nt = (tokens - t0).min(4);
-        for o in 0..rows {
-            let wr = unsafe { wp.add(o * k_pad) };
-            let mut acc = [vdupq_n_s32(0); 4];
-            let mut k = 0;
-            while k < k_pad {
-                let wv = unsafe { vld1q_s8(wr.add(k)) };
-                for (j, a) in acc.iter_mut().enumerate().take(nt) {
-                    let xv = unsafe { vld1q_s8(xp.add((t0 + j) * k_pad + k)) };
-                    let lo = vmull_s8(vget_low_s8(wv), vget_low_s8(xv));
-                    let hi = vmull_high_s8(wv, xv);
-                    *a = vpadalq_s16(*a, lo);
-                    *a = vpadalq_s16(*a, hi);
-                }
-                k += 16;
-            }
-            for (j, a) in acc.iter().enumerate().take(nt) {
-                out[(t0 + j) * rows + o] = vaddvq_s32(*a);
-            }
-        }
-        t0 += nt;
+row_kernel! {
+    #[target_feature(enable = "neon")]
+    fn gemm_i8_neon(w: &[i8], rows, k_pad, x, tokens, out: &mut [i32]) {
+        setup: {}
+        step: 16, zero: vdupq_n_s32(0),
+        group: |t0, nt| {}
+        row: |wr, k| wv = unsafe { vld1q_s8(wr.add(k)) };
+        token: |xk, a| {
+            let xv = unsafe { vld1q_s8(xk) };
+            let lo = vmull_s8(vget_low_s8(wv), vget_low_s8(xv));
+            let hi = vmull_high_s8(wv, xv);
+            *a = vpadalq_s16(*a, lo);
+            *a = vpadalq_s16(*a, hi);
+        };
+        reduce: |j, a| vaddvq_s32(*a)
     }
 }
 
-#[target_feature(enable = "neon,dotprod")]
-unsafe fn gemm_i8_sdot(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    tokens: usize,
-    out: &mut [i32],
-) {
-    let wp = w.as_ptr();
-    let xp = x.as_ptr();
-    let mut t0 = 0;
-    while t0 < tokens {
-        let nt = (tokens - t0).min(4);
-        for o in 0..rows {
-            let wr = unsafe { wp.add(o * k_pad) };
-            let mut acc = [vdupq_n_s32(0); 4];
-            let mut k = 0;
-            while k < k_pad {
-                let wv = unsafe { vld1q_s8(wr.add(k)) };
-                for (j, a) in acc.iter_mut().enumerate().take(nt) {
-                    let xv = unsafe { vld1q_s8(xp.add((t0 + j) * k_pad + k)) };
-                    // SAFETY: register-only instruction; dotprod was checked at the entry point.
-                    unsafe {
-                        asm!(
-                            "sdot {a:v}.4s, {w:v}.16b, {x:v}.16b",
-                            a = inout(vreg) *a,
-                            w = in(vreg) wv,
-                            x = in(vreg) xv,
-                            options(pure, nomem, nostack, preserves_flags)
-                        )
-                    };
-                }
-                k += 16;
-            }
-            for (j, a) in acc.iter().enumerate().take(nt) {
-                out[(t0 + j) * rows + o] = vaddvq_s32(*a);
-            }
-        }
-        t0 += nt;
+row_kernel! {
+    #[target_feature(enable = "neon,dotprod")]
+    fn gemm_i8_sdot(w: &[i8], rows, k_pad, x, tokens, out: &mut [i32]) {
+        setup: {}
+        step: 16, zero: vdupq_n_s32(0),
+        group: |t0, nt| {}
+        row: |wr, k| wv = unsafe { vld1q_s8(wr.add(k)) };
+        token: |xk, a| {
+            let xv = unsafe { vld1q_s8(xk) };
+            // SAFETY: register-only instruction; dotprod was checked at the entry point.
+            unsafe {
+                asm!(
+                    "sdot {a:v}.4s, {w:v}.16b, {x:v}.16b",
+                    a = inout(vreg) *a,
+                    w = in(vreg) wv,
+                    x = in(vreg) xv,
+                    options(pure, nomem, nostack, preserves_flags)
+                )
+            };
+        };
+        reduce: |j, a| vaddvq_s32(*a)
     }
 }

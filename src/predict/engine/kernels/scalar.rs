@@ -1,28 +1,23 @@
 //! Portable reference kernels: the definition every SIMD kernel is tested against.
 
 pub fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
-    debug_assert!(super::shapes_ok(
-        w.len(),
-        rows,
-        k_pad,
-        x.len(),
-        tokens,
-        out.len()
-    ));
-    for t in 0..tokens {
-        let xt = &x[t * k_pad..(t + 1) * k_pad];
-        for o in 0..rows {
-            let wr = &w[o * k_pad..(o + 1) * k_pad];
-            let mut acc = 0.0f32;
-            for k in 0..k_pad {
-                acc += wr[k] * xt[k];
-            }
-            out[t * rows + o] = acc;
-        }
-    }
+    gemm(w, rows, k_pad, x, tokens, out, |w, x| w * x);
 }
 
 pub fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
+    gemm(w, rows, k_pad, x, tokens, out, |w, x| w as i32 * x as i32);
+}
+
+/// `out[t][o] = Σ_k mul(w[o][k], x[t][k])`, summed in k order from zero.
+fn gemm<T: Copy, A: Copy + Default + std::ops::AddAssign>(
+    w: &[T],
+    rows: usize,
+    k_pad: usize,
+    x: &[T],
+    tokens: usize,
+    out: &mut [A],
+    mul: impl Fn(T, T) -> A,
+) {
     debug_assert!(super::shapes_ok(
         w.len(),
         rows,
@@ -35,9 +30,9 @@ pub fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out
         let xt = &x[t * k_pad..(t + 1) * k_pad];
         for o in 0..rows {
             let wr = &w[o * k_pad..(o + 1) * k_pad];
-            let mut acc = 0i32;
+            let mut acc = A::default();
             for k in 0..k_pad {
-                acc += wr[k] as i32 * xt[k] as i32;
+                acc += mul(wr[k], xt[k]);
             }
             out[t * rows + o] = acc;
         }
