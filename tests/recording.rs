@@ -731,77 +731,19 @@ fn reader_and_writer_do_not_allocate_per_frame() {
 
 // ---- properties ----
 
-fn any_f32() -> impl Strategy<Value = f32> {
-    prop_oneof![proptest::num::f32::ANY, -1000.0f32..1000.0]
-}
-
-fn any_person() -> impl Strategy<Value = Person> {
-    (
-        any::<u32>(),
-        proptest::array::uniform2(any_f32()),
-        proptest::array::uniform4(any_f32()),
-        // A Vec, not `uniform26`: array value trees live on the stack.
-        proptest::collection::vec((any_f32(), any_f32(), any_f32()), KEYPOINTS),
-    )
-        .prop_map(|(track_id, center, bbox, kps)| Person {
-            track_id,
-            center,
-            bbox,
-            keypoints: kps
-                .into_iter()
-                .map(|(x, y, conf)| Keypoint { x, y, conf })
-                .collect::<Vec<_>>()
-                .try_into()
-                .unwrap(),
-        })
-}
-
-fn any_scene() -> impl Strategy<Value = Scene> {
-    prop_oneof![
-        Just(Scene::Absent),
-        proptest::collection::vec(any_f32(), 0..=MAX_CODE)
-            .prop_map(|v| Scene::Code(heapless::Vec::from_slice(&v).unwrap())),
-        (
-            any::<u8>(),
-            any::<u8>(),
-            proptest::collection::vec(any::<u8>(), 0..=MAX_MAP_CELLS)
-        )
-            .prop_map(|(width, height, c)| Scene::Map(SceneMap {
-                width,
-                height,
-                cells: heapless::Vec::from_slice(&c).unwrap(),
-            })),
-    ]
-}
-
+/// Any frame the format can carry: every float (NaN and infinities too),
+/// every id and time, scenes up to their full capacity.
 fn any_frame() -> impl Strategy<Value = Frame> {
-    let state = prop_oneof![
-        Just(TrackState::Tracking),
-        Just(TrackState::Relocalising),
-        Just(TrackState::Lost),
-    ];
-    (
-        any::<u64>(),
-        proptest::array::uniform3(any_f32()),
-        proptest::array::uniform4(any_f32()),
-        state,
-        proptest::collection::vec(any_person(), 0..=MAX_PEOPLE),
-        any_scene(),
-        any_scene(),
-    )
-        .prop_map(
-            |(t_us, position, orientation, state, people, semantics, depth)| Frame {
-                t_us,
-                pose: WearerPose {
-                    position,
-                    orientation,
-                    state,
-                },
-                people: heapless::Vec::from_slice(&people).unwrap(),
-                semantics,
-                depth,
-            },
-        )
+    let value = prop_oneof![proptest::num::f32::ANY, -1000.0f32..1000.0].boxed();
+    common::strategy::frame(&common::strategy::Space {
+        orientation: proptest::array::uniform4(value.clone()).boxed(),
+        value,
+        track_ids: any::<u32>().boxed(),
+        t_us: any::<u64>().boxed(),
+        code_len: 0..MAX_CODE + 1,
+        map_cells: 0..MAX_MAP_CELLS + 1,
+        map_side_mod: 256,
+    })
 }
 
 /// Reads everything, through every error, and checks the reader terminates.

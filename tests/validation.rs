@@ -499,8 +499,11 @@ fn check_and_display_do_not_allocate() {
 
 // ---- garbage never panics ----
 
-fn any_f32() -> impl Strategy<Value = f32> {
-    prop_oneof![
+/// Frames with garbage where garbage can be: non-finite and huge floats,
+/// few track ids (so duplicates occur), small maps of any shape, near-unit
+/// and arbitrary quaternions.
+fn any_frame() -> impl Strategy<Value = Frame> {
+    let value = prop_oneof![
         proptest::num::f32::ANY,
         Just(f32::NAN),
         Just(f32::INFINITY),
@@ -508,78 +511,20 @@ fn any_f32() -> impl Strategy<Value = f32> {
         -600.0f32..600.0,
         0.0f32..=1.0,
     ]
-}
-
-fn any_keypoint() -> impl Strategy<Value = Keypoint> {
-    (any_f32(), any_f32(), any_f32()).prop_map(|(x, y, conf)| Keypoint { x, y, conf })
-}
-
-fn any_person() -> impl Strategy<Value = Person> {
-    (
-        0u32..4,
-        proptest::array::uniform2(any_f32()),
-        proptest::array::uniform4(any_f32()),
-        // A Vec, not `uniform26`: array value trees live on the stack.
-        proptest::collection::vec(any_keypoint(), KEYPOINTS),
-    )
-        .prop_map(|(track_id, center, bbox, keypoints)| Person {
-            track_id,
-            center,
-            bbox,
-            keypoints: keypoints.try_into().unwrap(),
-        })
-}
-
-fn any_scene() -> impl Strategy<Value = Scene> {
-    prop_oneof![
-        Just(Scene::Absent),
-        proptest::collection::vec(any_f32(), 0..24)
-            .prop_map(|v| Scene::Code(heapless::Vec::from_slice(&v).unwrap())),
-        (
-            any::<u8>(),
-            any::<u8>(),
-            proptest::collection::vec(any::<u8>(), 0..64)
-        )
-            .prop_map(|(w, h, c)| Scene::Map(SceneMap {
-                width: w % 10,
-                height: h % 10,
-                cells: heapless::Vec::from_slice(&c).unwrap(),
-            })),
-    ]
-}
-
-fn any_frame() -> impl Strategy<Value = Frame> {
-    let quat = prop_oneof![
-        proptest::array::uniform4(any_f32()),
+    .boxed();
+    let orientation = prop_oneof![
+        proptest::array::uniform4(value.clone()),
         (-0.02f32..0.02).prop_map(|e| [0.0, 0.0, 0.0, 1.0 + e]),
     ];
-    let state = prop_oneof![
-        Just(TrackState::Tracking),
-        Just(TrackState::Relocalising),
-        Just(TrackState::Lost),
-    ];
-    (
-        0u64..3_000_000,
-        proptest::array::uniform3(any_f32()),
-        quat,
-        state,
-        proptest::collection::vec(any_person(), 0..=MAX_PEOPLE),
-        any_scene(),
-        any_scene(),
-    )
-        .prop_map(
-            |(t_us, position, orientation, state, people, semantics, depth)| Frame {
-                t_us,
-                pose: WearerPose {
-                    position,
-                    orientation,
-                    state,
-                },
-                people: heapless::Vec::from_slice(&people).unwrap(),
-                semantics,
-                depth,
-            },
-        )
+    common::strategy::frame(&common::strategy::Space {
+        value,
+        track_ids: (0u32..4).boxed(),
+        t_us: (0u64..3_000_000).boxed(),
+        orientation: orientation.boxed(),
+        code_len: 0..24,
+        map_cells: 0..64,
+        map_side_mod: 10,
+    })
 }
 
 proptest! {

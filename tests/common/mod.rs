@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod counting;
+pub mod strategy;
 // The long walk is drawn by the sim's virtual camera (feature `data`).
 #[cfg(feature = "data")]
 mod walk;
