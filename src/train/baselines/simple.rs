@@ -1,15 +1,17 @@
 //! The rule-based and kernel baselines: constant velocity (the runtime's
-//! fallback, on features), the paper's random sampling of past differences,
+//! fallback itself, run on features), the paper's random sampling of past differences,
 //! and Gaussian process regression from the past path to the future one.
 
 use nalgebra::{DMatrix, DVector};
 
 use super::{Baseline, FitOptions};
 use crate::model::random::SplitMix;
+use crate::predict::{self, MAX_OBS, MAX_PRED, ModelInput, Path, Predictor};
 use crate::train::features::Features;
 
-/// Straight line from the last observed step in the walking plane, height
-/// and orientation held: exactly `predict::cv::ConstantVelocity`.
+/// The runtime's fallback (`predict::cv::ConstantVelocity`) on every
+/// sample: one implementation, so the tables' constant-velocity row is what
+/// the device does.
 pub struct ConstantVelocity;
 
 impl Baseline for ConstantVelocity {
@@ -19,19 +21,22 @@ impl Baseline for ConstantVelocity {
     fn fit(&mut self, _: &Features, _: &FitOptions, _: &mut dyn FnMut(&str)) -> Result<(), String> {
         Ok(())
     }
+    /// A sample the runtime cannot take (more ticks than its window holds,
+    /// non-finite poses) comes out as NaN poses.
     fn predict(&self, f: &Features) -> Vec<f32> {
         let mut out = Vec::with_capacity(f.n * f.t_pred * 7);
+        let mut path = Path::default();
+        let ok = f.t_obs <= MAX_OBS && f.t_pred <= MAX_PRED;
         for i in 0..f.n {
-            let (last, prev) = (pose(f, i, f.t_obs - 1), pose(f, i, f.t_obs - 2));
-            for k in 1..=f.t_pred {
-                for j in 0..7 {
-                    let step = if j == 0 || j == 2 {
-                        last[j] - prev[j]
-                    } else {
-                        0.0
-                    };
-                    out.push(last[j] + k as f32 * step);
+            let mut input = ModelInput::zeroed(f.t_obs, f.t_pred, 0.5);
+            if ok {
+                for t in 0..f.t_obs {
+                    input.y[t] = pose(f, i, t).try_into().expect("7 values");
                 }
+            }
+            match (ok, predict::cv::ConstantVelocity.predict(&input, &mut path)) {
+                (true, Ok(())) => path.poses().iter().for_each(|p| out.extend_from_slice(p)),
+                _ => out.resize(out.len() + f.t_pred * 7, f32::NAN),
             }
         }
         out
