@@ -24,7 +24,7 @@
 
 use std::time::Instant;
 
-// As `egonav-train` does (notes/engine-and-trainer.md: the default allocator
+// As `egonav-train` does (docs/trainer-speed.md: the default allocator
 // made the ndarray backend spend more time in the kernel than in user code).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;

@@ -1,5 +1,5 @@
 //! The cue state machine on scripted inputs with a virtual clock: every
-//! transition of `shared/notes/cues.md`, its hysteresis and timing, and the
+//! transition of `docs/cues.md`, its hysteresis and timing, and the
 //! JSON lines format. Timestamps are chosen so expected event times are exact.
 
 use egonav::frame::validate::Quality;

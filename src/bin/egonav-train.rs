@@ -10,7 +10,7 @@ use std::time::Instant;
 use clap::{Parser, Subcommand};
 
 // The ndarray backend allocates per op; with the system allocator it spent more
-// time in the kernel than in user code (notes/engine-and-trainer.md).
+// time in the kernel than in user code (docs/trainer-speed.md).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

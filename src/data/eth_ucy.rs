@@ -18,7 +18,7 @@
 //! Samples come from ticks at exactly the grid times, so the runtime window
 //! takes every tick from one frame without interpolation.
 //!
-//! Against the bird's-eye constant-velocity reference (`notes/data.md`): the
+//! Against the bird's-eye constant-velocity reference (`docs/real-data.md`): the
 //! egocentric poses are the world track in the first pose's frame, a rigid
 //! motion, so a window's CV errors are the same; the windows differ a little.
 //! Every person shares one absolute grid (the camera must see everyone at the
@@ -787,7 +787,7 @@ pub fn walk_frames(
 
 /// Constant-velocity ADE and FDE (m) of a sample, on the floor plane: the
 /// velocity of the last two observed ticks continued in a straight line (the
-/// reference protocol of `notes/data.md`).
+/// reference protocol of `docs/real-data.md`).
 pub fn cv_errors(s: &Sample) -> Option<(f32, f32)> {
     let n = s.t_obs();
     if n < 2 || s.t_pred() == 0 {
@@ -920,7 +920,7 @@ impl Coverage {
     }
 }
 
-/// The reference constant-velocity figures of `notes/data.md` (ADE, FDE, windows)
+/// The reference constant-velocity figures of `docs/real-data.md` (ADE, FDE, windows)
 /// on each scene's test recording, tracks resampled to 0.5 s ticks.
 pub fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
     match scene {
