@@ -14,6 +14,7 @@
 
 pub mod kernels;
 pub mod linear;
+mod ops;
 pub mod split;
 
 use crate::model::{
@@ -22,6 +23,7 @@ use crate::model::{
 use crate::predict::{MAX_OBS, ModelInput, Path, PredictError, Predictor};
 use kernels::Kernels;
 use linear::{Linear, Scratch};
+use ops::{AttnKv, Bufs, add, attention, feed_forward, layer_norm};
 use split::{Exec, PerPart, SplitOut, Worker, range};
 
 const LN_EPS: f32 = 1e-5;
@@ -767,129 +769,3 @@ impl Predictor for Engine {
         std::mem::take(&mut self.scene)
     }
 }
-
-fn add(x: &mut [f32], y: &[f32]) {
-    for (a, b) in x.iter_mut().zip(y) {
-        *a += b;
-    }
-}
-
-fn layer_norm(x: &[f32], d: usize, ln: &Ln, out: &mut [f32]) {
-    for (xi, oi) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
-        let mean = xi.iter().sum::<f32>() / d as f32;
-        let var = xi.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
-        let inv = 1.0 / (var + LN_EPS).sqrt();
-        for j in 0..d {
-            oi[j] = (xi[j] - mean) * inv * ln.g[j] + ln.b[j];
-        }
-    }
-}
-
-struct Bufs<'a> {
-    q: &'a mut [f32],
-    k: &'a mut [f32],
-    v: &'a mut [f32],
-    att: &'a mut [f32],
-    proj: &'a mut [f32],
-    scores: &'a mut PerPart<Box<[f32]>>,
-    s: &'a mut Scratch,
-}
-
-enum AttnKv<'a> {
-    /// Project keys and values from `src` (`n` tokens).
-    Compute { src: &'a [f32], n: usize },
-    /// Keys and values already projected (`n` tokens).
-    Cached {
-        k: &'a [f32],
-        v: &'a [f32],
-        n: usize,
-    },
-}
-
-/// Multi-head attention of `tq` query tokens; the result (after W_o) lands in
-/// `b.proj`. Split engines share the heads between the cores.
-#[allow(clippy::too_many_arguments)]
-fn attention(
-    ex: &Exec,
-    a: &Attn,
-    xq: &[f32],
-    tq: usize,
-    kv: AttnKv<'_>,
-    heads: usize,
-    d: usize,
-    b: Bufs<'_>,
-) {
-    a.q.forward(ex, xq, tq, b.q, b.s);
-    let (keys, vals, n): (&[f32], &[f32], usize) = match kv {
-        AttnKv::Compute { src, n } => {
-            a.k.forward(ex, src, n, b.k, b.s);
-            a.v.forward(ex, src, n, b.v, b.s);
-            (&b.k[..n * d], &b.v[..n * d], n)
-        }
-        AttnKv::Cached { k, v, n } => (k, v, n),
-    };
-    let dh = d / heads;
-    let scale = 1.0 / (dh as f32).sqrt();
-    let q = &b.q[..tq * d];
-    let att = SplitOut::new(&mut b.att[..tq * d], tq, d);
-    let chunks = if tq * n * d >= ATTN_SPLIT_MIN {
-        heads
-    } else {
-        1
-    };
-    ex.run(chunks, b.scores, |c, chunks, scores| {
-        let (h0, h1) = range(heads, chunks, c, 1);
-        for t in 0..tq {
-            // SAFETY: the chunks' head ranges (columns) are disjoint.
-            let out = unsafe { att.cols(t, h0 * dh, h1 * dh) };
-            for h in h0..h1 {
-                let qh = &q[t * d + h * dh..t * d + (h + 1) * dh];
-                let mut max = f32::NEG_INFINITY;
-                for j in 0..n {
-                    let kh = &keys[j * d + h * dh..j * d + (h + 1) * dh];
-                    let s = qh.iter().zip(kh).map(|(x, y)| x * y).sum::<f32>() * scale;
-                    scores[j] = s;
-                    max = max.max(s);
-                }
-                let mut sum = 0.0;
-                for s in &mut scores[..n] {
-                    *s = (*s - max).exp();
-                    sum += *s;
-                }
-                let inv = 1.0 / sum;
-                let oh = &mut out[(h - h0) * dh..(h - h0 + 1) * dh];
-                oh.fill(0.0);
-                for j in 0..n {
-                    let w = scores[j] * inv;
-                    let vh = &vals[j * d + h * dh..j * d + (h + 1) * dh];
-                    for (o, v) in oh.iter_mut().zip(vh) {
-                        *o += w * v;
-                    }
-                }
-            }
-        }
-    });
-    a.o.forward(ex, &b.att[..tq * d], tq, b.proj, b.s);
-}
-
-/// ReLU feed-forward of `t` tokens: `ff2(relu(ff1(x)))` into `out`.
-#[allow(clippy::too_many_arguments)]
-fn feed_forward(
-    k: &Exec,
-    ff1: &Linear,
-    ff2: &Linear,
-    x: &[f32],
-    t: usize,
-    hidden: &mut [f32],
-    out: &mut [f32],
-    s: &mut Scratch,
-) {
-    ff1.forward(k, x, t, hidden, s);
-    hidden[..t * ff1.rows]
-        .iter_mut()
-        .for_each(|v| *v = v.max(0.0));
-    ff2.forward(k, &hidden[..t * ff1.rows], t, out, s);
-}
-
-// The window never produces more observed ticks than this; keep the engine in step.
-const _: () = assert!(MAX_OBS >= 3);
