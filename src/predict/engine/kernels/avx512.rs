@@ -36,6 +36,15 @@ kernel_set! {
 pub const PREFETCH: usize = 2048;
 const NR: usize = 4;
 
+/// Where a block is: the matrix's rows and padded width, its first token and row.
+#[derive(Clone, Copy)]
+struct At {
+    rows: usize,
+    k_pad: usize,
+    t0: usize,
+    o: usize,
+}
+
 /// Mask of the bytes of a 64-byte chunk at `k` inside `k_pad` (a multiple of 32).
 #[inline(always)]
 fn tail_mask(k: usize, k_pad: usize) -> u64 {
@@ -69,11 +78,11 @@ macro_rules! walk {
                 let nt = (tokens - t0).min(4);
                 let mut o = 0;
                 while o + NR <= rows {
-                    unsafe { by_tokens!($blk, NR, nt, w, rows, k_pad, x, t0, o, out) };
+                    unsafe { by_tokens!($blk, NR, nt, w, x, At { rows, k_pad, t0, o }, out) };
                     o += NR;
                 }
                 while o < rows {
-                    unsafe { by_tokens!($blk, 1, nt, w, rows, k_pad, x, t0, o, out) };
+                    unsafe { by_tokens!($blk, 1, nt, w, x, At { rows, k_pad, t0, o }, out) };
                     o += 1;
                 }
                 t0 += nt;
@@ -87,17 +96,15 @@ walk! {
     fn gemm_f32_512(f32 => f32) by block_f32
 }
 
+walk! {
+    #[target_feature(enable = "avx512f,avx512bw")]
+    fn gemm_i8_bw(i8 => i32) by block_bw
+}
+
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn block_f32<const R: usize, const T: usize>(
-    w: &[f32],
-    rows: usize,
-    k_pad: usize,
-    x: &[f32],
-    t0: usize,
-    o: usize,
-    out: &mut [f32],
-) {
+unsafe fn block_f32<const R: usize, const T: usize>(w: &[f32], x: &[f32], at: At, out: &mut [f32]) {
+    let At { rows, k_pad, t0, o } = at;
     let (wp, xp) = (w.as_ptr(), x.as_ptr());
     let mut acc = [[_mm512_setzero_ps(); T]; R];
     let mut k = 0;
@@ -154,11 +161,33 @@ unsafe fn gemm_i8_vnni(
         }
         let mut o = 0;
         while o + NR <= rows {
-            unsafe { by_tokens!(block_vnni, NR, nt, w, rows, k_pad, x, t0, o, &corr, out) };
+            unsafe {
+                by_tokens!(
+                    block_vnni,
+                    NR,
+                    nt,
+                    w,
+                    x,
+                    At { rows, k_pad, t0, o },
+                    &corr,
+                    out
+                )
+            };
             o += NR;
         }
         while o < rows {
-            unsafe { by_tokens!(block_vnni, 1, nt, w, rows, k_pad, x, t0, o, &corr, out) };
+            unsafe {
+                by_tokens!(
+                    block_vnni,
+                    1,
+                    nt,
+                    w,
+                    x,
+                    At { rows, k_pad, t0, o },
+                    &corr,
+                    out
+                )
+            };
             o += 1;
         }
         t0 += nt;
@@ -167,17 +196,14 @@ unsafe fn gemm_i8_vnni(
 
 #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
 #[inline]
-#[allow(clippy::too_many_arguments)]
 unsafe fn block_vnni<const R: usize, const T: usize>(
     w: &[i8],
-    rows: usize,
-    k_pad: usize,
     x: &[i8],
-    t0: usize,
-    o: usize,
+    at: At,
     corr: &[i32; 4],
     out: &mut [i32],
 ) {
+    let At { rows, k_pad, t0, o } = at;
     let (wp, xp) = (w.as_ptr(), x.as_ptr());
     let flip = _mm512_set1_epi8(-128);
     let mut acc = [[_mm512_setzero_si512(); T]; R];
@@ -235,22 +261,10 @@ fn reduce4(a: [__m512i; 4]) -> __m128i {
     _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s))
 }
 
-walk! {
-    #[target_feature(enable = "avx512f,avx512bw")]
-    fn gemm_i8_bw(i8 => i32) by block_bw
-}
-
 #[target_feature(enable = "avx512f,avx512bw")]
 #[inline]
-unsafe fn block_bw<const R: usize, const T: usize>(
-    w: &[i8],
-    rows: usize,
-    k_pad: usize,
-    x: &[i8],
-    t0: usize,
-    o: usize,
-    out: &mut [i32],
-) {
+unsafe fn block_bw<const R: usize, const T: usize>(w: &[i8], x: &[i8], at: At, out: &mut [i32]) {
+    let At { rows, k_pad, t0, o } = at;
     let (wp, xp) = (w.as_ptr(), x.as_ptr());
     let ones = _mm512_set1_epi16(1);
     let zero = _mm512_setzero_si512();
