@@ -1,9 +1,11 @@
 //! Board profiles (`firmware-config/*.toml`) as typed, validated config.
 //!
 //! Each stage owns its section's type and range checks (`InputConfig`,
-//! `WindowConfig`, `CueConfig`); this module parses the file once, rejects
-//! unknown keys and wrong types, and turns every problem into one
-//! `ConfigError` naming the file and the dotted key.
+//! `WindowConfig`, `ArbiterConfig`, `CueConfig`, `OutputConfig` and
+//! `UserConfig`, with the shared checks of `crate::check`); this module only
+//! aggregates them: it parses the file once, rejects unknown keys and wrong
+//! types, and turns every problem into one `ConfigError` naming the file and
+//! the dotted key. It holds no stage's logic.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
