@@ -13,6 +13,7 @@ pub mod metrics;
 pub mod model;
 pub mod scene_ae;
 pub mod sha256;
+pub mod tools;
 
 /// The training backend: burn's ndarray CPU backend (what the tests use).
 pub type Backend = burn::backend::NdArray<f32>;
