@@ -1,5 +1,5 @@
 //! The cue state machine on scripted inputs with a virtual clock: every
-//! transition of `shared/notes/cues.md`, its hysteresis and timing, and the
+//! transition of `docs/cues.md`, its hysteresis and timing, and the
 //! JSON lines format. Timestamps are chosen so expected event times are exact.
 
 use egonav::frame::validate::Quality;
@@ -9,8 +9,8 @@ use egonav::frame::{
 };
 use egonav::geom::yaw_rotation;
 use egonav::guide::{CueConfig, CueEvent, CueState, Events, Guide};
+use egonav::output::{CueSink, JsonLines};
 use egonav::predict::{ModelInput, Path};
-use egonav::sink::{CueSink, JsonLines};
 
 const S: u64 = 1_000_000;
 /// Frame period of the scripts (10 Hz) and prediction period (2 Hz).

@@ -4,7 +4,7 @@
 
 use serde::Deserialize;
 
-use crate::config::{Invalid, in_range};
+use crate::check::{Invalid, in_range};
 
 /// `[cues]` section. Defaults are the target spec of `docs/cues.md`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -122,6 +122,7 @@ impl Looming {
     /// person has been a hazard (came into view as one). The path runs along
     /// the world yaw `axis` (with a goal: where the wearer is cued to walk),
     /// else straight ahead.
+    #[allow(clippy::too_many_arguments)] // one frame's inputs, each a plain value
     pub fn observe(
         &mut self,
         p: &LoomParams,

@@ -21,12 +21,13 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, RecvTimeoutError, Select, Sender, TrySendError};
 
 use crate::config::Config;
+use crate::cpu::pin_to;
 use crate::frame::codec::{CodecError, CodecErrorKind, RecordingReader};
 use crate::frame::validate::{FrameError, Quality, Validator};
 use crate::frame::{Frame, Micros};
 use crate::guide::Guide;
+use crate::output::CueSink;
 use crate::predict::Predictor;
-use crate::sink::CueSink;
 use crate::window::Window;
 
 pub use clock::{Clock, MonotonicClock, VirtualClock};
@@ -126,6 +127,24 @@ pub struct Report {
     pub stalls: [u32; 2],
     /// The predictions scored against the recorded future (model runs).
     pub score: Option<crate::predict::arbiter::Score>,
+}
+
+impl Report {
+    /// The run's exit code (0 ok; 3 a recording damaged part-way; 2 a live
+    /// source that was lost for good; 1 an output failed), with the line to
+    /// say when the summary has not said it already.
+    pub fn exit_code(&self, name: &str) -> (u8, Option<String>) {
+        if self.damage.is_some() {
+            (3, None)
+        } else if self.ingest.gave_up {
+            let line = format!("{name}: the source was lost and did not come back");
+            (2, Some(line))
+        } else if self.sink_error.is_some() {
+            (1, None)
+        } else {
+            (0, None)
+        }
+    }
 }
 
 /// Opens the live source again after it closed or failed.
@@ -585,19 +604,6 @@ fn keep_error(kept: &mut heapless::Vec<ErrorLine, KEEP_ERRORS>, e: &FrameError) 
     let mut line = ErrorLine::new();
     let _ = write!(line, "{e}");
     let _ = kept.push(line);
-}
-
-/// Pins the calling thread to `core`; false when the OS refused.
-pub fn pin_to(core: usize) -> bool {
-    // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against its size.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if core >= libc::CPU_SETSIZE as usize {
-            return false;
-        }
-        libc::CPU_SET(core, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-    }
 }
 
 impl Report {

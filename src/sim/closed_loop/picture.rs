@@ -1,12 +1,12 @@
 //! One walk from above as SVG: the site's walls and pillars, the others'
 //! paths, the wearer's path in the colour of the cue it was under (the
-//! replay picture's colours, `plot::colour`), start and goal, collisions
+//! replay picture's colours, `output::plot::colour`), start and goal, collisions
 //! (red crosses) and near misses (orange rings).
 
 use std::fmt::Write as _;
 
 use crate::guide::CueState;
-use crate::plot::colour;
+use crate::output::plot::colour;
 use crate::sim::world::Site;
 
 use super::WalkResult;

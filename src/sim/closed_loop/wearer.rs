@@ -1,5 +1,5 @@
 //! The simulated blind wearer: perceives nothing but the cues (state and
-//! beacon bearing) and reacts to them the way `shared/notes/cues.md` intends,
+//! beacon bearing) and reacts to them the way `docs/cues.md` intends,
 //! after a human reaction delay and with a human turn rate and aim error.
 //!
 //! Why its own model and not the world's social force: a blind walker does

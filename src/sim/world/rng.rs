@@ -2,30 +2,19 @@
 //! the simulator needs no optional dependency and a seed means the same world
 //! on every platform and every version of the crate.
 
+use crate::model::random::SplitMix;
+
 /// xoshiro256** (Blackman & Vigna); plenty for a simulation, not for secrets.
 #[derive(Clone, Debug)]
 pub struct Rng {
     s: [u64; 4],
 }
 
-fn splitmix64(x: &mut u64) -> u64 {
-    *x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *x;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        let mut x = seed;
+        let mut x = SplitMix(seed);
         Rng {
-            s: [
-                splitmix64(&mut x),
-                splitmix64(&mut x),
-                splitmix64(&mut x),
-                splitmix64(&mut x),
-            ],
+            s: [x.next_u64(), x.next_u64(), x.next_u64(), x.next_u64()],
         }
     }
 
