@@ -17,16 +17,24 @@ use egonav::frame::codec::RecordingReader;
 use egonav::model::scene::MapKind;
 use egonav::model::{Modality, ModelFile};
 use egonav::output::JsonLines;
+use egonav::predict::arbiter::ArbiterConfig;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, VirtualClock};
 use egonav::train::cli::{DataArg, TrainCmd, train};
 
 /// Predictions by the model in a replay of `recording` (panics if any failed).
+/// The arbiter is off: whether a one-epoch model beats constant velocity on
+/// this walk is not what is tested, only that it can predict from the maps.
 fn by_model(model: &ModelFile, recording: &[u8]) -> (u64, String) {
     let cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
     let engine = Engine::new(model, Precision::F32, kernels::detect()).unwrap();
-    let predictor = Fallback::new(Box::new(engine), Duration::from_secs(5));
+    let no_arbiter = ArbiterConfig {
+        enabled: false,
+        ..ArbiterConfig::default()
+    };
+    let predictor =
+        Fallback::new(Box::new(engine), Duration::from_secs(5)).with_arbiter(&no_arbiter);
     let reader = RecordingReader::open(Cursor::new(recording.to_vec())).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
     let (report, _) = runtime::run(
