@@ -30,7 +30,7 @@ use egonav::frame::codec::{RecordingReader, RecordingWriter};
 use egonav::guide::{CueEvent, CueState};
 use egonav::model::ModelFile;
 use egonav::output::{CueSink, JsonLines};
-use egonav::predict::Predictor;
+use egonav::predict::Forecaster;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
 use egonav::runtime::{self, Clock, Mode, MonotonicClock, Source};
@@ -66,13 +66,16 @@ fn config() -> Config {
 }
 
 /// The shipped model as the runtime runs it (int8 engine, constant velocity behind).
-fn predictor(cfg: &Config) -> Box<dyn Predictor + Send> {
+fn predictor(cfg: &Config) -> Forecaster {
     let m = ModelFile::load(Path::new("models/cxa-int8.egm")).expect("models/cxa-int8.egm");
     let e = Engine::new(&m, Precision::Int8, kernels::detect()).expect("engine");
-    Box::new(Fallback::new(
-        Box::new(e),
-        Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0),
-    ))
+    Forecaster {
+        predictor: Box::new(Fallback::new(
+            Box::new(e),
+            Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0),
+        )),
+        scene: m.scene,
+    }
 }
 
 /// Hashes what is written (the cue log), keeping nothing.

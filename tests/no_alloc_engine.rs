@@ -54,12 +54,12 @@ fn assert_model_path_allocates_nothing(model: ModelFile, split: bool) {
         engine.split_onto(Some(cfg.board.cores[0])).unwrap();
         engine.split_strict();
     }
-    let mut predictor = Fallback::new(Box::new(engine), Duration::from_secs(1));
+    let predictor = Fallback::new(Box::new(engine), Duration::from_secs(1));
     let frames = common::long_walk(540.0, 10);
     let bytes = common::encode(&common::header("engine walk"), &frames);
     drop(frames);
-    let window = Window::new(&cfg.window, egonav::frame::MAX_CODE)
-        .with_scene_encoders(predictor.take_scene_encoders());
+    let window =
+        Window::new(&cfg.window, egonav::frame::MAX_CODE).with_scene_encoders(model.scene.clone());
     let mut p = Pipeline::new(
         window,
         Box::new(predictor),

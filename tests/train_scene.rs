@@ -17,6 +17,7 @@ use egonav::frame::codec::RecordingReader;
 use egonav::model::scene::MapKind;
 use egonav::model::{Modality, ModelFile};
 use egonav::output::JsonLines;
+use egonav::predict::Forecaster;
 use egonav::predict::arbiter::ArbiterConfig;
 use egonav::predict::engine::{Engine, Precision, kernels};
 use egonav::predict::fallback::Fallback;
@@ -37,11 +38,15 @@ fn by_model(model: &ModelFile, recording: &[u8]) -> (u64, String) {
         Fallback::new(Box::new(engine), Duration::from_secs(5)).with_arbiter(&no_arbiter);
     let reader = RecordingReader::open(Cursor::new(recording.to_vec())).unwrap();
     let clock: Arc<dyn Clock> = Arc::new(VirtualClock::default());
+    let forecaster = Forecaster {
+        predictor: Box::new(predictor),
+        scene: model.scene.clone(),
+    };
     let (report, _) = runtime::run(
         reader,
         "mem".into(),
         &cfg,
-        Box::new(predictor),
+        forecaster,
         JsonLines::new(Vec::new()),
         clock,
         Mode::Replay,

@@ -166,10 +166,10 @@ fn go(
         Ok(o) => o,
         Err((code, e)) => return fail(code, &e),
     };
-    let (mut predictor, note) = select(&cfg.predictor(config));
+    let (mut forecaster, note) = select(&cfg.predictor(config));
     notes.push(note);
     if let Some(f) = &faults {
-        predictor = f.wrap_predictor(predictor, t0_us);
+        forecaster.predictor = f.wrap_predictor(forecaster.predictor, t0_us);
     }
     let (log, log_name) = match output::build::event_log(cues_out, live) {
         Ok(l) => l,
@@ -193,7 +193,7 @@ fn go(
         hooks,
         source.describe(),
         &cfg,
-        predictor,
+        forecaster,
         outs,
         Arc::new(MonotonicClock::default()),
         mode,

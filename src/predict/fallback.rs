@@ -67,10 +67,6 @@ impl Predictor for Fallback {
         self.primary.name()
     }
 
-    fn take_scene_encoders(&mut self) -> Vec<crate::model::SceneEncoder> {
-        self.primary.take_scene_encoders()
-    }
-
     fn predict(&mut self, input: &ModelInput, out: &mut Path) -> Result<(), PredictError> {
         let mut model_ok = false;
         if self.benched > 0 {

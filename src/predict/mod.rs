@@ -49,10 +49,30 @@ pub trait Predictor {
     fn score(&self) -> Option<arbiter::Score> {
         None
     }
-    /// Hands over the encoders that turn frames' scene maps into the codes
-    /// this predictor reads (the model file's): the window runs them, so the
-    /// predictor keeps no copy. Empty on a second call.
-    fn take_scene_encoders(&mut self) -> Vec<crate::model::SceneEncoder> {
-        Vec::new()
+}
+
+/// A predictor with the encoders that turn frames' scene maps into the
+/// codes it reads (its model file's; none for constant velocity). The window
+/// runs the encoders, so the predictor keeps no copy; `select` makes both.
+pub struct Forecaster {
+    pub predictor: Box<dyn Predictor + Send>,
+    pub scene: Vec<crate::model::SceneEncoder>,
+}
+
+impl From<Box<dyn Predictor + Send>> for Forecaster {
+    fn from(predictor: Box<dyn Predictor + Send>) -> Self {
+        Forecaster {
+            predictor,
+            scene: Vec::new(),
+        }
+    }
+}
+
+impl<P: Predictor + Send + 'static> From<Box<P>> for Forecaster {
+    fn from(predictor: Box<P>) -> Self {
+        Forecaster {
+            predictor,
+            scene: Vec::new(),
+        }
     }
 }

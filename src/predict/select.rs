@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use crate::model::ModelFile;
-use crate::predict::Predictor;
+use crate::predict::Forecaster;
 use crate::predict::arbiter::ArbiterConfig;
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::engine::{Engine, Precision, kernels};
@@ -28,12 +28,12 @@ pub struct Wanted<'a> {
     pub budget: Duration,
 }
 
-/// The predictor, and one line for the run's notes saying what it is (or why
-/// the model is not in use).
-pub fn select(w: &Wanted) -> (Box<dyn Predictor + Send>, String) {
-    let cv = |why: String| -> (Box<dyn Predictor + Send>, String) {
+/// The predictor with its model's scene encoders, and one line for the
+/// run's notes saying what it is (or why the model is not in use).
+pub fn select(w: &Wanted) -> (Forecaster, String) {
+    let cv = |why: String| -> (Forecaster, String) {
         (
-            Box::new(ConstantVelocity),
+            Box::new(ConstantVelocity).into(),
             format!("{why}; predicting with constant velocity"),
         )
     };
@@ -81,8 +81,13 @@ pub fn select(w: &Wanted) -> (Box<dyn Predictor + Send>, String) {
                 },
                 model.provenance
             );
+            let predictor = Fallback::new(Box::new(e), w.budget).with_arbiter(w.arbiter);
+            let scene = model.scene;
             (
-                Box::new(Fallback::new(Box::new(e), w.budget).with_arbiter(w.arbiter)),
+                Forecaster {
+                    predictor: Box::new(predictor),
+                    scene,
+                },
                 note,
             )
         }

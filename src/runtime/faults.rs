@@ -337,9 +337,6 @@ impl Predictor for Overrun {
     fn describe(&self) -> String {
         self.inner.describe()
     }
-    fn take_scene_encoders(&mut self) -> Vec<crate::model::SceneEncoder> {
-        self.inner.take_scene_encoders()
-    }
 }
 
 /// The cue log with injected failures and blocking.

@@ -27,7 +27,7 @@ use crate::frame::validate::{FrameError, Quality, Validator};
 use crate::frame::{Frame, Micros};
 use crate::guide::Guide;
 use crate::output::CueSink;
-use crate::predict::Predictor;
+use crate::predict::Forecaster;
 use crate::window::Window;
 
 pub use clock::{Clock, MonotonicClock, VirtualClock};
@@ -155,7 +155,7 @@ pub fn run<R, S>(
     reader: RecordingReader<R>,
     source: String,
     cfg: &Config,
-    predictor: Box<dyn Predictor + Send>,
+    predictor: impl Into<Forecaster>,
     sink: S,
     clock: Arc<dyn Clock>,
     mode: Mode,
@@ -203,7 +203,7 @@ pub fn run_with<R, S>(
     hooks: Hooks<R>,
     source: String,
     cfg: &Config,
-    mut predictor: Box<dyn Predictor + Send>,
+    predictor: impl Into<Forecaster>,
     sink: S,
     clock: Arc<dyn Clock>,
     mode: Mode,
@@ -216,6 +216,7 @@ where
         mut reopen,
         on_stall,
     } = hooks;
+    let Forecaster { predictor, scene } = predictor.into();
     if mode != Mode::Live {
         reopen = None;
     }
@@ -228,8 +229,7 @@ where
     let input_cfg = cfg.input.clone();
     let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
     let code_dim = reader.header().code_dim as usize;
-    let window =
-        Window::new(&cfg.window, code_dim).with_scene_encoders(predictor.take_scene_encoders());
+    let window = Window::new(&cfg.window, code_dim).with_scene_encoders(scene);
     let guide = Guide::with_camera(&cfg.cues, &cfg.camera);
     let deadline = if mode == Mode::Replay {
         Deadline::Stage

@@ -170,8 +170,6 @@ pub struct Engine {
     head: Linear,
     /// `Output::CvResidual`: the head corrects constant velocity.
     residual: bool,
-    /// The model file's scene encoders, until the window takes them.
-    scene: Vec<crate::model::SceneEncoder>,
     b: Buffers,
     weight_bytes: usize,
     bytes_per_prediction: usize,
@@ -337,7 +335,6 @@ impl Engine {
             dec_ln: ln("dec.ln"),
             head: lin("dec.head"),
             residual: s.output == Output::CvResidual,
-            scene: m.scene.clone(),
             b,
             weight_bytes: 0,
             bytes_per_prediction: 0,
@@ -764,8 +761,5 @@ impl Predictor for Engine {
             out.len = 0;
         }
         r
-    }
-    fn take_scene_encoders(&mut self) -> Vec<crate::model::SceneEncoder> {
-        std::mem::take(&mut self.scene)
     }
 }

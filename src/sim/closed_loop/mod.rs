@@ -29,7 +29,7 @@ use crate::frame::{Frame, MAX_CODE, Micros, Scene, TrackState};
 use crate::geom::bearing;
 use crate::guide::{CueState, Guide};
 use crate::model::ModelFile;
-use crate::predict::Predictor;
+use crate::predict::Forecaster;
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::engine::{Engine, Precision, kernels};
 use crate::predict::fallback::Fallback;
@@ -217,18 +217,21 @@ fn clear_line(site: &Site, a: [f32; 2], b: [f32; 2], margin: f32) -> bool {
 /// reach: a model benched for running slow on a busy machine would make the
 /// walk depend on the machine's load (the runtime's latency is measured by
 /// its own benches, not here).
-fn predictor(g: Guidance, cfg: &LoopConfig) -> Box<dyn Predictor + Send> {
+fn predictor(g: Guidance, cfg: &LoopConfig) -> Forecaster {
     match (g, &cfg.model) {
         (Guidance::RuntimeModel, Some(m)) => {
             match Engine::new(m, Precision::of(m), kernels::detect()) {
-                Ok(e) => Box::new(
-                    Fallback::new(Box::new(e), Duration::from_secs(3600))
-                        .with_arbiter(&cfg.runtime.arbiter),
-                ),
-                Err(_) => Box::new(ConstantVelocity),
+                Ok(e) => Forecaster {
+                    predictor: Box::new(
+                        Fallback::new(Box::new(e), Duration::from_secs(3600))
+                            .with_arbiter(&cfg.runtime.arbiter),
+                    ),
+                    scene: m.scene.clone(),
+                },
+                Err(_) => Box::new(ConstantVelocity).into(),
             }
         }
-        _ => Box::new(ConstantVelocity),
+        _ => Box::new(ConstantVelocity).into(),
     }
 }
 
@@ -243,8 +246,11 @@ struct Device {
 impl Device {
     fn new(g: Guidance, cfg: &LoopConfig, goal: [f32; 2]) -> Device {
         let rt = &cfg.runtime;
-        let mut p = predictor(g, cfg);
-        let window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(p.take_scene_encoders());
+        let Forecaster {
+            predictor: p,
+            scene,
+        } = predictor(g, cfg);
+        let window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(scene);
         let mut guide = Guide::with_camera(&rt.cues, &rt.camera);
         if cfg.use_goal {
             guide = guide.with_goal(goal);
