@@ -379,7 +379,7 @@ fn gen_without_maps_writes_no_scene_streams() {
     };
     generate(&cfg, dir.path(), &mut |_, _, _| {}).unwrap();
     let m = Manifest::load(dir.path()).unwrap();
-    assert_eq!(m.semantics, egonav::data::Modality::Absent);
+    assert_eq!(m.semantics, egonav::data::SceneForm::Absent);
     assert!(m.settings.contains("maps=off"), "{}", m.settings);
     let (mut r, _) = m.open_split(dir.path(), Split::Train).unwrap();
     let mut n = 0;

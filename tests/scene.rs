@@ -524,11 +524,11 @@ fn encode_samples_swaps_maps_for_the_runtime_codes() {
         s.check(3, 7, 648).unwrap();
         // No depth encoder: depth stays as it was.
         assert_eq!(
-            s.depth.modality(),
+            s.depth.form(),
             if i == 1 {
-                egonav::data::Modality::Absent
+                egonav::data::SceneForm::Absent
             } else {
-                egonav::data::Modality::Maps
+                egonav::data::SceneForm::Maps
             }
         );
     }

@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Modality, Sample, Split};
+use super::{Sample, SceneForm, Split};
 
 pub const MAGIC: [u8; 8] = *b"EGONAVDS";
 pub const VERSION: u16 = 1;
@@ -44,8 +44,8 @@ pub struct FileHeader {
     pub t_pred: u8,
     pub tick_hz: f32,
     pub code_dim: u16,
-    pub semantics: Modality,
-    pub depth: Modality,
+    pub semantics: SceneForm,
+    pub depth: SceneForm,
     pub people: bool,
     pub truth: bool,
     pub scenes: Vec<String>,
@@ -490,8 +490,8 @@ pub struct Manifest {
     pub t_pred: u8,
     pub tick_hz: f32,
     pub code_dim: u16,
-    pub semantics: Modality,
-    pub depth: Modality,
+    pub semantics: SceneForm,
+    pub depth: SceneForm,
     pub people: bool,
     pub truth: bool,
     pub scenes: Vec<String>,

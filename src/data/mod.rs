@@ -91,11 +91,11 @@ pub enum SceneSeq {
 }
 
 impl SceneSeq {
-    pub fn modality(&self) -> Modality {
+    pub fn form(&self) -> SceneForm {
         match self {
-            SceneSeq::Absent => Modality::Absent,
-            SceneSeq::Codes(_) => Modality::Codes,
-            SceneSeq::Maps(_) => Modality::Maps,
+            SceneSeq::Absent => SceneForm::Absent,
+            SceneSeq::Codes(_) => SceneForm::Codes,
+            SceneSeq::Maps(_) => SceneForm::Maps,
         }
     }
 }
@@ -103,7 +103,7 @@ impl SceneSeq {
 /// What form a scene stream takes in a dataset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub enum Modality {
+pub enum SceneForm {
     Absent,
     Codes,
     Maps,

@@ -10,7 +10,7 @@
 use std::fmt::Write as _;
 
 use super::eth_ucy::cv_errors;
-use super::{Modality, Sample};
+use super::{Sample, SceneForm};
 use crate::frame::MAX_PEOPLE;
 use crate::sim::world::force::segments_cross;
 
@@ -94,11 +94,11 @@ pub struct Plausibility {
     pub cv_walking_n: u64,
 }
 
-fn modality_index(m: Modality) -> usize {
+fn form_index(m: SceneForm) -> usize {
     match m {
-        Modality::Absent => 0,
-        Modality::Codes => 1,
-        Modality::Maps => 2,
+        SceneForm::Absent => 0,
+        SceneForm::Codes => 1,
+        SceneForm::Maps => 2,
     }
 }
 
@@ -124,8 +124,8 @@ impl Plausibility {
     pub fn add(&mut self, s: &Sample) {
         self.samples += 1;
         self.people_hist[s.people.len().min(MAX_PEOPLE)] += 1;
-        self.semantics[modality_index(s.semantics.modality())] += 1;
-        self.depth[modality_index(s.depth.modality())] += 1;
+        self.semantics[form_index(s.semantics.form())] += 1;
+        self.depth[form_index(s.depth.form())] += 1;
         let cv = cv_errors(s);
         if let Some((a, f)) = cv {
             self.cv_sum[0] += a as f64;

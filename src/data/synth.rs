@@ -7,7 +7,7 @@ use std::path::Path;
 
 use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
 use super::format::{DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION};
-use super::{CODE_DIM, Modality, Sample, Split, T_OBS, T_PRED, TICK_HZ};
+use super::{CODE_DIM, Sample, SceneForm, Split, T_OBS, T_PRED, TICK_HZ};
 use crate::sim::world::{
     Episode, EpisodeConfig, MapPolicy, NoiseConfig, Rng, SceneKind, WorldStats,
 };
@@ -183,11 +183,11 @@ pub fn settings(cfg: &GenConfig) -> String {
 }
 
 /// The form of the scene streams a config writes.
-fn scene_modality(cfg: &GenConfig) -> Modality {
+fn scene_modality(cfg: &GenConfig) -> SceneForm {
     if cfg.maps {
-        Modality::Maps
+        SceneForm::Maps
     } else {
-        Modality::Absent
+        SceneForm::Absent
     }
 }
 

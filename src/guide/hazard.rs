@@ -49,8 +49,9 @@ const PERSON_H_M: f32 = 1.7;
 /// Least pixels between a box edge and the horizon for a depth from it.
 const HORIZON_PX: f32 = 3.0;
 
+/// One frame's view of a tracked person: box size, range, bearing, ground position.
 #[derive(Clone, Copy, Debug)]
-struct Sample {
+struct Sighting {
     t_us: Micros,
     h: f32,
     w: f32,
@@ -81,7 +82,7 @@ struct Track {
     hazard_since: Option<Micros>,
     hazard_last: Micros,
     last_us: Micros,
-    samples: heapless::Deque<Sample, SAMPLES>,
+    samples: heapless::Deque<Sighting, SAMPLES>,
 }
 
 /// Looming parameters (from `CueConfig`).
@@ -163,7 +164,7 @@ impl Looming {
             let pos = pos
                 .map(|a| [a[0] + ray * bearing.sin(), a[1] + ray * bearing.cos()])
                 .filter(|p| p.iter().all(|v| v.is_finite()));
-            let sample = Sample {
+            let sample = Sighting {
                 t_us,
                 h,
                 w,
@@ -196,7 +197,7 @@ impl Looming {
                 continue;
             };
             let axis = axis.unwrap_or(yaw);
-            let lateral = |s: &Sample| s.range * (s.bearing - axis).tan();
+            let lateral = |s: &Sighting| s.range * (s.bearing - axis).tan();
             let miss = lateral(&sample) + lateral_rate(&track.samples, lateral) * ttc;
             if miss.abs() > p.path_half_width_m {
                 continue;
@@ -273,14 +274,14 @@ impl Looming {
 /// Least-squares rate of a per-sample value (the lateral offset, a ground
 /// coordinate), per second (0 with too little history or a non-finite value).
 fn lateral_rate(
-    samples: &heapless::Deque<Sample, SAMPLES>,
-    lateral: impl Fn(&Sample) -> f32,
+    samples: &heapless::Deque<Sighting, SAMPLES>,
+    lateral: impl Fn(&Sighting) -> f32,
 ) -> f32 {
     let Some(first) = samples.front() else {
         return 0.0;
     };
     let n = samples.len() as f32;
-    let t = |s: &Sample| (s.t_us - first.t_us) as f32 * 1e-6;
+    let t = |s: &Sighting| (s.t_us - first.t_us) as f32 * 1e-6;
     let mt = samples.iter().map(t).sum::<f32>() / n;
     let ml = samples.iter().map(&lateral).sum::<f32>() / n;
     let (mut stl, mut stt) = (0.0f32, 0.0f32);
@@ -294,7 +295,7 @@ fn lateral_rate(
 
 /// Time to contact from the log-scale slope, or None if not approaching or too
 /// little history.
-fn ttc(samples: &heapless::Deque<Sample, SAMPLES>, min_span_us: Micros) -> Option<f32> {
+fn ttc(samples: &heapless::Deque<Sighting, SAMPLES>, min_span_us: Micros) -> Option<f32> {
     let first = samples.front()?;
     let last = samples.back()?;
     if samples.len() < 3 || last.t_us - first.t_us < min_span_us {
@@ -302,7 +303,7 @@ fn ttc(samples: &heapless::Deque<Sample, SAMPLES>, min_span_us: Micros) -> Optio
     }
     let use_width = samples.iter().any(|s| s.clipped);
     let n = samples.len() as f32;
-    let xy = |s: &Sample| {
+    let xy = |s: &Sighting| {
         let x = (s.t_us - first.t_us) as f32 * 1e-6;
         let y = if use_width { s.w } else { s.h }.ln();
         (x, y)

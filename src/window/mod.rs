@@ -156,7 +156,7 @@ impl Encoders {
 
     /// Encodes a sample's waiting maps. A map the encoder refuses (another
     /// size, an unknown class) leaves the code absent.
-    fn resolve(&mut self, s: &mut Sample, dim: usize) {
+    fn resolve(&mut self, s: &mut KeptFrame, dim: usize) {
         let codes = [&mut s.ctx.semantics, &mut s.ctx.depth];
         for (slot, (code, map)) in codes.into_iter().zip(&s.maps).enumerate() {
             if !code.pending {
@@ -225,7 +225,7 @@ impl Context {
 
 /// An accepted frame, kept until the next one so ticks between them can be built.
 #[derive(Clone)]
-struct Sample {
+struct KeptFrame {
     t_us: u64,
     pose: Isometry3<f64>,
     /// The frame's quality was not good (jump flags that only describe the
@@ -247,7 +247,7 @@ struct Tick {
 /// The resampler's state, boxed so a `Window` stays cheap to move.
 struct History {
     /// Two slots so the incoming frame is written in place next to the previous one.
-    samples: [Sample; 2],
+    samples: [KeptFrame; 2],
     /// Slot of the previous frame of this history, if any.
     prev: Option<usize>,
     /// Ring of completed ticks, tick k at `k % MAX_OBS`.
@@ -309,7 +309,7 @@ impl Window {
             height: 0,
             cells: heapless::Vec::new(),
         };
-        let sample = Sample {
+        let sample = KeptFrame {
             t_us: 0,
             pose: Isometry3::identity(),
             degraded: false,

@@ -34,7 +34,7 @@ use std::path::{Path, PathBuf};
 use super::build::{BuildConfig, BuildStats, Origin, SampleBuilder};
 use super::format::{DataError, DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION};
 use super::{
-    CODE_DIM, Modality, Sample, SceneSeq, Snapshot, SnapshotPerson, Split, T_OBS, T_PRED, TICK_HZ,
+    CODE_DIM, Sample, SceneForm, SceneSeq, Snapshot, SnapshotPerson, Split, T_OBS, T_PRED, TICK_HZ,
 };
 use crate::frame::{Camera, Frame, Scene, SemanticClass, TrackState};
 use crate::sim::camera::{
@@ -617,14 +617,14 @@ fn header(split: Split, cfg: &ConvertConfig, scenes: Vec<String>, part: &str) ->
         tick_hz: TICK_HZ,
         code_dim: CODE_DIM as u16,
         semantics: if cfg.maps {
-            Modality::Maps
+            SceneForm::Maps
         } else {
-            Modality::Absent
+            SceneForm::Absent
         },
         depth: if cfg.maps {
-            Modality::Maps
+            SceneForm::Maps
         } else {
-            Modality::Absent
+            SceneForm::Absent
         },
         people: true,
         truth: true,

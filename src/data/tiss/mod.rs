@@ -427,7 +427,7 @@ pub fn convert(
     dir: &Path,
 ) -> Result<Vec<(Split, u64)>, String> {
     use super::format::{DatasetWriter, FileHeader, Manifest, SplitEntry, VERSION};
-    use super::{Modality, TICK_HZ};
+    use super::{SceneForm, TICK_HZ};
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut entries = Vec::new();
     let mut code_dim = None;
@@ -477,8 +477,8 @@ pub fn convert(
             t_pred: T_PRED as u8,
             tick_hz: TICK_HZ,
             code_dim: k as u16,
-            semantics: Modality::Codes,
-            depth: Modality::Codes,
+            semantics: SceneForm::Codes,
+            depth: SceneForm::Codes,
             people: true,
             truth: false,
             scenes: vec!["tiss".into()],
@@ -508,8 +508,8 @@ pub fn convert(
         t_pred: T_PRED as u8,
         tick_hz: TICK_HZ,
         code_dim: code_dim.unwrap_or(MAX_CODE) as u16,
-        semantics: Modality::Codes,
-        depth: Modality::Codes,
+        semantics: SceneForm::Codes,
+        depth: SceneForm::Codes,
         people: true,
         truth: false,
         scenes: vec!["tiss".into()],
