@@ -32,6 +32,11 @@ impl Default for FitOptions {
     }
 }
 
+/// A method of the results tables. Not the runtime's `Predictor`, on
+/// purpose: a baseline learns from a training set and forecasts a whole
+/// evaluation set at once, while a `Predictor` forecasts one window at a
+/// time without allocating. A runtime predictor enters the tables through a
+/// baseline that runs it per sample (`simple::ConstantVelocity`).
 pub trait Baseline {
     /// Row name in the results tables.
     fn name(&self) -> String;
