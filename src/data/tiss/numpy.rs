@@ -128,17 +128,7 @@ pub(super) fn numpy_object(func: Py, args: Py, state: Option<Py>) -> R<Py> {
             let Py::Tuple(dims) = shape else {
                 return Err("numpy array shape is not a tuple".into());
             };
-            let shape = dims
-                .iter()
-                .map(|d| match d {
-                    Py::Int(v) if *v >= 0 => Ok(*v as usize),
-                    _ => Err("bad numpy dimension".to_string()),
-                })
-                .collect::<R<Vec<usize>>>()?;
-            let n = shape
-                .iter()
-                .try_fold(1usize, |a, d| a.checked_mul(*d))
-                .ok_or("array too large")?;
+            let (shape, n) = shape_of(dims)?;
             let Py::Dtype { kind, size, order } = dtype else {
                 return Err("numpy array without a dtype".into());
             };
@@ -169,17 +159,7 @@ pub(super) fn numpy_object(func: Py, args: Py, state: Option<Py>) -> R<Py> {
             else {
                 return Err("numpy _frombuffer args of unexpected form".into());
             };
-            let shape = dims
-                .iter()
-                .map(|d| match d {
-                    Py::Int(v) if *v >= 0 => Ok(*v as usize),
-                    _ => Err("bad numpy dimension".to_string()),
-                })
-                .collect::<R<Vec<usize>>>()?;
-            let n = shape
-                .iter()
-                .try_fold(1usize, |a, d| a.checked_mul(*d))
-                .ok_or("array too large")?;
+            let (shape, n) = shape_of(dims)?;
             let data = decode_elems(*kind, *size, *order, b, n)?;
             let data = if matches!(ord, Py::Str(o) if o == "F") && shape.len() > 1 {
                 fortran_to_c(&shape, &data)
@@ -272,4 +252,20 @@ impl NdArray {
         let d: Vec<String> = self.shape.iter().map(|d| d.to_string()).collect();
         format!("({})", d.join(", "))
     }
+}
+
+/// An array's dimensions from the pickled shape tuple, and its element count.
+fn shape_of(dims: &[Py]) -> R<(Vec<usize>, usize)> {
+    let shape = dims
+        .iter()
+        .map(|d| match d {
+            Py::Int(v) if *v >= 0 => Ok(*v as usize),
+            _ => Err("bad numpy dimension".to_string()),
+        })
+        .collect::<R<Vec<usize>>>()?;
+    let n = shape
+        .iter()
+        .try_fold(1usize, |a, d| a.checked_mul(*d))
+        .ok_or("array too large")?;
+    Ok((shape, n))
 }
