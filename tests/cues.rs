@@ -897,3 +897,64 @@ fn json_lines_format_exactly() {
         )
     );
 }
+
+// ---- goal: a standing wearer is not started into someone ----
+
+/// A row of five people 15° apart across the view, each walking at the
+/// wearer at 0.5 m/s from 3 m, from 1.5 s on: with the goal's steering
+/// bending up to 30°, every direction it could choose has someone in it.
+/// Box height 360 px / distance puts the feet where the default chest
+/// camera (1.3 m up, fy 138.6) sees a range equal to the distance.
+fn a_row_approaching(t: u64) -> Frame {
+    let mut f = bare(t);
+    if t >= 1500 * ms(1) {
+        let d = (3.0 - 0.5 * (t - 1500 * ms(1)) as f32 * 1e-6).max(1.5);
+        for (k, b) in [0.0f32, -15.0, 15.0, -30.0, 30.0].iter().enumerate() {
+            let cx = 240.0 + 138.6 * b.to_radians().tan();
+            f.people.push(person(k as u32 + 1, cx, 360.0 / d)).unwrap();
+        }
+    }
+    f
+}
+
+/// Standing (the poses do not move) with a goal 20 m ahead while the row
+/// walks up: the events from 1.5 s to 8 s.
+fn standing_before_a_row(start_hold_s: f32) -> Vec<CueEvent> {
+    let cfg = CueConfig {
+        start_hold_s,
+        goal_bend_deg: 30.0,
+        ..cfg()
+    };
+    let mut r = Rig {
+        g: Guide::new(&cfg).with_goal([0.0, 20.0]),
+        ev: Vec::new(),
+    };
+    r.script(0, 8 * S, a_row_approaching, |r, t| r.pred(t, 0.0));
+    r.after(1500 * ms(1))
+}
+
+#[test]
+fn a_standing_wearer_is_held_while_someone_in_the_cued_path_comes_closer() {
+    let held = standing_before_a_row(0.5);
+    let wait = held
+        .iter()
+        .position(|e| e.state == CueState::Wait && e.reason == "person in the way");
+    let Some(wait) = wait else {
+        panic!("no WAIT for the person in the way: {held:?}");
+    };
+    // Walking on at 1.2 m/s towards someone d away closing at 0.5 m/s is
+    // within 2 s of contact from d = 3.4 m: the hold comes with the
+    // looming's first fit (0.3 s of track) and a frame.
+    assert!(held[wait].t_us <= 2 * S, "{held:?}");
+    // Nothing points the wearer at the row while it comes (until 4.5 s).
+    assert!(
+        held[wait..]
+            .iter()
+            .all(|e| !e.state.is_directional() || e.t_us >= 4500 * ms(1)),
+        "{held:?}"
+    );
+    // Without the hold the guide points the wearer on (and the STOP that
+    // would follow a start comes too late to keep clear).
+    let free = standing_before_a_row(0.0);
+    assert!(free.iter().all(|e| e.state != CueState::Wait), "{free:?}");
+}

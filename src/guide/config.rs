@@ -69,6 +69,10 @@ pub struct CueConfig {
     pub goal_bend_deg: f32,
     /// With a goal: a direction chosen off the goal is kept this long unless it becomes blocked, seconds.
     pub goal_bend_hold_s: f32,
+    /// With a goal: a standing wearer is held (WAIT) while someone in the
+    /// cued path would be within `stop_ttc_s` of contact if they walked on,
+    /// and this long after, seconds (0: never held).
+    pub start_hold_s: f32,
 }
 
 impl Default for CueConfig {
@@ -102,6 +106,7 @@ impl Default for CueConfig {
             ttc_min_span_s: 0.3,
             goal_bend_deg: 60.0,
             goal_bend_hold_s: 3.0,
+            start_hold_s: 0.5,
         }
     }
 }
@@ -156,6 +161,7 @@ impl CueConfig {
         )?;
         in_range("goal_bend_deg", self.goal_bend_deg, 0.0, 90.0)?;
         in_range("goal_bend_hold_s", self.goal_bend_hold_s, 0.0, 10.0)?;
+        in_range("start_hold_s", self.start_hold_s, 0.0, 10.0)?;
         Ok(())
     }
 }

@@ -21,7 +21,7 @@
 use crate::frame::Micros;
 use crate::geom::{bearing, wrap_pi};
 
-use super::hazard::Mover;
+use super::hazard::{Mover, WALK_MPS};
 
 /// Goal steering parameters (from `CueConfig`).
 #[derive(Clone, Copy, Debug)]
@@ -37,8 +37,6 @@ pub(crate) struct GoalParams {
 /// Candidate directions are this far apart, radians (15°: people's own
 /// turn-execution error, so finer steps would be noise).
 const STEP_RAD: f32 = 0.2618;
-/// Speed at which the wearer is assumed to walk a candidate direction, m/s.
-const WALK_MPS: f32 = 1.2;
 /// Closest approaches are looked for this far ahead, seconds.
 const HORIZON_S: f32 = 4.0;
 /// Centre to centre distance a direction should keep from everyone, metres

@@ -41,6 +41,11 @@ const SAMPLES: usize = 32;
 /// Pixels from the image edge within which a box counts as clipped.
 const EDGE_PX: f32 = 1.0;
 
+/// The pace a standing or starting wearer is judged at, m/s: what the
+/// goal's steering assumes for a direction it cues, and what a STOP would
+/// be judged against once they walk it.
+pub(crate) const WALK_MPS: f32 = 1.2;
+
 /// A person in the path further than this in time is not yet a hazard.
 pub(crate) const HAZARD_TTC_S: f32 = 6.0;
 
@@ -103,6 +108,10 @@ pub(crate) struct Nearest {
     pub ttc_s: f32,
     /// Since when they have been a hazard.
     pub since_us: Micros,
+    /// The smallest time to contact of anyone approaching in the path were
+    /// the wearer to walk on at `WALK_MPS` (range over the closing speed
+    /// plus that pace), seconds: how soon a STOP would follow a start.
+    pub walking_ttc_s: f32,
 }
 
 /// Per-track box history.
@@ -210,12 +219,17 @@ impl Looming {
                 }
                 track.hazard_last = t_us;
             }
+            let walking = range / (range / ttc.max(1e-3) + WALK_MPS);
+            let walking = best.map_or(walking, |b| b.walking_ttc_s.min(walking));
             if best.is_none_or(|b| ttc < b.ttc_s) {
                 best = Some(Nearest {
                     id: person.track_id,
                     ttc_s: ttc,
                     since_us: track.hazard_since.unwrap_or(t_us),
+                    walking_ttc_s: walking,
                 });
+            } else if let Some(b) = best.as_mut() {
+                b.walking_ttc_s = walking;
             }
         }
         best

@@ -98,6 +98,7 @@ pub struct Guide {
     fail_after_us: Micros,
     fail_recover_us: Micros,
     stop_clear_us: Micros,
+    start_hold_us: Micros,
 
     state: CueState,
     /// Time of the last call or fired timeout; time never runs backwards.
@@ -121,6 +122,8 @@ pub struct Guide {
     uncertain: bool,
     uncertain_reason: &'static str,
     waiting: bool,
+    /// With a goal: a standing wearer is held until then (someone in the way).
+    hold_until: Option<Micros>,
 
     heading: Heading,
     zones: Option<Zones>,
@@ -214,6 +217,7 @@ impl Guide {
             fail_after_us: micros(cfg.fail_after_s),
             fail_recover_us: micros(cfg.fail_recover_s),
             stop_clear_us: micros(cfg.stop_clear_s),
+            start_hold_us: micros(cfg.start_hold_s),
             cfg: cfg.clone(),
             state: CueState::Fail,
             clock: 0,
@@ -231,6 +235,7 @@ impl Guide {
             uncertain: false,
             uncertain_reason: "",
             waiting: false,
+            hold_until: None,
             heading: Heading::new(),
             zones: None,
             goal: None,
@@ -351,6 +356,19 @@ impl Guide {
         // one, STOP stands as the spec says.
         let standing = yaw.is_some() && self.pace.speed_mps().is_some_and(|v| v < STAND_MPS);
         let step_aside = self.goal.is_some() && self.goal_params.bend_rad > 0.0 && standing;
+        // Nor is a standing wearer started into someone: while a person in
+        // the cued path would be within `stop_ttc_s` of contact at a walking
+        // pace, and `start_hold_s` after, WAIT (a start there would be
+        // followed by a STOP too late to keep clear of them).
+        if step_aside
+            && self.start_hold_us > 0
+            && nearest.is_some_and(|n| n.walking_ttc_s < self.cfg.stop_ttc_s)
+        {
+            self.hold_until = Some(now.saturating_add(self.start_hold_us));
+        }
+        if !step_aside {
+            self.hold_until = None;
+        }
         // With a goal: the target, bent around a person in the path or an
         // obstacle close ahead, and how far it turns from straight ahead.
         let mut goal_turn = None;
@@ -608,6 +626,8 @@ impl Guide {
             Some((CueState::Stop, self.stop_reason))
         } else if self.uncertain {
             Some((CueState::Uncertain, self.uncertain_reason))
+        } else if self.hold_until.is_some_and(|u| t < u) {
+            Some((CueState::Wait, "person in the way"))
         } else if self.waiting {
             Some((CueState::Wait, "standing still"))
         } else {
