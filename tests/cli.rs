@@ -282,3 +282,45 @@ fn no_stop_on_the_shipped_recordings_is_late() {
     }
     assert!(person_stops >= 10, "{person_stops} STOPs for people");
 }
+
+/// The first directional cue's bearing of a replay of `corridor.egr` with `args`.
+fn first_bearing(args: &[&str]) -> f64 {
+    let mut all = vec!["replay", "sim-inputs/corridor.egr"];
+    all.extend_from_slice(args);
+    let o = egonav(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8(o.stdout).unwrap();
+    out.lines()
+        .find_map(|l| {
+            let v = l.split("\"bearing_deg\":").nth(1)?.split(',').next()?;
+            v.parse().ok()
+        })
+        .unwrap_or_else(|| panic!("no directional cue: {out}"))
+}
+
+#[test]
+fn a_goal_points_the_cues_at_it_and_a_bad_one_is_named() {
+    // The walk heads along +z from near the origin: a goal 30 m to either
+    // side is a turn that way (positive bearings are to the right).
+    assert!(first_bearing(&["--goal", "30,5"]) > 45.0);
+    assert!(first_bearing(&["--goal=-30,5"]) < -45.0);
+    assert!(first_bearing(&[]).abs() < 20.0);
+    // The same goal from a file of changes; a line that does not parse is
+    // named and changes nothing.
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("goals.txt");
+    std::fs::write(&f, "north\n30 5\n").unwrap();
+    let path = f.to_str().unwrap();
+    assert!(first_bearing(&["--goals", path]) > 45.0);
+    let o = egonav(&["replay", "sim-inputs/corridor.egr", "--goals", path]);
+    assert!(
+        stderr(&o).contains("goals.txt: line 1: `north`"),
+        "{}",
+        stderr(&o)
+    );
+    one_line_failure(
+        &["replay", "sim-inputs/corridor.egr", "--goal", "nan,1"],
+        2,
+        &["--goal nan,1"],
+    );
+}

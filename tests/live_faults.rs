@@ -342,6 +342,7 @@ fn a_closed_socket_raises_fail_and_the_run_reconnects() {
     let hooks = runtime::Hooks {
         reopen: Some(reopen),
         on_stall: None,
+        goals: None,
     };
     let (report, sink) = runtime::run_with(
         reader,
@@ -614,6 +615,7 @@ fn a_stalled_predict_stage_is_caught_by_the_watchdog_and_turned_into_fail() {
         on_stall: Some(Box::new(move |stage, busy| {
             seen.lock().unwrap().push((stage, busy))
         })),
+        goals: None,
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(

@@ -88,6 +88,7 @@ fn a_live_feeder_killed_and_restarted_twice_is_followed_each_time() {
     let hooks = runtime::Hooks {
         reopen: Some(Box::new(move || source.open())),
         on_stall: None,
+        goals: None,
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(

@@ -12,7 +12,7 @@ use egonav::model::ModelFile;
 use egonav::output::{self, CueSink, Tee};
 use egonav::predict::select::select;
 use egonav::runtime::faults::Faults;
-use egonav::runtime::{self, Mode, MonotonicClock, Source};
+use egonav::runtime::{self, Mode, MonotonicClock, Source, goals::GoalArgs};
 
 #[derive(Parser)]
 #[command(
@@ -49,6 +49,8 @@ enum Cmd {
         config: PathBuf,
         #[arg(long)]
         cues_out: Option<PathBuf>,
+        #[command(flatten)]
+        goal: GoalArgs,
     },
     /// Quantise a model file's weight matrices to int8 (the file a board ships).
     Quantize { input: PathBuf, output: PathBuf },
@@ -70,11 +72,7 @@ fn main() -> ExitCode {
             cues_out,
             extras,
         } => {
-            let mode = if realtime {
-                Mode::RealtimeReplay
-            } else {
-                Mode::Replay
-            };
+            let mode = Mode::replay(realtime);
             let name = recording.display().to_string();
             let source = Source::File(recording);
             go(&config, &source, &name, mode, cues_out.as_deref(), &extras)
@@ -83,6 +81,7 @@ fn main() -> ExitCode {
             input,
             config,
             cues_out,
+            goal,
         } => match Source::parse(&input) {
             Ok(source) => go(
                 &config,
@@ -90,7 +89,10 @@ fn main() -> ExitCode {
                 &input,
                 Mode::Live,
                 cues_out.as_deref(),
-                &Extras::default(),
+                &Extras {
+                    goal,
+                    ..Extras::default()
+                },
             ),
             Err(e) => fail(2, &e),
         },
@@ -110,7 +112,7 @@ fn fail(code: u8, line: &str) -> ExitCode {
     ExitCode::from(code)
 }
 
-/// Replay-only outputs and checks.
+/// Replay-only outputs and checks, and the goal (live too).
 #[derive(clap::Args, Default)]
 struct Extras {
     /// Render the audio beacon and earcons of the whole walk to this WAV file.
@@ -130,6 +132,8 @@ struct Extras {
     /// The same scores as JSON, for scripts.
     #[arg(long)]
     score_json: Option<PathBuf>,
+    #[command(flatten)]
+    goal: GoalArgs,
 }
 
 fn go(
@@ -187,7 +191,15 @@ fn go(
     };
     let motors = output::build::watchdog_motors(out, user, live);
     let on_stall = Some(runtime::watchdog::motors_off(motors));
-    let hooks = runtime::Hooks { reopen, on_stall };
+    let goals = match extras.goal.open() {
+        Ok(g) => g,
+        Err(e) => return fail(2, &e),
+    };
+    let hooks = runtime::Hooks {
+        reopen,
+        on_stall,
+        goals,
+    };
     let (mut report, outs) = runtime::run_with(
         reader,
         hooks,
@@ -205,17 +217,8 @@ fn go(
     if let Some(p) = &extras.audio_out {
         eprintln!("audio: {}", p.display());
     }
-    if extras.score || extras.score_json.is_some() {
-        match &report.score {
-            Some(s) if extras.score => eprint!("{s}"),
-            Some(_) => {}
-            None => eprintln!("score: no model in use, nothing to compare with constant velocity"),
-        }
-        if let (Some(path), Some(s)) = (&extras.score_json, &report.score)
-            && let Err(e) = egonav::file::write_atomic(path, s.json(name).as_bytes())
-        {
-            return fail(1, &format!("{}: cannot write: {e}", path.display()));
-        }
+    if let Err(e) = report.write_score(extras.score, extras.score_json.as_deref(), name) {
+        return fail(1, &e);
     }
     if let (Some(path), Some(plot)) = (&extras.plot, plot) {
         match plot.write(path, name) {

@@ -8,6 +8,7 @@
 
 pub mod clock;
 pub mod faults;
+pub mod goals;
 pub mod pipeline;
 pub mod source;
 pub mod stats;
@@ -15,6 +16,7 @@ pub mod watchdog;
 
 use std::fmt::{self, Write as _};
 use std::io::{self, Read};
+use std::path::Path;
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
@@ -45,6 +47,17 @@ pub enum Mode {
     RealtimeReplay,
     /// Live stream: damaged frames are skipped (resync), FAIL on silence; newest frame wins.
     Live,
+}
+
+impl Mode {
+    /// A replay, paced at the recorded rate or as fast as possible.
+    pub fn replay(realtime: bool) -> Mode {
+        if realtime {
+            Mode::RealtimeReplay
+        } else {
+            Mode::Replay
+        }
+    }
 }
 
 /// Frames the channel holds between the two threads.
@@ -147,6 +160,26 @@ impl Report {
     }
 }
 
+impl Report {
+    /// The online scores (`--score`: printed, `--score-json`: written);
+    /// the error names the file that could not be written.
+    pub fn write_score(&self, print: bool, json: Option<&Path>, name: &str) -> Result<(), String> {
+        if !print && json.is_none() {
+            return Ok(());
+        }
+        match &self.score {
+            Some(s) if print => eprint!("{s}"),
+            Some(_) => {}
+            None => eprintln!("score: no model in use, nothing to compare with constant velocity"),
+        }
+        if let (Some(path), Some(s)) = (json, &self.score) {
+            crate::file::write_atomic(path, s.json(name).as_bytes())
+                .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+        }
+        Ok(())
+    }
+}
+
 /// Opens the live source again after it closed or failed.
 pub type Reopen<R> = Box<dyn FnMut() -> io::Result<R> + Send>;
 
@@ -182,6 +215,8 @@ pub struct Hooks<R> {
     pub reopen: Option<Reopen<R>>,
     /// Told at once when a stage stalls (see `watchdog`).
     pub on_stall: Option<OnStall>,
+    /// The navigation app's goal changes (see `goals`).
+    pub goals: Option<goals::Goals>,
 }
 
 impl<R> Default for Hooks<R> {
@@ -189,6 +224,7 @@ impl<R> Default for Hooks<R> {
         Hooks {
             reopen: None,
             on_stall: None,
+            goals: None,
         }
     }
 }
@@ -215,6 +251,7 @@ where
     let Hooks {
         mut reopen,
         on_stall,
+        goals,
     } = hooks;
     let Forecaster { predictor, scene } = predictor.into();
     if mode != Mode::Live {
@@ -376,7 +413,15 @@ where
             let pinned = pin_to(predict_core);
             warm_up_receiver(&rx, &empty_done);
             full_done.wait();
-            predict_loop(&mut pipeline, &rx, mode, &*predict_clock, &predict_beat);
+            let goals = goals.as_ref();
+            predict_loop(
+                &mut pipeline,
+                &rx,
+                goals,
+                mode,
+                &*predict_clock,
+                &predict_beat,
+            );
             let summary = (
                 pipeline.predictor_summary(),
                 pipeline.scene_note(),
@@ -425,6 +470,7 @@ where
 fn predict_loop<S: CueSink>(
     p: &mut Pipeline<S>,
     rx: &Receiver<Msg>,
+    goals: Option<&goals::Goals>,
     mode: Mode,
     clock: &dyn Clock,
     beat: &Heartbeat,
@@ -453,6 +499,9 @@ fn predict_loop<S: CueSink>(
             }
         };
         beat.busy(Stage::Predict, clock.now());
+        for goal in goals.into_iter().flat_map(|g| g.try_iter()) {
+            p.set_goal(goal);
+        }
         if beat.take_stall() {
             let now = anchor.map_or(p.last_time(), |(f, l)| f + clock.now().saturating_sub(l));
             p.on_stall(now);

@@ -65,6 +65,11 @@ impl<S: CueSink> Pipeline<S> {
         }
     }
 
+    /// The navigation app's goal (see `Guide::set_goal`).
+    pub fn set_goal(&mut self, goal: Option<[f32; 2]>) {
+        self.guide.set_goal(goal);
+    }
+
     pub fn predictor_name(&self) -> &'static str {
         self.predictor.name()
     }
