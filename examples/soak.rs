@@ -283,6 +283,7 @@ fn live(minutes: f32, restarts: u32) -> bool {
     let hooks = runtime::Hooks {
         reopen: Some(Box::new(move || source.open())),
         on_stall: None,
+        goals: None,
     };
     let start = Instant::now();
     let ((report, sink), samples) = sampled(|| {
