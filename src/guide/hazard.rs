@@ -58,6 +58,10 @@ const HORIZON_PX: f32 = 3.0;
 #[derive(Clone, Copy, Debug)]
 struct Sighting {
     t_us: Micros,
+    /// Box height and width times the cosine of the camera bearing: a pinhole
+    /// draws a person at depth z = distance × cos(bearing), so this is what
+    /// shrinks with distance alone, and a wearer turning (which moves someone
+    /// across the image at the same distance) does not look like approach.
     h: f32,
     w: f32,
     clipped: bool,
@@ -173,10 +177,11 @@ impl Looming {
             let pos = pos
                 .map(|a| [a[0] + ray * bearing.sin(), a[1] + ray * bearing.cos()])
                 .filter(|p| p.iter().all(|v| v.is_finite()));
+            let cos_b = cam_bearing.cos();
             let sample = Sighting {
                 t_us,
-                h,
-                w,
+                h: h * cos_b,
+                w: w * cos_b,
                 clipped,
                 range,
                 bearing,
