@@ -71,7 +71,8 @@ pub struct CueConfig {
     pub goal_bend_hold_s: f32,
     /// With a goal: a standing wearer is held (WAIT) while someone in the
     /// cued path would be within `stop_ttc_s` of contact if they walked on,
-    /// and this long after, seconds (0: never held).
+    /// and this long after, seconds (0, the default: never held; holding
+    /// trades contacts for fewer late STOPs, `docs/closed-loop.md`).
     pub start_hold_s: f32,
 }
 
@@ -106,7 +107,7 @@ impl Default for CueConfig {
             ttc_min_span_s: 0.3,
             goal_bend_deg: 60.0,
             goal_bend_hold_s: 3.0,
-            start_hold_s: 0.5,
+            start_hold_s: 0.0,
         }
     }
 }
