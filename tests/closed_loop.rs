@@ -2,7 +2,7 @@
 //! runtime's cues. Deterministic for a seed; a wearer on the cues steps
 //! around a scripted head-on collision that a blind one walks into; STOP
 //! alone keeps a compliant wearer out of a scripted crossing that one who
-//! ignores STOP walks into; no STOP is late in short crowd walks.
+//! ignores STOP walks into; no STOP is late in eight short crowd walks.
 
 use std::path::Path;
 
@@ -143,13 +143,13 @@ fn the_closed_loop_is_deterministic_for_a_seed() {
     assert_ne!(a.trace, other.trace, "another seed is another walk");
 }
 
-/// The STOP-lateness check on closed-loop walks. Fails today: with the
-/// goal's steering the wearer walks into the crowd far more (95 of 100 test
-/// walks arrive) and 54 of 411 STOPs are late in the 100-walk test run of
-/// docs/closed-loop.md; here the first is in the mall corridor (time to
-/// contact 1.88 s, 2.1 s after the person became a hazard).
+/// The STOP-lateness check on closed-loop walks: eight short walks, two per
+/// site, none of whose STOPs is late (7 STOPs). It failed before the
+/// looming was corrected for the wearer's turning (the first late STOP was
+/// in the mall corridor). It is a check on these walks, not the measure:
+/// on the 400 test walks of docs/closed-loop.md 209 of 1,136 STOPs are
+/// still late.
 #[test]
-#[ignore = "issue 18: fails; late STOPs in closed-loop walks (docs/closed-loop.md)"]
 fn no_stop_is_late_in_short_crowd_walks() {
     let c = cfg();
     let mut stops = 0;
