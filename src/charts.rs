@@ -11,7 +11,7 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Draw the points as dots too.
     pub dots: bool,
-    pub dashed: bool,
+    pub(crate) dashed: bool,
 }
 
 const COLOURS: [&str; 10] = [

@@ -21,7 +21,7 @@ impl Invalid {
 }
 
 /// Checks `lo <= v <= hi` for a config value.
-pub fn in_range<T: PartialOrd + fmt::Display + Copy>(
+pub(crate) fn in_range<T: PartialOrd + fmt::Display + Copy>(
     key: &'static str,
     v: T,
     lo: T,

@@ -8,7 +8,7 @@ use crate::frame::WearerPose;
 use crate::io::Pose7;
 
 /// Camera-to-world transform of a frame's pose (quaternion normalised).
-pub fn iso_of(p: &WearerPose) -> Isometry3<f32> {
+pub(crate) fn iso_of(p: &WearerPose) -> Isometry3<f32> {
     let [x, y, z] = p.position;
     let [qx, qy, qz, qw] = p.orientation;
     Isometry3::from_parts(
@@ -52,7 +52,7 @@ pub fn bearing(x: f32, z: f32) -> f32 {
 }
 
 /// Wrap an angle to (-π, π].
-pub fn wrap_pi(a: f32) -> f32 {
+pub(crate) fn wrap_pi(a: f32) -> f32 {
     let mut a = a % core::f32::consts::TAU;
     if a > core::f32::consts::PI {
         a -= core::f32::consts::TAU;

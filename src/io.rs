@@ -9,11 +9,11 @@ use crate::frame::{KEYPOINTS, MAX_CODE, MAX_PEOPLE};
 /// Most observed ticks a window can hold (the paper uses 3).
 pub const MAX_OBS: usize = 8;
 /// Most predicted ticks a path can hold (the paper uses 7).
-pub const MAX_PRED: usize = 16;
+pub(crate) const MAX_PRED: usize = 16;
 /// Per-tick feature widths, as the paper defines them (5 people, zero padded).
-pub const C_DIM: usize = 2 * MAX_PEOPLE;
-pub const B_DIM: usize = 4 * MAX_PEOPLE;
-pub const P_DIM: usize = 2 * KEYPOINTS * MAX_PEOPLE;
+pub(crate) const C_DIM: usize = 2 * MAX_PEOPLE;
+pub(crate) const B_DIM: usize = 4 * MAX_PEOPLE;
+pub(crate) const P_DIM: usize = 2 * KEYPOINTS * MAX_PEOPLE;
 
 /// A pose as the model sees it: `[px, py, pz, qx, qy, qz, qw]`, relative to
 /// the first observed pose (camera axes: x right, y down, z forward).

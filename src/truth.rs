@@ -9,7 +9,7 @@
 pub struct Snapshot {
     /// `[x, z, heading]` of the wearer's body.
     pub wearer: [f32; 3],
-    pub wearer_radius: f32,
+    pub(crate) wearer_radius: f32,
     /// Sorted by id.
     pub people: Vec<SnapshotPerson>,
 }

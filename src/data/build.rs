@@ -114,7 +114,7 @@ pub struct BuildStats {
     pub observations: u64,
     pub samples: u64,
     /// Observations dropped because the stream restarted before their future was complete.
-    pub cut_short: u64,
+    pub(crate) cut_short: u64,
     /// Observations whose last pose disagreed with the builder's own resampling (should stay 0).
     pub mismatches: u64,
 }

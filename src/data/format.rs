@@ -24,10 +24,10 @@ use super::{Sample, SceneForm, Split};
 pub const MAGIC: [u8; 8] = *b"EGONAVDS";
 pub const VERSION: u16 = 1;
 /// Largest record accepted; a corrupted length must not become a huge allocation.
-pub const MAX_RECORD: u32 = 16 << 20;
+pub(crate) const MAX_RECORD: u32 = 16 << 20;
 const TAG_SAMPLE: u8 = 1;
 const TAG_END: u8 = 2;
-pub const MANIFEST: &str = "manifest.toml";
+pub(crate) const MANIFEST: &str = "manifest.toml";
 
 /// What a dataset file holds; the same for every record in it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -442,7 +442,7 @@ pub struct SplitEntry {
     pub split: Split,
     pub file: String,
     pub samples: u64,
-    pub episodes: u64,
+    pub(crate) episodes: u64,
     pub per_scene: Vec<SceneCount>,
 }
 
@@ -481,7 +481,7 @@ pub struct SceneCount {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Manifest {
-    pub format_version: u16,
+    pub(crate) format_version: u16,
     pub source: String,
     pub generator: String,
     pub seed: Option<u64>,

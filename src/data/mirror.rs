@@ -75,7 +75,7 @@ pub fn mirrored(s: &Sample, cx: f32) -> Result<Sample, String> {
 }
 
 /// A pose `[x, y, z, qx, qy, qz, qw]` in the mirror: x, qy and qz negate.
-pub fn mirror_pose(p: &mut [f32; 7]) {
+pub(crate) fn mirror_pose(p: &mut [f32; 7]) {
     for i in [0, 4, 5] {
         p[i] = -p[i];
     }
@@ -105,7 +105,7 @@ fn mirror_map(m: &mut SceneMap) {
 }
 
 /// Appends the mirror image of every sample (see [`mirrored`]).
-pub fn add_mirrors(samples: &mut Vec<Sample>, cx: f32) -> Result<(), String> {
+pub(crate) fn add_mirrors(samples: &mut Vec<Sample>, cx: f32) -> Result<(), String> {
     let m = samples
         .iter()
         .map(|s| mirrored(s, cx))

@@ -21,14 +21,15 @@ pub mod trajnet;
 use serde::{Deserialize, Serialize};
 
 use crate::frame::{KEYPOINTS, MAX_CODE, MAX_MAP_CELLS, MAX_PEOPLE, SceneMap};
-use crate::predict::{B_DIM, C_DIM, P_DIM, Pose7};
+use crate::io::{B_DIM, C_DIM, P_DIM};
+use crate::predict::Pose7;
 pub use crate::truth::{Snapshot, SnapshotPerson};
 
 /// Observed ticks (the paper: 1.5 s).
 pub const T_OBS: usize = 3;
 /// Predicted ticks (the paper: 3.5 s).
 pub const T_PRED: usize = 7;
-pub const TICK_HZ: f32 = 2.0;
+pub(crate) const TICK_HZ: f32 = 2.0;
 /// The paper's scene code width k.
 pub const CODE_DIM: usize = MAX_CODE;
 
@@ -117,7 +118,7 @@ pub enum SceneForm {
 pub struct Truth {
     /// Wearer `[x, z, heading]` at every tick (observed then future).
     pub wearer: Vec<[f32; 3]>,
-    pub wearer_radius: f32,
+    pub(crate) wearer_radius: f32,
     pub people: Vec<TruthTrack>,
     /// Walls `[x0, z0, x1, z1]` and round obstacles `[x, z, r]` near the wearer.
     pub walls: Vec<[f32; 4]>,

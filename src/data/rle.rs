@@ -52,12 +52,12 @@ fn unpack(p: Packed) -> Result<SceneMap, String> {
     })
 }
 
-pub fn serialize<S: Serializer>(maps: &[SceneMap], s: S) -> Result<S::Ok, S::Error> {
+pub(crate) fn serialize<S: Serializer>(maps: &[SceneMap], s: S) -> Result<S::Ok, S::Error> {
     let packed: Vec<Packed> = maps.iter().map(pack).collect();
     packed.serialize(s)
 }
 
-pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<SceneMap>, D::Error> {
+pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<SceneMap>, D::Error> {
     let packed = Vec::<Packed>::deserialize(d)?;
     packed
         .into_iter()

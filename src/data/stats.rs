@@ -15,20 +15,20 @@ use crate::frame::MAX_PEOPLE;
 use crate::sim::world::force::segments_cross;
 
 /// Overlap tolerated before two bodies count as interpenetrating (m).
-pub const OVERLAP_TOLERANCE: f32 = 0.02;
+pub(crate) const OVERLAP_TOLERANCE: f32 = 0.02;
 
 /// A tick-to-tick speed below this counts as standing (m/s): annotation
 /// jitter of a standing ETH/UCY pedestrian stays under it.
 pub const STANDING_MPS: f32 = 0.2;
 /// Turn rates are taken only between two steps walked at least this fast
 /// (m/s): the direction of a near-standing step is noise.
-pub const TURNING_MPS: f32 = 0.5;
+pub(crate) const TURNING_MPS: f32 = 0.5;
 /// "Near" for the people-per-frame count: centres within this of the wearer (m).
-pub const NEAR_M: f32 = 5.0;
+pub(crate) const NEAR_M: f32 = 5.0;
 
 /// What stood in the wearer's way at t0: a round obstacle, an oncoming
 /// person, a person walking the same way, or nothing.
-pub const WAY: [&str; 4] = [
+pub(crate) const WAY: [&str; 4] = [
     "obstacle ahead",
     "oncoming person ahead",
     "person ahead, same way",
@@ -37,16 +37,16 @@ pub const WAY: [&str; 4] = [
 
 /// How the wearer's path went, for one kind of situation at t0.
 #[derive(Clone, Debug, Default)]
-pub struct Bend {
+pub(crate) struct Bend {
     /// |heading change| over the sample (degrees).
     pub turn: Vec<f32>,
     /// Largest sideways offset of the future path from the straight line
     /// along the t0 heading, over the next 5 m (m).
-    pub lateral: Vec<f32>,
+    pub(crate) lateral: Vec<f32>,
     /// The thing in the way was passed without touching it.
-    pub avoided: u64,
+    pub(crate) avoided: u64,
     /// The wearer got ahead of the person walking the same way by the last tick.
-    pub overtook: u64,
+    pub(crate) overtook: u64,
 }
 
 /// The nearest thing in the wearer's way: distance ahead, kind (index into
@@ -56,42 +56,42 @@ type InWay = (f32, usize, Vec<Option<[f32; 2]>>, f32);
 #[derive(Clone, Debug, Default)]
 pub struct Plausibility {
     pub samples: u64,
-    pub with_truth: u64,
+    pub(crate) with_truth: u64,
     pub pedestrian_speeds: Vec<f32>,
     pub wearer_speeds: Vec<f32>,
     /// Smallest centre distance minus the two radii seen at any tick (m).
     pub min_gap: Option<f32>,
     /// Smallest centre-to-centre distance, and the two radii of that pair summed (m).
-    pub min_centre: Option<(f32, f32)>,
+    pub(crate) min_centre: Option<(f32, f32)>,
     /// Pairs at a tick closer than the radii minus [`OVERLAP_TOLERANCE`].
     pub overlaps: u64,
     /// Tick-to-tick movements crossing a wall, and positions inside an obstacle.
     pub wall_crossings: u64,
     pub inside_obstacles: u64,
     /// The wearer's path by what stood in its way at t0 (the last observed tick).
-    pub bends: [Bend; 4],
+    pub(crate) bends: [Bend; 4],
     pub people_hist: [u64; MAX_PEOPLE + 1],
     pub semantics: [u64; 3],
     pub depth: [u64; 3],
     /// The wearer's |acceleration| at every inner tick (second difference, m/s²).
-    pub wearer_accels: Vec<f32>,
+    pub(crate) wearer_accels: Vec<f32>,
     /// |Change of walking direction| between consecutive steps both at least
     /// [`TURNING_MPS`] (deg/s).
-    pub wearer_turn_rates: Vec<f32>,
+    pub(crate) wearer_turn_rates: Vec<f32>,
     /// Distance to the nearest person at t0 (m; infinite when nobody is in
     /// the ground truth's range).
     pub nearest: Vec<f32>,
     /// People within [`NEAR_M`] at t0, and people the camera detected at t0,
     /// summed over samples with ground truth.
-    pub near_people: u64,
-    pub seen_people: u64,
+    pub(crate) near_people: u64,
+    pub(crate) seen_people: u64,
     /// Constant velocity's ADE and FDE summed over the samples ([`cv_errors`]).
-    pub cv_sum: [f64; 2],
-    pub cv_n: u64,
+    pub(crate) cv_sum: [f64; 2],
+    pub(crate) cv_n: u64,
     /// Its ADE summed over the samples whose wearer walks at every step (no
     /// stop, no start: what is left is the bending of the path).
-    pub cv_walking_sum: f64,
-    pub cv_walking_n: u64,
+    pub(crate) cv_walking_sum: f64,
+    pub(crate) cv_walking_n: u64,
 }
 
 fn form_index(m: SceneForm) -> usize {

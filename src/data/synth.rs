@@ -12,7 +12,7 @@ use crate::sim::world::{
     Episode, EpisodeConfig, MapPolicy, NoiseConfig, Rng, SceneKind, WorldStats,
 };
 
-pub const GENERATOR: &str = "egonav-sim-world 2";
+pub(crate) const GENERATOR: &str = "egonav-sim-world 2";
 
 #[derive(Clone, Debug)]
 pub struct GenConfig {
@@ -58,7 +58,7 @@ impl Default for GenConfig {
 #[derive(Clone, Debug, Default)]
 pub struct SplitReport {
     pub samples: u64,
-    pub episodes: u64,
+    pub(crate) episodes: u64,
     pub bytes: u64,
     pub per_scene: Vec<(String, u64)>,
     pub build: BuildStats,
@@ -102,7 +102,7 @@ fn split_tag(s: Split) -> u64 {
 }
 
 /// The scenes a split draws from.
-pub fn split_scenes(cfg: &GenConfig, split: Split) -> Vec<SceneKind> {
+pub(crate) fn split_scenes(cfg: &GenConfig, split: Split) -> Vec<SceneKind> {
     match (cfg.holdout, split) {
         (Some(h), Split::Test) => vec![h],
         (Some(h), Split::Train) => cfg.scenes.iter().copied().filter(|s| *s != h).collect(),
@@ -111,7 +111,7 @@ pub fn split_scenes(cfg: &GenConfig, split: Split) -> Vec<SceneKind> {
 }
 
 /// Episode e of a split: its scene and seed.
-pub fn episode_of(cfg: &GenConfig, split: Split, e: u64) -> (SceneKind, u64) {
+pub(crate) fn episode_of(cfg: &GenConfig, split: Split, e: u64) -> (SceneKind, u64) {
     let scenes = split_scenes(cfg, split);
     let scene = scenes[(e % scenes.len() as u64) as usize];
     let mut r = Rng::new(cfg.seed ^ split_tag(split));
@@ -119,7 +119,7 @@ pub fn episode_of(cfg: &GenConfig, split: Split, e: u64) -> (SceneKind, u64) {
     (scene, seed)
 }
 
-pub fn episode_config(cfg: &GenConfig, scene: SceneKind, seed: u64) -> EpisodeConfig {
+pub(crate) fn episode_config(cfg: &GenConfig, scene: SceneKind, seed: u64) -> EpisodeConfig {
     EpisodeConfig {
         scene,
         seed,
@@ -215,7 +215,7 @@ pub fn file_header(cfg: &GenConfig, split: Split) -> FileHeader {
 
 /// Writes `count` samples of a split to `path`, episode after episode;
 /// `progress(done, count)` after each episode.
-pub fn generate_split(
+pub(crate) fn generate_split(
     cfg: &GenConfig,
     split: Split,
     count: u64,

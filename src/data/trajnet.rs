@@ -21,19 +21,19 @@ use super::eth_ucy::{
     write_part,
 };
 
-pub const SOURCE: &str = "trajnet";
+pub(crate) const SOURCE: &str = "trajnet";
 /// The terms a model trained on these files inherits (no spaces: one settings token).
-pub const LICENCES: &str = "licences=SDD:CC-BY-NC-SA-3.0(attribution,non-commercial,share-alike);UCY:research-use;PETS2009:research-use";
+pub(crate) const LICENCES: &str = "licences=SDD:CC-BY-NC-SA-3.0(attribution,non-commercial,share-alike);UCY:research-use;PETS2009:research-use";
 /// A walker slower than this (median m/s) stands more than it walks: on the
 /// full data it keeps 3,016 of 9,152 tracks from being the wearer, most of
 /// them in bookstore_0/1, coupa_3, gates_8 and hyang_4.
-pub const MIN_WEARER_SPEED: f32 = super::eth_ucy::WALKING_SPEED;
+pub(crate) const MIN_WEARER_SPEED: f32 = super::eth_ucy::WALKING_SPEED;
 /// Faster than this (median m/s) is running or cycling, not a walk to guide.
-pub const MAX_WEARER_SPEED: f32 = 2.5;
+pub(crate) const MAX_WEARER_SPEED: f32 = 2.5;
 /// The last fifth in time of every recording is the validation part.
-pub const VAL_FRACTION: f64 = 0.2;
+pub(crate) const VAL_FRACTION: f64 = 0.2;
 /// The folders and their video frame rates.
-pub const FOLDERS: [(&str, f64); 3] = [("stanford", 30.0), ("crowds", 25.0), ("mot", 7.0)];
+pub(crate) const FOLDERS: [(&str, f64); 3] = [("stanford", 30.0), ("crowds", 25.0), ("mot", 7.0)];
 
 /// The converter's settings for TrajNet: source, licences and the wearer
 /// speed rule on top of the caller's rendering choices.

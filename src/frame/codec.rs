@@ -38,7 +38,7 @@ pub const MAX_FRAME_BYTES: usize = 16 * 1024;
 const _: () = assert!(cobs::max_encoding_length(MAX_FRAME_POSTCARD + 4) + 2 <= MAX_FRAME_BYTES);
 
 /// A header longer than this is damage, not a header (it is only a few names).
-pub const MAX_HEADER_BYTES: usize = 64 * 1024;
+pub(crate) const MAX_HEADER_BYTES: usize = 64 * 1024;
 
 /// Bytes read from the source per `read` call.
 const READ_BUF: usize = 8 * 1024;

@@ -18,7 +18,7 @@ const LISTED: usize = 10;
 pub struct Inspection {
     pub header: Header,
     pub frames: u64,
-    pub duration_s: f64,
+    pub(crate) duration_s: f64,
     pub rejected: u64,
     pub degraded: u64,
     /// The first problems, one line each.

@@ -21,7 +21,7 @@ pub const MAX_CODE: usize = 648;
 pub const MAX_MAP_CELLS: usize = 48 * 27;
 
 /// Microseconds on a monotonic clock (the camera stack's for frames, ours for cues).
-pub type Micros = u64;
+pub(crate) type Micros = u64;
 
 /// State of the upstream SLAM/VIO tracker for this frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -89,7 +89,7 @@ pub struct SceneMap {
 /// Depth cell value meaning "no return / beyond range".
 pub const DEPTH_NONE: u8 = 255;
 /// Metres per depth cell unit.
-pub const DEPTH_UNIT_M: f32 = 0.1;
+pub(crate) const DEPTH_UNIT_M: f32 = 0.1;
 
 /// Scene semantics or depth for one frame: a precomputed k-dim code, a
 /// low-resolution map for the model's scene encoder, or nothing.

@@ -22,13 +22,13 @@ pub struct InputConfig {
     /// A gap between frames longer than this flags a time jump (the window restarts).
     pub max_gap_ms: u32,
     /// A pose step faster than this flags a pose jump (SLAM relocalisation).
-    pub max_speed_mps: f32,
+    pub(crate) max_speed_mps: f32,
     /// |‖q‖ − 1| above this is an error; below it the quaternion is renormalised.
     pub quaternion_tolerance: f32,
     /// A live socket or serial device that closes or refuses is tried again
     /// after this, the wait doubling up to `reconnect_max_ms`.
-    pub reconnect_ms: u32,
-    pub reconnect_max_ms: u32,
+    pub(crate) reconnect_ms: u32,
+    pub(crate) reconnect_max_ms: u32,
     /// Give up reconnecting after this long without a connection (0: never).
     pub reconnect_give_up_s: f32,
 }
@@ -82,10 +82,10 @@ impl Quality {
     pub const QUATERNION_RENORMALISED: u8 = 1 << 5;
     /// The camera clock was reset (jumped back or far forward and stayed
     /// consistent); the frame's time was rebased onto the stream's timeline.
-    pub const CLOCK_RESET: u8 = 1 << 6;
+    pub(crate) const CLOCK_RESET: u8 = 1 << 6;
 
     /// Every flag with its name, in bit order.
-    pub const FLAGS: [(u8, &'static str); 7] = [
+    pub(crate) const FLAGS: [(u8, &'static str); 7] = [
         (Quality::RELOCALISING, "relocalising"),
         (Quality::LOST, "tracker lost"),
         (Quality::TIME_JUMP, "time jump"),
@@ -102,7 +102,7 @@ impl Quality {
     pub fn pose_unusable(self) -> bool {
         self.has(Self::LOST) || self.has(Self::POSE_JUMP)
     }
-    pub fn is_good(self) -> bool {
+    pub(crate) fn is_good(self) -> bool {
         self.0 == 0
     }
     fn set(&mut self, flag: u8) {
@@ -157,7 +157,7 @@ impl Field {
         }
     }
     /// An element of a field of a person, e.g. `people[2].keypoints[5].x`.
-    pub const fn person_item(person: u8, name: &'static str, item: u16) -> Field {
+    pub(crate) const fn person_item(person: u8, name: &'static str, item: u16) -> Field {
         Field {
             name,
             person: Some(person),
@@ -280,7 +280,7 @@ impl std::error::Error for FrameError {}
 
 impl FrameError {
     /// The frame's timestamp is what is wrong (its time says nothing).
-    pub fn is_time(&self) -> bool {
+    pub(crate) fn is_time(&self) -> bool {
         matches!(
             self.kind,
             ErrorKind::TimeBackwards { .. }
@@ -292,12 +292,12 @@ impl FrameError {
 
 /// A forward jump beyond this is not a stall but a clock that cannot be
 /// trusted: it becomes the reference only once `RESET_FRAMES` frames agree.
-pub const FAR_JUMP_US: Micros = 60_000_000;
+pub(crate) const FAR_JUMP_US: Micros = 60_000_000;
 /// Consistent frames on a new timeline before it is taken as a clock reset.
-pub const RESET_FRAMES: u32 = 3;
+pub(crate) const RESET_FRAMES: u32 = 3;
 /// Where a reset's new timeline is placed after the old one: longer than any
 /// `fail_after_s`, so the guide raises FAIL and the window starts over.
-pub const RESET_GAP_US: Micros = 10_000_001;
+pub(crate) const RESET_GAP_US: Micros = 10_000_001;
 
 /// Below this |‖q‖ − 1| a quaternion counts as unit and is left alone, so
 /// quaternions rounded to ~6 digits in a text log do not flag every frame.
@@ -332,7 +332,7 @@ impl Validator {
     }
 
     /// `t` (camera clock) on the stream's timeline.
-    pub fn on_timeline(&self, t: Micros) -> Micros {
+    pub(crate) fn on_timeline(&self, t: Micros) -> Micros {
         (t as i128 + self.offset).clamp(0, Micros::MAX as i128) as Micros
     }
 

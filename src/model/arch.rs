@@ -56,7 +56,7 @@ impl Modality {
             Modality::Depth => "d",
         }
     }
-    pub fn is_people(self) -> bool {
+    pub(crate) fn is_people(self) -> bool {
         matches!(self, Modality::Center | Modality::Box | Modality::Pose)
     }
 }
@@ -248,17 +248,17 @@ impl ModelSpec {
 }
 
 /// Tensor name → shape.
-pub type Shapes = BTreeMap<String, Vec<u32>>;
+pub(crate) type Shapes = BTreeMap<String, Vec<u32>>;
 
 /// Linear weight matrices.
-pub fn is_matrix(name: &str) -> bool {
+pub(crate) fn is_matrix(name: &str) -> bool {
     name.ends_with(".w")
 }
 
 /// Matrices the int8 file stores quantised: all but the input embeddings and
 /// the output head, which are tiny (≤ 1 % of the weights) and where int8 error
 /// hurts most (raw inputs; the predicted pose itself, fed back every step).
-pub fn is_quantised(name: &str) -> bool {
+pub(crate) fn is_quantised(name: &str) -> bool {
     is_matrix(name) && !name.ends_with(".embed.w") && name != "dec.head.w"
 }
 

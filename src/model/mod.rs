@@ -31,7 +31,7 @@ pub const VERSION: u16 = 4;
 /// Oldest version this build still reads (no scene encoders).
 const VERSION_NO_SCENE: u16 = 2;
 /// The largest model file read (the paper-size f32 model is about 440 MB).
-pub const MAX_MODEL_BYTES: u64 = 1 << 30;
+pub(crate) const MAX_MODEL_BYTES: u64 = 1 << 30;
 
 /// One named weight tensor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -98,7 +98,7 @@ pub struct ModelFile {
 
 /// Symmetric int8 per row of a `[rows][cols]` matrix: values in [-127, 127]
 /// and one scale per row (`w ≈ q · scale`; an all-zero row has scale 0).
-pub fn quantize_rows(data: &[f32], rows: usize, cols: usize) -> (Vec<i8>, Vec<f32>) {
+pub(crate) fn quantize_rows(data: &[f32], rows: usize, cols: usize) -> (Vec<i8>, Vec<f32>) {
     let mut q = vec![0i8; rows * cols];
     let mut scales = vec![0f32; rows];
     for r in 0..rows {
@@ -114,7 +114,7 @@ pub fn quantize_rows(data: &[f32], rows: usize, cols: usize) -> (Vec<i8>, Vec<f3
 }
 
 /// One value on a symmetric int8 grid of step `scale` (0 for a zero scale).
-pub fn quantize_value(v: f32, scale: f32) -> i8 {
+pub(crate) fn quantize_value(v: f32, scale: f32) -> i8 {
     if scale > 0.0 {
         (v / scale).round().clamp(-127.0, 127.0) as i8
     } else {

@@ -95,7 +95,7 @@ impl Input {
 
     /// Writes one cell's `channels()` values.
     #[inline]
-    pub fn write_cell(&self, cell: u8, out: &mut [f32]) -> Result<(), &'static str> {
+    pub(crate) fn write_cell(&self, cell: u8, out: &mut [f32]) -> Result<(), &'static str> {
         match *self {
             Input::OneHot { classes } => {
                 if cell >= classes {
@@ -178,7 +178,7 @@ pub struct SceneEncoder {
 
 /// What is wrong with an encoder's shapes (no allocation, for `encode`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ShapeError {
+pub(crate) enum ShapeError {
     MapSize,
     InputChannels,
     NoLayers,
@@ -250,7 +250,7 @@ fn dense_shape(
 }
 
 /// Output size of a convolution along one axis.
-pub fn conv_out(n: usize, kernel: usize, stride: usize, pad: usize) -> usize {
+pub(crate) fn conv_out(n: usize, kernel: usize, stride: usize, pad: usize) -> usize {
     (n + 2 * pad - kernel) / stride + 1
 }
 

@@ -33,11 +33,11 @@ pub trait AudioOut {
 /// One sound inside a pattern period.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Note {
-    pub at_ms: u32,
-    pub dur_ms: u32,
-    pub freq_hz: f32,
+    pub(crate) at_ms: u32,
+    pub(crate) dur_ms: u32,
+    pub(crate) freq_hz: f32,
     /// Linear amplitude before the volume setting.
-    pub level: f32,
+    pub(crate) level: f32,
     /// Weight of the third harmonic: the zone timbre.
     pub third: f32,
     /// Follows the bearing (else centred).
@@ -46,7 +46,7 @@ pub struct Note {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sound {
-    pub period_ms: u32,
+    pub(crate) period_ms: u32,
     pub notes: &'static [Note],
 }
 
@@ -101,8 +101,8 @@ const FAIL: &[Note] = &[
 ];
 
 /// Length of the earcon that opens a state's sound, ms (speech waits for it).
-pub const STOP_BURST_MS: u32 = 460;
-pub const FAIL_FIGURE_MS: u32 = 550;
+pub(crate) const STOP_BURST_MS: u32 = 460;
+pub(crate) const FAIL_FIGURE_MS: u32 = 550;
 
 /// The sound of a state.
 pub fn sound(state: CueState) -> Sound {
@@ -168,24 +168,6 @@ impl AudioRenderer {
 
     pub fn sample_rate(&self) -> u32 {
         self.rate
-    }
-
-    /// Samples left out of the output over clock jumps.
-    pub fn skipped_samples(&self) -> u64 {
-        self.skipped
-    }
-
-    /// Frame-clock time of the first sample (None before any call).
-    pub fn origin_us(&self) -> Option<Micros> {
-        self.origin
-    }
-
-    pub fn set_volume(&mut self, v: f32) {
-        self.volume = if v.is_finite() {
-            v.clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
     }
 
     /// Samples due by frame-clock time `t`.

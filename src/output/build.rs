@@ -156,7 +156,7 @@ pub fn event_log(
 }
 
 /// The haptic renderer at the config's intensity scaled by the wearer's.
-pub fn haptic_renderer(h: &HapticConfig, u: &UserConfig) -> HapticRenderer {
+pub(crate) fn haptic_renderer(h: &HapticConfig, u: &UserConfig) -> HapticRenderer {
     let mut r = HapticRenderer::new(h);
     r.set_intensity(h.intensity * u.intensity);
     r

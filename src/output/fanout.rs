@@ -35,7 +35,7 @@ impl StopRecord {
     /// Seconds from the hazard coming into view to the STOP: for a person,
     /// since the one nearest to contact has been in the path approaching
     /// (time to contact under 6 s); for an obstacle, since depth showed one near.
-    pub fn hazard_to_stop_s(&self) -> Option<f64> {
+    pub(crate) fn hazard_to_stop_s(&self) -> Option<f64> {
         let h = self.hazard?;
         let since = if h.ttc_s.is_some() {
             h.person_since_us
@@ -61,9 +61,9 @@ impl StopRecord {
 }
 
 /// The time to contact a STOP must leave the wearer, seconds.
-pub const STOP_TTC_S: f64 = 2.0;
+pub(crate) const STOP_TTC_S: f64 = 2.0;
 /// The time the runtime needs to see a hazard and judge it, seconds.
-pub const SEE_AND_JUDGE_S: f64 = 0.5;
+pub(crate) const SEE_AND_JUDGE_S: f64 = 0.5;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StopTiming {
@@ -87,10 +87,10 @@ impl StopTiming {
 pub struct OutputSummary {
     pub entries: [u32; 8],
     pub stops: heapless::Vec<StopRecord, STOPS>,
-    pub stops_dropped: u32,
+    pub(crate) stops_dropped: u32,
     /// What speech said, and when.
     pub phrases: heapless::Vec<(Micros, &'static str), PHRASES>,
-    pub phrases_dropped: u32,
+    pub(crate) phrases_dropped: u32,
     /// Outputs that failed during the run (name: error), and outputs that
     /// were off from the start (a helper program missing).
     pub failed: Vec<String>,

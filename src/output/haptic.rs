@@ -26,7 +26,7 @@ use crate::check::{Invalid, in_range};
 use crate::output::PwmConfig;
 
 /// Largest belt the renderer keeps buffers for.
-pub const MAX_MOTORS: usize = 32;
+pub(crate) const MAX_MOTORS: usize = 32;
 
 /// Most time one call renders; older ticks of a clock jump are skipped.
 const MAX_CATCHUP_US: Micros = 10_000_000;
@@ -50,15 +50,15 @@ pub enum Place {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pulse {
-    pub at_ms: u32,
-    pub dur_ms: u32,
-    pub level: f32,
+    pub(crate) at_ms: u32,
+    pub(crate) dur_ms: u32,
+    pub(crate) level: f32,
     pub place: Place,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pattern {
-    pub period_ms: u32,
+    pub(crate) period_ms: u32,
     pub pulses: &'static [Pulse],
 }
 
@@ -215,12 +215,8 @@ impl HapticRenderer {
         }
     }
 
-    pub fn tick_us(&self) -> Micros {
-        self.tick_us
-    }
-
     /// Scales every pulse (user setting); 0 silences the haptics.
-    pub fn set_intensity(&mut self, v: f32) {
+    pub(crate) fn set_intensity(&mut self, v: f32) {
         self.intensity = if v.is_finite() {
             v.clamp(0.0, 1.0)
         } else {

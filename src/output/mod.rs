@@ -22,11 +22,11 @@
 pub mod alsa;
 pub mod audio;
 pub mod build;
-pub mod fanout;
+pub(crate) mod fanout;
 pub mod haptic;
 pub mod log;
 pub mod player;
-pub mod playing;
+pub(crate) mod playing;
 pub mod plot;
 pub mod pwm;
 pub mod speech;
@@ -43,7 +43,8 @@ use crate::predict::{ModelInput, Path};
 pub use audio::{AudioConfig, AudioOut, AudioRenderer};
 pub use build::{OutputConfig, UserConfig};
 pub use fanout::Outputs;
-pub use haptic::{HapticConfig, HapticLayout, HapticRenderer, MAX_MOTORS, MotorOut};
+pub(crate) use haptic::MAX_MOTORS;
+pub use haptic::{HapticConfig, HapticLayout, HapticRenderer, MotorOut};
 pub use plot::PlotRecorder;
 pub use pwm::PwmConfig;
 pub use speech::{Speaker, SpeechConfig, SpeechOut, Verbosity};
@@ -71,7 +72,7 @@ pub trait CueSink {
 /// Whether `program` can be started: a path to an executable file, or a
 /// name found on `PATH`. Checked at start, so a missing helper is one
 /// warning and its channel is off, instead of errors during the walk.
-pub fn find_program(program: &str) -> bool {
+pub(crate) fn find_program(program: &str) -> bool {
     use std::os::unix::fs::PermissionsExt;
     let runnable = |p: &std::path::Path| {
         std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
@@ -104,18 +105,6 @@ impl<S: CueSink + ?Sized> CueSink for Box<S> {
         latency: Duration,
     ) {
         (**self).on_prediction(t_us, input, path, latency)
-    }
-}
-
-/// Discards cues.
-pub struct NullSink;
-
-impl CueSink for NullSink {
-    fn emit(&mut self, _ev: &CueEvent) -> io::Result<()> {
-        Ok(())
-    }
-    fn flush(&mut self) -> io::Result<()> {
-        Ok(())
     }
 }
 

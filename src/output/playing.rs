@@ -7,14 +7,14 @@ use crate::guide::CueState;
 /// The cue being played: state, when it started (its pattern's phase), and
 /// for directional states the side (-1 left, +1 right) the guide chose.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Playing {
+pub(crate) struct Playing {
     pub state: CueState,
-    pub since_us: Micros,
+    pub(crate) since_us: Micros,
     pub side: i8,
 }
 
 impl Playing {
-    pub fn from_event(t_us: Micros, state: CueState, bearing_deg: Option<f32>) -> Self {
+    pub(crate) fn from_event(t_us: Micros, state: CueState, bearing_deg: Option<f32>) -> Self {
         let side = match bearing_deg {
             Some(b) if b < 0.0 => -1,
             _ => 1,
@@ -30,11 +30,11 @@ impl Playing {
 /// Directional cues fade out when frames stop: full for this long after the
 /// newest frame, then linearly to silence at `FADE_END_US` (the spec asks for
 /// directional cues gone within 0.5 s, before FAIL takes over at 1 s).
-pub const FADE_START_US: Micros = 250_000;
-pub const FADE_END_US: Micros = 500_000;
+pub(crate) const FADE_START_US: Micros = 250_000;
+pub(crate) const FADE_END_US: Micros = 500_000;
 
 /// Gain of directional output at `t` given the newest frame's time.
-pub fn freshness(t: Micros, last_input_us: Option<Micros>) -> f32 {
+pub(crate) fn freshness(t: Micros, last_input_us: Option<Micros>) -> f32 {
     let Some(last) = last_input_us else {
         return 0.0;
     };

@@ -22,9 +22,9 @@ use crate::predict::{MAX_PRED, ModelInput, Path};
 #[derive(Clone, Copy, Debug)]
 pub struct PredRecord {
     pub t_us: Micros,
-    pub latency_us: u32,
+    pub(crate) latency_us: u32,
     /// World x, z of the predicted poses (`len` used); empty when the predictor failed.
-    pub pts: [[f32; 2]; MAX_PRED],
+    pub(crate) pts: [[f32; 2]; MAX_PRED],
     pub len: u8,
 }
 
@@ -349,7 +349,7 @@ impl PlotRecorder {
 }
 
 /// One colour per state (red alarms, grey unknowns, greens to blues by zone).
-pub fn colour(s: CueState) -> &'static str {
+pub(crate) fn colour(s: CueState) -> &'static str {
     match s {
         CueState::Fail => "#7f7f7f",
         CueState::Stop => "#d62728",

@@ -66,8 +66,8 @@ pub fn phrase(
 /// Rate limits (from `SpeechConfig`).
 #[derive(Clone, Copy, Debug)]
 pub struct Limits {
-    pub min_gap_us: Micros,
-    pub same_gap_us: Micros,
+    pub(crate) min_gap_us: Micros,
+    pub(crate) same_gap_us: Micros,
 }
 
 impl Default for Limits {

@@ -18,11 +18,11 @@ const BENCHED_FOR: u32 = 20;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct FallbackStats {
     pub by_model: u64,
-    pub model_failed: u64,
-    pub model_late: u64,
-    pub by_backup: u64,
+    pub(crate) model_failed: u64,
+    pub(crate) model_late: u64,
+    pub(crate) by_backup: u64,
     /// Of `by_backup`: the model had a path, the arbiter chose constant velocity.
-    pub by_arbiter: u64,
+    pub(crate) by_arbiter: u64,
 }
 
 pub struct Fallback {

@@ -12,7 +12,8 @@ pub mod engine;
 pub mod fallback;
 pub mod select;
 
-pub use crate::io::{B_DIM, C_DIM, MAX_OBS, MAX_PRED, ModelInput, P_DIM, Path, Pose7};
+pub(crate) use crate::io::MAX_PRED;
+pub use crate::io::{MAX_OBS, ModelInput, Path, Pose7};
 
 /// Why a predictor gave no path.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -257,7 +257,7 @@ impl ModelArgs {
     /// The training samples, with their mirror images when `--mirror` is on
     /// (about the default camera's principal point, the camera of the
     /// synthetic and ETH/UCY sets).
-    pub fn augment(&self, train: &mut Vec<Sample>) -> Result<(), String> {
+    pub(crate) fn augment(&self, train: &mut Vec<Sample>) -> Result<(), String> {
         if self.mirror {
             crate::data::mirror::add_mirrors(train, crate::frame::Camera::default().cx)?;
         }
@@ -267,7 +267,7 @@ impl ModelArgs {
     /// The validation samples for `--select` (none without it): each
     /// dataset's `DIR/val` (which `eth-ucy` writes from the training scenes'
     /// own validation files), at least one of them.
-    pub fn val_set(&self, data: &[&Path]) -> Result<Vec<Sample>, String> {
+    pub(crate) fn val_set(&self, data: &[&Path]) -> Result<Vec<Sample>, String> {
         if !self.select {
             return Ok(Vec::new());
         }
@@ -351,7 +351,7 @@ pub struct EvalArgs {
     /// Score on the `train` split instead of `test` (how well the model fits
     /// what it saw, against how well constant velocity does there).
     #[arg(long)]
-    pub on_train: bool,
+    pub(crate) on_train: bool,
 }
 
 pub fn modality(name: &str) -> Result<Modality, String> {
@@ -532,7 +532,7 @@ pub fn train(a: &TrainCmd) -> Result<(), String> {
 /// one line per epoch; returns the exported model (the epoch with the lowest
 /// loss on `val` when it is not empty), `scene` (the encoders that made the
 /// samples' codes) embedded. With `init`, a fresh run starts from that model.
-pub fn fit_cxa(
+pub(crate) fn fit_cxa(
     run: &Path,
     cfg: &TrainConfig,
     init: Option<&Init>,

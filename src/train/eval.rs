@@ -51,7 +51,7 @@ pub fn evaluate(p: &mut dyn Predictor, samples: &[Sample]) -> (Summary, usize) {
 
 /// The samples a predictor could not predict: how many, and the first.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Failure {
+pub(crate) struct Failure {
     pub count: usize,
     /// Index of the first sample that failed, and why.
     pub first: usize,
@@ -73,7 +73,7 @@ impl Failure {
 
 /// Errors of a predictor over every sample, or the failures when it could
 /// not predict them all: rows of one table are scored on the same samples.
-pub fn evaluate_all(p: &mut dyn Predictor, samples: &[Sample]) -> Result<Summary, Failure> {
+pub(crate) fn evaluate_all(p: &mut dyn Predictor, samples: &[Sample]) -> Result<Summary, Failure> {
     match score_each(samples, |i, out| p.predict(&input_of(&samples[i]), out)) {
         (s, None) => Ok(s),
         (_, Some(f)) => Err(f),
@@ -207,7 +207,7 @@ pub fn evaluate_mirrored(
 }
 
 /// [`evaluate_all`] with test-time mirroring.
-pub fn evaluate_mirrored_all(
+pub(crate) fn evaluate_mirrored_all(
     p: &mut dyn Predictor,
     samples: &[Sample],
     mirrors: &[Sample],

@@ -93,7 +93,7 @@ impl Features {
 
     /// Feature-wise mean and std over all samples and ticks (std floored so a
     /// feature that never varies, such as an empty person slot, maps to 0).
-    pub fn norm_of(data: &[f32], dim: usize) -> Norm {
+    pub(crate) fn norm_of(data: &[f32], dim: usize) -> Norm {
         let rows = (data.len() / dim).max(1) as f64;
         let mut mean = vec![0f64; dim];
         let mut sq = vec![0f64; dim];

@@ -96,7 +96,7 @@ impl Loss {
 
 impl TrainConfig {
     /// The learning rate at batch `i` of `n`.
-    pub fn lr_at(&self, i: usize, n: usize) -> f64 {
+    pub(crate) fn lr_at(&self, i: usize, n: usize) -> f64 {
         match self.lr_final {
             Some(end) if n > 1 => {
                 let f = (i.min(n) as f64 / (n - 1) as f64).min(1.0);
@@ -123,10 +123,10 @@ struct State {
 pub struct EpochLog {
     pub epoch: usize,
     pub train_loss: f64,
-    pub test_loss: Option<f64>,
+    pub(crate) test_loss: Option<f64>,
     pub val_loss: Option<f64>,
     pub seconds: f64,
-    pub samples_per_s: f64,
+    pub(crate) samples_per_s: f64,
 }
 
 pub fn batch_tensors<B: burn::tensor::backend::Backend>(
@@ -286,7 +286,7 @@ pub fn train_step<B: AutodiffBackendT, O: Optimizer<Cxa<B>, B>>(
 
 /// A model moved between backends through its record (full precision:
 /// the values are bit for bit the same).
-pub fn to_backend<A: BackendT, B: BackendT>(
+pub(crate) fn to_backend<A: BackendT, B: BackendT>(
     m: Cxa<A>,
     spec: &ModelSpec,
     dev: &burn::tensor::Device<B>,
@@ -328,7 +328,7 @@ pub fn init_model<B: AutodiffBackendT>(
 /// its `config.toml`, `state.toml` and `scene-encoders.postcard` beside it
 /// and the shipped model has no run directory at all.
 #[derive(Clone, Debug)]
-pub struct Init {
+pub(crate) struct Init {
     pub file: ModelFile,
     /// What the provenance calls it: the path's last two parts (e.g.
     /// `models/cxa-f32.egm`), not a machine's directories.
@@ -383,7 +383,7 @@ impl Init {
 
     /// The run's architecture must be the init model's; the first key that
     /// differs is the error (with the option that sets it).
-    pub fn check_spec(&self, spec: &ModelSpec) -> Result<(), String> {
+    pub(crate) fn check_spec(&self, spec: &ModelSpec) -> Result<(), String> {
         if self.file.spec == *spec {
             return Ok(());
         }
@@ -410,7 +410,7 @@ impl Init {
 
 /// The first top-level key whose value differs between two serialisable
 /// values, with both values (TOML text); None when they are equal.
-pub fn first_difference<T: Serialize>(a: &T, b: &T) -> Option<(String, String, String)> {
+pub(crate) fn first_difference<T: Serialize>(a: &T, b: &T) -> Option<(String, String, String)> {
     let table = |v: &T| match toml::Value::try_from(v) {
         Ok(toml::Value::Table(t)) => t,
         _ => toml::map::Map::new(),
@@ -435,7 +435,7 @@ impl Run {
     /// A run that has begun (it has a `state.toml`) resumes from its
     /// checkpoint, so it must be asked for with the start it had: the same
     /// `--init` model (by hash, `init.toml`), or none.
-    pub fn check_init(&self, init: Option<&Init>) -> Result<(), String> {
+    pub(crate) fn check_init(&self, init: Option<&Init>) -> Result<(), String> {
         if !self.path("state.toml").exists() {
             return Ok(());
         }
@@ -482,7 +482,7 @@ impl Run {
     /// a fresh Adam state). A resumed run continues from its checkpoint and
     /// must name the same `init` it started from (`init.toml`).
     #[allow(clippy::too_many_arguments)]
-    pub fn train_from(
+    pub(crate) fn train_from(
         &self,
         cfg: &TrainConfig,
         init: Option<&Init>,
@@ -507,7 +507,7 @@ impl Run {
     /// on ndarray from the seed whatever `B` is (so every backend starts from
     /// the same model), then moved to `B`; checkpoints are backend-independent.
     #[allow(clippy::too_many_arguments)]
-    pub fn train_on<B: AutodiffBackendT>(
+    pub(crate) fn train_on<B: AutodiffBackendT>(
         &self,
         cfg: &TrainConfig,
         init: Option<&Init>,
@@ -736,13 +736,4 @@ impl Run {
             .map_err(|e| e.to_string())?;
         Ok(file)
     }
-}
-
-/// Loads a run's checkpoint as an inference model (for tests and evaluation in burn).
-pub fn load_checkpoint(dir: &Path, spec: &ModelSpec) -> Result<Cxa<Backend>, String> {
-    let dev = burn::tensor::Device::<Backend>::default();
-    let recorder = BinFileRecorder::<FullPrecisionSettings>::new();
-    Cxa::<Backend>::new(spec, &dev)
-        .load_file(dir.join("checkpoint"), &recorder, &dev)
-        .map_err(|e| e.to_string())
 }

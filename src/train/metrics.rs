@@ -7,7 +7,7 @@ use crate::geom::{iso_of7, wrap_pi, yaw_of};
 use crate::predict::Pose7;
 
 #[derive(Clone, Debug, Default)]
-pub struct Metrics {
+pub(crate) struct Metrics {
     n: usize,
     e: f64,
     p: f64,
@@ -24,11 +24,11 @@ pub struct Metrics {
 pub struct Summary {
     pub n: usize,
     pub e_mse: f64,
-    pub p_mse: f64,
-    pub o_mse: f64,
-    pub f_mse: f64,
+    pub(crate) p_mse: f64,
+    pub(crate) o_mse: f64,
+    pub(crate) f_mse: f64,
     /// MSE at 1.0, 1.5, 2.0, 2.5, 3.0 s (ticks 2..=6 at 2 Hz).
-    pub mse_at: Vec<f64>,
+    pub(crate) mse_at: Vec<f64>,
     pub ade_m: f64,
     pub fde_m: f64,
     pub heading_deg: f64,
@@ -110,7 +110,7 @@ impl Summary {
         }
     }
 
-    pub const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
+    pub(crate) const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
 
     pub fn row(&self, name: &str) -> String {
         let mut s = format!(

@@ -9,7 +9,7 @@ pub mod eval;
 pub mod export;
 pub mod features;
 pub mod fit;
-pub mod metrics;
+pub(crate) mod metrics;
 pub mod model;
 pub mod scene_ae;
 pub mod sha256;
@@ -23,7 +23,7 @@ pub type AutodiffBackend = burn::backend::Autodiff<Backend>;
 /// LibTorch backend on the CPU, linked against the libtorch of a PyTorch
 /// install (`scripts/train-fast-setup.sh`, `docs/trainer-speed.md`).
 #[cfg(feature = "train-tch")]
-pub type TchBackend = burn::backend::LibTorch<f32>;
+pub(crate) type TchBackend = burn::backend::LibTorch<f32>;
 #[cfg(feature = "train-tch")]
 pub type TchAutodiff = burn::backend::Autodiff<TchBackend>;
 
@@ -79,7 +79,7 @@ pub fn select_backend(kind: BackendKind) {
 /// The backend `fit::Run::train` uses: the one [`select_backend`] chose, else
 /// the environment variable `EGONAV_TRAIN_BACKEND` (`ndarray`, `tch`), else
 /// ndarray. An unknown or unbuilt backend is an error.
-pub fn selected_backend() -> Result<BackendKind, String> {
+pub(crate) fn selected_backend() -> Result<BackendKind, String> {
     match SELECTED.load(std::sync::atomic::Ordering::Relaxed) {
         1 => Ok(BackendKind::NdArray),
         #[cfg(feature = "train-tch")]

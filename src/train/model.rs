@@ -60,11 +60,11 @@ pub struct Cxa<B: Backend> {
     /// Y first, then the modalities in fusion order.
     pub streams: Vec<Stream<B>>,
     pub fuse: Vec<FuseBlock<B>>,
-    pub fuse_lin: Option<Linear<B>>,
-    pub dec_embed: Linear<B>,
-    pub dec_pos: Option<Param<Tensor<B, 2>>>,
+    pub(crate) fuse_lin: Option<Linear<B>>,
+    pub(crate) dec_embed: Linear<B>,
+    pub(crate) dec_pos: Option<Param<Tensor<B, 2>>>,
     pub dec: Vec<DecLayer<B>>,
-    pub dec_ln: LayerNorm<B>,
+    pub(crate) dec_ln: LayerNorm<B>,
     pub head: Linear<B>,
     pub d: usize,
     pub heads: usize,
@@ -107,7 +107,7 @@ fn learned_pos<B: Backend>(
     ))
 }
 
-pub fn fusion_code(f: Fusion) -> usize {
+pub(crate) fn fusion_code(f: Fusion) -> usize {
     match f {
         Fusion::Cxa => 0,
         Fusion::AvgPool => 1,

@@ -41,17 +41,17 @@ use crate::sim::camera::{
     Agent, Layout, Wearer, observe_people, observe_people_occluded, render_maps,
 };
 
-pub const GENERATOR: &str = "egonav-eth-ucy 2";
+pub(crate) const GENERATOR: &str = "egonav-eth-ucy 2";
 /// Seconds per annotation step (10 frame ids) in the ETH/UCY files.
-pub const STEP_S: f64 = 0.4;
+pub(crate) const STEP_S: f64 = 0.4;
 /// `biwi_eth*`: the 6-id, 0.4 s annotation stretched onto a 10-id grid.
 pub const ETH_STEP_S: f64 = 0.4 * 10.0 / 6.0;
 /// Body radius of every pedestrian (the datasets give only centre points).
-pub const BODY_RADIUS: f32 = 0.25;
+pub(crate) const BODY_RADIUS: f32 = 0.25;
 /// Below this speed (m/s) a heading from velocity is noise; the last one is kept.
-pub const MIN_HEADING_SPEED: f32 = 0.2;
+pub(crate) const MIN_HEADING_SPEED: f32 = 0.2;
 /// Below this median speed (m/s) a track stands more than it walks.
-pub const WALKING_SPEED: f32 = 0.3;
+pub(crate) const WALKING_SPEED: f32 = 0.3;
 /// Same gait length as the synthetic world, so skeletons swing alike.
 const STRIDE_M: f32 = 1.4;
 /// People further away are neither seen nor kept in the ground truth.
@@ -173,7 +173,7 @@ impl Prepared {
 }
 
 /// Median speed (m/s) over a track's steps, 0 for a single position.
-pub fn median_speed(pos: &[[f32; 2]], dt: f32) -> f32 {
+pub(crate) fn median_speed(pos: &[[f32; 2]], dt: f32) -> f32 {
     let mut v: Vec<f32> = pos
         .windows(2)
         .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) / dt)
@@ -199,7 +199,7 @@ pub struct WearerCount {
 }
 
 /// Counts the tracks [`recording_samples`] takes and leaves as wearers.
-pub fn wearer_count(rec: &Recording, cfg: &ConvertConfig) -> WearerCount {
+pub(crate) fn wearer_count(rec: &Recording, cfg: &ConvertConfig) -> WearerCount {
     let p = prepare(rec, 1.0 / TICK_HZ as f64);
     let need = T_OBS + T_PRED;
     let none = ConvertConfig {
@@ -439,22 +439,22 @@ pub struct Coverage {
     /// Samples with at least one person seen at some observed tick.
     pub with_people: u64,
     /// Person slots summed over samples (mean = people_slots / samples).
-    pub people_slots: u64,
+    pub(crate) people_slots: u64,
     /// Observed (slot, tick) pairs with a detection, over all slots' ticks.
-    pub seen_ticks: u64,
-    pub slot_ticks: u64,
-    pub semantics_maps: u64,
-    pub depth_maps: u64,
+    pub(crate) seen_ticks: u64,
+    pub(crate) slot_ticks: u64,
+    pub(crate) semantics_maps: u64,
+    pub(crate) depth_maps: u64,
     pub truth: u64,
     /// Semantic cells per class (floor, wall, obstacle, person, other).
     pub classes: [u64; SemanticClass::COUNT as usize],
     /// Depth cells with a hit.
-    pub depth_hits: u64,
-    pub depth_cells: u64,
-    pub cv_ade_sum: f64,
-    pub cv_fde_sum: f64,
-    pub cv_n: u64,
-    pub per_recording: BTreeMap<String, u64>,
+    pub(crate) depth_hits: u64,
+    pub(crate) depth_cells: u64,
+    pub(crate) cv_ade_sum: f64,
+    pub(crate) cv_fde_sum: f64,
+    pub(crate) cv_n: u64,
+    pub(crate) per_recording: BTreeMap<String, u64>,
 }
 
 impl Coverage {
@@ -560,7 +560,7 @@ pub fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
 /// The parts of a leave-one-scene-out folder: (folder, written as, split in files).
 /// The dataset `Split` has no validation value, so `val/` is written as a
 /// dataset of its own in `OUT/<scene>/val/` whose single split is `train`.
-pub const PARTS: [(&str, Split); 3] = [
+pub(crate) const PARTS: [(&str, Split); 3] = [
     ("train", Split::Train),
     ("val", Split::Train),
     ("test", Split::Test),
@@ -590,7 +590,7 @@ pub struct RecordingReport {
 }
 
 /// The trajectory files of `DATA/<scene>/<part>/`, sorted (so output is deterministic).
-pub fn part_files(data: &Path, scene: &str, part: &str) -> Result<Vec<PathBuf>, EthError> {
+pub(crate) fn part_files(data: &Path, scene: &str, part: &str) -> Result<Vec<PathBuf>, EthError> {
     let dir = data.join(scene).join(part);
     if !dir.is_dir() {
         return Ok(Vec::new());
@@ -654,7 +654,7 @@ fn geometry<'a>(
 
 /// Writes the samples of `recs` (each with its scene geometry and the file
 /// it came from) as `DIR/<part>.egd`; returns the report and the manifest entry.
-pub fn write_part(
+pub(crate) fn write_part(
     dir: &Path,
     part: &str,
     split: Split,
@@ -776,7 +776,7 @@ pub fn manifest(
 }
 
 /// The recordings of `DATA/<scene>/<part>/` with their geometry and path.
-pub fn load_part(
+pub(crate) fn load_part(
     data: &Path,
     scene: &str,
     part: &str,

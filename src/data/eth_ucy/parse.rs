@@ -64,19 +64,19 @@ pub struct Recording {
 
 impl Recording {
     /// The recording without its `_train`/`_val` suffix (what `Meta::scene` holds).
-    pub fn base_name(&self) -> &str {
+    pub(crate) fn base_name(&self) -> &str {
         let n = self.name.as_str();
         n.strip_suffix("_train")
             .or_else(|| n.strip_suffix("_val"))
             .unwrap_or(n)
     }
-    pub fn seconds_per_frame_id(&self) -> f64 {
+    pub(crate) fn seconds_per_frame_id(&self) -> f64 {
         self.step_s / self.frame_step
     }
 }
 
 /// True seconds per annotation step of a file, from its name (the ETH caveat).
-pub fn step_seconds(file_name: &str) -> f64 {
+pub(crate) fn step_seconds(file_name: &str) -> f64 {
     if file_name.starts_with("biwi_eth") {
         ETH_STEP_S
     } else {
@@ -85,7 +85,7 @@ pub fn step_seconds(file_name: &str) -> f64 {
 }
 
 /// The `maps/` folder holding a recording's obstacles.
-pub fn map_dir_for(file_name: &str) -> Option<&'static str> {
+pub(crate) fn map_dir_for(file_name: &str) -> Option<&'static str> {
     if file_name.starts_with("biwi_eth") {
         Some("eth")
     } else if file_name.starts_with("biwi_hotel") {
@@ -274,7 +274,7 @@ pub fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
 }
 
 /// Seconds of history a heading is taken over (two ticks at 2 Hz).
-pub const HEADING_SPAN_S: f32 = 1.0;
+pub(crate) const HEADING_SPAN_S: f32 = 1.0;
 
 /// Heading at every sample (radians, positive from +z towards +x) from the
 /// velocity over the last [`HEADING_SPAN_S`] up to it (less at the start of

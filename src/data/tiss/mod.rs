@@ -217,7 +217,12 @@ fn codes(p: &Py, what: &str) -> Result<Vec<Vec<f32>>, String> {
 }
 
 /// One TISS entry into a [`Sample`] (the id only for `Meta`).
-pub fn sample_of(id: &str, entry: &Py, split: Split, episode: u64) -> Result<Sample, String> {
+pub(crate) fn sample_of(
+    id: &str,
+    entry: &Py,
+    split: Split,
+    episode: u64,
+) -> Result<Sample, String> {
     let Py::Dict(d) = entry else {
         return Err(format!("expected a dict, found {}", kind_name(entry)));
     };
@@ -379,7 +384,7 @@ pub fn load_bytes(name: &str, bytes: &[u8], split: Split) -> Result<Vec<Sample>,
 /// `*.pkl` / `*.pickle` file whose name contains `train` is training data and
 /// one whose name contains `test` test data. A pickle whose name says
 /// neither, or both, is an error naming it; other files are ignored.
-pub fn split_files(dir: &Path) -> Result<Vec<(std::path::PathBuf, Split)>, String> {
+pub(crate) fn split_files(dir: &Path) -> Result<Vec<(std::path::PathBuf, Split)>, String> {
     let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut files: Vec<std::path::PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))

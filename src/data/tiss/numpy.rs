@@ -215,7 +215,7 @@ pub struct NdArray {
 }
 
 impl NdArray {
-    pub fn from_py(p: &Py) -> Result<NdArray, String> {
+    pub(crate) fn from_py(p: &Py) -> Result<NdArray, String> {
         match p {
             Py::Array { shape, data } => Ok(NdArray {
                 shape: shape.clone(),

@@ -10,7 +10,7 @@ use crate::model::Tensor;
 
 /// A matrix is split between the cores only from this size on: below it the
 /// hand-over (about a microsecond) costs more than half the rows save.
-pub const SPLIT_MIN_BYTES: usize = 96 * 1024;
+pub(crate) const SPLIT_MIN_BYTES: usize = 96 * 1024;
 /// Bytes of weights per chunk of a split matrix (at most 8 chunks): enough
 /// that claiming one is cheap, few enough that a stalled worker holds little.
 const CHUNK_BYTES: usize = 64 * 1024;
@@ -72,7 +72,7 @@ pub enum Packed {
 pub struct Linear {
     pub rows: usize,
     pub cols: usize,
-    pub k_pad: usize,
+    pub(crate) k_pad: usize,
     pub w: Packed,
     pub bias: Box<[f32]>,
 }
@@ -86,7 +86,7 @@ pub struct Scratch {
     acc: PerPart<Acc>,
 }
 
-pub struct Acc {
+pub(crate) struct Acc {
     i: Box<[i32]>,
     f: Box<[f32]>,
 }
@@ -109,7 +109,7 @@ impl Scratch {
 
 impl Linear {
     /// Packs `[rows][cols]` weights (f32 or int8) and a bias; `int8` quantises f32 weights.
-    pub fn pack(w: &Tensor, b: &[f32], int8: bool) -> Linear {
+    pub(crate) fn pack(w: &Tensor, b: &[f32], int8: bool) -> Linear {
         let (rows, cols) = match w {
             Tensor::F32 { shape, .. } => (shape[0] as usize, shape[1] as usize),
             Tensor::I8 { rows, cols, .. } => (*rows as usize, *cols as usize),

@@ -252,7 +252,7 @@ impl<T> PerPart<T> {
 
 /// A `[tokens][cols]` output that the parts of a split step fill in
 /// disjoint column ranges (output rows of a matrix, or heads).
-pub struct SplitOut<'a, T> {
+pub(crate) struct SplitOut<'a, T> {
     ptr: *mut T,
     tokens: usize,
     cols: usize,
@@ -305,7 +305,7 @@ pub struct Exec {
     /// Late steps since `strikes_since`.
     strikes: std::cell::Cell<(u32, Option<Instant>)>,
     /// Never go back to one core (tests that must exercise the split).
-    pub strict: bool,
+    pub(crate) strict: bool,
 }
 
 impl Exec {

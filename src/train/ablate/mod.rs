@@ -116,12 +116,12 @@ struct Row {
 
 /// A finished row as cached on disk.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RowResult {
+pub(crate) struct RowResult {
     pub label: String,
     pub summary: Summary,
     /// Random sampling: runs and the standard deviation of their E-MSE.
     pub runs: usize,
-    pub e_mse_std: Option<f64>,
+    pub(crate) e_mse_std: Option<f64>,
     pub seconds: f64,
     /// Predictions for the example samples of Fig. 7.
     pub examples: Vec<Vec<Pose7>>,

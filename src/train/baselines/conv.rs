@@ -41,7 +41,7 @@ use crate::train::{AutodiffBackend, Backend};
 pub struct TimeConv<B: BackendT> {
     pub lin: Linear<B>,
     pub kernel: usize,
-    pub pad: (usize, usize),
+    pub(crate) pad: (usize, usize),
 }
 
 impl<B: BackendT> TimeConv<B> {
@@ -88,7 +88,7 @@ impl<B: BackendT> TimeConv<B> {
 }
 
 #[derive(Module, Debug)]
-pub struct ConvNet<B: BackendT> {
+pub(crate) struct ConvNet<B: BackendT> {
     /// Per stream, the convolutions in order.
     pub enc: Vec<Vec<TimeConv<B>>>,
     pub mix: TimeConv<B>,

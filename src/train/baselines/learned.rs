@@ -24,7 +24,7 @@ pub trait Net<B: BackendT> {
 }
 
 /// Input widths of the streams: Y, then each modality.
-pub fn stream_dims(f: &Features) -> Vec<usize> {
+pub(crate) fn stream_dims(f: &Features) -> Vec<usize> {
     let mut d = vec![7];
     d.extend_from_slice(&f.dims);
     d
@@ -36,7 +36,7 @@ pub struct Stats {
     pub y: Norm,
     pub mods: Vec<Norm>,
     /// Of the displacements `target[k] - y[t_obs - 1]`.
-    pub disp: Norm,
+    pub(crate) disp: Norm,
     pub t_obs: usize,
     pub t_pred: usize,
 }

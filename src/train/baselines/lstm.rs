@@ -34,7 +34,7 @@ fn lstm<B: BackendT>(i: usize, h: usize, dev: &B::Device) -> Lstm<B> {
 
 /// The decoder shared by both baselines.
 #[derive(Module, Debug)]
-pub struct Decoder<B: BackendT> {
+pub(crate) struct Decoder<B: BackendT> {
     pub lstm: Lstm<B>,
     pub head: Linear<B>,
     /// The normalised zero displacement (the last observed pose), `[7]`.
@@ -79,10 +79,10 @@ fn triple<B: BackendT>(inputs: &[Tensor<B, 3>]) -> Vec<Tensor<B, 3>> {
 }
 
 #[derive(Module, Debug)]
-pub struct TripleNet<B: BackendT> {
+pub(crate) struct TripleNet<B: BackendT> {
     pub enc: Vec<Lstm<B>>,
-    pub fc_h: Linear<B>,
-    pub fc_c: Linear<B>,
+    pub(crate) fc_h: Linear<B>,
+    pub(crate) fc_c: Linear<B>,
     pub dec: Decoder<B>,
 }
 
@@ -120,7 +120,7 @@ impl<B: BackendT> Net<B> for TripleNet<B> {
 }
 
 #[derive(Module, Debug)]
-pub struct LipNet<B: BackendT> {
+pub(crate) struct LipNet<B: BackendT> {
     pub enc: Lstm<B>,
     pub dec: Decoder<B>,
 }

@@ -54,7 +54,7 @@ pub trait Baseline {
 
 /// Makes a predicted pose scoreable: unit quaternion with `w ≥ 0` (the
 /// targets' convention); a degenerate quaternion becomes the identity.
-pub fn canonical(p: &mut Pose7) {
+pub(crate) fn canonical(p: &mut Pose7) {
     let n = (p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6]).sqrt();
     if !(n.is_finite() && n > 1e-6) {
         p[3..].copy_from_slice(&[0.0, 0.0, 0.0, 1.0]);

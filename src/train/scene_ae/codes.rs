@@ -127,7 +127,7 @@ pub fn encode_with(samples: &mut [Sample], encoders: &[SceneEncoder]) -> Result<
 /// written on the first call, so a resumed run or the next ablation row reuses
 /// them), then every map of `train` and `test` replaced by its code. Returns
 /// the encoders, for the model file. Samples without maps are left as they are.
-pub fn codes_from_maps(
+pub(crate) fn codes_from_maps(
     cache: &std::path::Path,
     train: &mut [Sample],
     test: &mut [Sample],

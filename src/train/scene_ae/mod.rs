@@ -111,9 +111,9 @@ pub struct AeNet<B: BackendT> {
     pub code: Linear<B>,
     pub hidden: Linear<B>,
     pub out: Linear<B>,
-    pub in_h: usize,
-    pub in_w: usize,
-    pub out_c: usize,
+    pub(crate) in_h: usize,
+    pub(crate) in_w: usize,
+    pub(crate) out_c: usize,
 }
 
 /// For every output position and kernel tap (`[oy][ox][ky][kx]`), the input
@@ -284,7 +284,7 @@ pub struct Recon {
     /// Depth: mean absolute error in metres over cells with a return in both.
     pub depth_mae_m: f64,
     /// Depth: share of cells whose return / no-return is reconstructed.
-    pub none_accuracy: f64,
+    pub(crate) none_accuracy: f64,
 }
 
 impl Recon {
@@ -584,7 +584,7 @@ pub struct AeEpoch {
     pub epochs: usize,
     pub train_loss: f64,
     /// On the held-out maps.
-    pub held_out: Recon,
+    pub(crate) held_out: Recon,
     pub seconds: f64,
 }
 

@@ -33,7 +33,7 @@ kernel_set! {
 
 /// Bytes ahead of the current weight load to prefetch (tuned on the bench's
 /// Xeon: a few KB in flight per core keeps DRAM streaming at batch 1).
-pub const PREFETCH: usize = 2048;
+pub(crate) const PREFETCH: usize = 2048;
 const NR: usize = 4;
 
 /// Where a block is: the matrix's rows and padded width, its first token and row.

@@ -25,10 +25,11 @@ pub const fn pad_k(k: usize) -> usize {
 }
 
 /// `out[t * rows + o] = Σ_k w[o * k_pad + k] · x[t * k_pad + k]` for `o` in `rows`.
-pub type GemmF32 =
+pub(crate) type GemmF32 =
     fn(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]);
 /// The same in int8 with i32 accumulation. Values must lie in [-127, 127].
-pub type GemmI8 = fn(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]);
+pub(crate) type GemmI8 =
+    fn(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]);
 
 /// One consistent set of kernels.
 #[derive(Clone, Copy)]
@@ -167,7 +168,7 @@ pub fn by_name(name: &str) -> Option<Kernels> {
 
 /// Checks the shapes every kernel relies on; the engine checks once at load,
 /// and the SIMD entry points again per call.
-pub fn shapes_ok(
+pub(crate) fn shapes_ok(
     w_len: usize,
     rows: usize,
     k_pad: usize,
