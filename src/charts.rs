@@ -20,7 +20,13 @@ const COLOURS: [&str; 10] = [
 ];
 
 /// A line chart `w`×`h` pixels; `equal` keeps one unit the same length on both axes.
-pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series], equal: bool) -> String {
+pub(crate) fn lines(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    equal: bool,
+) -> String {
     let (w, h, ml, mr, mt, mb) = (640.0, 420.0, 70.0, 170.0, 30.0, 45.0);
     let pts = series
         .iter()

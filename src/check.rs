@@ -12,7 +12,7 @@ pub struct Invalid {
 }
 
 impl Invalid {
-    pub fn new(key: &'static str, msg: impl Into<String>) -> Self {
+    pub(crate) fn new(key: &'static str, msg: impl Into<String>) -> Self {
         Invalid {
             key,
             msg: msg.into(),

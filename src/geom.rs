@@ -47,7 +47,7 @@ pub fn yaw_rotation(yaw: f32) -> UnitQuaternion<f32> {
 
 /// Bearing of a point (x right, z forward) in the wearer's frame, radians,
 /// positive to the right, in (-π, π].
-pub fn bearing(x: f32, z: f32) -> f32 {
+pub(crate) fn bearing(x: f32, z: f32) -> f32 {
     x.atan2(z)
 }
 

@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use super::{Sample, SceneForm, Split};
 
-pub const MAGIC: [u8; 8] = *b"EGONAVDS";
-pub const VERSION: u16 = 1;
+pub(crate) const MAGIC: [u8; 8] = *b"EGONAVDS";
+pub(crate) const VERSION: u16 = 1;
 /// Largest record accepted; a corrupted length must not become a huge allocation.
 pub(crate) const MAX_RECORD: u32 = 16 << 20;
 const TAG_SAMPLE: u8 = 1;
@@ -139,7 +139,7 @@ pub struct DatasetWriter<W: Write> {
 }
 
 impl DatasetWriter<BufWriter<File>> {
-    pub fn create(path: &Path, header: &FileHeader) -> Result<Self, DataError> {
+    pub(crate) fn create(path: &Path, header: &FileHeader) -> Result<Self, DataError> {
         let name = path.display().to_string();
         let f = File::create(path).map_err(|e| DataError {
             file: name.clone(),
@@ -234,7 +234,7 @@ impl<W: Write> DatasetWriter<W> {
         Ok(())
     }
 
-    pub fn count(&self) -> u64 {
+    pub(crate) fn count(&self) -> u64 {
         self.footer.samples
     }
 
@@ -349,7 +349,7 @@ impl<R: Read> DatasetReader<R> {
         self.footer.as_ref()
     }
 
-    pub fn name(&self) -> &str {
+    pub(crate) fn name(&self) -> &str {
         &self.name
     }
 
@@ -448,7 +448,7 @@ pub struct SplitEntry {
 
 impl SplitEntry {
     /// The entry of a written split file: its samples per scene as counted.
-    pub fn new(
+    pub(crate) fn new(
         split: Split,
         file: String,
         episodes: u64,

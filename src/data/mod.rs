@@ -162,7 +162,7 @@ impl Sample {
     pub fn observed(&self) -> &[Pose7] {
         &self.poses[..self.t_obs().min(self.poses.len())]
     }
-    pub fn future(&self) -> &[Pose7] {
+    pub(crate) fn future(&self) -> &[Pose7] {
         &self.poses[self.t_obs().min(self.poses.len())..]
     }
 

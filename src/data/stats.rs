@@ -112,7 +112,7 @@ pub fn percentile(v: &mut [f32], p: f32) -> f32 {
     v[i.min(v.len() - 1)]
 }
 
-pub fn mean(v: &[f32]) -> f32 {
+pub(crate) fn mean(v: &[f32]) -> f32 {
     if v.is_empty() {
         f32::NAN
     } else {
@@ -417,7 +417,7 @@ impl Plausibility {
     /// The rows that calibrate the world against real walkers: (what, value).
     /// Kinematics over every tick of every sample, people at t0 (the last
     /// observed tick), constant velocity on the poses at 2 Hz.
-    pub fn calibration(&self) -> Vec<(String, f32)> {
+    pub(crate) fn calibration(&self) -> Vec<(String, f32)> {
         let frac = |a: u64| a as f32 / self.with_truth.max(1) as f32;
         let standing = self
             .wearer_speeds
@@ -470,7 +470,7 @@ impl Plausibility {
     }
 
     /// `self` against `other` as a Markdown table, with `self / other` per row.
-    pub fn compare(&self, other: &Plausibility, names: [&str; 2]) -> String {
+    pub(crate) fn compare(&self, other: &Plausibility, names: [&str; 2]) -> String {
         let mut o = String::new();
         let _ = writeln!(o, "| statistic | {} | {} | ratio |", names[0], names[1]);
         let _ = writeln!(o, "|---|---|---|---|");

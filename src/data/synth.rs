@@ -165,7 +165,7 @@ pub fn episode_samples(
 }
 
 /// The settings that shape a generated dataset, as recorded in its manifest.
-pub fn settings(cfg: &GenConfig) -> String {
+pub(crate) fn settings(cfg: &GenConfig) -> String {
     format!(
         "episode_s={} stride={} fps={} occlusion={} noise={} holdout={}{}",
         cfg.episode_s,

@@ -111,7 +111,7 @@ impl CodecError {
 
     /// The same error placed at a stream position, for callers of
     /// `encode_frame` (which does not know where its output goes).
-    pub fn at(mut self, offset: u64, frame: u64) -> Self {
+    pub(crate) fn at(mut self, offset: u64, frame: u64) -> Self {
         self.offset = offset;
         self.frame = Some(frame);
         self

@@ -42,7 +42,7 @@ pub fn inspect_file(
 
 /// Reads every frame of `reader` and checks it against the config's camera
 /// and input limits.
-pub fn inspect<R: Read>(
+pub(crate) fn inspect<R: Read>(
     mut reader: RecordingReader<R>,
     camera: &Camera,
     input: &InputConfig,

@@ -47,7 +47,7 @@ impl Default for InputConfig {
 }
 
 impl InputConfig {
-    pub fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         crate::check::in_range("max_gap_ms", self.max_gap_ms, 50, 10_000)?;
         crate::check::in_range("max_speed_mps", self.max_speed_mps, 0.5, 50.0)?;
         crate::check::in_range("quaternion_tolerance", self.quaternion_tolerance, 1e-6, 0.5)?;
@@ -149,7 +149,7 @@ impl Field {
         }
     }
     /// A field of person `person`, e.g. `people[1].track_id`.
-    pub const fn person(person: u8, name: &'static str) -> Field {
+    pub(crate) const fn person(person: u8, name: &'static str) -> Field {
         Field {
             name,
             person: Some(person),
@@ -337,7 +337,7 @@ impl Validator {
     }
 
     /// Clock resets taken so far.
-    pub fn resets(&self) -> u32 {
+    pub(crate) fn resets(&self) -> u32 {
         self.resets
     }
 

@@ -30,7 +30,7 @@ pub enum Modality {
 
 impl Modality {
     /// The map kind whose codes feed this stream (S, D), if any.
-    pub fn map(self) -> Option<super::scene::MapKind> {
+    pub(crate) fn map(self) -> Option<super::scene::MapKind> {
         match self {
             Modality::Semantics => Some(super::scene::MapKind::Semantics),
             Modality::Depth => Some(super::scene::MapKind::Depth),
@@ -128,7 +128,7 @@ impl ModelSpec {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub(crate) fn validate(&self) -> Result<(), String> {
         let r = |name: &str, v: u32, lo: u32, hi: u32| {
             if v < lo || v > hi {
                 Err(format!(

@@ -49,13 +49,13 @@ pub enum Tensor {
 }
 
 impl Tensor {
-    pub fn shape(&self) -> Vec<u32> {
+    pub(crate) fn shape(&self) -> Vec<u32> {
         match self {
             Tensor::F32 { shape, .. } => shape.clone(),
             Tensor::I8 { rows, cols, .. } => vec![*rows, *cols],
         }
     }
-    pub fn bytes(&self) -> usize {
+    pub(crate) fn bytes(&self) -> usize {
         match self {
             Tensor::F32 { data, .. } => data.len() * 4,
             Tensor::I8 { data, scales, .. } => data.len() + scales.len() * 4,

@@ -72,14 +72,14 @@ pub enum Input {
 }
 
 impl Input {
-    pub fn kind(&self) -> MapKind {
+    pub(crate) fn kind(&self) -> MapKind {
         match self {
             Input::OneHot { .. } => MapKind::Semantics,
             Input::Depth { .. } => MapKind::Depth,
         }
     }
 
-    pub fn channels(&self) -> usize {
+    pub(crate) fn channels(&self) -> usize {
         match self {
             Input::OneHot { classes } => *classes as usize,
             Input::Depth {
@@ -255,7 +255,7 @@ pub(crate) fn conv_out(n: usize, kernel: usize, stride: usize, pad: usize) -> us
 }
 
 impl SceneEncoder {
-    pub fn kind(&self) -> MapKind {
+    pub(crate) fn kind(&self) -> MapKind {
         self.input.kind()
     }
 

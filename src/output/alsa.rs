@@ -126,7 +126,7 @@ impl AlsaSink {
     }
 
     /// Times the device ran dry (or failed) and was recovered.
-    pub(crate) fn underruns(&self) -> u64 {
+    pub fn underruns(&self) -> u64 {
         self.underruns.load(Ordering::Relaxed)
     }
 }

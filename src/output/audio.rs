@@ -105,7 +105,7 @@ pub(crate) const STOP_BURST_MS: u32 = 460;
 pub(crate) const FAIL_FIGURE_MS: u32 = 550;
 
 /// The sound of a state.
-pub fn sound(state: CueState) -> Sound {
+pub(crate) fn sound(state: CueState) -> Sound {
     let (period_ms, notes) = match state {
         CueState::On => (1000, ON),
         CueState::Bear => (1000, BEAR),
@@ -164,10 +164,6 @@ impl AudioRenderer {
             skipped: 0,
             buf: vec![0i16; 2 * BLOCK].into_boxed_slice(),
         }
-    }
-
-    pub fn sample_rate(&self) -> u32 {
-        self.rate
     }
 
     /// Samples due by frame-clock time `t`.
@@ -293,7 +289,7 @@ pub struct AudioConfig {
 
 impl AudioConfig {
     /// `[output.audio]`: rate, volume, and a player or device that can be named.
-    pub fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         in_range("sample_rate", self.sample_rate, 8000, 192_000)?;
         in_range("volume", self.volume, 0.0, 1.0)?;
         if self

@@ -63,7 +63,7 @@ impl Default for UserConfig {
 
 impl OutputConfig {
     /// Each device section, with the dotted section of a problem.
-    pub fn validate(&self) -> Result<(), (&'static str, Invalid)> {
+    pub(crate) fn validate(&self) -> Result<(), (&'static str, Invalid)> {
         if let Some(h) = &self.haptic {
             h.validate()?;
         }
@@ -78,7 +78,7 @@ impl OutputConfig {
 }
 
 impl UserConfig {
-    pub fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         in_range("intensity", self.intensity, 0.0, 1.0)
     }
 }

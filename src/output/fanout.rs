@@ -48,7 +48,7 @@ impl StopRecord {
     /// For a STOP for a person: in time (time to contact at least
     /// `STOP_TTC_S`), sudden (less, but within `SEE_AND_JUDGE_S` of the person
     /// coming into view: no device could have been earlier) or late.
-    pub fn timing(&self) -> Option<StopTiming> {
+    pub(crate) fn timing(&self) -> Option<StopTiming> {
         let ttc = self.hazard?.ttc_s?;
         if f64::from(ttc) >= STOP_TTC_S - 5e-3 {
             return Some(StopTiming::InTime);
@@ -73,7 +73,7 @@ pub enum StopTiming {
 }
 
 impl StopTiming {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             StopTiming::InTime => "in time",
             StopTiming::Sudden => "sudden",
@@ -206,13 +206,13 @@ impl Outputs {
         self
     }
     /// Names a channel for the user, e.g. `cue log out.jsonl` or `haptics /sys/class/pwm/pwmchip0`.
-    pub fn named(mut self, ch: Channel, name: impl Into<String>) -> Self {
+    pub(crate) fn named(mut self, ch: Channel, name: impl Into<String>) -> Self {
         self.names[ch as usize] = Some(name.into());
         self
     }
     /// A channel the config asks for that cannot run (a helper program is
     /// missing): said once at start by the caller, and listed in the summary.
-    pub fn off(mut self, what: impl Into<String>) -> Self {
+    pub(crate) fn off(mut self, what: impl Into<String>) -> Self {
         self.summary.off.push(what.into());
         self
     }
@@ -243,20 +243,13 @@ impl Outputs {
     }
 
     /// Paused (user setting): events are still logged, nothing is played.
-    pub fn paused(mut self, paused: bool) -> Self {
+    pub(crate) fn paused(mut self, paused: bool) -> Self {
         self.paused = paused;
         self
     }
 
     pub fn summary(&self) -> &OutputSummary {
         &self.summary
-    }
-
-    /// The wearer pressed repeat-last.
-    pub fn repeat_last(&mut self, t_us: Micros) {
-        if let Some((s, _)) = &mut self.speech {
-            s.repeat_last(t_us);
-        }
     }
 
     /// The summary, after the run.

@@ -95,7 +95,7 @@ const FAIL: &[Pulse] = &[
 ];
 
 /// The spec's pattern for a state (`on_tick`: the optional 60 ms front tick every 3 s in ON).
-pub fn pattern(state: CueState, on_tick: bool) -> Pattern {
+pub(crate) fn pattern(state: CueState, on_tick: bool) -> Pattern {
     let (period_ms, pulses) = match state {
         CueState::On if on_tick => (3000, ON_TICK),
         CueState::On => (3000, &[][..]),
@@ -208,7 +208,7 @@ impl HapticRenderer {
         }
     }
 
-    pub fn motors(&self) -> usize {
+    pub(crate) fn motors(&self) -> usize {
         match self.layout {
             Layout::Pair => 2,
             Layout::Belt(n) => n,
@@ -486,7 +486,7 @@ pub struct HapticConfig {
 
 impl HapticConfig {
     /// `[output.haptic]` and its `pwm` table, with the section of a problem.
-    pub fn validate(&self) -> Result<(), (&'static str, Invalid)> {
+    pub(crate) fn validate(&self) -> Result<(), (&'static str, Invalid)> {
         let hap = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic", i));
         match self.layout {
             HapticLayout::Pair if self.motors != 2 => {

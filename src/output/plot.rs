@@ -80,7 +80,7 @@ impl PlotRecorder {
         }
     }
 
-    pub fn on_frame(&mut self, f: &Frame) {
+    pub(crate) fn on_frame(&mut self, f: &Frame) {
         let iso = iso_of(&f.pose);
         let t = iso.translation.vector;
         if !(t.x.is_finite() && t.z.is_finite()) {
@@ -90,11 +90,11 @@ impl PlotRecorder {
         Self::keep(&mut self.poses, (f.t_us, [t.x, t.z]), &mut self.dropped);
     }
 
-    pub fn on_event(&mut self, t_us: Micros, state: CueState) {
+    pub(crate) fn on_event(&mut self, t_us: Micros, state: CueState) {
         Self::keep(&mut self.events, (t_us, state), &mut self.dropped);
     }
 
-    pub fn on_prediction(
+    pub(crate) fn on_prediction(
         &mut self,
         t_us: Micros,
         input: &ModelInput,
@@ -155,7 +155,7 @@ impl PlotRecorder {
     }
 
     /// The SVG picture.
-    pub fn svg(&self, title: &str) -> String {
+    pub(crate) fn svg(&self, title: &str) -> String {
         let (w, map_h, lat_h, pad) = (900.0f32, 640.0f32, 160.0f32, 40.0f32);
         let mut xs = (f32::INFINITY, f32::NEG_INFINITY);
         let mut zs = xs;

@@ -99,7 +99,7 @@ impl SysfsPwm {
     }
 
     /// Zero duty and disable every channel (end of run).
-    pub fn stop(&mut self) -> io::Result<()> {
+    pub(crate) fn stop(&mut self) -> io::Result<()> {
         for ch in &mut self.channels {
             put(&ch.duty, 0)?;
             put(&ch.enable, 0)?;
@@ -153,7 +153,7 @@ pub struct PwmConfig {
 
 impl PwmConfig {
     /// One channel per motor, and a period a PWM chip can take.
-    pub fn validate(&self, motors: u32) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self, motors: u32) -> Result<(), Invalid> {
         if self.channels.len() != motors as usize {
             return Err(Invalid::new(
                 "channels",

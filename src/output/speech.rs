@@ -42,7 +42,7 @@ pub trait SpeechOut {
 
 /// The phrase for entering a state, the least verbosity that says it, and
 /// how long its earcon lasts.
-pub fn phrase(
+pub(crate) fn phrase(
     state: CueState,
     side: i8,
     from_fail: bool,
@@ -108,11 +108,6 @@ impl Speaker {
             said: heapless::Vec::new(),
             state: None,
         }
-    }
-
-    /// The newest phrase said, for repeat-last.
-    pub fn last(&self) -> Option<(Micros, &'static str)> {
-        self.last
     }
 
     /// A cue event: queues its phrase after its earcon, if the verbosity says it.
@@ -226,7 +221,7 @@ impl Default for SpeechConfig {
 
 impl SpeechConfig {
     /// `[output.speech]`: the gaps, and a command that can be named.
-    pub fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         in_range("min_gap_s", self.min_gap_s, 0.5, 60.0)?;
         in_range("same_gap_s", self.same_gap_s, self.min_gap_s, 600.0)?;
         if self.command.as_deref().is_some_and(|c| c.trim().is_empty()) {
@@ -239,7 +234,7 @@ impl SpeechConfig {
     }
 
     /// The speaker's rate limits in the frame clock's microseconds.
-    pub fn limits(&self) -> Limits {
+    pub(crate) fn limits(&self) -> Limits {
         Limits {
             min_gap_us: (self.min_gap_s as f64 * 1e6) as u64,
             same_gap_us: (self.same_gap_s as f64 * 1e6) as u64,

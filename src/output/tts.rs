@@ -43,11 +43,6 @@ impl SpeechCommand {
             dropped,
         })
     }
-
-    /// Phrases dropped because the speaking thread was behind.
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
 }
 
 fn speak_loop(cmd: &str, args: &[String], rx: &Receiver<Say>) {

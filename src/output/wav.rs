@@ -43,7 +43,7 @@ fn header(rate: u32, data_bytes: u32) -> [u8; 44] {
 }
 
 impl<W: Write + Seek> WavWriter<W> {
-    pub fn new(inner: W, rate: u32) -> io::Result<Self> {
+    pub(crate) fn new(inner: W, rate: u32) -> io::Result<Self> {
         let mut w = BufWriter::with_capacity(64 * 1024, inner);
         w.write_all(&header(rate, 0))?;
         Ok(WavWriter {
@@ -64,12 +64,6 @@ impl<W: Write + Seek> WavWriter<W> {
         inner.write_all(&header(self.rate, bytes))?;
         inner.seek(SeekFrom::End(0))?;
         inner.flush()
-    }
-
-    /// Patches the header and hands back the writer.
-    pub fn finish(mut self) -> io::Result<W> {
-        self.patch()?;
-        self.w.into_inner().map_err(|e| e.into_error())
     }
 }
 

@@ -84,7 +84,7 @@ impl Default for ArbiterConfig {
 }
 
 impl ArbiterConfig {
-    pub fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         crate::check::in_range("tau_s", self.tau_s, 0.5, 600.0)?;
         crate::check::in_range("clip_mps", self.clip_mps, 0.01, 10.0)?;
         crate::check::in_range("to_cv", self.to_cv, 0.0, 10.0)?;
@@ -238,7 +238,7 @@ impl Arbiter {
     }
 
     /// Running error ratio model / constant velocity (None before any pair).
-    pub fn ratio(&self) -> Option<f32> {
+    pub(crate) fn ratio(&self) -> Option<f32> {
         (self.pairs > 0 && self.err[1] > 1e-6).then(|| self.err[0] / self.err[1])
     }
 

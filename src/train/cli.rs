@@ -161,12 +161,12 @@ impl DataSet {
         })
     }
 
-    pub fn has(&self, split: Split) -> bool {
+    pub(crate) fn has(&self, split: Split) -> bool {
         self.manifest.split(split).is_some()
     }
 
     /// `zara1 (eth-ucy, manifest sha256 …[, licence …][, weight 2])`.
-    pub fn describe(&self) -> String {
+    pub(crate) fn describe(&self) -> String {
         let mut s = format!(
             "{} ({}, manifest sha256 {}",
             self.name, self.manifest.source, self.sha256
@@ -293,7 +293,11 @@ impl ModelArgs {
         Ok(out)
     }
 
-    pub fn spec(&self, modalities: Vec<Modality>, fusion: Fusion) -> Result<ModelSpec, String> {
+    pub(crate) fn spec(
+        &self,
+        modalities: Vec<Modality>,
+        fusion: Fusion,
+    ) -> Result<ModelSpec, String> {
         let spec = ModelSpec {
             d_model: self.d_model,
             ff: self.ff,
@@ -354,7 +358,7 @@ pub struct EvalArgs {
     pub(crate) on_train: bool,
 }
 
-pub fn modality(name: &str) -> Result<Modality, String> {
+pub(crate) fn modality(name: &str) -> Result<Modality, String> {
     Ok(match name {
         "center" | "c" => Modality::Center,
         "box" | "b" => Modality::Box,
@@ -369,7 +373,7 @@ pub fn modality(name: &str) -> Result<Modality, String> {
     })
 }
 
-pub fn fusion(name: &str) -> Result<Fusion, String> {
+pub(crate) fn fusion(name: &str) -> Result<Fusion, String> {
     Ok(match name {
         "cxa" => Fusion::Cxa,
         "avg" => Fusion::AvgPool,

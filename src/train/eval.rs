@@ -60,7 +60,7 @@ pub(crate) struct Failure {
 
 impl Failure {
     /// One line naming the predictor (`who`) and the first failed sample.
-    pub fn describe(&self, who: &str, samples: &[Sample]) -> String {
+    pub(crate) fn describe(&self, who: &str, samples: &[Sample]) -> String {
         let id = samples.get(self.first).map_or("?", |s| s.meta.id.as_str());
         format!(
             "{who}: {} of {} samples could not be predicted, the first sample {id} ({}); every row must be scored on the same samples",

@@ -135,7 +135,7 @@ impl Features {
     }
 
     /// Rows `idx` of one array, normalised: `[idx.len()][rows_per][dim]` flat.
-    pub fn gather(
+    pub(crate) fn gather(
         data: &[f32],
         rows_per: usize,
         dim: usize,

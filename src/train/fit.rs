@@ -348,7 +348,7 @@ struct InitId {
 impl Init {
     /// Reads `path`: a model file, or a run directory (its `model.egm`).
     /// An int8 file is refused: fine-tuning needs the f32 weights.
-    pub fn load(path: &Path) -> Result<Init, String> {
+    pub(crate) fn load(path: &Path) -> Result<Init, String> {
         let path = if path.is_dir() {
             path.join("model.egm")
         } else {

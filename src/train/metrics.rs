@@ -40,7 +40,7 @@ fn sq(a: &[f32], b: &[f32]) -> f64 {
 
 impl Metrics {
     /// Adds one prediction against the truth (same frame, quaternions with w ≥ 0).
-    pub fn add(&mut self, pred: &[Pose7], truth: &[Pose7]) {
+    pub(crate) fn add(&mut self, pred: &[Pose7], truth: &[Pose7]) {
         let k = pred.len().min(truth.len());
         if k == 0 {
             return;
@@ -71,7 +71,7 @@ impl Metrics {
         self.heading += (dy as f64).to_degrees().abs();
     }
 
-    pub fn summary(&self) -> Summary {
+    pub(crate) fn summary(&self) -> Summary {
         let n = self.n.max(1) as f64;
         Summary {
             n: self.n,
@@ -91,7 +91,7 @@ impl Metrics {
 
 impl Summary {
     /// Field-wise mean of several runs' summaries.
-    pub fn mean(runs: &[Summary]) -> Summary {
+    pub(crate) fn mean(runs: &[Summary]) -> Summary {
         let n = runs.len().max(1) as f64;
         let avg = |f: fn(&Summary) -> f64| runs.iter().map(f).sum::<f64>() / n;
         let k = runs.first().map_or(0, |r| r.mse_at.len());
@@ -112,7 +112,7 @@ impl Summary {
 
     pub(crate) const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
 
-    pub fn row(&self, name: &str) -> String {
+    pub(crate) fn row(&self, name: &str) -> String {
         let mut s = format!(
             "| {name} | {} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
             self.n, self.p_mse, self.o_mse, self.e_mse, self.f_mse

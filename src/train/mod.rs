@@ -40,7 +40,7 @@ pub enum BackendKind {
 
 impl BackendKind {
     /// `ndarray` or `tch` (the latter only in a build with `train-tch`).
-    pub fn parse(name: &str) -> Result<BackendKind, String> {
+    pub(crate) fn parse(name: &str) -> Result<BackendKind, String> {
         match name {
             "ndarray" => Ok(BackendKind::NdArray),
             #[cfg(feature = "train-tch")]
@@ -51,14 +51,6 @@ impl BackendKind {
                     .into(),
             ),
             other => Err(format!("unknown backend `{other}` (ndarray, tch)")),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            BackendKind::NdArray => "ndarray",
-            #[cfg(feature = "train-tch")]
-            BackendKind::Tch => "tch",
         }
     }
 }

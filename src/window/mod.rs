@@ -72,7 +72,7 @@ impl Default for WindowConfig {
 }
 
 impl WindowConfig {
-    pub fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         crate::check::in_range("tick_hz", self.tick_hz, 0.5, 10.0)?;
         crate::check::in_range("t_obs", self.t_obs, 2, crate::predict::MAX_OBS)?;
         crate::check::in_range("t_pred", self.t_pred, 1, crate::predict::MAX_PRED)?;

@@ -96,7 +96,7 @@ impl Default for ConvertConfig {
     }
 }
 
-pub fn settings(cfg: &ConvertConfig) -> String {
+pub(crate) fn settings(cfg: &ConvertConfig) -> String {
     let mut s = format!(
         "tick_hz={} stride={} occlusion={} maps={} body_radius={BODY_RADIUS} eth_step_s={ETH_STEP_S:.4} step_s={STEP_S} headings=causal wearer_speed={}..{}",
         TICK_HZ, cfg.stride, cfg.occlusion, cfg.maps, cfg.min_wearer_speed, cfg.max_wearer_speed
@@ -458,7 +458,7 @@ pub struct Coverage {
 }
 
 impl Coverage {
-    pub fn add(&mut self, s: &Sample) {
+    pub(crate) fn add(&mut self, s: &Sample) {
         self.samples += 1;
         *self.per_recording.entry(s.meta.scene.clone()).or_default() += 1;
         let mut any = false;
@@ -496,7 +496,7 @@ impl Coverage {
         }
     }
 
-    pub fn cv(&self) -> Option<(f64, f64)> {
+    pub(crate) fn cv(&self) -> Option<(f64, f64)> {
         (self.cv_n > 0).then(|| {
             (
                 self.cv_ade_sum / self.cv_n as f64,
@@ -505,7 +505,7 @@ impl Coverage {
         })
     }
 
-    pub fn report(&self) -> String {
+    pub(crate) fn report(&self) -> String {
         let pct = |a: u64, b: u64| {
             if b == 0 {
                 0.0
@@ -749,7 +749,7 @@ pub fn convert_scene(
 }
 
 /// The manifest of a dataset directory written by [`write_part`].
-pub fn manifest(
+pub(crate) fn manifest(
     cfg: &ConvertConfig,
     scenes: Vec<String>,
     splits: Vec<SplitEntry>,

@@ -205,7 +205,7 @@ pub struct TickTrack {
 }
 
 impl TickTrack {
-    pub fn at(&self, k: i64) -> Option<[f32; 2]> {
+    pub(crate) fn at(&self, k: i64) -> Option<[f32; 2]> {
         let i = k - self.k0;
         (i >= 0)
             .then(|| self.pos.get(i as usize).copied())

@@ -319,7 +319,7 @@ pub(crate) fn sample_of(
 
 /// All samples of a decoded TISS pickle, in the file's order; `name` is what
 /// errors call the file. Every sample's code width must agree.
-pub fn samples_of(name: &str, top: &Py, split: Split) -> Result<Vec<Sample>, TissError> {
+pub(crate) fn samples_of(name: &str, top: &Py, split: Split) -> Result<Vec<Sample>, TissError> {
     let e = |sample: Option<String>, msg: String| TissError {
         file: name.to_string(),
         sample,

@@ -38,7 +38,7 @@ pub struct Aligned<T> {
 }
 
 impl<T: Zeroable> Aligned<T> {
-    pub fn zeroed(len: usize) -> Self {
+    pub(crate) fn zeroed(len: usize) -> Self {
         let bytes = len * std::mem::size_of::<T>();
         Aligned {
             lines: vec![Line([0; 64]); bytes.div_ceil(64)].into_boxed_slice(),
@@ -92,7 +92,7 @@ pub(crate) struct Acc {
 }
 
 impl Scratch {
-    pub fn new(max_tokens: usize, max_cols: usize, max_rows: usize) -> Self {
+    pub(crate) fn new(max_tokens: usize, max_cols: usize, max_rows: usize) -> Self {
         let kp = pad_k(max_cols);
         let acc = || Acc {
             i: vec![0; max_tokens * max_rows].into_boxed_slice(),
@@ -163,7 +163,7 @@ impl Linear {
         }
     }
 
-    pub fn weight_bytes(&self) -> usize {
+    pub(crate) fn weight_bytes(&self) -> usize {
         match &self.w {
             Packed::F32(w) => w.len() * 4,
             Packed::I8 { w, scales } => w.len() + scales.len() * 4,
@@ -171,7 +171,7 @@ impl Linear {
     }
 
     /// Into how many row chunks a split engine cuts this matrix (1: not split).
-    pub fn chunks(&self) -> usize {
+    pub(crate) fn chunks(&self) -> usize {
         let bytes = self.weight_bytes();
         if bytes < SPLIT_MIN_BYTES || self.rows < 2 * GRAIN {
             return 1;
@@ -183,7 +183,14 @@ impl Linear {
     /// (`x` is `[tokens][cols]`, `out` is `[tokens][rows]`, both dense).
     /// Activations are prepared once here; each chunk then runs the kernel
     /// over its rows and writes its columns of `out`.
-    pub fn forward(&self, ex: &Exec, x: &[f32], tokens: usize, out: &mut [f32], s: &mut Scratch) {
+    pub(crate) fn forward(
+        &self,
+        ex: &Exec,
+        x: &[f32],
+        tokens: usize,
+        out: &mut [f32],
+        s: &mut Scratch,
+    ) {
         let (cols, kp, rows) = (self.cols, self.k_pad, self.rows);
         let k = ex.kernels;
         let Scratch { xf, xq, xs, acc } = s;

@@ -17,9 +17,7 @@ pub mod linear;
 mod ops;
 pub mod split;
 
-use crate::model::{
-    Fusion, Modality, ModelError, ModelFile, Output, PosEncoding, Tensor, arch::sinusoid,
-};
+use crate::model::{Fusion, Modality, ModelFile, Output, PosEncoding, Tensor, arch::sinusoid};
 use crate::predict::{MAX_OBS, ModelInput, Path, PredictError, Predictor};
 use kernels::Kernels;
 use linear::{Linear, Scratch};
@@ -151,7 +149,6 @@ pub struct Timing {
 
 pub struct Engine {
     name: &'static str,
-    precision: Precision,
     ex: Exec,
     d: usize,
     heads: usize,
@@ -317,7 +314,6 @@ impl Engine {
         };
         let mut e = Engine {
             name: if int8 { "cxa-int8" } else { "cxa-f32" },
-            precision,
             ex: Exec::new(kernels),
             d,
             heads: s.heads as usize,
@@ -360,19 +356,7 @@ impl Engine {
         Ok(e)
     }
 
-    /// Loads a model file from disk and builds the engine.
-    pub fn load(path: &std::path::Path, precision: Precision) -> Result<Engine, ModelError> {
-        let m = ModelFile::load(path)?;
-        Engine::new(&m, precision, kernels::detect()).map_err(|msg| ModelError {
-            file: path.display().to_string(),
-            msg,
-        })
-    }
-
-    pub fn precision(&self) -> Precision {
-        self.precision
-    }
-    pub fn kernels(&self) -> &'static str {
+    pub(crate) fn kernels(&self) -> &'static str {
         self.ex.kernels.name
     }
     /// Bytes of packed weight matrices (each read at least once per prediction).
@@ -424,7 +408,7 @@ impl Engine {
     }
     /// "avx512vnni kernels on 2 cores (worker on core 0)" or "avx2 kernels
     /// on 1 core", for summaries.
-    pub fn describe(&self) -> String {
+    pub(crate) fn describe(&self) -> String {
         match (self.split(), self.split_wanted) {
             (Some((c, pinned)), _) => format!(
                 "{} kernels on 2 cores (worker on core {c}{})",

@@ -99,10 +99,10 @@ impl Worker {
         })
     }
 
-    pub fn core(&self) -> usize {
+    pub(crate) fn core(&self) -> usize {
         self.core
     }
-    pub fn pinned(&self) -> bool {
+    pub(crate) fn pinned(&self) -> bool {
         self.pinned
     }
 
@@ -245,7 +245,7 @@ impl<T> PerPart<T> {
     unsafe fn part(&self, p: usize) -> &mut T {
         unsafe { &mut *self.0[p].get() }
     }
-    pub fn first(&mut self) -> &mut T {
+    pub(crate) fn first(&mut self) -> &mut T {
         self.0[0].get_mut()
     }
 }
@@ -263,7 +263,7 @@ pub(crate) struct SplitOut<'a, T> {
 unsafe impl<T: Send> Sync for SplitOut<'_, T> {}
 
 impl<'a, T> SplitOut<'a, T> {
-    pub fn new(out: &'a mut [T], tokens: usize, cols: usize) -> Self {
+    pub(crate) fn new(out: &'a mut [T], tokens: usize, cols: usize) -> Self {
         assert!(out.len() >= tokens * cols);
         SplitOut {
             ptr: out.as_mut_ptr(),
@@ -278,7 +278,7 @@ impl<'a, T> SplitOut<'a, T> {
     /// Ranges held at the same time (by the chunks running concurrently, or
     /// by one chunk) must not overlap.
     #[allow(clippy::mut_from_ref)]
-    pub unsafe fn cols(&self, t: usize, c0: usize, c1: usize) -> &mut [T] {
+    pub(crate) unsafe fn cols(&self, t: usize, c0: usize, c1: usize) -> &mut [T] {
         assert!(t < self.tokens && c0 <= c1 && c1 <= self.cols);
         unsafe { std::slice::from_raw_parts_mut(self.ptr.add(t * self.cols + c0), c1 - c0) }
     }
@@ -291,7 +291,7 @@ impl<'a, T> SplitOut<'a, T> {
 /// interrupt or a steal now and then: 1 in about 20,000 steps here, and a
 /// second on one core for each would lose most of the split).
 pub const STRIKES: u32 = 3;
-pub const LATE: Duration = Duration::from_micros(250);
+pub(crate) const LATE: Duration = Duration::from_micros(250);
 pub const BENCH: Duration = Duration::from_secs(1);
 
 /// The kernels and, when the prediction is split, the worker.

@@ -98,7 +98,7 @@ pub(crate) struct ConvNet<B: BackendT> {
 }
 
 impl<B: BackendT> ConvNet<B> {
-    pub fn new(
+    pub(crate) fn new(
         dims: &[usize],
         channels: &[usize],
         t_obs: usize,

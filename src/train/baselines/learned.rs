@@ -42,7 +42,7 @@ pub struct Stats {
 }
 
 impl Stats {
-    pub fn of(f: &Features) -> Stats {
+    pub(crate) fn of(f: &Features) -> Stats {
         let (y, mods) = f.norms();
         let disp = Features::norm_of(&displacements(f, &(0..f.n).collect::<Vec<_>>()), 7);
         Stats {
@@ -55,7 +55,7 @@ impl Stats {
     }
 
     /// Whether `f` has the streams these statistics were taken on.
-    pub fn fits(&self, f: &Features) -> bool {
+    pub(crate) fn fits(&self, f: &Features) -> bool {
         (f.t_obs, f.t_pred) == (self.t_obs, self.t_pred)
             && f.dims.len() == self.mods.len()
             && f.dims
@@ -112,7 +112,7 @@ fn targets<B: BackendT>(f: &Features, idx: &[usize], s: &Stats, dev: &B::Device)
 /// Adam on the mean squared error of the normalised displacements, seeded
 /// shuffled mini-batches, one `progress` line per epoch. Returns the
 /// inference copy of the trained network.
-pub fn train<M>(
+pub(crate) fn train<M>(
     mut model: M,
     f: &Features,
     s: &Stats,
@@ -157,7 +157,7 @@ where
 /// Raw future poses `[n][t_pred][7]` flat: the network's displacements added
 /// to the last observed pose; not fitted, every future pose is the last
 /// observed one. Panics on features of other streams than fitted on.
-pub fn predict<N: Net<Backend>>(net: Option<&(N, Stats)>, f: &Features) -> Vec<f32> {
+pub(crate) fn predict<N: Net<Backend>>(net: Option<&(N, Stats)>, f: &Features) -> Vec<f32> {
     let mut out = Vec::with_capacity(f.n * f.t_pred * 7);
     let all: Vec<usize> = (0..f.n).collect();
     let dev = Default::default();

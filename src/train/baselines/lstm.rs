@@ -87,7 +87,7 @@ pub(crate) struct TripleNet<B: BackendT> {
 }
 
 impl<B: BackendT> TripleNet<B> {
-    pub fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
+    pub(crate) fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
         let mut streams: Vec<usize> = dims.iter().take(2).copied().collect();
         if dims.len() > 2 {
             streams.push(dims[2..].iter().sum());
@@ -126,7 +126,7 @@ pub(crate) struct LipNet<B: BackendT> {
 }
 
 impl<B: BackendT> LipNet<B> {
-    pub fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
+    pub(crate) fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
         LipNet {
             enc: lstm(dims.iter().sum(), hidden, dev),
             dec: Decoder::new(hidden, s, dev),

@@ -79,7 +79,7 @@ impl AeConfig {
         }
     }
 
-    pub fn kind(&self) -> MapKind {
+    pub(crate) fn kind(&self) -> MapKind {
         self.input.kind()
     }
 
@@ -139,7 +139,7 @@ fn patch_index(h: usize, w: usize) -> Vec<i64> {
 }
 
 impl<B: BackendT> AeNet<B> {
-    pub fn new(cfg: &AeConfig, dev: &burn::tensor::Device<B>) -> AeNet<B> {
+    pub(crate) fn new(cfg: &AeConfig, dev: &burn::tensor::Device<B>) -> AeNet<B> {
         assert!(!cfg.channels.is_empty(), "at least one convolution");
         let sizes = cfg.sizes();
         let mut chans = vec![cfg.input.channels()];
@@ -163,7 +163,7 @@ impl<B: BackendT> AeNet<B> {
     }
 
     /// `[batch, H·W, C]` input channels (HWC, as the runtime) → `[batch, code_dim]`.
-    pub fn encode(&self, x: Tensor<B, 3>) -> Tensor<B, 2> {
+    pub(crate) fn encode(&self, x: Tensor<B, 3>) -> Tensor<B, 2> {
         let dev = x.device();
         let (mut x, mut h, mut w) = (x, self.in_h, self.in_w);
         for l in &self.enc {
@@ -185,7 +185,7 @@ impl<B: BackendT> AeNet<B> {
     }
 
     /// Codes → `[batch, H·W, out_channels]` logits / values.
-    pub fn decode(&self, code: Tensor<B, 2>) -> Tensor<B, 3> {
+    pub(crate) fn decode(&self, code: Tensor<B, 2>) -> Tensor<B, 3> {
         let b = code.dims()[0];
         self.out.forward(relu(self.hidden.forward(code))).reshape([
             b,
@@ -206,7 +206,7 @@ pub struct Batch<B: BackendT> {
 }
 
 /// Builds a batch; maps must have the config's size and valid cells.
-pub fn batch<B: BackendT>(
+pub(crate) fn batch<B: BackendT>(
     cfg: &AeConfig,
     maps: &[&SceneMap],
     dev: &burn::tensor::Device<B>,
@@ -255,7 +255,7 @@ pub fn batch<B: BackendT>(
 }
 
 /// Reconstruction loss of a batch (mean per cell).
-pub fn loss<B: BackendT>(net: &AeNet<B>, bt: &Batch<B>) -> Tensor<B, 1> {
+pub(crate) fn loss<B: BackendT>(net: &AeNet<B>, bt: &Batch<B>) -> Tensor<B, 1> {
     let out = net.decode(net.encode(bt.x.clone()));
     let [b, hw, c] = out.dims();
     match &bt.none {
@@ -354,7 +354,7 @@ pub struct SceneAe<B: BackendT> {
 }
 
 impl<B: BackendT> SceneAe<B> {
-    pub fn new(cfg: AeConfig, dev: &burn::tensor::Device<B>) -> Self {
+    pub(crate) fn new(cfg: AeConfig, dev: &burn::tensor::Device<B>) -> Self {
         SceneAe {
             net: AeNet::new(&cfg, dev),
             cfg,

@@ -1,10 +1,24 @@
 //! Portable reference kernels: the definition every SIMD kernel is tested against.
 
-pub fn gemm_f32(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]) {
+pub(crate) fn gemm_f32(
+    w: &[f32],
+    rows: usize,
+    k_pad: usize,
+    x: &[f32],
+    tokens: usize,
+    out: &mut [f32],
+) {
     gemm(w, rows, k_pad, x, tokens, out, |w, x| w * x);
 }
 
-pub fn gemm_i8(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]) {
+pub(crate) fn gemm_i8(
+    w: &[i8],
+    rows: usize,
+    k_pad: usize,
+    x: &[i8],
+    tokens: usize,
+    out: &mut [i32],
+) {
     gemm(w, rows, k_pad, x, tokens, out, |w, x| w as i32 * x as i32);
 }
 
