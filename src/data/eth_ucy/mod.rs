@@ -792,3 +792,6 @@ pub(crate) fn load_part(
     }
     Ok(v)
 }
+
+#[cfg(test)]
+mod tests;

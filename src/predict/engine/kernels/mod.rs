@@ -9,15 +9,15 @@
 //! bit test), so no safe call can run an instruction the CPU lacks.
 
 #[cfg(target_arch = "x86_64")]
-pub mod avx2;
+pub(crate) mod avx2;
 #[cfg(target_arch = "x86_64")]
-pub mod avx512;
+pub(crate) mod avx512;
 #[cfg(target_arch = "aarch64")]
-pub mod neon;
-pub mod scalar;
+pub(crate) mod neon;
+pub(crate) mod scalar;
 
 /// Padding of the reduction dimension (32 int8 = one AVX2 register).
-pub const K_ALIGN: usize = 32;
+pub(crate) const K_ALIGN: usize = 32;
 
 /// Rounds `k` up to the kernel alignment.
 pub const fn pad_k(k: usize) -> usize {
@@ -161,8 +161,9 @@ pub fn detect() -> Kernels {
     *BEST.get_or_init(|| *available().last().unwrap_or(&SCALAR))
 }
 
-/// The set named `name` if this CPU can run it (benches compare sets by name).
-pub fn by_name(name: &str) -> Option<Kernels> {
+/// The set named `name` if this CPU can run it.
+#[cfg(test)]
+pub(crate) fn by_name(name: &str) -> Option<Kernels> {
     available().into_iter().find(|k| k.name == name)
 }
 
@@ -181,3 +182,6 @@ pub(crate) fn shapes_ok(
         && x_len >= tokens * k_pad
         && out_len >= tokens * rows
 }
+
+#[cfg(test)]
+mod tests;

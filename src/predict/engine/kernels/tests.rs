@@ -1,6 +1,7 @@
-//! Every SIMD kernel against the scalar reference: odd sizes, extreme values.
+//! Every SIMD kernel against the scalar reference: odd sizes, extreme values
+//! (moved from tests/kernels.rs: the kernels are the engine's internals).
 
-use egonav::predict::engine::kernels::{self, K_ALIGN, SCALAR, pad_k};
+use crate::predict::engine::kernels::{self, K_ALIGN, SCALAR, pad_k};
 use proptest::prelude::*;
 
 fn padded_i8(vals: &[i8], rows: usize, k: usize) -> Vec<i8> {
