@@ -153,10 +153,10 @@ pub struct Sample {
 }
 
 impl Sample {
-    pub fn t_obs(&self) -> usize {
+    pub(crate) fn t_obs(&self) -> usize {
         self.t_obs as usize
     }
-    pub fn t_pred(&self) -> usize {
+    pub(crate) fn t_pred(&self) -> usize {
         self.poses.len().saturating_sub(self.t_obs())
     }
     pub fn observed(&self) -> &[Pose7] {

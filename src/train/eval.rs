@@ -178,7 +178,7 @@ impl PoseSum {
 /// mirror image of its forecast for `m`, the mirror of `s`
 /// ([`crate::data::mirror::mirrored`], encoded like `s`). A model trained on
 /// mirrored data should be left-right symmetric; the average makes it so.
-pub fn predict_mirrored(
+pub(crate) fn predict_mirrored(
     p: &mut dyn Predictor,
     s: &Sample,
     m: &Sample,
@@ -227,4 +227,105 @@ fn mirrored_scores(
     score_each(samples, |i, out| {
         predict_mirrored(p, &samples[i], &mirrors[i], out)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    //! Test-time mirroring (moved from tests/mirror.rs).
+
+    use super::{evaluate, evaluate_mirrored, predict_mirrored};
+    use crate::data::mirror::mirrored;
+    use crate::data::synth::{GenConfig, generate};
+    use crate::data::{Split, format::Manifest};
+    use crate::predict::cv::ConstantVelocity;
+    use crate::predict::{ModelInput, Path, Predictor};
+
+    fn samples() -> Vec<crate::data::Sample> {
+        let dir = tempfile::tempdir().unwrap();
+        generate(
+            &GenConfig {
+                seed: 3,
+                train: 60,
+                test: 10,
+                ..GenConfig::default()
+            },
+            dir.path(),
+            &mut |_, _, _| {},
+        )
+        .unwrap();
+        let m = Manifest::load(dir.path()).unwrap();
+        let (r, _) = m.open_split(dir.path(), Split::Train).unwrap();
+        r.map(|s| s.unwrap()).collect()
+    }
+
+    fn cv(s: &crate::data::Sample) -> Vec<[f32; 7]> {
+        let mut m = ModelInput::zeroed(s.t_obs(), s.t_pred(), s.dt);
+        for t in 0..s.t_obs() {
+            m.y[t] = s.observed()[t];
+        }
+        let mut out = Path::default();
+        ConstantVelocity.predict(&m, &mut out).unwrap();
+        out.poses().to_vec()
+    }
+
+    /// Constant velocity plus a fixed step to the right: a predictor with a
+    /// left-right bias for test-time mirroring to cancel.
+    struct RightBiased;
+
+    impl Predictor for RightBiased {
+        fn name(&self) -> &'static str {
+            "right-biased"
+        }
+        fn predict(
+            &mut self,
+            input: &ModelInput,
+            out: &mut Path,
+        ) -> Result<(), crate::predict::PredictError> {
+            ConstantVelocity.predict(input, out)?;
+            out.poses[..out.len].iter_mut().for_each(|p| p[0] += 0.3);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn test_time_mirroring_cancels_a_left_right_bias_and_keeps_symmetric_forecasts() {
+        let cx = 240.0;
+        let all = samples();
+        let mirrors: Vec<_> = all.iter().map(|s| mirrored(s, cx).unwrap()).collect();
+        let mut out = Path::default();
+        for (s, m) in all.iter().zip(&mirrors) {
+            let want = cv(s);
+            for p in [
+                &mut ConstantVelocity as &mut dyn Predictor,
+                &mut RightBiased,
+            ] {
+                predict_mirrored(p, s, m, &mut out).unwrap();
+                assert_eq!(out.len, want.len());
+                for (a, b) in out.poses().iter().zip(&want) {
+                    assert!(
+                        a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5),
+                        "{} {}: {a:?} vs {b:?}",
+                        p.name(),
+                        s.meta.id
+                    );
+                }
+            }
+        }
+        let (plain, _) = evaluate(&mut RightBiased, &all);
+        let (cv_plain, _) = evaluate(&mut ConstantVelocity, &all);
+        let (tta, failed) = evaluate_mirrored(&mut RightBiased, &all, &mirrors);
+        assert_eq!(failed, 0);
+        assert!(
+            plain.ade_m > cv_plain.ade_m + 0.05,
+            "the bias costs: {} vs {}",
+            plain.ade_m,
+            cv_plain.ade_m
+        );
+        assert!(
+            (tta.ade_m - cv_plain.ade_m).abs() < 1e-5,
+            "{} vs {}",
+            tta.ade_m,
+            cv_plain.ade_m
+        );
+    }
 }

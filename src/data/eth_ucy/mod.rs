@@ -45,7 +45,7 @@ pub(crate) const GENERATOR: &str = "egonav-eth-ucy 2";
 /// Seconds per annotation step (10 frame ids) in the ETH/UCY files.
 pub(crate) const STEP_S: f64 = 0.4;
 /// `biwi_eth*`: the 6-id, 0.4 s annotation stretched onto a 10-id grid.
-pub const ETH_STEP_S: f64 = 0.4 * 10.0 / 6.0;
+pub(crate) const ETH_STEP_S: f64 = 0.4 * 10.0 / 6.0;
 /// Body radius of every pedestrian (the datasets give only centre points).
 pub(crate) const BODY_RADIUS: f32 = 0.25;
 /// Below this speed (m/s) a heading from velocity is noise; the last one is kept.
@@ -233,7 +233,7 @@ pub(crate) fn wearer_count(rec: &Recording, cfg: &ConvertConfig) -> WearerCount 
 /// (a wearer standing at the start begins when it first walks).
 /// `episode_base` makes `Meta::episode` unique across recordings (episode =
 /// base + track id).
-pub fn recording_samples(
+pub(crate) fn recording_samples(
     rec: &Recording,
     geo: &SceneGeometry,
     cfg: &ConvertConfig,
@@ -363,7 +363,7 @@ pub struct WalkChoice {
 /// longest tracks stand at a shop window for minutes), one per pedestrian,
 /// longest first (ties by pedestrian id), on the `fps` grid: deterministic
 /// for a file.
-pub fn choose_walkers(rec: &Recording, fps: f64, n: usize, min_s: f64) -> Vec<WalkChoice> {
+pub(crate) fn choose_walkers(rec: &Recording, fps: f64, n: usize, min_s: f64) -> Vec<WalkChoice> {
     let p = prepare(rec, 1.0 / fps);
     let mut v: Vec<WalkChoice> = (0..p.tracks.len())
         .filter_map(|w| {
@@ -389,7 +389,7 @@ pub fn choose_walkers(rec: &Recording, fps: f64, n: usize, min_s: f64) -> Vec<Wa
 /// [`choose_walkers`] at the same `fps`): every track linearly interpolated
 /// between its annotations, rendered as the samples are, from the wearer's
 /// first heading for at most `max_s` seconds (0: the whole track).
-pub fn walk_frames(
+pub(crate) fn walk_frames(
     rec: &Recording,
     geo: &SceneGeometry,
     cfg: &ConvertConfig,
@@ -413,7 +413,7 @@ pub fn walk_frames(
 /// Constant-velocity ADE and FDE (m) of a sample, on the floor plane: the
 /// velocity of the last two observed ticks continued in a straight line (the
 /// reference protocol of `docs/real-data.md`).
-pub fn cv_errors(s: &Sample) -> Option<(f32, f32)> {
+pub(crate) fn cv_errors(s: &Sample) -> Option<(f32, f32)> {
     let n = s.t_obs();
     if n < 2 || s.t_pred() == 0 {
         return None;
@@ -547,7 +547,7 @@ impl Coverage {
 
 /// The reference constant-velocity figures of `docs/real-data.md` (ADE, FDE, windows)
 /// on each scene's test recording, tracks resampled to 0.5 s ticks.
-pub fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
+pub(crate) fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
     match scene {
         "eth" => Some((0.364, 0.712, 3_953)),
         "hotel" => Some((0.262, 0.494, 2_144)),
@@ -707,7 +707,7 @@ pub(crate) fn write_part(
 
 /// Converts one leave-one-scene-out folder `DATA/<scene>` into `OUT/<scene>/`
 /// (`train.egd`, `test.egd`, manifest) and `OUT/<scene>/val/` (`val.egd`, manifest).
-pub fn convert_scene(
+pub(crate) fn convert_scene(
     data: &Path,
     scene: &str,
     out: &Path,

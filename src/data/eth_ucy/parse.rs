@@ -114,7 +114,7 @@ fn finite(file: &str, line: usize, what: &str, s: &str) -> Result<f64, EthError>
 }
 
 /// Parses `frame ped x y` lines (tabs or spaces); `name` is what errors call the file.
-pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording, EthError> {
+pub(crate) fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording, EthError> {
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let ln = i + 1;
@@ -185,7 +185,7 @@ pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording
 }
 
 /// Reads a trajectory file; the step length comes from its name.
-pub fn parse_tracks(path: &Path) -> Result<Recording, EthError> {
+pub(crate) fn parse_tracks(path: &Path) -> Result<Recording, EthError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| err(&name, None, e.to_string()))?;
     let file = path
@@ -218,7 +218,7 @@ impl TickTrack {
 
 /// Resamples every pedestrian to the tick grid by linear interpolation. A gap
 /// of more than 1.5 annotation steps breaks a track: nothing is invented across it.
-pub fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
+pub(crate) fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
     let spf = rec.seconds_per_frame_id();
     let mut by_ped: BTreeMap<u32, Vec<(f64, [f32; 2])>> = BTreeMap::new();
     for r in &rec.rows {
@@ -286,7 +286,7 @@ pub(crate) const HEADING_SPAN_S: f32 = 1.0;
 /// the sample, or a standing start given its first walking heading, would
 /// put the future into the observed poses' orientation, which a real
 /// camera's orientation does not carry.
-pub fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<Option<f32>> {
+pub(crate) fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<Option<f32>> {
     let span = ((HEADING_SPAN_S / dt).round() as usize).max(1);
     let mut cur = None;
     (0..pos.len())
@@ -317,7 +317,7 @@ pub struct SceneGeometry {
 /// Parses `obstacles_world.txt`: `l x1 y1 x2 y2 thickness`, `c x y r`, a `-`
 /// line between obstacles and boundary. Segment thickness is a drawing width
 /// and is ignored.
-pub fn parse_obstacles_str(name: &str, text: &str) -> Result<SceneGeometry, EthError> {
+pub(crate) fn parse_obstacles_str(name: &str, text: &str) -> Result<SceneGeometry, EthError> {
     let mut g = SceneGeometry::default();
     let mut boundary = false;
     for (i, line) in text.lines().enumerate() {
@@ -377,7 +377,7 @@ pub fn parse_obstacles_str(name: &str, text: &str) -> Result<SceneGeometry, EthE
     Ok(g)
 }
 
-pub fn parse_obstacles(path: &Path) -> Result<SceneGeometry, EthError> {
+pub(crate) fn parse_obstacles(path: &Path) -> Result<SceneGeometry, EthError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| err(&name, None, e.to_string()))?;
     parse_obstacles_str(&name, &text)
