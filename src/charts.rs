@@ -6,7 +6,7 @@
 use std::fmt::Write as _;
 
 /// One named series of points.
-pub struct Series {
+pub(crate) struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
     /// Draw the points as dots too.

@@ -10,7 +10,7 @@
 pub mod build;
 pub mod eth_ucy;
 pub mod format;
-pub mod mirror;
+pub(crate) mod mirror;
 pub mod picture;
 mod rle;
 pub mod stats;

@@ -32,7 +32,7 @@ pub trait AudioOut {
 
 /// One sound inside a pattern period.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Note {
+pub(crate) struct Note {
     pub(crate) at_ms: u32,
     pub(crate) dur_ms: u32,
     pub(crate) freq_hz: f32,
@@ -45,7 +45,7 @@ pub struct Note {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Sound {
+pub(crate) struct Sound {
     pub(crate) period_ms: u32,
     pub notes: &'static [Note],
 }

@@ -66,7 +66,7 @@ pub(crate) const STOP_TTC_S: f64 = 2.0;
 pub(crate) const SEE_AND_JUDGE_S: f64 = 0.5;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum StopTiming {
+pub(crate) enum StopTiming {
     InTime,
     Sudden,
     Late,
@@ -170,7 +170,7 @@ pub struct Outputs {
 
 /// The outputs that can fail, for `Outputs::named`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Channel {
+pub(crate) enum Channel {
     Log = 0,
     Haptic = 1,
     Audio = 2,

@@ -33,7 +33,7 @@ const MAX_CATCHUP_US: Micros = 10_000_000;
 
 /// Where one pulse is felt.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Place {
+pub(crate) enum Place {
     /// The motor(s) at the target bearing.
     Bearing,
     /// The bearing, held to the guide's chosen side (BACK: the shorter turn).
@@ -49,7 +49,7 @@ pub enum Place {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pulse {
+pub(crate) struct Pulse {
     pub(crate) at_ms: u32,
     pub(crate) dur_ms: u32,
     pub(crate) level: f32,
@@ -57,7 +57,7 @@ pub struct Pulse {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pattern {
+pub(crate) struct Pattern {
     pub(crate) period_ms: u32,
     pub pulses: &'static [Pulse],
 }

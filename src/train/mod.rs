@@ -23,7 +23,7 @@ pub type AutodiffBackend = burn::backend::Autodiff<Backend>;
 /// LibTorch backend on the CPU, linked against the libtorch of a PyTorch
 /// install (`scripts/train-fast-setup.sh`, `docs/trainer-speed.md`).
 #[cfg(feature = "train-tch")]
-pub(crate) type TchBackend = burn::backend::LibTorch<f32>;
+pub type TchBackend = burn::backend::LibTorch<f32>;
 #[cfg(feature = "train-tch")]
 pub type TchAutodiff = burn::backend::Autodiff<TchBackend>;
 

@@ -352,7 +352,7 @@ fn frame_at(
 /// A wearer chosen for a camera-rate walk: the track, its pedestrian id and
 /// how long it walks (s) from its first heading.
 #[derive(Clone, Debug, PartialEq)]
-pub struct WalkChoice {
+pub(crate) struct WalkChoice {
     pub track: usize,
     pub ped: u32,
     pub seconds: f64,

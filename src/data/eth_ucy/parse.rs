@@ -196,7 +196,7 @@ pub(crate) fn parse_tracks(path: &Path) -> Result<Recording, EthError> {
 
 /// A track on the 2 Hz grid: positions at ticks `k0, k0 + 1, ...` (tick k at `k / TICK_HZ` s).
 #[derive(Clone, Debug, PartialEq)]
-pub struct TickTrack {
+pub(crate) struct TickTrack {
     /// Unique within a recording (a pedestrian whose track has a gap gets several).
     pub id: u32,
     pub ped: u32,
@@ -211,7 +211,8 @@ impl TickTrack {
             .then(|| self.pos.get(i as usize).copied())
             .flatten()
     }
-    pub fn end(&self) -> i64 {
+    #[cfg(test)]
+    pub(crate) fn end(&self) -> i64 {
         self.k0 + self.pos.len() as i64
     }
 }
@@ -306,7 +307,7 @@ pub(crate) fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<Option<f32>> {
 
 /// Obstacles of a scene on the floor plane.
 #[derive(Clone, Debug, Default)]
-pub struct SceneGeometry {
+pub(crate) struct SceneGeometry {
     /// Segments as walls, circles as round obstacles: what the camera sees.
     pub layout: Layout,
     /// The annotated area's limits. Not rendered: they bound the annotation,

@@ -20,7 +20,7 @@ const GRAIN: usize = 16;
 const ROUND: f32 = 12_582_912.0;
 
 /// Element types a zeroed allocation is a valid value of.
-pub trait Zeroable: Copy {}
+pub(crate) trait Zeroable: Copy {}
 impl Zeroable for f32 {}
 impl Zeroable for i8 {}
 impl Zeroable for i32 {}
@@ -31,7 +31,7 @@ struct Line([u8; 64]);
 
 /// A zero-initialised buffer starting on a cache line (a `Box<[T]>` only
 /// guarantees `T`'s alignment, and a 64-byte load across two lines costs two).
-pub struct Aligned<T> {
+pub(crate) struct Aligned<T> {
     lines: Box<[Line]>,
     len: usize,
     _t: std::marker::PhantomData<T>,
@@ -64,12 +64,12 @@ impl<T: Zeroable> std::ops::DerefMut for Aligned<T> {
     }
 }
 
-pub enum Packed {
+pub(crate) enum Packed {
     F32(Aligned<f32>),
     I8 { w: Aligned<i8>, scales: Box<[f32]> },
 }
 
-pub struct Linear {
+pub(crate) struct Linear {
     pub rows: usize,
     pub cols: usize,
     pub(crate) k_pad: usize,
@@ -78,7 +78,7 @@ pub struct Linear {
 }
 
 /// Reusable buffers for `Linear::forward`, sized for the largest layer.
-pub struct Scratch {
+pub(crate) struct Scratch {
     xf: Aligned<f32>,
     xq: Aligned<i8>,
     xs: Box<[f32]>,

@@ -13,7 +13,7 @@
 //! computed by the same code either way, so one core and two give the same bits.
 
 pub mod kernels;
-pub mod linear;
+pub(crate) mod linear;
 mod ops;
 pub mod split;
 

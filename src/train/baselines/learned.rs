@@ -19,7 +19,7 @@ use crate::train::fit::shuffled;
 use crate::train::{AutodiffBackend, Backend};
 
 /// A network from normalised inputs to normalised displacements.
-pub trait Net<B: BackendT> {
+pub(crate) trait Net<B: BackendT> {
     fn forward(&self, inputs: &[Tensor<B, 3>]) -> Tensor<B, 3>;
 }
 
@@ -32,7 +32,7 @@ pub(crate) fn stream_dims(f: &Features) -> Vec<usize> {
 
 /// Training-set normalisation, kept for prediction.
 #[derive(Clone, Debug)]
-pub struct Stats {
+pub(crate) struct Stats {
     pub y: Norm,
     pub mods: Vec<Norm>,
     /// Of the displacements `target[k] - y[t_obs - 1]`.

@@ -4,7 +4,7 @@
 //! frame) and returns poses the metrics can score directly.
 
 pub mod conv;
-pub mod learned;
+pub(crate) mod learned;
 pub mod lstm;
 pub mod simple;
 

@@ -196,7 +196,7 @@ impl<B: BackendT> AeNet<B> {
 }
 
 /// A batch of maps as the network's input and targets.
-pub struct Batch<B: BackendT> {
+pub(crate) struct Batch<B: BackendT> {
     /// `[b, H·W, C]`, the runtime's input channels.
     pub x: Tensor<B, 3>,
     /// Semantics: one-hot `[b, H·W, classes]`. Depth: scaled metres `[b, H·W, 1]` (0 at no return).
