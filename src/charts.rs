@@ -1,7 +1,8 @@
 //! Minimal SVG charts for the experiment reports (the trainer's ablations,
 //! the closed-loop report): lines over shared axes with a legend.
 //! Hand-written like `output::plot`, so the tooling pulls in no plotting
-//! stack for three kinds of figure. Below `train` and `sim`, which both draw.
+//! stack for three kinds of figure. Below `train` and `sim`, which both draw;
+//! it imports nothing of the crate.
 
 use std::fmt::Write as _;
 

@@ -1,5 +1,6 @@
 //! The board's cores: pinning a thread to one. At the bottom of the imports,
-//! so the runtime's threads and the engine's worker pin the same way.
+//! so the runtime's threads and the engine's worker pin the same way. It
+//! imports nothing of the crate.
 
 /// Pins the calling thread to `core`; false when the OS refused.
 pub fn pin_to(core: usize) -> bool {

@@ -1,7 +1,7 @@
 //! The file edge: every file egonav writes is written whole or not at all
 //! (a temporary file beside it, synced, then renamed over it), and files it
 //! reads whole are regular files of bounded size (a FIFO would block, and
-//! `/dev/zero` never ends).
+//! `/dev/zero` never ends). It imports nothing of the crate.
 
 use std::fs::{self, File};
 use std::io::{self, Read, Write};

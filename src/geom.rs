@@ -1,6 +1,7 @@
 //! Pose conventions in one place. Camera axes (ORB-SLAM / OpenCV): x right,
 //! y down, z forward; the walking plane is x-z. Bearings and yaws are positive
-//! to the wearer's right.
+//! to the wearer's right. It imports only `frame` and `io` and holds no stage's
+//! logic.
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 

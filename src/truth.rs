@@ -1,7 +1,7 @@
 //! The ground truth of one frame (where the wearer and every person are, in
 //! world coordinates), as a world simulation hands it to the sample builder.
 //! Its own module below both `sim` (which makes it) and `data` (which reads
-//! it), so neither imports the other for it.
+//! it), so neither imports the other for it. It imports nothing of the crate.
 
 /// The ground truth of one frame, in world coordinates, handed to the sample
 /// builder alongside the frame.

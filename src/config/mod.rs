@@ -5,7 +5,8 @@
 //! `UserConfig`, with the shared checks of `crate::check`); this module only
 //! aggregates them: it parses the file once, rejects unknown keys and wrong
 //! types, and turns every problem into one `ConfigError` naming the file and
-//! the dotted key. It holds no stage's logic.
+//! the dotted key. It holds no stage's logic, and no stage imports it (only
+//! the runtime, the tooling and the binaries do).
 
 use std::fmt;
 use std::path::{Path, PathBuf};

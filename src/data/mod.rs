@@ -1,6 +1,7 @@
 //! Samples for training and evaluation, one type for every data source (the
 //! synthetic world, TISS, ETH/UCY), so the trainer and the metrics never care
-//! where a sample came from.
+//! where a sample came from. Tooling (feature `data`): it must not import
+//! `guide`, `output`, `runtime` or `train`, and nothing on the board imports it.
 //!
 //! A [`Sample`] is what the paper's model sees and must predict: T_obs = 3
 //! observed and T_pred = 7 future ticks at 2 Hz. Synthetic samples are built

@@ -1,4 +1,6 @@
 //! One camera frame's features as the upstream camera stack hands them over.
+//! It owns `Frame`, its validation and its wire format; it imports nothing of
+//! the crate but `check`, so every stage can read frames.
 //!
 //! Everything here is fixed capacity (heapless), so a frame costs no allocation
 //! to decode, copy or queue. `validate` checks a decoded frame once at the

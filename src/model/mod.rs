@@ -1,6 +1,8 @@
 //! The model file (`.egm`) the trainer exports and the runtime loads: defined
 //! once here, used by both. Versioned, CRC-checked, and validated on load
 //! against the architecture its spec describes, so the engine can trust it.
+//! It must not import `predict`, `window`, `output`, `runtime` or `train` (the
+//! trainer and the engine import it, never the other way).
 //!
 //! Layout: `MAGIC`, u16 LE version, u64 LE payload length, postcard payload
 //! (`ModelFile`), u32 LE CRC32 of the payload. Linear weights are stored

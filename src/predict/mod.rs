@@ -1,4 +1,5 @@
 //! Predictors: from the window's model inputs to the wearer's future path.
+//! It must not import `window`, `guide`, `output`, `runtime` or the tooling.
 //!
 //! `Predictor` is the one trait every forecaster implements (the CXA engine,
 //! the constant-velocity fallback). Inputs and outputs are fixed-size, so a

@@ -1,6 +1,7 @@
 //! The trainer (feature `train`): the CXA-Transformer in burn on the ndarray
 //! backend, its training loop and the export to the model file the runtime
-//! loads. Nothing here is compiled into the runtime binary.
+//! loads. Nothing here is compiled into the runtime binary; it must not
+//! import `runtime`, `guide` or `output`, and no other module imports it.
 
 pub mod ablate;
 pub mod baselines;

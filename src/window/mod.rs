@@ -1,5 +1,6 @@
 //! The observation window: resamples the pose stream to exact ticks and builds
-//! the model inputs as the paper defines them.
+//! the model inputs as the paper defines them. It must not import `guide`,
+//! `output`, `runtime` or the tooling (`data`, `sim`, `train`).
 //!
 //! The model was trained on poses sampled at 2 Hz, while the camera stack
 //! delivers frames at 10–30 Hz with jitter. The window therefore resamples to

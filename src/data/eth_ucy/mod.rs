@@ -2,6 +2,7 @@
 //! every pedestrian with a long enough walking track is the camera wearer in
 //! turn, seen through the same virtual chest camera and sample builder as the
 //! synthetic world, so real human motion comes with all of the paper's inputs.
+//! It sees the world only through `sim::camera`; it must not import `train`.
 //! The same rendering makes camera-rate walks for `egonav replay`
 //! ([`walk_frames`]) and serves TrajNet (`super::trajnet`). Headings are
 //! causal ([`headings`], `docs/real-data.md`): nothing observed uses the future.

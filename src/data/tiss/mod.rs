@@ -2,7 +2,8 @@
 //! dataset trains and evaluates on it unchanged. The files hold numpy arrays,
 //! which no Rust pickle crate decodes (serde-pickle rejects numpy's
 //! `_reconstruct` reduce), so this is a small pickle reader for the opcode
-//! subset such files use; everything else is an error, never a panic.
+//! subset such files use; everything else is an error, never a panic. It
+//! imports only `data`, `frame` and `predict`'s types.
 //!
 //! Structure (github Jianing-Qiu/TISS README): a dict sample id → {
 //! `camera_wearer_traj`: 10 TUM rows `timestamp tx ty tz qx qy qz qw`,

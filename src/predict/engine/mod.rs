@@ -1,6 +1,7 @@
 //! The on-device CXA-Transformer: the forward pass of a model file in f32 (the
 //! reference) or int8, with every buffer sized from the spec and allocated at
-//! load, so `predict` allocates nothing.
+//! load, so `predict` allocates nothing. It reads only `model`, `predict`'s
+//! types and `cpu`; it must not import the window, the guide or the outputs.
 //!
 //! Per prediction: each stream (Y, then the modalities) is embedded and run
 //! through its Pre-LN encoder over the T_obs tokens (all tokens share one pass

@@ -3,7 +3,8 @@
 //! (modality sets), each as Markdown and CSV, with the error-against-horizon
 //! chart (Fig. 6b), predicted against true paths (Fig. 7) and training
 //! curves. Several datasets (the ETH/UCY leave-one-scene-out folds) give a
-//! table each and one averaged over them.
+//! table each and one averaged over them. It composes the trainer's parts and
+//! must not import the runtime, the guide or the outputs.
 //!
 //! Every row is cached in `out/<dataset>/rows/<key>.toml` once done and every
 //! CXA run resumes from its run directory, so a stopped ablation picks up

@@ -1,7 +1,8 @@
 //! The paper's baselines (Table I, Section IV-C) behind one small trait, so
 //! `ablate` fits and scores every one of them on the same samples as the
 //! CXA-Transformer. Each works on [`Features`] (raw units, the targets'
-//! frame) and returns poses the metrics can score directly.
+//! frame) and returns poses the metrics can score directly. They see only
+//! `Features`: no `data`, no runtime.
 
 pub mod conv;
 pub(crate) mod learned;

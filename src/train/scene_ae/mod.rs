@@ -1,5 +1,6 @@
 //! The scene autoencoders (paper §IV-A: one per map kind, trained on the
-//! maps alone, before and apart from the trajectory model), in burn.
+//! maps alone, before and apart from the trajectory model), in burn. It must
+//! not import the engine, the runtime or the trajectory model.
 //!
 //! The encoder is, operation for operation, `model::scene::SceneEncoder`:
 //! the same input channels (`Input::write_cell`) in the same HWC layout, each

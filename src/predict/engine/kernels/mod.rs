@@ -1,5 +1,6 @@
 //! Matrix kernels of the engine: `y[t][o] = Σ_k W[o][k] · x[t][k]` for the few
 //! tokens of one stream at once, so every weight row is read once per call.
+//! Pure arithmetic on slices: it must not import anything of the crate.
 //!
 //! Weights are stored `[rows][k_pad]` with `k_pad` a multiple of `K_ALIGN`
 //! (zero padded); activations `[tokens][k_pad]`. Each SIMD kernel has the
