@@ -110,7 +110,7 @@ fn score_each(
 /// averaged, quaternions summed on one hemisphere and normalised. Fails
 /// when any member fails (or there is none), so it never predicts from fewer
 /// than all.
-pub struct Mean<P>(pub Vec<P>);
+pub(crate) struct Mean<P>(pub Vec<P>);
 
 impl<P: Predictor> Predictor for Mean<P> {
     fn name(&self) -> &'static str {

@@ -4,7 +4,7 @@
 //! import `runtime`, `guide` or `output`, and no other module imports it.
 
 pub mod ablate;
-pub mod baselines;
+pub(crate) mod baselines;
 pub mod cli;
 pub mod eval;
 pub mod export;

@@ -38,14 +38,14 @@ use crate::train::{AutodiffBackend, Backend};
 /// padding `pad` (before, after), as the `kernel` shifted copies of the input
 /// side by side times one weight matrix.
 #[derive(Module, Debug)]
-pub struct TimeConv<B: BackendT> {
+pub(crate) struct TimeConv<B: BackendT> {
     pub lin: Linear<B>,
     pub kernel: usize,
     pub(crate) pad: (usize, usize),
 }
 
 impl<B: BackendT> TimeConv<B> {
-    pub fn new(
+    pub(crate) fn new(
         c_in: usize,
         c_out: usize,
         kernel: usize,
@@ -60,7 +60,7 @@ impl<B: BackendT> TimeConv<B> {
     }
 
     /// Output length `t + pad.0 + pad.1 - kernel + 1`.
-    pub fn forward(&self, x: Tensor<B, 3>) -> Tensor<B, 3> {
+    pub(crate) fn forward(&self, x: Tensor<B, 3>) -> Tensor<B, 3> {
         let [b, t, c] = x.dims();
         let dev = x.device();
         let mut parts = Vec::with_capacity(3);
@@ -168,14 +168,14 @@ impl<B: BackendT> Net<B> for ConvNet<B> {
 }
 
 /// The 1D Conv-DeConv baseline.
-pub struct ConvDeconv {
+pub(crate) struct ConvDeconv {
     /// Encoder channels per stream; the decoder mirrors them.
     pub channels: Vec<usize>,
     fitted: Option<(ConvNet<Backend>, Stats)>,
 }
 
 impl ConvDeconv {
-    pub fn new(channels: &[usize]) -> Self {
+    pub(crate) fn new(channels: &[usize]) -> Self {
         assert!(
             !channels.is_empty(),
             "1D Conv-DeConv needs at least one convolution"

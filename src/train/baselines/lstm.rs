@@ -152,7 +152,7 @@ macro_rules! lstm_baseline {
         }
 
         impl $name {
-            pub fn new(hidden: usize) -> Self {
+            pub(crate) fn new(hidden: usize) -> Self {
                 $name { hidden, fitted: None }
             }
         }

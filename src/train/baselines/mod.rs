@@ -4,10 +4,10 @@
 //! frame) and returns poses the metrics can score directly. They see only
 //! `Features`: no `data`, no runtime.
 
-pub mod conv;
+pub(crate) mod conv;
 pub(crate) mod learned;
-pub mod lstm;
-pub mod simple;
+pub(crate) mod lstm;
+pub(crate) mod simple;
 
 use super::features::Features;
 use super::metrics::{Metrics, Summary};
@@ -15,7 +15,7 @@ use crate::predict::Pose7;
 
 /// How long and how hard a learned baseline trains.
 #[derive(Clone, Copy, Debug)]
-pub struct FitOptions {
+pub(crate) struct FitOptions {
     pub epochs: usize,
     pub batch: usize,
     pub lr: f64,
@@ -38,7 +38,7 @@ impl Default for FitOptions {
 /// evaluation set at once, while a `Predictor` forecasts one window at a
 /// time without allocating. A runtime predictor enters the tables through a
 /// baseline that runs it per sample (`simple::ConstantVelocity`).
-pub trait Baseline {
+pub(crate) trait Baseline {
     /// Row name in the results tables.
     fn name(&self) -> String;
     /// Learns from the training set (a no-op for the rule-based baselines).
@@ -68,7 +68,7 @@ pub(crate) fn canonical(p: &mut Pose7) {
 }
 
 /// Scores flat predictions `[n][t_pred][7]` against `f`'s targets.
-pub fn score(pred: &[f32], f: &Features) -> Summary {
+pub(crate) fn score(pred: &[f32], f: &Features) -> Summary {
     let mut m = Metrics::default();
     let per = f.t_pred * 7;
     for (p, t) in pred
@@ -89,3 +89,8 @@ pub fn score(pred: &[f32], f: &Features) -> Summary {
     }
     m.summary()
 }
+
+#[cfg(test)]
+mod simple_tests;
+#[cfg(test)]
+mod tests;

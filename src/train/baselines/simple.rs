@@ -12,7 +12,7 @@ use crate::train::features::Features;
 /// The runtime's fallback (`predict::cv::ConstantVelocity`) on every
 /// sample: one implementation, so the tables' constant-velocity row is what
 /// the device does.
-pub struct ConstantVelocity;
+pub(crate) struct ConstantVelocity;
 
 impl Baseline for ConstantVelocity {
     fn name(&self) -> String {
@@ -51,7 +51,7 @@ fn pose(f: &Features, i: usize, t: usize) -> &[f32] {
 /// The paper's Section IV-C: each future step adds a difference drawn
 /// uniformly, per pose value, between the smallest and largest observed
 /// step-to-step differences. Run with ten seeds for the mean ± std.
-pub struct RandomSampling {
+pub(crate) struct RandomSampling {
     pub seed: u64,
 }
 
@@ -91,7 +91,7 @@ impl Baseline for RandomSampling {
 /// sharing a squared-exponential kernel on standardised inputs. Exact GPs
 /// cost O(m³): it learns from a random subset of `m` training samples, with
 /// the length scale and noise picked on a held-out part of the training set.
-pub struct Gpr {
+pub(crate) struct Gpr {
     pub m: usize,
     x_mean: Vec<f64>,
     x_std: Vec<f64>,
@@ -102,7 +102,7 @@ pub struct Gpr {
 }
 
 impl Gpr {
-    pub fn new(m: usize) -> Self {
+    pub(crate) fn new(m: usize) -> Self {
         Gpr {
             m,
             x_mean: vec![],

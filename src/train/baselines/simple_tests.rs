@@ -1,13 +1,13 @@
 //! Constant velocity, random sampling and GPR on hand-made walks: CV on
 //! features is the runtime's fallback, random sampling stays inside the
 //! observed range, GPR learns curves that constant velocity cannot.
-#![cfg(feature = "train")]
+//! (Moved from tests/simple_baselines.rs: the baselines are the trainer's internals.)
 
-use egonav::model::random::SplitMix;
-use egonav::predict::{ModelInput, Path, Predictor};
-use egonav::train::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
-use egonav::train::baselines::{Baseline, FitOptions, score};
-use egonav::train::features::Features;
+use crate::model::random::SplitMix;
+use crate::predict::{ModelInput, Path, Predictor};
+use crate::train::baselines::simple::{ConstantVelocity, Gpr, RandomSampling};
+use crate::train::baselines::{Baseline, FitOptions, score};
+use crate::train::features::Features;
 
 /// Walks on circles of random curvature and speed, heading along the path.
 fn arcs(n: usize, seed: u64) -> Features {
@@ -60,7 +60,7 @@ fn constant_velocity_on_features_is_the_runtime_fallback() {
                 .unwrap();
         }
         let mut out = Path::default();
-        egonav::predict::cv::ConstantVelocity
+        crate::predict::cv::ConstantVelocity
             .predict(&input, &mut out)
             .unwrap();
         for (k, p) in out.poses().iter().enumerate() {
@@ -131,17 +131,17 @@ impl Predictor for Fixed {
         &mut self,
         _: &ModelInput,
         out: &mut Path,
-    ) -> Result<(), egonav::predict::PredictError> {
+    ) -> Result<(), crate::predict::PredictError> {
         *out = self
             .0
-            .ok_or(egonav::predict::PredictError::BadInput("no path"))?;
+            .ok_or(crate::predict::PredictError::BadInput("no path"))?;
         Ok(())
     }
 }
 
 #[test]
 fn an_ensemble_averages_positions_and_orientations_and_fails_with_any_member() {
-    use egonav::train::eval::Mean;
+    use crate::train::eval::Mean;
     let (h, q) = (std::f32::consts::FRAC_1_SQRT_2, 0.5f32.sqrt());
     let mut a = Path {
         len: 2,

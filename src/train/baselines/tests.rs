@@ -1,12 +1,12 @@
 //! The learned baselines: each one overfits a small set of curved walks well
 //! below constant velocity, and predicts finite poses of the right shape
 //! whatever streams the features carry.
-#![cfg(feature = "train")]
+//! (Moved from tests/baselines.rs: the baselines are the trainer's internals.)
 
-use egonav::train::baselines::conv::ConvDeconv;
-use egonav::train::baselines::lstm::{LipLstm, TripleLstm};
-use egonav::train::baselines::{Baseline, FitOptions, score};
-use egonav::train::features::Features;
+use crate::train::baselines::conv::ConvDeconv;
+use crate::train::baselines::lstm::{LipLstm, TripleLstm};
+use crate::train::baselines::{Baseline, FitOptions, score};
+use crate::train::features::Features;
 
 const T_OBS: usize = 3;
 const T_PRED: usize = 7;
@@ -203,12 +203,12 @@ fn unfitted_holds_the_last_pose() {
 /// `TimeConv` with `Conv1d`'s weights rearranged computes `Conv1d`.
 #[test]
 fn time_conv_is_conv1d() {
+    use crate::train::Backend;
+    use crate::train::baselines::conv::TimeConv;
     use burn::module::Param;
     use burn::nn::PaddingConfig1d;
     use burn::nn::conv::Conv1dConfig;
     use burn::tensor::{Distribution, Tensor};
-    use egonav::train::Backend;
-    use egonav::train::baselines::conv::TimeConv;
 
     let dev = Default::default();
     let (c_in, c_out, k) = (5, 4, 3);
