@@ -409,7 +409,7 @@ impl Engine {
     }
     /// "avx512vnni kernels on 2 cores (worker on core 0)" or "avx2 kernels
     /// on 1 core", for summaries.
-    pub(crate) fn describe(&self) -> String {
+    pub fn describe(&self) -> String {
         match (self.split(), self.split_wanted) {
             (Some((c, pinned)), _) => format!(
                 "{} kernels on 2 cores (worker on core {c}{})",
