@@ -1,17 +1,18 @@
 //! Minimal SVG charts for the experiment reports (the trainer's ablations,
 //! the closed-loop report): lines over shared axes with a legend.
 //! Hand-written like `output::plot`, so the tooling pulls in no plotting
-//! stack for three kinds of figure. Below `train` and `sim`, which both draw.
+//! stack for three kinds of figure. Below `train` and `sim`, which both draw;
+//! it imports nothing of the crate.
 
 use std::fmt::Write as _;
 
 /// One named series of points.
-pub struct Series {
+pub(crate) struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
     /// Draw the points as dots too.
     pub dots: bool,
-    pub dashed: bool,
+    pub(crate) dashed: bool,
 }
 
 const COLOURS: [&str; 10] = [
@@ -20,7 +21,13 @@ const COLOURS: [&str; 10] = [
 ];
 
 /// A line chart `w`×`h` pixels; `equal` keeps one unit the same length on both axes.
-pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series], equal: bool) -> String {
+pub(crate) fn lines(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    equal: bool,
+) -> String {
     let (w, h, ml, mr, mt, mb) = (640.0, 420.0, 70.0, 170.0, 30.0, 45.0);
     let pts = series
         .iter()

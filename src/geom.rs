@@ -1,6 +1,7 @@
 //! Pose conventions in one place. Camera axes (ORB-SLAM / OpenCV): x right,
 //! y down, z forward; the walking plane is x-z. Bearings and yaws are positive
-//! to the wearer's right.
+//! to the wearer's right. It imports only `frame` and `io` and holds no stage's
+//! logic.
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
@@ -8,7 +9,7 @@ use crate::frame::WearerPose;
 use crate::io::Pose7;
 
 /// Camera-to-world transform of a frame's pose (quaternion normalised).
-pub fn iso_of(p: &WearerPose) -> Isometry3<f32> {
+pub(crate) fn iso_of(p: &WearerPose) -> Isometry3<f32> {
     let [x, y, z] = p.position;
     let [qx, qy, qz, qw] = p.orientation;
     Isometry3::from_parts(
@@ -47,12 +48,12 @@ pub fn yaw_rotation(yaw: f32) -> UnitQuaternion<f32> {
 
 /// Bearing of a point (x right, z forward) in the wearer's frame, radians,
 /// positive to the right, in (-π, π].
-pub fn bearing(x: f32, z: f32) -> f32 {
+pub(crate) fn bearing(x: f32, z: f32) -> f32 {
     x.atan2(z)
 }
 
 /// Wrap an angle to (-π, π].
-pub fn wrap_pi(a: f32) -> f32 {
+pub(crate) fn wrap_pi(a: f32) -> f32 {
     let mut a = a % core::f32::consts::TAU;
     if a > core::f32::consts::PI {
         a -= core::f32::consts::TAU;

@@ -21,13 +21,13 @@ use serde::{Deserialize, Serialize};
 
 use super::{Sample, SceneForm, Split};
 
-pub const MAGIC: [u8; 8] = *b"EGONAVDS";
-pub const VERSION: u16 = 1;
+pub(crate) const MAGIC: [u8; 8] = *b"EGONAVDS";
+pub(crate) const VERSION: u16 = 1;
 /// Largest record accepted; a corrupted length must not become a huge allocation.
-pub const MAX_RECORD: u32 = 16 << 20;
+pub(crate) const MAX_RECORD: u32 = 16 << 20;
 const TAG_SAMPLE: u8 = 1;
 const TAG_END: u8 = 2;
-pub const MANIFEST: &str = "manifest.toml";
+pub(crate) const MANIFEST: &str = "manifest.toml";
 
 /// What a dataset file holds; the same for every record in it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -139,7 +139,7 @@ pub struct DatasetWriter<W: Write> {
 }
 
 impl DatasetWriter<BufWriter<File>> {
-    pub fn create(path: &Path, header: &FileHeader) -> Result<Self, DataError> {
+    pub(crate) fn create(path: &Path, header: &FileHeader) -> Result<Self, DataError> {
         let name = path.display().to_string();
         let f = File::create(path).map_err(|e| DataError {
             file: name.clone(),
@@ -234,7 +234,7 @@ impl<W: Write> DatasetWriter<W> {
         Ok(())
     }
 
-    pub fn count(&self) -> u64 {
+    pub(crate) fn count(&self) -> u64 {
         self.footer.samples
     }
 
@@ -349,7 +349,7 @@ impl<R: Read> DatasetReader<R> {
         self.footer.as_ref()
     }
 
-    pub fn name(&self) -> &str {
+    pub(crate) fn name(&self) -> &str {
         &self.name
     }
 
@@ -442,13 +442,13 @@ pub struct SplitEntry {
     pub split: Split,
     pub file: String,
     pub samples: u64,
-    pub episodes: u64,
+    pub(crate) episodes: u64,
     pub per_scene: Vec<SceneCount>,
 }
 
 impl SplitEntry {
     /// The entry of a written split file: its samples per scene as counted.
-    pub fn new(
+    pub(crate) fn new(
         split: Split,
         file: String,
         episodes: u64,
@@ -481,7 +481,7 @@ pub struct SceneCount {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Manifest {
-    pub format_version: u16,
+    pub(crate) format_version: u16,
     pub source: String,
     pub generator: String,
     pub seed: Option<u64>,

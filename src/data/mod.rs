@@ -1,6 +1,7 @@
 //! Samples for training and evaluation, one type for every data source (the
 //! synthetic world, TISS, ETH/UCY), so the trainer and the metrics never care
-//! where a sample came from.
+//! where a sample came from. Tooling (feature `data`): it must not import
+//! `guide`, `output`, `runtime` or `train`, and nothing on the board imports it.
 //!
 //! A [`Sample`] is what the paper's model sees and must predict: T_obs = 3
 //! observed and T_pred = 7 future ticks at 2 Hz. Synthetic samples are built
@@ -10,7 +11,7 @@
 pub mod build;
 pub mod eth_ucy;
 pub mod format;
-pub mod mirror;
+pub(crate) mod mirror;
 pub mod picture;
 mod rle;
 pub mod stats;
@@ -21,14 +22,15 @@ pub mod trajnet;
 use serde::{Deserialize, Serialize};
 
 use crate::frame::{KEYPOINTS, MAX_CODE, MAX_MAP_CELLS, MAX_PEOPLE, SceneMap};
-use crate::predict::{B_DIM, C_DIM, P_DIM, Pose7};
+use crate::io::{B_DIM, C_DIM, P_DIM};
+use crate::predict::Pose7;
 pub use crate::truth::{Snapshot, SnapshotPerson};
 
 /// Observed ticks (the paper: 1.5 s).
 pub const T_OBS: usize = 3;
 /// Predicted ticks (the paper: 3.5 s).
 pub const T_PRED: usize = 7;
-pub const TICK_HZ: f32 = 2.0;
+pub(crate) const TICK_HZ: f32 = 2.0;
 /// The paper's scene code width k.
 pub const CODE_DIM: usize = MAX_CODE;
 
@@ -117,7 +119,7 @@ pub enum SceneForm {
 pub struct Truth {
     /// Wearer `[x, z, heading]` at every tick (observed then future).
     pub wearer: Vec<[f32; 3]>,
-    pub wearer_radius: f32,
+    pub(crate) wearer_radius: f32,
     pub people: Vec<TruthTrack>,
     /// Walls `[x0, z0, x1, z1]` and round obstacles `[x, z, r]` near the wearer.
     pub walls: Vec<[f32; 4]>,
@@ -152,16 +154,16 @@ pub struct Sample {
 }
 
 impl Sample {
-    pub fn t_obs(&self) -> usize {
+    pub(crate) fn t_obs(&self) -> usize {
         self.t_obs as usize
     }
-    pub fn t_pred(&self) -> usize {
+    pub(crate) fn t_pred(&self) -> usize {
         self.poses.len().saturating_sub(self.t_obs())
     }
     pub fn observed(&self) -> &[Pose7] {
         &self.poses[..self.t_obs().min(self.poses.len())]
     }
-    pub fn future(&self) -> &[Pose7] {
+    pub(crate) fn future(&self) -> &[Pose7] {
         &self.poses[self.t_obs().min(self.poses.len())..]
     }
 

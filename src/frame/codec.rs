@@ -38,7 +38,7 @@ pub const MAX_FRAME_BYTES: usize = 16 * 1024;
 const _: () = assert!(cobs::max_encoding_length(MAX_FRAME_POSTCARD + 4) + 2 <= MAX_FRAME_BYTES);
 
 /// A header longer than this is damage, not a header (it is only a few names).
-pub const MAX_HEADER_BYTES: usize = 64 * 1024;
+pub(crate) const MAX_HEADER_BYTES: usize = 64 * 1024;
 
 /// Bytes read from the source per `read` call.
 const READ_BUF: usize = 8 * 1024;
@@ -111,7 +111,7 @@ impl CodecError {
 
     /// The same error placed at a stream position, for callers of
     /// `encode_frame` (which does not know where its output goes).
-    pub fn at(mut self, offset: u64, frame: u64) -> Self {
+    pub(crate) fn at(mut self, offset: u64, frame: u64) -> Self {
         self.offset = offset;
         self.frame = Some(frame);
         self

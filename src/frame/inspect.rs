@@ -18,7 +18,7 @@ const LISTED: usize = 10;
 pub struct Inspection {
     pub header: Header,
     pub frames: u64,
-    pub duration_s: f64,
+    pub(crate) duration_s: f64,
     pub rejected: u64,
     pub degraded: u64,
     /// The first problems, one line each.
@@ -42,7 +42,7 @@ pub fn inspect_file(
 
 /// Reads every frame of `reader` and checks it against the config's camera
 /// and input limits.
-pub fn inspect<R: Read>(
+pub(crate) fn inspect<R: Read>(
     mut reader: RecordingReader<R>,
     camera: &Camera,
     input: &InputConfig,

@@ -30,7 +30,7 @@ pub enum Modality {
 
 impl Modality {
     /// The map kind whose codes feed this stream (S, D), if any.
-    pub fn map(self) -> Option<super::scene::MapKind> {
+    pub(crate) fn map(self) -> Option<super::scene::MapKind> {
         match self {
             Modality::Semantics => Some(super::scene::MapKind::Semantics),
             Modality::Depth => Some(super::scene::MapKind::Depth),
@@ -56,7 +56,7 @@ impl Modality {
             Modality::Depth => "d",
         }
     }
-    pub fn is_people(self) -> bool {
+    pub(crate) fn is_people(self) -> bool {
         matches!(self, Modality::Center | Modality::Box | Modality::Pose)
     }
 }
@@ -128,7 +128,7 @@ impl ModelSpec {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub(crate) fn validate(&self) -> Result<(), String> {
         let r = |name: &str, v: u32, lo: u32, hi: u32| {
             if v < lo || v > hi {
                 Err(format!(
@@ -248,17 +248,17 @@ impl ModelSpec {
 }
 
 /// Tensor name → shape.
-pub type Shapes = BTreeMap<String, Vec<u32>>;
+pub(crate) type Shapes = BTreeMap<String, Vec<u32>>;
 
 /// Linear weight matrices.
-pub fn is_matrix(name: &str) -> bool {
+pub(crate) fn is_matrix(name: &str) -> bool {
     name.ends_with(".w")
 }
 
 /// Matrices the int8 file stores quantised: all but the input embeddings and
 /// the output head, which are tiny (≤ 1 % of the weights) and where int8 error
 /// hurts most (raw inputs; the predicted pose itself, fed back every step).
-pub fn is_quantised(name: &str) -> bool {
+pub(crate) fn is_quantised(name: &str) -> bool {
     is_matrix(name) && !name.ends_with(".embed.w") && name != "dec.head.w"
 }
 

@@ -35,7 +35,7 @@ impl StopRecord {
     /// Seconds from the hazard coming into view to the STOP: for a person,
     /// since the one nearest to contact has been in the path approaching
     /// (time to contact under 6 s); for an obstacle, since depth showed one near.
-    pub fn hazard_to_stop_s(&self) -> Option<f64> {
+    pub(crate) fn hazard_to_stop_s(&self) -> Option<f64> {
         let h = self.hazard?;
         let since = if h.ttc_s.is_some() {
             h.person_since_us
@@ -48,7 +48,7 @@ impl StopRecord {
     /// For a STOP for a person: in time (time to contact at least
     /// `STOP_TTC_S`), sudden (less, but within `SEE_AND_JUDGE_S` of the person
     /// coming into view: no device could have been earlier) or late.
-    pub fn timing(&self) -> Option<StopTiming> {
+    pub(crate) fn timing(&self) -> Option<StopTiming> {
         let ttc = self.hazard?.ttc_s?;
         if f64::from(ttc) >= STOP_TTC_S - 5e-3 {
             return Some(StopTiming::InTime);
@@ -61,19 +61,19 @@ impl StopRecord {
 }
 
 /// The time to contact a STOP must leave the wearer, seconds.
-pub const STOP_TTC_S: f64 = 2.0;
+pub(crate) const STOP_TTC_S: f64 = 2.0;
 /// The time the runtime needs to see a hazard and judge it, seconds.
-pub const SEE_AND_JUDGE_S: f64 = 0.5;
+pub(crate) const SEE_AND_JUDGE_S: f64 = 0.5;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum StopTiming {
+pub(crate) enum StopTiming {
     InTime,
     Sudden,
     Late,
 }
 
 impl StopTiming {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             StopTiming::InTime => "in time",
             StopTiming::Sudden => "sudden",
@@ -87,10 +87,10 @@ impl StopTiming {
 pub struct OutputSummary {
     pub entries: [u32; 8],
     pub stops: heapless::Vec<StopRecord, STOPS>,
-    pub stops_dropped: u32,
+    pub(crate) stops_dropped: u32,
     /// What speech said, and when.
     pub phrases: heapless::Vec<(Micros, &'static str), PHRASES>,
-    pub phrases_dropped: u32,
+    pub(crate) phrases_dropped: u32,
     /// Outputs that failed during the run (name: error), and outputs that
     /// were off from the start (a helper program missing).
     pub failed: Vec<String>,
@@ -170,7 +170,7 @@ pub struct Outputs {
 
 /// The outputs that can fail, for `Outputs::named`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Channel {
+pub(crate) enum Channel {
     Log = 0,
     Haptic = 1,
     Audio = 2,
@@ -206,13 +206,13 @@ impl Outputs {
         self
     }
     /// Names a channel for the user, e.g. `cue log out.jsonl` or `haptics /sys/class/pwm/pwmchip0`.
-    pub fn named(mut self, ch: Channel, name: impl Into<String>) -> Self {
+    pub(crate) fn named(mut self, ch: Channel, name: impl Into<String>) -> Self {
         self.names[ch as usize] = Some(name.into());
         self
     }
     /// A channel the config asks for that cannot run (a helper program is
     /// missing): said once at start by the caller, and listed in the summary.
-    pub fn off(mut self, what: impl Into<String>) -> Self {
+    pub(crate) fn off(mut self, what: impl Into<String>) -> Self {
         self.summary.off.push(what.into());
         self
     }
@@ -243,20 +243,13 @@ impl Outputs {
     }
 
     /// Paused (user setting): events are still logged, nothing is played.
-    pub fn paused(mut self, paused: bool) -> Self {
+    pub(crate) fn paused(mut self, paused: bool) -> Self {
         self.paused = paused;
         self
     }
 
     pub fn summary(&self) -> &OutputSummary {
         &self.summary
-    }
-
-    /// The wearer pressed repeat-last.
-    pub fn repeat_last(&mut self, t_us: Micros) {
-        if let Some((s, _)) = &mut self.speech {
-            s.repeat_last(t_us);
-        }
     }
 
     /// The summary, after the run.

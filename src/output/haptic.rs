@@ -26,14 +26,14 @@ use crate::check::{Invalid, in_range};
 use crate::output::PwmConfig;
 
 /// Largest belt the renderer keeps buffers for.
-pub const MAX_MOTORS: usize = 32;
+pub(crate) const MAX_MOTORS: usize = 32;
 
 /// Most time one call renders; older ticks of a clock jump are skipped.
 const MAX_CATCHUP_US: Micros = 10_000_000;
 
 /// Where one pulse is felt.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Place {
+pub(crate) enum Place {
     /// The motor(s) at the target bearing.
     Bearing,
     /// The bearing, held to the guide's chosen side (BACK: the shorter turn).
@@ -49,16 +49,16 @@ pub enum Place {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pulse {
-    pub at_ms: u32,
-    pub dur_ms: u32,
-    pub level: f32,
+pub(crate) struct Pulse {
+    pub(crate) at_ms: u32,
+    pub(crate) dur_ms: u32,
+    pub(crate) level: f32,
     pub place: Place,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pattern {
-    pub period_ms: u32,
+pub(crate) struct Pattern {
+    pub(crate) period_ms: u32,
     pub pulses: &'static [Pulse],
 }
 
@@ -95,7 +95,7 @@ const FAIL: &[Pulse] = &[
 ];
 
 /// The spec's pattern for a state (`on_tick`: the optional 60 ms front tick every 3 s in ON).
-pub fn pattern(state: CueState, on_tick: bool) -> Pattern {
+pub(crate) fn pattern(state: CueState, on_tick: bool) -> Pattern {
     let (period_ms, pulses) = match state {
         CueState::On if on_tick => (3000, ON_TICK),
         CueState::On => (3000, &[][..]),
@@ -208,19 +208,15 @@ impl HapticRenderer {
         }
     }
 
-    pub fn motors(&self) -> usize {
+    pub(crate) fn motors(&self) -> usize {
         match self.layout {
             Layout::Pair => 2,
             Layout::Belt(n) => n,
         }
     }
 
-    pub fn tick_us(&self) -> Micros {
-        self.tick_us
-    }
-
     /// Scales every pulse (user setting); 0 silences the haptics.
-    pub fn set_intensity(&mut self, v: f32) {
+    pub(crate) fn set_intensity(&mut self, v: f32) {
         self.intensity = if v.is_finite() {
             v.clamp(0.0, 1.0)
         } else {
@@ -490,7 +486,7 @@ pub struct HapticConfig {
 
 impl HapticConfig {
     /// `[output.haptic]` and its `pwm` table, with the section of a problem.
-    pub fn validate(&self) -> Result<(), (&'static str, Invalid)> {
+    pub(crate) fn validate(&self) -> Result<(), (&'static str, Invalid)> {
         let hap = |r: Result<(), Invalid>| r.map_err(|i| ("output.haptic", i));
         match self.layout {
             HapticLayout::Pair if self.motors != 2 => {

@@ -1,4 +1,5 @@
 //! Predictors: from the window's model inputs to the wearer's future path.
+//! It must not import `window`, `guide`, `output`, `runtime` or the tooling.
 //!
 //! `Predictor` is the one trait every forecaster implements (the CXA engine,
 //! the constant-velocity fallback). Inputs and outputs are fixed-size, so a
@@ -12,7 +13,8 @@ pub mod engine;
 pub mod fallback;
 pub mod select;
 
-pub use crate::io::{B_DIM, C_DIM, MAX_OBS, MAX_PRED, ModelInput, P_DIM, Path, Pose7};
+pub(crate) use crate::io::MAX_PRED;
+pub use crate::io::{MAX_OBS, ModelInput, Path, Pose7};
 
 /// Why a predictor gave no path.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -7,7 +7,7 @@ use crate::geom::{iso_of7, wrap_pi, yaw_of};
 use crate::predict::Pose7;
 
 #[derive(Clone, Debug, Default)]
-pub struct Metrics {
+pub(crate) struct Metrics {
     n: usize,
     e: f64,
     p: f64,
@@ -24,11 +24,11 @@ pub struct Metrics {
 pub struct Summary {
     pub n: usize,
     pub e_mse: f64,
-    pub p_mse: f64,
-    pub o_mse: f64,
-    pub f_mse: f64,
+    pub(crate) p_mse: f64,
+    pub(crate) o_mse: f64,
+    pub(crate) f_mse: f64,
     /// MSE at 1.0, 1.5, 2.0, 2.5, 3.0 s (ticks 2..=6 at 2 Hz).
-    pub mse_at: Vec<f64>,
+    pub(crate) mse_at: Vec<f64>,
     pub ade_m: f64,
     pub fde_m: f64,
     pub heading_deg: f64,
@@ -40,7 +40,7 @@ fn sq(a: &[f32], b: &[f32]) -> f64 {
 
 impl Metrics {
     /// Adds one prediction against the truth (same frame, quaternions with w ≥ 0).
-    pub fn add(&mut self, pred: &[Pose7], truth: &[Pose7]) {
+    pub(crate) fn add(&mut self, pred: &[Pose7], truth: &[Pose7]) {
         let k = pred.len().min(truth.len());
         if k == 0 {
             return;
@@ -71,7 +71,7 @@ impl Metrics {
         self.heading += (dy as f64).to_degrees().abs();
     }
 
-    pub fn summary(&self) -> Summary {
+    pub(crate) fn summary(&self) -> Summary {
         let n = self.n.max(1) as f64;
         Summary {
             n: self.n,
@@ -91,7 +91,7 @@ impl Metrics {
 
 impl Summary {
     /// Field-wise mean of several runs' summaries.
-    pub fn mean(runs: &[Summary]) -> Summary {
+    pub(crate) fn mean(runs: &[Summary]) -> Summary {
         let n = runs.len().max(1) as f64;
         let avg = |f: fn(&Summary) -> f64| runs.iter().map(f).sum::<f64>() / n;
         let k = runs.first().map_or(0, |r| r.mse_at.len());
@@ -110,9 +110,9 @@ impl Summary {
         }
     }
 
-    pub const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
+    pub(crate) const HEADER: &'static str = "| method | n | P-MSE | O-MSE | E-MSE | F-MSE | MSE@1.0s | MSE@1.5s | MSE@2.0s | MSE@2.5s | MSE@3.0s | ADE m | FDE m | heading ° |";
 
-    pub fn row(&self, name: &str) -> String {
+    pub(crate) fn row(&self, name: &str) -> String {
         let mut s = format!(
             "| {name} | {} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
             self.n, self.p_mse, self.o_mse, self.e_mse, self.f_mse

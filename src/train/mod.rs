@@ -1,15 +1,16 @@
 //! The trainer (feature `train`): the CXA-Transformer in burn on the ndarray
 //! backend, its training loop and the export to the model file the runtime
-//! loads. Nothing here is compiled into the runtime binary.
+//! loads. Nothing here is compiled into the runtime binary; it must not
+//! import `runtime`, `guide` or `output`, and no other module imports it.
 
 pub mod ablate;
-pub mod baselines;
+pub(crate) mod baselines;
 pub mod cli;
 pub mod eval;
 pub mod export;
 pub mod features;
 pub mod fit;
-pub mod metrics;
+pub(crate) mod metrics;
 pub mod model;
 pub mod scene_ae;
 pub mod sha256;
@@ -40,7 +41,7 @@ pub enum BackendKind {
 
 impl BackendKind {
     /// `ndarray` or `tch` (the latter only in a build with `train-tch`).
-    pub fn parse(name: &str) -> Result<BackendKind, String> {
+    pub(crate) fn parse(name: &str) -> Result<BackendKind, String> {
         match name {
             "ndarray" => Ok(BackendKind::NdArray),
             #[cfg(feature = "train-tch")]
@@ -51,14 +52,6 @@ impl BackendKind {
                     .into(),
             ),
             other => Err(format!("unknown backend `{other}` (ndarray, tch)")),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            BackendKind::NdArray => "ndarray",
-            #[cfg(feature = "train-tch")]
-            BackendKind::Tch => "tch",
         }
     }
 }
@@ -79,7 +72,7 @@ pub fn select_backend(kind: BackendKind) {
 /// The backend `fit::Run::train` uses: the one [`select_backend`] chose, else
 /// the environment variable `EGONAV_TRAIN_BACKEND` (`ndarray`, `tch`), else
 /// ndarray. An unknown or unbuilt backend is an error.
-pub fn selected_backend() -> Result<BackendKind, String> {
+pub(crate) fn selected_backend() -> Result<BackendKind, String> {
     match SELECTED.load(std::sync::atomic::Ordering::Relaxed) {
         1 => Ok(BackendKind::NdArray),
         #[cfg(feature = "train-tch")]

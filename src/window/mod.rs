@@ -1,5 +1,6 @@
 //! The observation window: resamples the pose stream to exact ticks and builds
-//! the model inputs as the paper defines them.
+//! the model inputs as the paper defines them. It must not import `guide`,
+//! `output`, `runtime` or the tooling (`data`, `sim`, `train`).
 //!
 //! The model was trained on poses sampled at 2 Hz, while the camera stack
 //! delivers frames at 10–30 Hz with jitter. The window therefore resamples to
@@ -72,7 +73,7 @@ impl Default for WindowConfig {
 }
 
 impl WindowConfig {
-    pub fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         crate::check::in_range("tick_hz", self.tick_hz, 0.5, 10.0)?;
         crate::check::in_range("t_obs", self.t_obs, 2, crate::predict::MAX_OBS)?;
         crate::check::in_range("t_pred", self.t_pred, 1, crate::predict::MAX_PRED)?;

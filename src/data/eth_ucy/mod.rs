@@ -2,6 +2,7 @@
 //! every pedestrian with a long enough walking track is the camera wearer in
 //! turn, seen through the same virtual chest camera and sample builder as the
 //! synthetic world, so real human motion comes with all of the paper's inputs.
+//! It sees the world only through `sim::camera`; it must not import `train`.
 //! The same rendering makes camera-rate walks for `egonav replay`
 //! ([`walk_frames`]) and serves TrajNet (`super::trajnet`). Headings are
 //! causal ([`headings`], `docs/real-data.md`): nothing observed uses the future.
@@ -41,17 +42,17 @@ use crate::sim::camera::{
     Agent, Layout, Wearer, observe_people, observe_people_occluded, render_maps,
 };
 
-pub const GENERATOR: &str = "egonav-eth-ucy 2";
+pub(crate) const GENERATOR: &str = "egonav-eth-ucy 2";
 /// Seconds per annotation step (10 frame ids) in the ETH/UCY files.
-pub const STEP_S: f64 = 0.4;
+pub(crate) const STEP_S: f64 = 0.4;
 /// `biwi_eth*`: the 6-id, 0.4 s annotation stretched onto a 10-id grid.
-pub const ETH_STEP_S: f64 = 0.4 * 10.0 / 6.0;
+pub(crate) const ETH_STEP_S: f64 = 0.4 * 10.0 / 6.0;
 /// Body radius of every pedestrian (the datasets give only centre points).
-pub const BODY_RADIUS: f32 = 0.25;
+pub(crate) const BODY_RADIUS: f32 = 0.25;
 /// Below this speed (m/s) a heading from velocity is noise; the last one is kept.
-pub const MIN_HEADING_SPEED: f32 = 0.2;
+pub(crate) const MIN_HEADING_SPEED: f32 = 0.2;
 /// Below this median speed (m/s) a track stands more than it walks.
-pub const WALKING_SPEED: f32 = 0.3;
+pub(crate) const WALKING_SPEED: f32 = 0.3;
 /// Same gait length as the synthetic world, so skeletons swing alike.
 const STRIDE_M: f32 = 1.4;
 /// People further away are neither seen nor kept in the ground truth.
@@ -96,7 +97,7 @@ impl Default for ConvertConfig {
     }
 }
 
-pub fn settings(cfg: &ConvertConfig) -> String {
+pub(crate) fn settings(cfg: &ConvertConfig) -> String {
     let mut s = format!(
         "tick_hz={} stride={} occlusion={} maps={} body_radius={BODY_RADIUS} eth_step_s={ETH_STEP_S:.4} step_s={STEP_S} headings=causal wearer_speed={}..{}",
         TICK_HZ, cfg.stride, cfg.occlusion, cfg.maps, cfg.min_wearer_speed, cfg.max_wearer_speed
@@ -173,7 +174,7 @@ impl Prepared {
 }
 
 /// Median speed (m/s) over a track's steps, 0 for a single position.
-pub fn median_speed(pos: &[[f32; 2]], dt: f32) -> f32 {
+pub(crate) fn median_speed(pos: &[[f32; 2]], dt: f32) -> f32 {
     let mut v: Vec<f32> = pos
         .windows(2)
         .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) / dt)
@@ -199,7 +200,7 @@ pub struct WearerCount {
 }
 
 /// Counts the tracks [`recording_samples`] takes and leaves as wearers.
-pub fn wearer_count(rec: &Recording, cfg: &ConvertConfig) -> WearerCount {
+pub(crate) fn wearer_count(rec: &Recording, cfg: &ConvertConfig) -> WearerCount {
     let p = prepare(rec, 1.0 / TICK_HZ as f64);
     let need = T_OBS + T_PRED;
     let none = ConvertConfig {
@@ -233,7 +234,7 @@ pub fn wearer_count(rec: &Recording, cfg: &ConvertConfig) -> WearerCount {
 /// (a wearer standing at the start begins when it first walks).
 /// `episode_base` makes `Meta::episode` unique across recordings (episode =
 /// base + track id).
-pub fn recording_samples(
+pub(crate) fn recording_samples(
     rec: &Recording,
     geo: &SceneGeometry,
     cfg: &ConvertConfig,
@@ -352,7 +353,7 @@ fn frame_at(
 /// A wearer chosen for a camera-rate walk: the track, its pedestrian id and
 /// how long it walks (s) from its first heading.
 #[derive(Clone, Debug, PartialEq)]
-pub struct WalkChoice {
+pub(crate) struct WalkChoice {
     pub track: usize,
     pub ped: u32,
     pub seconds: f64,
@@ -363,7 +364,7 @@ pub struct WalkChoice {
 /// longest tracks stand at a shop window for minutes), one per pedestrian,
 /// longest first (ties by pedestrian id), on the `fps` grid: deterministic
 /// for a file.
-pub fn choose_walkers(rec: &Recording, fps: f64, n: usize, min_s: f64) -> Vec<WalkChoice> {
+pub(crate) fn choose_walkers(rec: &Recording, fps: f64, n: usize, min_s: f64) -> Vec<WalkChoice> {
     let p = prepare(rec, 1.0 / fps);
     let mut v: Vec<WalkChoice> = (0..p.tracks.len())
         .filter_map(|w| {
@@ -389,7 +390,7 @@ pub fn choose_walkers(rec: &Recording, fps: f64, n: usize, min_s: f64) -> Vec<Wa
 /// [`choose_walkers`] at the same `fps`): every track linearly interpolated
 /// between its annotations, rendered as the samples are, from the wearer's
 /// first heading for at most `max_s` seconds (0: the whole track).
-pub fn walk_frames(
+pub(crate) fn walk_frames(
     rec: &Recording,
     geo: &SceneGeometry,
     cfg: &ConvertConfig,
@@ -413,7 +414,7 @@ pub fn walk_frames(
 /// Constant-velocity ADE and FDE (m) of a sample, on the floor plane: the
 /// velocity of the last two observed ticks continued in a straight line (the
 /// reference protocol of `docs/real-data.md`).
-pub fn cv_errors(s: &Sample) -> Option<(f32, f32)> {
+pub(crate) fn cv_errors(s: &Sample) -> Option<(f32, f32)> {
     let n = s.t_obs();
     if n < 2 || s.t_pred() == 0 {
         return None;
@@ -439,26 +440,26 @@ pub struct Coverage {
     /// Samples with at least one person seen at some observed tick.
     pub with_people: u64,
     /// Person slots summed over samples (mean = people_slots / samples).
-    pub people_slots: u64,
+    pub(crate) people_slots: u64,
     /// Observed (slot, tick) pairs with a detection, over all slots' ticks.
-    pub seen_ticks: u64,
-    pub slot_ticks: u64,
-    pub semantics_maps: u64,
-    pub depth_maps: u64,
+    pub(crate) seen_ticks: u64,
+    pub(crate) slot_ticks: u64,
+    pub(crate) semantics_maps: u64,
+    pub(crate) depth_maps: u64,
     pub truth: u64,
     /// Semantic cells per class (floor, wall, obstacle, person, other).
     pub classes: [u64; SemanticClass::COUNT as usize],
     /// Depth cells with a hit.
-    pub depth_hits: u64,
-    pub depth_cells: u64,
-    pub cv_ade_sum: f64,
-    pub cv_fde_sum: f64,
-    pub cv_n: u64,
-    pub per_recording: BTreeMap<String, u64>,
+    pub(crate) depth_hits: u64,
+    pub(crate) depth_cells: u64,
+    pub(crate) cv_ade_sum: f64,
+    pub(crate) cv_fde_sum: f64,
+    pub(crate) cv_n: u64,
+    pub(crate) per_recording: BTreeMap<String, u64>,
 }
 
 impl Coverage {
-    pub fn add(&mut self, s: &Sample) {
+    pub(crate) fn add(&mut self, s: &Sample) {
         self.samples += 1;
         *self.per_recording.entry(s.meta.scene.clone()).or_default() += 1;
         let mut any = false;
@@ -496,7 +497,7 @@ impl Coverage {
         }
     }
 
-    pub fn cv(&self) -> Option<(f64, f64)> {
+    pub(crate) fn cv(&self) -> Option<(f64, f64)> {
         (self.cv_n > 0).then(|| {
             (
                 self.cv_ade_sum / self.cv_n as f64,
@@ -505,7 +506,7 @@ impl Coverage {
         })
     }
 
-    pub fn report(&self) -> String {
+    pub(crate) fn report(&self) -> String {
         let pct = |a: u64, b: u64| {
             if b == 0 {
                 0.0
@@ -547,7 +548,7 @@ impl Coverage {
 
 /// The reference constant-velocity figures of `docs/real-data.md` (ADE, FDE, windows)
 /// on each scene's test recording, tracks resampled to 0.5 s ticks.
-pub fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
+pub(crate) fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
     match scene {
         "eth" => Some((0.364, 0.712, 3_953)),
         "hotel" => Some((0.262, 0.494, 2_144)),
@@ -560,7 +561,7 @@ pub fn reference_cv(scene: &str) -> Option<(f64, f64, u64)> {
 /// The parts of a leave-one-scene-out folder: (folder, written as, split in files).
 /// The dataset `Split` has no validation value, so `val/` is written as a
 /// dataset of its own in `OUT/<scene>/val/` whose single split is `train`.
-pub const PARTS: [(&str, Split); 3] = [
+pub(crate) const PARTS: [(&str, Split); 3] = [
     ("train", Split::Train),
     ("val", Split::Train),
     ("test", Split::Test),
@@ -590,7 +591,7 @@ pub struct RecordingReport {
 }
 
 /// The trajectory files of `DATA/<scene>/<part>/`, sorted (so output is deterministic).
-pub fn part_files(data: &Path, scene: &str, part: &str) -> Result<Vec<PathBuf>, EthError> {
+pub(crate) fn part_files(data: &Path, scene: &str, part: &str) -> Result<Vec<PathBuf>, EthError> {
     let dir = data.join(scene).join(part);
     if !dir.is_dir() {
         return Ok(Vec::new());
@@ -654,7 +655,7 @@ fn geometry<'a>(
 
 /// Writes the samples of `recs` (each with its scene geometry and the file
 /// it came from) as `DIR/<part>.egd`; returns the report and the manifest entry.
-pub fn write_part(
+pub(crate) fn write_part(
     dir: &Path,
     part: &str,
     split: Split,
@@ -707,7 +708,7 @@ pub fn write_part(
 
 /// Converts one leave-one-scene-out folder `DATA/<scene>` into `OUT/<scene>/`
 /// (`train.egd`, `test.egd`, manifest) and `OUT/<scene>/val/` (`val.egd`, manifest).
-pub fn convert_scene(
+pub(crate) fn convert_scene(
     data: &Path,
     scene: &str,
     out: &Path,
@@ -749,7 +750,7 @@ pub fn convert_scene(
 }
 
 /// The manifest of a dataset directory written by [`write_part`].
-pub fn manifest(
+pub(crate) fn manifest(
     cfg: &ConvertConfig,
     scenes: Vec<String>,
     splits: Vec<SplitEntry>,
@@ -776,7 +777,7 @@ pub fn manifest(
 }
 
 /// The recordings of `DATA/<scene>/<part>/` with their geometry and path.
-pub fn load_part(
+pub(crate) fn load_part(
     data: &Path,
     scene: &str,
     part: &str,
@@ -792,3 +793,6 @@ pub fn load_part(
     }
     Ok(v)
 }
+
+#[cfg(test)]
+mod tests;

@@ -64,19 +64,19 @@ pub struct Recording {
 
 impl Recording {
     /// The recording without its `_train`/`_val` suffix (what `Meta::scene` holds).
-    pub fn base_name(&self) -> &str {
+    pub(crate) fn base_name(&self) -> &str {
         let n = self.name.as_str();
         n.strip_suffix("_train")
             .or_else(|| n.strip_suffix("_val"))
             .unwrap_or(n)
     }
-    pub fn seconds_per_frame_id(&self) -> f64 {
+    pub(crate) fn seconds_per_frame_id(&self) -> f64 {
         self.step_s / self.frame_step
     }
 }
 
 /// True seconds per annotation step of a file, from its name (the ETH caveat).
-pub fn step_seconds(file_name: &str) -> f64 {
+pub(crate) fn step_seconds(file_name: &str) -> f64 {
     if file_name.starts_with("biwi_eth") {
         ETH_STEP_S
     } else {
@@ -85,7 +85,7 @@ pub fn step_seconds(file_name: &str) -> f64 {
 }
 
 /// The `maps/` folder holding a recording's obstacles.
-pub fn map_dir_for(file_name: &str) -> Option<&'static str> {
+pub(crate) fn map_dir_for(file_name: &str) -> Option<&'static str> {
     if file_name.starts_with("biwi_eth") {
         Some("eth")
     } else if file_name.starts_with("biwi_hotel") {
@@ -114,7 +114,7 @@ fn finite(file: &str, line: usize, what: &str, s: &str) -> Result<f64, EthError>
 }
 
 /// Parses `frame ped x y` lines (tabs or spaces); `name` is what errors call the file.
-pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording, EthError> {
+pub(crate) fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording, EthError> {
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let ln = i + 1;
@@ -185,7 +185,7 @@ pub fn parse_tracks_str(name: &str, text: &str, step_s: f64) -> Result<Recording
 }
 
 /// Reads a trajectory file; the step length comes from its name.
-pub fn parse_tracks(path: &Path) -> Result<Recording, EthError> {
+pub(crate) fn parse_tracks(path: &Path) -> Result<Recording, EthError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| err(&name, None, e.to_string()))?;
     let file = path
@@ -196,7 +196,7 @@ pub fn parse_tracks(path: &Path) -> Result<Recording, EthError> {
 
 /// A track on the 2 Hz grid: positions at ticks `k0, k0 + 1, ...` (tick k at `k / TICK_HZ` s).
 #[derive(Clone, Debug, PartialEq)]
-pub struct TickTrack {
+pub(crate) struct TickTrack {
     /// Unique within a recording (a pedestrian whose track has a gap gets several).
     pub id: u32,
     pub ped: u32,
@@ -205,20 +205,21 @@ pub struct TickTrack {
 }
 
 impl TickTrack {
-    pub fn at(&self, k: i64) -> Option<[f32; 2]> {
+    pub(crate) fn at(&self, k: i64) -> Option<[f32; 2]> {
         let i = k - self.k0;
         (i >= 0)
             .then(|| self.pos.get(i as usize).copied())
             .flatten()
     }
-    pub fn end(&self) -> i64 {
+    #[cfg(test)]
+    pub(crate) fn end(&self) -> i64 {
         self.k0 + self.pos.len() as i64
     }
 }
 
 /// Resamples every pedestrian to the tick grid by linear interpolation. A gap
 /// of more than 1.5 annotation steps breaks a track: nothing is invented across it.
-pub fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
+pub(crate) fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
     let spf = rec.seconds_per_frame_id();
     let mut by_ped: BTreeMap<u32, Vec<(f64, [f32; 2])>> = BTreeMap::new();
     for r in &rec.rows {
@@ -274,7 +275,7 @@ pub fn resample(rec: &Recording, tick_s: f64) -> Vec<TickTrack> {
 }
 
 /// Seconds of history a heading is taken over (two ticks at 2 Hz).
-pub const HEADING_SPAN_S: f32 = 1.0;
+pub(crate) const HEADING_SPAN_S: f32 = 1.0;
 
 /// Heading at every sample (radians, positive from +z towards +x) from the
 /// velocity over the last [`HEADING_SPAN_S`] up to it (less at the start of
@@ -286,7 +287,7 @@ pub const HEADING_SPAN_S: f32 = 1.0;
 /// the sample, or a standing start given its first walking heading, would
 /// put the future into the observed poses' orientation, which a real
 /// camera's orientation does not carry.
-pub fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<Option<f32>> {
+pub(crate) fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<Option<f32>> {
     let span = ((HEADING_SPAN_S / dt).round() as usize).max(1);
     let mut cur = None;
     (0..pos.len())
@@ -306,7 +307,7 @@ pub fn headings(pos: &[[f32; 2]], dt: f32) -> Vec<Option<f32>> {
 
 /// Obstacles of a scene on the floor plane.
 #[derive(Clone, Debug, Default)]
-pub struct SceneGeometry {
+pub(crate) struct SceneGeometry {
     /// Segments as walls, circles as round obstacles: what the camera sees.
     pub layout: Layout,
     /// The annotated area's limits. Not rendered: they bound the annotation,
@@ -317,7 +318,7 @@ pub struct SceneGeometry {
 /// Parses `obstacles_world.txt`: `l x1 y1 x2 y2 thickness`, `c x y r`, a `-`
 /// line between obstacles and boundary. Segment thickness is a drawing width
 /// and is ignored.
-pub fn parse_obstacles_str(name: &str, text: &str) -> Result<SceneGeometry, EthError> {
+pub(crate) fn parse_obstacles_str(name: &str, text: &str) -> Result<SceneGeometry, EthError> {
     let mut g = SceneGeometry::default();
     let mut boundary = false;
     for (i, line) in text.lines().enumerate() {
@@ -377,7 +378,7 @@ pub fn parse_obstacles_str(name: &str, text: &str) -> Result<SceneGeometry, EthE
     Ok(g)
 }
 
-pub fn parse_obstacles(path: &Path) -> Result<SceneGeometry, EthError> {
+pub(crate) fn parse_obstacles(path: &Path) -> Result<SceneGeometry, EthError> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| err(&name, None, e.to_string()))?;
     parse_obstacles_str(&name, &text)

@@ -2,7 +2,8 @@
 //! dataset trains and evaluates on it unchanged. The files hold numpy arrays,
 //! which no Rust pickle crate decodes (serde-pickle rejects numpy's
 //! `_reconstruct` reduce), so this is a small pickle reader for the opcode
-//! subset such files use; everything else is an error, never a panic.
+//! subset such files use; everything else is an error, never a panic. It
+//! imports only `data`, `frame` and `predict`'s types.
 //!
 //! Structure (github Jianing-Qiu/TISS README): a dict sample id → {
 //! `camera_wearer_traj`: 10 TUM rows `timestamp tx ty tz qx qy qz qw`,
@@ -217,7 +218,12 @@ fn codes(p: &Py, what: &str) -> Result<Vec<Vec<f32>>, String> {
 }
 
 /// One TISS entry into a [`Sample`] (the id only for `Meta`).
-pub fn sample_of(id: &str, entry: &Py, split: Split, episode: u64) -> Result<Sample, String> {
+pub(crate) fn sample_of(
+    id: &str,
+    entry: &Py,
+    split: Split,
+    episode: u64,
+) -> Result<Sample, String> {
     let Py::Dict(d) = entry else {
         return Err(format!("expected a dict, found {}", kind_name(entry)));
     };
@@ -314,7 +320,7 @@ pub fn sample_of(id: &str, entry: &Py, split: Split, episode: u64) -> Result<Sam
 
 /// All samples of a decoded TISS pickle, in the file's order; `name` is what
 /// errors call the file. Every sample's code width must agree.
-pub fn samples_of(name: &str, top: &Py, split: Split) -> Result<Vec<Sample>, TissError> {
+pub(crate) fn samples_of(name: &str, top: &Py, split: Split) -> Result<Vec<Sample>, TissError> {
     let e = |sample: Option<String>, msg: String| TissError {
         file: name.to_string(),
         sample,
@@ -379,7 +385,7 @@ pub fn load_bytes(name: &str, bytes: &[u8], split: Split) -> Result<Vec<Sample>,
 /// `*.pkl` / `*.pickle` file whose name contains `train` is training data and
 /// one whose name contains `test` test data. A pickle whose name says
 /// neither, or both, is an error naming it; other files are ignored.
-pub fn split_files(dir: &Path) -> Result<Vec<(std::path::PathBuf, Split)>, String> {
+pub(crate) fn split_files(dir: &Path) -> Result<Vec<(std::path::PathBuf, Split)>, String> {
     let rd = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut files: Vec<std::path::PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))

@@ -10,7 +10,7 @@ use crate::model::Tensor;
 
 /// A matrix is split between the cores only from this size on: below it the
 /// hand-over (about a microsecond) costs more than half the rows save.
-pub const SPLIT_MIN_BYTES: usize = 96 * 1024;
+pub(crate) const SPLIT_MIN_BYTES: usize = 96 * 1024;
 /// Bytes of weights per chunk of a split matrix (at most 8 chunks): enough
 /// that claiming one is cheap, few enough that a stalled worker holds little.
 const CHUNK_BYTES: usize = 64 * 1024;
@@ -20,7 +20,7 @@ const GRAIN: usize = 16;
 const ROUND: f32 = 12_582_912.0;
 
 /// Element types a zeroed allocation is a valid value of.
-pub trait Zeroable: Copy {}
+pub(crate) trait Zeroable: Copy {}
 impl Zeroable for f32 {}
 impl Zeroable for i8 {}
 impl Zeroable for i32 {}
@@ -31,14 +31,14 @@ struct Line([u8; 64]);
 
 /// A zero-initialised buffer starting on a cache line (a `Box<[T]>` only
 /// guarantees `T`'s alignment, and a 64-byte load across two lines costs two).
-pub struct Aligned<T> {
+pub(crate) struct Aligned<T> {
     lines: Box<[Line]>,
     len: usize,
     _t: std::marker::PhantomData<T>,
 }
 
 impl<T: Zeroable> Aligned<T> {
-    pub fn zeroed(len: usize) -> Self {
+    pub(crate) fn zeroed(len: usize) -> Self {
         let bytes = len * std::mem::size_of::<T>();
         Aligned {
             lines: vec![Line([0; 64]); bytes.div_ceil(64)].into_boxed_slice(),
@@ -64,21 +64,21 @@ impl<T: Zeroable> std::ops::DerefMut for Aligned<T> {
     }
 }
 
-pub enum Packed {
+pub(crate) enum Packed {
     F32(Aligned<f32>),
     I8 { w: Aligned<i8>, scales: Box<[f32]> },
 }
 
-pub struct Linear {
+pub(crate) struct Linear {
     pub rows: usize,
     pub cols: usize,
-    pub k_pad: usize,
+    pub(crate) k_pad: usize,
     pub w: Packed,
     pub bias: Box<[f32]>,
 }
 
 /// Reusable buffers for `Linear::forward`, sized for the largest layer.
-pub struct Scratch {
+pub(crate) struct Scratch {
     xf: Aligned<f32>,
     xq: Aligned<i8>,
     xs: Box<[f32]>,
@@ -86,13 +86,13 @@ pub struct Scratch {
     acc: PerPart<Acc>,
 }
 
-pub struct Acc {
+pub(crate) struct Acc {
     i: Box<[i32]>,
     f: Box<[f32]>,
 }
 
 impl Scratch {
-    pub fn new(max_tokens: usize, max_cols: usize, max_rows: usize) -> Self {
+    pub(crate) fn new(max_tokens: usize, max_cols: usize, max_rows: usize) -> Self {
         let kp = pad_k(max_cols);
         let acc = || Acc {
             i: vec![0; max_tokens * max_rows].into_boxed_slice(),
@@ -109,7 +109,7 @@ impl Scratch {
 
 impl Linear {
     /// Packs `[rows][cols]` weights (f32 or int8) and a bias; `int8` quantises f32 weights.
-    pub fn pack(w: &Tensor, b: &[f32], int8: bool) -> Linear {
+    pub(crate) fn pack(w: &Tensor, b: &[f32], int8: bool) -> Linear {
         let (rows, cols) = match w {
             Tensor::F32 { shape, .. } => (shape[0] as usize, shape[1] as usize),
             Tensor::I8 { rows, cols, .. } => (*rows as usize, *cols as usize),
@@ -163,7 +163,7 @@ impl Linear {
         }
     }
 
-    pub fn weight_bytes(&self) -> usize {
+    pub(crate) fn weight_bytes(&self) -> usize {
         match &self.w {
             Packed::F32(w) => w.len() * 4,
             Packed::I8 { w, scales } => w.len() + scales.len() * 4,
@@ -171,7 +171,7 @@ impl Linear {
     }
 
     /// Into how many row chunks a split engine cuts this matrix (1: not split).
-    pub fn chunks(&self) -> usize {
+    pub(crate) fn chunks(&self) -> usize {
         let bytes = self.weight_bytes();
         if bytes < SPLIT_MIN_BYTES || self.rows < 2 * GRAIN {
             return 1;
@@ -183,7 +183,14 @@ impl Linear {
     /// (`x` is `[tokens][cols]`, `out` is `[tokens][rows]`, both dense).
     /// Activations are prepared once here; each chunk then runs the kernel
     /// over its rows and writes its columns of `out`.
-    pub fn forward(&self, ex: &Exec, x: &[f32], tokens: usize, out: &mut [f32], s: &mut Scratch) {
+    pub(crate) fn forward(
+        &self,
+        ex: &Exec,
+        x: &[f32],
+        tokens: usize,
+        out: &mut [f32],
+        s: &mut Scratch,
+    ) {
         let (cols, kp, rows) = (self.cols, self.k_pad, self.rows);
         let k = ex.kernels;
         let Scratch { xf, xq, xs, acc } = s;

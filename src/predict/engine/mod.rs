@@ -1,6 +1,7 @@
 //! The on-device CXA-Transformer: the forward pass of a model file in f32 (the
 //! reference) or int8, with every buffer sized from the spec and allocated at
-//! load, so `predict` allocates nothing.
+//! load, so `predict` allocates nothing. It reads only `model`, `predict`'s
+//! types and `cpu`; it must not import the window, the guide or the outputs.
 //!
 //! Per prediction: each stream (Y, then the modalities) is embedded and run
 //! through its Pre-LN encoder over the T_obs tokens (all tokens share one pass
@@ -13,13 +14,11 @@
 //! computed by the same code either way, so one core and two give the same bits.
 
 pub mod kernels;
-pub mod linear;
+pub(crate) mod linear;
 mod ops;
 pub mod split;
 
-use crate::model::{
-    Fusion, Modality, ModelError, ModelFile, Output, PosEncoding, Tensor, arch::sinusoid,
-};
+use crate::model::{Fusion, Modality, ModelFile, Output, PosEncoding, Tensor, arch::sinusoid};
 use crate::predict::{MAX_OBS, ModelInput, Path, PredictError, Predictor};
 use kernels::Kernels;
 use linear::{Linear, Scratch};
@@ -151,7 +150,6 @@ pub struct Timing {
 
 pub struct Engine {
     name: &'static str,
-    precision: Precision,
     ex: Exec,
     d: usize,
     heads: usize,
@@ -317,7 +315,6 @@ impl Engine {
         };
         let mut e = Engine {
             name: if int8 { "cxa-int8" } else { "cxa-f32" },
-            precision,
             ex: Exec::new(kernels),
             d,
             heads: s.heads as usize,
@@ -360,19 +357,7 @@ impl Engine {
         Ok(e)
     }
 
-    /// Loads a model file from disk and builds the engine.
-    pub fn load(path: &std::path::Path, precision: Precision) -> Result<Engine, ModelError> {
-        let m = ModelFile::load(path)?;
-        Engine::new(&m, precision, kernels::detect()).map_err(|msg| ModelError {
-            file: path.display().to_string(),
-            msg,
-        })
-    }
-
-    pub fn precision(&self) -> Precision {
-        self.precision
-    }
-    pub fn kernels(&self) -> &'static str {
+    pub(crate) fn kernels(&self) -> &'static str {
         self.ex.kernels.name
     }
     /// Bytes of packed weight matrices (each read at least once per prediction).

@@ -3,7 +3,8 @@
 //! (modality sets), each as Markdown and CSV, with the error-against-horizon
 //! chart (Fig. 6b), predicted against true paths (Fig. 7) and training
 //! curves. Several datasets (the ETH/UCY leave-one-scene-out folds) give a
-//! table each and one averaged over them.
+//! table each and one averaged over them. It composes the trainer's parts and
+//! must not import the runtime, the guide or the outputs.
 //!
 //! Every row is cached in `out/<dataset>/rows/<key>.toml` once done and every
 //! CXA run resumes from its run directory, so a stopped ablation picks up
@@ -116,12 +117,12 @@ struct Row {
 
 /// A finished row as cached on disk.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RowResult {
+pub(crate) struct RowResult {
     pub label: String,
     pub summary: Summary,
     /// Random sampling: runs and the standard deviation of their E-MSE.
     pub runs: usize,
-    pub e_mse_std: Option<f64>,
+    pub(crate) e_mse_std: Option<f64>,
     pub seconds: f64,
     /// Predictions for the example samples of Fig. 7.
     pub examples: Vec<Vec<Pose7>>,

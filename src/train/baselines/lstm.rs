@@ -34,7 +34,7 @@ fn lstm<B: BackendT>(i: usize, h: usize, dev: &B::Device) -> Lstm<B> {
 
 /// The decoder shared by both baselines.
 #[derive(Module, Debug)]
-pub struct Decoder<B: BackendT> {
+pub(crate) struct Decoder<B: BackendT> {
     pub lstm: Lstm<B>,
     pub head: Linear<B>,
     /// The normalised zero displacement (the last observed pose), `[7]`.
@@ -79,15 +79,15 @@ fn triple<B: BackendT>(inputs: &[Tensor<B, 3>]) -> Vec<Tensor<B, 3>> {
 }
 
 #[derive(Module, Debug)]
-pub struct TripleNet<B: BackendT> {
+pub(crate) struct TripleNet<B: BackendT> {
     pub enc: Vec<Lstm<B>>,
-    pub fc_h: Linear<B>,
-    pub fc_c: Linear<B>,
+    pub(crate) fc_h: Linear<B>,
+    pub(crate) fc_c: Linear<B>,
     pub dec: Decoder<B>,
 }
 
 impl<B: BackendT> TripleNet<B> {
-    pub fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
+    pub(crate) fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
         let mut streams: Vec<usize> = dims.iter().take(2).copied().collect();
         if dims.len() > 2 {
             streams.push(dims[2..].iter().sum());
@@ -120,13 +120,13 @@ impl<B: BackendT> Net<B> for TripleNet<B> {
 }
 
 #[derive(Module, Debug)]
-pub struct LipNet<B: BackendT> {
+pub(crate) struct LipNet<B: BackendT> {
     pub enc: Lstm<B>,
     pub dec: Decoder<B>,
 }
 
 impl<B: BackendT> LipNet<B> {
-    pub fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
+    pub(crate) fn new(dims: &[usize], hidden: usize, s: &Stats, dev: &B::Device) -> Self {
         LipNet {
             enc: lstm(dims.iter().sum(), hidden, dev),
             dec: Decoder::new(hidden, s, dev),
@@ -152,7 +152,7 @@ macro_rules! lstm_baseline {
         }
 
         impl $name {
-            pub fn new(hidden: usize) -> Self {
+            pub(crate) fn new(hidden: usize) -> Self {
                 $name { hidden, fitted: None }
             }
         }

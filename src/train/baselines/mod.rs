@@ -1,12 +1,13 @@
 //! The paper's baselines (Table I, Section IV-C) behind one small trait, so
 //! `ablate` fits and scores every one of them on the same samples as the
 //! CXA-Transformer. Each works on [`Features`] (raw units, the targets'
-//! frame) and returns poses the metrics can score directly.
+//! frame) and returns poses the metrics can score directly. They see only
+//! `Features`: no `data`, no runtime.
 
-pub mod conv;
-pub mod learned;
-pub mod lstm;
-pub mod simple;
+pub(crate) mod conv;
+pub(crate) mod learned;
+pub(crate) mod lstm;
+pub(crate) mod simple;
 
 use super::features::Features;
 use super::metrics::{Metrics, Summary};
@@ -14,7 +15,7 @@ use crate::predict::Pose7;
 
 /// How long and how hard a learned baseline trains.
 #[derive(Clone, Copy, Debug)]
-pub struct FitOptions {
+pub(crate) struct FitOptions {
     pub epochs: usize,
     pub batch: usize,
     pub lr: f64,
@@ -37,7 +38,7 @@ impl Default for FitOptions {
 /// evaluation set at once, while a `Predictor` forecasts one window at a
 /// time without allocating. A runtime predictor enters the tables through a
 /// baseline that runs it per sample (`simple::ConstantVelocity`).
-pub trait Baseline {
+pub(crate) trait Baseline {
     /// Row name in the results tables.
     fn name(&self) -> String;
     /// Learns from the training set (a no-op for the rule-based baselines).
@@ -54,7 +55,7 @@ pub trait Baseline {
 
 /// Makes a predicted pose scoreable: unit quaternion with `w ≥ 0` (the
 /// targets' convention); a degenerate quaternion becomes the identity.
-pub fn canonical(p: &mut Pose7) {
+pub(crate) fn canonical(p: &mut Pose7) {
     let n = (p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6]).sqrt();
     if !(n.is_finite() && n > 1e-6) {
         p[3..].copy_from_slice(&[0.0, 0.0, 0.0, 1.0]);
@@ -67,7 +68,7 @@ pub fn canonical(p: &mut Pose7) {
 }
 
 /// Scores flat predictions `[n][t_pred][7]` against `f`'s targets.
-pub fn score(pred: &[f32], f: &Features) -> Summary {
+pub(crate) fn score(pred: &[f32], f: &Features) -> Summary {
     let mut m = Metrics::default();
     let per = f.t_pred * 7;
     for (p, t) in pred
@@ -88,3 +89,8 @@ pub fn score(pred: &[f32], f: &Features) -> Summary {
     }
     m.summary()
 }
+
+#[cfg(test)]
+mod simple_tests;
+#[cfg(test)]
+mod tests;

@@ -1,5 +1,6 @@
 //! The scene autoencoders (paper §IV-A: one per map kind, trained on the
-//! maps alone, before and apart from the trajectory model), in burn.
+//! maps alone, before and apart from the trajectory model), in burn. It must
+//! not import the engine, the runtime or the trajectory model.
 //!
 //! The encoder is, operation for operation, `model::scene::SceneEncoder`:
 //! the same input channels (`Input::write_cell`) in the same HWC layout, each
@@ -79,7 +80,7 @@ impl AeConfig {
         }
     }
 
-    pub fn kind(&self) -> MapKind {
+    pub(crate) fn kind(&self) -> MapKind {
         self.input.kind()
     }
 
@@ -111,9 +112,9 @@ pub struct AeNet<B: BackendT> {
     pub code: Linear<B>,
     pub hidden: Linear<B>,
     pub out: Linear<B>,
-    pub in_h: usize,
-    pub in_w: usize,
-    pub out_c: usize,
+    pub(crate) in_h: usize,
+    pub(crate) in_w: usize,
+    pub(crate) out_c: usize,
 }
 
 /// For every output position and kernel tap (`[oy][ox][ky][kx]`), the input
@@ -139,7 +140,7 @@ fn patch_index(h: usize, w: usize) -> Vec<i64> {
 }
 
 impl<B: BackendT> AeNet<B> {
-    pub fn new(cfg: &AeConfig, dev: &burn::tensor::Device<B>) -> AeNet<B> {
+    pub(crate) fn new(cfg: &AeConfig, dev: &burn::tensor::Device<B>) -> AeNet<B> {
         assert!(!cfg.channels.is_empty(), "at least one convolution");
         let sizes = cfg.sizes();
         let mut chans = vec![cfg.input.channels()];
@@ -163,7 +164,7 @@ impl<B: BackendT> AeNet<B> {
     }
 
     /// `[batch, H·W, C]` input channels (HWC, as the runtime) → `[batch, code_dim]`.
-    pub fn encode(&self, x: Tensor<B, 3>) -> Tensor<B, 2> {
+    pub(crate) fn encode(&self, x: Tensor<B, 3>) -> Tensor<B, 2> {
         let dev = x.device();
         let (mut x, mut h, mut w) = (x, self.in_h, self.in_w);
         for l in &self.enc {
@@ -185,7 +186,7 @@ impl<B: BackendT> AeNet<B> {
     }
 
     /// Codes → `[batch, H·W, out_channels]` logits / values.
-    pub fn decode(&self, code: Tensor<B, 2>) -> Tensor<B, 3> {
+    pub(crate) fn decode(&self, code: Tensor<B, 2>) -> Tensor<B, 3> {
         let b = code.dims()[0];
         self.out.forward(relu(self.hidden.forward(code))).reshape([
             b,
@@ -196,7 +197,7 @@ impl<B: BackendT> AeNet<B> {
 }
 
 /// A batch of maps as the network's input and targets.
-pub struct Batch<B: BackendT> {
+pub(crate) struct Batch<B: BackendT> {
     /// `[b, H·W, C]`, the runtime's input channels.
     pub x: Tensor<B, 3>,
     /// Semantics: one-hot `[b, H·W, classes]`. Depth: scaled metres `[b, H·W, 1]` (0 at no return).
@@ -206,7 +207,7 @@ pub struct Batch<B: BackendT> {
 }
 
 /// Builds a batch; maps must have the config's size and valid cells.
-pub fn batch<B: BackendT>(
+pub(crate) fn batch<B: BackendT>(
     cfg: &AeConfig,
     maps: &[&SceneMap],
     dev: &burn::tensor::Device<B>,
@@ -255,7 +256,7 @@ pub fn batch<B: BackendT>(
 }
 
 /// Reconstruction loss of a batch (mean per cell).
-pub fn loss<B: BackendT>(net: &AeNet<B>, bt: &Batch<B>) -> Tensor<B, 1> {
+pub(crate) fn loss<B: BackendT>(net: &AeNet<B>, bt: &Batch<B>) -> Tensor<B, 1> {
     let out = net.decode(net.encode(bt.x.clone()));
     let [b, hw, c] = out.dims();
     match &bt.none {
@@ -284,7 +285,7 @@ pub struct Recon {
     /// Depth: mean absolute error in metres over cells with a return in both.
     pub depth_mae_m: f64,
     /// Depth: share of cells whose return / no-return is reconstructed.
-    pub none_accuracy: f64,
+    pub(crate) none_accuracy: f64,
 }
 
 impl Recon {
@@ -354,7 +355,7 @@ pub struct SceneAe<B: BackendT> {
 }
 
 impl<B: BackendT> SceneAe<B> {
-    pub fn new(cfg: AeConfig, dev: &burn::tensor::Device<B>) -> Self {
+    pub(crate) fn new(cfg: AeConfig, dev: &burn::tensor::Device<B>) -> Self {
         SceneAe {
             net: AeNet::new(&cfg, dev),
             cfg,
@@ -584,7 +585,7 @@ pub struct AeEpoch {
     pub epochs: usize,
     pub train_loss: f64,
     /// On the held-out maps.
-    pub held_out: Recon,
+    pub(crate) held_out: Recon,
     pub seconds: f64,
 }
 

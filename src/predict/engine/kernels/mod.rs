@@ -1,5 +1,6 @@
 //! Matrix kernels of the engine: `y[t][o] = Σ_k W[o][k] · x[t][k]` for the few
 //! tokens of one stream at once, so every weight row is read once per call.
+//! Pure arithmetic on slices: it must not import anything of the crate.
 //!
 //! Weights are stored `[rows][k_pad]` with `k_pad` a multiple of `K_ALIGN`
 //! (zero padded); activations `[tokens][k_pad]`. Each SIMD kernel has the
@@ -9,15 +10,15 @@
 //! bit test), so no safe call can run an instruction the CPU lacks.
 
 #[cfg(target_arch = "x86_64")]
-pub mod avx2;
+pub(crate) mod avx2;
 #[cfg(target_arch = "x86_64")]
-pub mod avx512;
+pub(crate) mod avx512;
 #[cfg(target_arch = "aarch64")]
-pub mod neon;
-pub mod scalar;
+pub(crate) mod neon;
+pub(crate) mod scalar;
 
 /// Padding of the reduction dimension (32 int8 = one AVX2 register).
-pub const K_ALIGN: usize = 32;
+pub(crate) const K_ALIGN: usize = 32;
 
 /// Rounds `k` up to the kernel alignment.
 pub const fn pad_k(k: usize) -> usize {
@@ -25,10 +26,11 @@ pub const fn pad_k(k: usize) -> usize {
 }
 
 /// `out[t * rows + o] = Σ_k w[o * k_pad + k] · x[t * k_pad + k]` for `o` in `rows`.
-pub type GemmF32 =
+pub(crate) type GemmF32 =
     fn(w: &[f32], rows: usize, k_pad: usize, x: &[f32], tokens: usize, out: &mut [f32]);
 /// The same in int8 with i32 accumulation. Values must lie in [-127, 127].
-pub type GemmI8 = fn(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]);
+pub(crate) type GemmI8 =
+    fn(w: &[i8], rows: usize, k_pad: usize, x: &[i8], tokens: usize, out: &mut [i32]);
 
 /// One consistent set of kernels.
 #[derive(Clone, Copy)]
@@ -160,14 +162,15 @@ pub fn detect() -> Kernels {
     *BEST.get_or_init(|| *available().last().unwrap_or(&SCALAR))
 }
 
-/// The set named `name` if this CPU can run it (benches compare sets by name).
-pub fn by_name(name: &str) -> Option<Kernels> {
+/// The set named `name` if this CPU can run it.
+#[cfg(test)]
+pub(crate) fn by_name(name: &str) -> Option<Kernels> {
     available().into_iter().find(|k| k.name == name)
 }
 
 /// Checks the shapes every kernel relies on; the engine checks once at load,
 /// and the SIMD entry points again per call.
-pub fn shapes_ok(
+pub(crate) fn shapes_ok(
     w_len: usize,
     rows: usize,
     k_pad: usize,
@@ -180,3 +183,6 @@ pub fn shapes_ok(
         && x_len >= tokens * k_pad
         && out_len >= tokens * rows
 }
+
+#[cfg(test)]
+mod tests;
