@@ -37,7 +37,6 @@ fn load(bytes: &[u8]) {
         Ok(e) => e,
         Err(e) => panic!("Engine::new refused a model from_bytes accepted: {e}"),
     };
-    let _ = engine.take_scene_encoders();
     let s = &model.spec;
     let mut input = Box::new(ModelInput::zeroed(s.t_obs as usize, s.t_pred as usize, 0.5));
     input.code_dim = s.code_dim as usize;
