@@ -1,6 +1,8 @@
 //! Guidance: from predicted paths and hazards to the cue state machine of
-//! `docs/cues.md` (v1: states and transitions; rendering them as
-//! haptics and audio is a later stage).
+//! `docs/cues.md` (states and transitions; `output` renders them).
+//! Owns the hazards, the bearing, the goal's steering and the zones; reads
+//! only `frame`, `geom`, `check` and `predict`'s types, and must not import
+//! window, model, output, runtime or the tooling.
 //!
 //! Why a single state machine fed by three calls: frames arrive at camera rate
 //! and carry hazards and liveness, predictions arrive at 2 Hz and carry the

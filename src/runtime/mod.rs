@@ -1,5 +1,8 @@
 //! The real-time loop: an ingest thread (decode, validate) and a predict+cue
-//! thread, joined by a bounded channel.
+//! thread, joined by a bounded channel. Owns the board's flow (source →
+//! validate → window → predict → guide → output) with a passed-in clock,
+//! its stats, faults, watchdog and the goal input; must not import the
+//! tooling (data, sim, train), and no stage imports it.
 //!
 //! Overload policy: on live input and paced replay the newest frame wins: when
 //! the queue is full the oldest queued frame is dropped and counted. A fast
