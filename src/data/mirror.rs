@@ -115,7 +115,7 @@ pub(crate) fn add_mirrors(samples: &mut Vec<Sample>, cx: f32) -> Result<(), Stri
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     //! Mirror augmentation: an involution, consistent with constant velocity (the
     //! mirror of a forecast is the forecast of the mirror), pixels about the
     //! principal point with left and right swapped, maps reversed, and codes
@@ -127,7 +127,8 @@ mod tests {
     use crate::predict::cv::ConstantVelocity;
     use crate::predict::{ModelInput, Path, Predictor};
 
-    fn samples() -> Vec<crate::data::Sample> {
+    /// Training samples of a small synthetic set (also for `train::eval`'s tests).
+    pub(crate) fn samples() -> Vec<crate::data::Sample> {
         let dir = tempfile::tempdir().unwrap();
         generate(
             &GenConfig {
@@ -145,7 +146,8 @@ mod tests {
         r.map(|s| s.unwrap()).collect()
     }
 
-    fn cv(s: &crate::data::Sample) -> Vec<[f32; 7]> {
+    /// Constant velocity's forecast of a sample.
+    pub(crate) fn cv(s: &crate::data::Sample) -> Vec<[f32; 7]> {
         let mut m = ModelInput::zeroed(s.t_obs(), s.t_pred(), s.dt);
         for t in 0..s.t_obs() {
             m.y[t] = s.observed()[t];

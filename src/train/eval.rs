@@ -235,38 +235,9 @@ mod tests {
 
     use super::{evaluate, evaluate_mirrored, predict_mirrored};
     use crate::data::mirror::mirrored;
-    use crate::data::synth::{GenConfig, generate};
-    use crate::data::{Split, format::Manifest};
+    use crate::data::mirror::tests::{cv, samples};
     use crate::predict::cv::ConstantVelocity;
     use crate::predict::{ModelInput, Path, Predictor};
-
-    fn samples() -> Vec<crate::data::Sample> {
-        let dir = tempfile::tempdir().unwrap();
-        generate(
-            &GenConfig {
-                seed: 3,
-                train: 60,
-                test: 10,
-                ..GenConfig::default()
-            },
-            dir.path(),
-            &mut |_, _, _| {},
-        )
-        .unwrap();
-        let m = Manifest::load(dir.path()).unwrap();
-        let (r, _) = m.open_split(dir.path(), Split::Train).unwrap();
-        r.map(|s| s.unwrap()).collect()
-    }
-
-    fn cv(s: &crate::data::Sample) -> Vec<[f32; 7]> {
-        let mut m = ModelInput::zeroed(s.t_obs(), s.t_pred(), s.dt);
-        for t in 0..s.t_obs() {
-            m.y[t] = s.observed()[t];
-        }
-        let mut out = Path::default();
-        ConstantVelocity.predict(&m, &mut out).unwrap();
-        out.poses().to_vec()
-    }
 
     /// Constant velocity plus a fixed step to the right: a predictor with a
     /// left-right bias for test-time mirroring to cancel.
