@@ -84,6 +84,9 @@ fn assert_model_path_allocates_nothing(model: ModelFile, split: bool) {
         (0, 0),
         "allocations / frees on the engine's hot path"
     );
+    // Freed before the lock is: a parameter is dropped after the locals, so
+    // the next test would take the lock and count while it is freed.
+    drop(model);
 }
 
 #[test]
@@ -156,6 +159,7 @@ fn two_core_engine_allocates_nothing_parking_and_waking() {
     }
     let mut out = egonav::predict::Path::default();
     e.predict(&inp, &mut out).unwrap();
+    common::counting::settle();
     let (a0, f0) = (ALLOCS.load(SeqCst), FREES.load(SeqCst));
     COUNTING.store(true, SeqCst);
     for i in 0..40 {

@@ -30,6 +30,22 @@ unsafe impl GlobalAlloc for Counting {
     }
 }
 
+/// Waits (at most 2 s) for 10 ms in which no thread of the process
+/// allocates or frees. The test harness runs tests on several threads: one
+/// that just ended may still be freeing, and the harness reporting it,
+/// while the next one starts to count.
+pub fn settle() {
+    for _ in 0..200 {
+        let (a, f) = (ALLOCS.load(Ordering::SeqCst), FREES.load(Ordering::SeqCst));
+        COUNTING.store(true, Ordering::SeqCst);
+        std::thread::sleep(std::time::Duration::from_millis(10));
+        COUNTING.store(false, Ordering::SeqCst);
+        if (ALLOCS.load(Ordering::SeqCst), FREES.load(Ordering::SeqCst)) == (a, f) {
+            return;
+        }
+    }
+}
+
 /// What `drive` counted after the warm-up.
 pub struct Counted {
     pub allocs: u64,
@@ -65,6 +81,7 @@ pub fn drive<S: egonav::output::CueSink>(
             None if p.stats().predictions >= warm => {
                 // Warm-up over: from here on nothing may allocate or free.
                 start = Some(p.stats().predictions);
+                settle();
                 ALLOCS.store(0, Ordering::SeqCst);
                 FREES.store(0, Ordering::SeqCst);
                 COUNTING.store(true, Ordering::SeqCst);
