@@ -217,3 +217,39 @@ fn no_stop_is_late_in_short_crowd_walks() {
     }
     eprintln!("{stops} STOPs, none late");
 }
+
+/// The unaided walker (the warning mode's baseline) steers itself: in an
+/// empty hall it reaches its goal 20 m ahead on every seed, its veer and
+/// aim error make the walk longer than the straight line on some, and a
+/// wearer with neither walks the straight line.
+#[test]
+fn the_unaided_walker_veers_but_reorients_to_its_own_goal() {
+    let walk = |c: &LoopConfig, seed: u64| {
+        let w = World::with_walkers(
+            hall(),
+            5,
+            vec![World::walker(0, [0.0, 0.0], [0.0, 20.0], 1.3)],
+        );
+        closed_loop::run(w, [0.0, 20.0], Guidance::Unaided, c, "hall", seed)
+    };
+    let mut c = cfg();
+    c.wearer = WearerConfig::default();
+    let mut longest: f32 = 0.0;
+    for seed in 2..8 {
+        let r = walk(&c, seed);
+        assert!(r.arrived, "seed {seed}: did not arrive ({} m)", r.path_m);
+        assert!(r.collisions.is_empty());
+        longest = longest.max(r.path_m / r.straight_m);
+    }
+    assert!(longest > 1.01, "no walk veered: {longest}");
+    c.wearer.veer_deg = 0.0;
+    c.wearer.aim_noise_deg = 0.0;
+    c.wearer.bias_deg = 0.0;
+    let r = walk(&c, 2);
+    assert!(r.arrived);
+    assert!(
+        r.path_m / r.straight_m < 1.005,
+        "{}",
+        r.path_m / r.straight_m
+    );
+}

@@ -461,7 +461,7 @@ pub struct ClosedLoopArgs {
     /// Model for `runtime-model` (default: the profile's `[model] path`).
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Comma-separated: no-guidance, app-only, runtime-cv, runtime-model, runtime-planner,
+    /// Comma-separated: no-guidance, unaided, app-only, runtime-cv, runtime-model, runtime-planner,
     /// oracle-cue, sighted (default: all but runtime-planner).
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
@@ -485,6 +485,12 @@ pub struct ClosedLoopArgs {
     /// Chance the wearer misses a cue change.
     #[arg(long)]
     miss_chance: Option<f32>,
+    /// Wearer's constant turning offset, degrees (standard deviation across wearers).
+    #[arg(long)]
+    bias_deg: Option<f32>,
+    /// Wearer's gain on every turn: mean and standard deviation across wearers.
+    #[arg(long, value_delimiter = ',')]
+    turn_gain: Option<Vec<f32>>,
     /// The guide gets no goal (aims along the forecast, as before issue 18).
     #[arg(long)]
     no_goal: bool,
@@ -603,6 +609,18 @@ pub fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
     }
     if let Some(v) = check("miss-chance", a.miss_chance, 1.0)? {
         lc.wearer.miss_chance = v;
+    }
+    if let Some(v) = check("bias-deg", a.bias_deg, 45.0)? {
+        lc.wearer.bias_deg = v;
+    }
+    match a.turn_gain.as_deref() {
+        None => {}
+        Some(&[m, sd]) if (0.5..=1.5).contains(&m) && (0.0..=0.5).contains(&sd) => {
+            lc.wearer.turn_gain = [m, sd]
+        }
+        Some(_) => {
+            return Err("--turn-gain takes MEAN,SD with 0.5 <= MEAN <= 1.5, 0 <= SD <= 0.5".into());
+        }
     }
     lc.use_goal = !a.no_goal;
     let perception = if a.noise {

@@ -55,6 +55,10 @@ pub use wearer::{Sense, Wearer, WearerConfig};
 pub enum Guidance {
     /// Straight at the true goal, blind, never stopping, no delay, no veer.
     Blind,
+    /// The same wearer with no device, walking towards its own goal: its
+    /// aim error, bias and veer, re-orienting every few seconds (the
+    /// baseline of the warning mode, where the wearer steers itself).
+    Unaided,
     /// The navigation app alone: the runtime with its hazard cues off
     /// (`cues.hazards = false`), so only the goal's bearing; the same
     /// wearer, perception and localisation as the guided walks.
@@ -76,16 +80,18 @@ pub enum Guidance {
 
 impl Guidance {
     /// The modes a run makes unless told otherwise.
-    pub const DEFAULT: [Guidance; 6] = [
+    pub const DEFAULT: [Guidance; 7] = [
         Guidance::Blind,
+        Guidance::Unaided,
         Guidance::AppOnly,
         Guidance::RuntimeCv,
         Guidance::RuntimeModel,
         Guidance::Oracle,
         Guidance::Sighted,
     ];
-    pub const ALL: [Guidance; 7] = [
+    pub const ALL: [Guidance; 8] = [
         Guidance::Blind,
+        Guidance::Unaided,
         Guidance::AppOnly,
         Guidance::RuntimeCv,
         Guidance::RuntimeModel,
@@ -97,6 +103,7 @@ impl Guidance {
     pub fn name(self) -> &'static str {
         match self {
             Guidance::Blind => "no-guidance",
+            Guidance::Unaided => "unaided",
             Guidance::AppOnly => "app-only",
             Guidance::RuntimeCv => "runtime-cv",
             Guidance::RuntimeModel => "runtime-model",
@@ -180,7 +187,7 @@ pub struct WalkResult {
     pub start: [f32; 2],
     pub goal: [f32; 2],
     /// The goal the walk had to reach: the navigation app's (the true one
-    /// off by the app's error), the true one for the no-guidance walker.
+    /// off by the app's error), the true one for the walkers without a device.
     #[serde(default)]
     pub target: [f32; 2],
     pub straight_m: f32,
@@ -485,7 +492,7 @@ pub fn run(
         [goal[0] + e[0], goal[1] + e[1]]
     };
     let mut target = match guidance {
-        Guidance::Blind => goal,
+        Guidance::Blind | Guidance::Unaided => goal,
         Guidance::Oracle => app_goal(&NoiseState::new(&cfg.noise, Rng::new(seed).fork(1))),
         _ => app_goal(&noise),
     };
@@ -546,9 +553,12 @@ pub fn run(
                 wearer.speed * wearer.heading.cos(),
             ];
             world.step(dt);
-            if guidance == Guidance::Blind {
-                let p = wearer.pos;
-                wearer.steer_blind(bearing(goal[0] - p[0], goal[1] - p[1]));
+            let p = wearer.pos;
+            let to_goal = bearing(goal[0] - p[0], goal[1] - p[1]);
+            match guidance {
+                Guidance::Blind => wearer.steer_blind(to_goal),
+                Guidance::Unaided => wearer.steer_own(t_s, to_goal),
+                _ => {}
             }
             let v = wearer.step(t_s, dt);
             let p = keep_out_of_walls(&world.site, old, wearer.pos, radius);

@@ -149,7 +149,13 @@ pub struct Wearer {
     aim_err: f32,
     /// When the wearer last finished turning onto the direction it walks.
     turned_at: Option<f32>,
+    /// When the wearer walking on its own last re-oriented to its goal.
+    oriented_at: Option<f32>,
 }
+
+/// How often a wearer walking on its own re-orients to its goal, seconds
+/// (a cane traveller checks a landmark, a wall or the traffic's sound).
+pub const REORIENT_S: f32 = 5.0;
 
 fn wrap(a: f32) -> f32 {
     crate::geom::wrap_pi(a)
@@ -201,6 +207,7 @@ impl Wearer {
             missed: false,
             aim_err: 0.0,
             turned_at: None,
+            oriented_at: None,
         }
     }
 
@@ -251,6 +258,21 @@ impl Wearer {
     /// Walk blind straight at a world yaw (the no-guidance baseline: no delay, no cues).
     pub fn steer_blind(&mut self, yaw: f32) {
         self.act = Act::Walk { yaw, pace: 1.0 };
+    }
+
+    /// Walk on its own towards a world yaw (the unaided baseline, no cues):
+    /// every `REORIENT_S` it aims at it again, with its aim error and bias,
+    /// and veers in between.
+    pub fn steer_own(&mut self, t_s: f32, yaw: f32) {
+        if self.oriented_at.is_some_and(|t| t_s - t < REORIENT_S) {
+            return;
+        }
+        self.oriented_at = Some(t_s);
+        let err = self.cfg.aim_noise_deg.to_radians() * self.rng.normal() + self.bias;
+        self.act = Act::Walk {
+            yaw: wrap(yaw + err),
+            pace: 1.0,
+        };
     }
 
     fn pace(state: CueState) -> f32 {
