@@ -110,25 +110,33 @@ impl Write for Digest {
     }
 }
 
-fn rss_kb() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
-        })
-        .unwrap_or(0)
+/// Resident memory now, kB: all of it, anonymous (heap, stacks) and file-backed
+/// (the program's own pages, faulted in the first time a path runs).
+fn rss_kb() -> [u64; 3] {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+            .unwrap_or(0)
+    };
+    [field("VmRSS:"), field("RssAnon:"), field("RssFile:")]
 }
 
-/// Samples RSS every 200 ms while `f` runs; returns f's value and the samples.
-fn sampled<T>(f: impl FnOnce() -> T) -> (T, Vec<u64>) {
+/// Samples RSS every 200 ms while `f` runs (about `expect_s` seconds);
+/// returns f's value and the samples. Their buffer is sized before `f`
+/// starts, so the sampling adds nothing to the memory it measures.
+fn sampled<T>(expect_s: f64, f: impl FnOnce() -> T) -> (T, Vec<[u64; 3]>) {
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
+    let mut v = Vec::with_capacity((expect_s * 5.0 * 1.5) as usize + 1000);
+    v.push(rss_kb());
     let sampler = std::thread::spawn(move || {
-        let mut v = Vec::new();
         while !s.load(Ordering::Relaxed) {
-            v.push(rss_kb());
+            if v.len() < v.capacity() {
+                v.push(rss_kb());
+            }
             std::thread::sleep(Duration::from_millis(200));
         }
         v
@@ -138,15 +146,27 @@ fn sampled<T>(f: impl FnOnce() -> T) -> (T, Vec<u64>) {
     (out, sampler.join().unwrap())
 }
 
-/// Peak RSS over the first tenth of the samples and over the whole run, kB.
-fn peaks(samples: &[u64]) -> (u64, u64) {
-    let warm = (samples.len() / 10).max(1);
-    let early = samples[..warm.min(samples.len())]
-        .iter()
-        .copied()
-        .max()
-        .unwrap_or(0);
-    (early, samples.iter().copied().max().unwrap_or(0))
+/// Peak RSS over the first tenth of the samples and over the whole run, kB,
+/// of each of the three figures of `rss_kb`.
+fn peaks(samples: &[[u64; 3]]) -> [(u64, u64); 3] {
+    let warm = (samples.len() / 10).max(1).min(samples.len());
+    let max = |s: &[[u64; 3]], i: usize| s.iter().map(|r| r[i]).max().unwrap_or(0);
+    [0, 1, 2].map(|i| (max(&samples[..warm], i), max(samples, i)))
+}
+
+/// "peak RSS E kB after warm-up -> P kB (+G %; anonymous +A kB, file-backed +F kB)".
+fn rss_line(samples: &[[u64; 3]]) -> (String, f64) {
+    let [(early, peak), (a0, a1), (f0, f1)] = peaks(samples);
+    let growth = (peak as f64 - early as f64) / early.max(1) as f64 * 100.0;
+    let d = |a: u64, b: u64| b as i64 - a as i64;
+    (
+        format!(
+            "peak RSS {early} kB after warm-up -> {peak} kB ({growth:+.2} %; anonymous {:+} kB, file-backed {:+} kB)",
+            d(a0, a1),
+            d(f0, f1)
+        ),
+        growth,
+    )
 }
 
 fn replay(minutes: f32) -> bool {
@@ -155,7 +175,7 @@ fn replay(minutes: f32) -> bool {
     let mut ok = true;
     for run in 1..=2 {
         let start = Instant::now();
-        let ((report, sink), samples) = sampled(|| {
+        let ((report, sink), samples) = sampled(minutes as f64 * 60.0, || {
             let reader =
                 RecordingReader::open(common::WalkReader::new(minutes * 60.0, FPS)).expect("walk");
             let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
@@ -171,11 +191,10 @@ fn replay(minutes: f32) -> bool {
         });
         let secs = start.elapsed().as_secs_f64();
         let d = sink.into_inner();
-        let (early, peak) = peaks(&samples);
-        let growth = (peak as f64 - early as f64) / early.max(1) as f64 * 100.0;
+        let (rss, growth) = rss_line(&samples);
         let p = &report.predict;
         println!(
-            "replay run {run}: {minutes} min walk, {} frames, {} predictions in {secs:.1} s ({:.0} predictions/s), {} deadline misses, cue log {} bytes crc32 {:08x}, peak RSS {early} kB after warm-up -> {peak} kB at the end ({growth:+.2} %)",
+            "replay run {run}: {minutes} min walk, {} frames, {} predictions in {secs:.1} s ({:.0} predictions/s), {} deadline misses, cue log {} bytes crc32 {:08x}, {rss}",
             report.ingest.frames_read,
             p.predictions,
             p.predictions as f64 / secs,
@@ -346,7 +365,7 @@ fn live(minutes: f32, restarts: u32, freeze_every_s: f32) -> bool {
         goals: None,
     };
     let start = Instant::now();
-    let ((report, sink), samples) = sampled(|| {
+    let ((report, sink), samples) = sampled(minutes as f64 * 60.0 + 30.0, || {
         let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
         runtime::run_with(
             reader,
@@ -367,12 +386,11 @@ fn live(minutes: f32, restarts: u32, freeze_every_s: f32) -> bool {
     let secs = start.elapsed().as_secs_f64();
     let (fails, back) = (sink.fails, sink.back);
     let (stale, oldest) = (sink.stale, sink.oldest_us);
-    let (early, peak) = peaks(&samples);
-    let growth = (peak as f64 - early as f64) / early.max(1) as f64 * 100.0;
+    let (rss, growth) = rss_line(&samples);
     let i = &report.ingest;
     let p = &report.predict;
     println!(
-        "live: {minutes} min at {FPS} Hz, {restarts} feeder restarts: {} frames sent, {} read, {} dropped, {} disconnects ({:.2} s without the source), {fails} FAIL entries, {} predictions ({:.1}/s), {} deadline misses (arrival->cues p99 {} us), peak RSS {early} kB after warm-up -> {peak} kB ({growth:+.2} %), {secs:.0} s",
+        "live: {minutes} min at {FPS} Hz, {restarts} feeder restarts: {} frames sent, {} read, {} dropped, {} disconnects ({:.2} s without the source), {fails} FAIL entries, {} predictions ({:.1}/s), {} deadline misses (arrival->cues p99 {} us), {rss}, {secs:.0} s",
         sent.load(Ordering::Relaxed),
         i.frames_read,
         i.dropped,

@@ -1,4 +1,4 @@
-//! The board's cores: pinning a thread to one. At the bottom of the imports,
+//! The board's cores and memory: pinning a thread to one, locking pages. At the bottom of the imports,
 //! so the runtime's threads and the engine's worker pin the same way. It
 //! imports nothing of the crate.
 
@@ -12,5 +12,16 @@ pub fn pin_to(core: usize) -> bool {
         }
         libc::CPU_SET(core, &mut set);
         libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+/// Locks every page mapped now (the program's code, its libraries, the
+/// heap so far) in memory and faults them in (`mlockall(MCL_CURRENT)`).
+/// Later allocations are not locked.
+pub fn lock_memory() -> std::io::Result<()> {
+    // SAFETY: mlockall takes flags only and changes no memory contents.
+    match unsafe { libc::mlockall(libc::MCL_CURRENT) } {
+        0 => Ok(()),
+        _ => Err(std::io::Error::last_os_error()),
     }
 }

@@ -699,18 +699,25 @@ fn a_stopped_process_drains_its_backlog_fail_first_then_recovers() {
     let (stop_k, n) = (6 * fps as u64, 14 * fps as u64);
     let t_of = |k: u64| common::long_walk_frame(k, fps).t_us;
     let start = std::time::Instant::now();
-    let mut stopper = None;
+    // The camera's clock when the continue is sent, as measured: on a loaded
+    // machine the thread that sends it wakes late.
+    let mut continuer = None;
     for k in 0..n {
         let due = Duration::from_micros(t_of(k) - t_of(0));
         if let Some(wait) = due.checked_sub(start.elapsed()) {
             std::thread::sleep(wait);
         }
         if k == stop_k {
-            stopper = Some(std::thread::spawn(move || {
-                // SAFETY: signals to our own child, by its pid.
-                unsafe { libc::kill(pid, libc::SIGSTOP) };
+            // Stopped before frame `stop_k` is written: every frame from it
+            // on is captured while egonav is stopped.
+            // SAFETY: a signal to our own child, by its pid.
+            unsafe { libc::kill(pid, libc::SIGSTOP) };
+            continuer = Some(std::thread::spawn(move || {
                 std::thread::sleep(Duration::from_secs(3));
+                let at = start.elapsed();
+                // SAFETY: as above.
                 unsafe { libc::kill(pid, libc::SIGCONT) };
+                at
             }));
         }
         // A full socket buffer blocks the camera while egonav is stopped;
@@ -720,13 +727,13 @@ fn a_stopped_process_drains_its_backlog_fail_first_then_recovers() {
         }
         let _ = w.flush();
     }
-    stopper.unwrap().join().unwrap();
+    let cont_at = continuer.unwrap().join().unwrap();
     drop(w);
     drop(listener);
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     let evs = events(&out.stdout);
-    let (t_stop, t_cont) = (t_of(stop_k), t_of(stop_k) + 3_000_000);
+    let (t_stop, t_cont) = (t_of(stop_k), t_of(0) + cont_at.as_micros() as u64);
     // Input captured between the stop and half a second (max_gap_ms) before
     // the continue was read after the continue: no direction may come from it.
     let stale: Vec<&Ev> = evs

@@ -51,6 +51,13 @@ pub struct BoardConfig {
     pub cores: Vec<usize>,
     /// Time from a frame's arrival to its cues, per prediction, in ms.
     pub frame_budget_ms: f32,
+    /// Live runs lock the program's pages in memory at start (`mlockall`),
+    /// so the code of a path first run in a fault (a reconnect, a FAIL) is
+    /// not paged in at that moment: no page-fault stall on the fail-safe
+    /// path, and a resident size that stays flat. Needs `LimitMEMLOCK` (or
+    /// root); refused, the run says so once and goes on.
+    #[serde(default)]
+    pub lock_memory: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

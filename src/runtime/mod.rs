@@ -264,6 +264,14 @@ where
     if mode != Mode::Live {
         reopen = None;
     }
+    if mode == Mode::Live
+        && cfg.board.lock_memory
+        && let Err(e) = crate::cpu::lock_memory()
+    {
+        eprintln!(
+            "egonav: [board] lock_memory: cannot lock the program's pages ({e}); they fault in on first use (raise LimitMEMLOCK)"
+        );
+    }
     let beat = Arc::new(Heartbeat::default());
     let watchdog = (mode != Mode::Replay).then(|| {
         let limit = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
