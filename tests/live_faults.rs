@@ -1182,3 +1182,36 @@ fn a_reconnected_stream_whose_header_is_refused_says_why() {
     assert!(err.contains("scene code dim 3"), "{err}");
     assert_eq!(code, Some(2), "{err}");
 }
+
+#[test]
+fn a_header_refused_after_another_failure_is_still_said() {
+    // The camera stack goes away (its socket removed while the stream is
+    // still open), then comes back with another scene code size: the first
+    // reconnect finds no socket, a later one a header that is refused. Each
+    // reason is said, not only the first (a_reconnected_stream_whose_header_
+    // is_refused_says_why has the header as the first reason).
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("camera.sock");
+    let listener = UnixListener::bind(&sock).unwrap();
+    let cfg = live_config(dir.path(), "reconnect_give_up_s = 3.0");
+    let child = run_live(&sock, &cfg);
+    let (conn, _) = listener.accept().unwrap();
+    let mut w = RecordingWriter::new(conn, &common::header("first")).unwrap();
+    for f in corridor().iter().take(30) {
+        w.write_frame(f).unwrap();
+    }
+    w.flush().unwrap();
+    drop(listener);
+    std::fs::remove_file(&sock).unwrap();
+    drop(w);
+    std::thread::sleep(Duration::from_millis(400));
+    let listener = UnixListener::bind(&sock).unwrap();
+    let mut h = common::header("second");
+    h.code_dim = 3;
+    let (conn, _) = listener.accept().unwrap();
+    let _w = RecordingWriter::new(conn, &h).unwrap();
+    let (code, _, err) = wait_for(child, 10.0);
+    assert!(err.contains("No such file"), "the first reason: {err}");
+    assert!(err.contains("scene code dim 3"), "the header's reason: {err}");
+    assert_eq!(code, Some(2), "{err}");
+}
