@@ -1212,6 +1212,9 @@ fn a_header_refused_after_another_failure_is_still_said() {
     let _w = RecordingWriter::new(conn, &h).unwrap();
     let (code, _, err) = wait_for(child, 10.0);
     assert!(err.contains("No such file"), "the first reason: {err}");
-    assert!(err.contains("scene code dim 3"), "the header's reason: {err}");
+    assert!(
+        err.contains("scene code dim 3"),
+        "the header's reason: {err}"
+    );
     assert_eq!(code, Some(2), "{err}");
 }
