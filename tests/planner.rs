@@ -259,3 +259,32 @@ fn without_a_goal_a_walk_into_someone_is_warned_of() {
         "a person 3 m to the side is no reason to warn"
     );
 }
+
+/// The warning mode gives no direction of its own: with nobody around, a
+/// wearer walking on their own intent, or standing still, feels silence
+/// (ON), never a hold (WAIT "standing still", UNCERTAIN "no direction")
+/// that would keep them standing, nor a BEAR along the forecast.
+#[test]
+fn without_a_goal_and_nobody_near_the_planner_is_silent() {
+    for speed in [1.2f32, 0.0] {
+        let mut g = Guide::new(&planner());
+        let mut out = Events::new();
+        for k in 0..90u64 {
+            let w = [0.0, speed * k as f32 * FRAME_US as f32 * 1e-6];
+            let f = frame(k, w, 1.0, &[]);
+            g.on_frame(f.t_us, &f, Quality::GOOD, &mut out);
+            if k % 7 == 0 {
+                let mut input = walk_input(f.t_us);
+                let mut path = path_ahead();
+                if speed == 0.0 {
+                    input.y.iter_mut().for_each(|y| y[2] = 0.0);
+                    path.poses.iter_mut().for_each(|p| p[2] = 0.0);
+                }
+                g.on_prediction(f.t_us, &input, Some(&path), &mut out);
+            }
+            if k >= 45 {
+                assert_eq!(g.state(), CueState::On, "speed {speed}, frame {k}");
+            }
+        }
+    }
+}

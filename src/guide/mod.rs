@@ -704,10 +704,17 @@ impl Guide {
                 };
                 // With a goal the direction comes from it (each frame), and
                 // standing still is no reason to wait: the goal says where to go.
-                self.waiting = self.goal.is_none() && a.travel_m < limit;
+                // The warning mode gives no direction and no "standing" WAIT:
+                // the wearer walks on their own intent (`warning_only`).
+                let warning_only = self.warning_only();
+                self.waiting = self.goal.is_none() && !warning_only && a.travel_m < limit;
                 let follow_forecast =
                     self.goal.is_none() && self.warn_until.is_none_or(|u| now >= u);
-                if follow_forecast && self.waiting {
+                if warning_only {
+                    if self.warn_until.is_none_or(|u| now >= u) {
+                        self.heading.forget();
+                    }
+                } else if follow_forecast && self.waiting {
                     // Where the walker was heading before standing still says
                     // little about where they will go next.
                     self.heading.forget();
@@ -853,6 +860,13 @@ impl Guide {
         }
     }
 
+    /// The planner without a goal: the warning mode. It says only STOP,
+    /// WAIT ("person in the way") and a BEAR away; otherwise it is silent
+    /// (ON), since the wearer, not the device, chooses the way.
+    fn warning_only(&self) -> bool {
+        self.goal.is_none() && self.plan.is_some()
+    }
+
     /// Puts the guide in the state its conditions ask for at `t`.
     fn settle(&mut self, t: Micros, out: &mut Events) {
         // A STOP comes from the frames alone: while frames are fresh it is
@@ -883,6 +897,10 @@ impl Guide {
             (Some((s, why)), _) => {
                 self.zones = None;
                 (s, None, why)
+            }
+            (None, None) if self.warning_only() => {
+                self.zones = None;
+                (CueState::On, None, "no warning")
             }
             (None, None) => {
                 self.zones = None;

@@ -70,6 +70,10 @@ pub enum Guidance {
     /// The runtime on constant velocity with the people model and planner
     /// of issue 24 (`cues.guide = "planner"`), whatever the profile says.
     Planner,
+    /// The warning mode of issue 24: the runtime's planner with no goal, the
+    /// wearer walking to its own goal as `Unaided` does and heeding what the
+    /// device says (STOP, WAIT, a BEAR away).
+    Warn,
     /// The runtime on constant velocity fed the truth of what the camera
     /// sees (clean detections, exact pose, no latency): the same guide and
     /// wearer, perception taken out.
@@ -89,13 +93,14 @@ impl Guidance {
         Guidance::Oracle,
         Guidance::Sighted,
     ];
-    pub const ALL: [Guidance; 8] = [
+    pub const ALL: [Guidance; 9] = [
         Guidance::Blind,
         Guidance::Unaided,
         Guidance::AppOnly,
         Guidance::RuntimeCv,
         Guidance::RuntimeModel,
         Guidance::Planner,
+        Guidance::Warn,
         Guidance::Oracle,
         Guidance::Sighted,
     ];
@@ -108,6 +113,7 @@ impl Guidance {
             Guidance::RuntimeCv => "runtime-cv",
             Guidance::RuntimeModel => "runtime-model",
             Guidance::Planner => "runtime-planner",
+            Guidance::Warn => "runtime-warn",
             Guidance::Oracle => "oracle-cue",
             Guidance::Sighted => "sighted",
         }
@@ -124,6 +130,7 @@ impl Guidance {
                 | Guidance::RuntimeCv
                 | Guidance::RuntimeModel
                 | Guidance::Planner
+                | Guidance::Warn
                 | Guidance::Oracle
         )
     }
@@ -346,16 +353,18 @@ impl Device {
         let mut rt = cfg.runtime.clone();
         match g {
             Guidance::AppOnly => rt.cues.hazards = false,
-            Guidance::Planner => rt.cues.guide = GuideKind::Planner,
+            Guidance::Planner | Guidance::Warn => rt.cues.guide = GuideKind::Planner,
             _ => {}
         }
+        // The warning mode's device knows nothing of the wearer's goal.
+        let use_goal = cfg.use_goal && g != Guidance::Warn;
         let Forecaster {
             predictor: p,
             scene,
         } = predictor(g, cfg);
         let window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(scene);
         let mut guide = Guide::with_camera(&rt.cues, &rt.camera).with_max_fps(rt.input.max_fps);
-        if cfg.use_goal {
+        if use_goal {
             guide = guide.with_goal(goal);
         }
         let seen = PerceiveSink::default();
@@ -492,7 +501,7 @@ pub fn run(
         [goal[0] + e[0], goal[1] + e[1]]
     };
     let mut target = match guidance {
-        Guidance::Blind | Guidance::Unaided => goal,
+        Guidance::Blind | Guidance::Unaided | Guidance::Warn => goal,
         Guidance::Oracle => app_goal(&NoiseState::new(&cfg.noise, Rng::new(seed).fork(1))),
         _ => app_goal(&noise),
     };
@@ -557,7 +566,7 @@ pub fn run(
             let to_goal = bearing(goal[0] - p[0], goal[1] - p[1]);
             match guidance {
                 Guidance::Blind => wearer.steer_blind(to_goal),
-                Guidance::Unaided => wearer.steer_own(t_s, to_goal),
+                Guidance::Unaided | Guidance::Warn => wearer.steer_own(t_s, to_goal),
                 _ => {}
             }
             let v = wearer.step(t_s, dt);
@@ -627,8 +636,9 @@ pub fn run(
                 noise.detect(cam, frame_s, &mut people, &vis);
                 let (s, d) = render_maps(cam, &true_pose, &world.site.layout, &agents);
                 // After a re-initialisation the app registers its goal in
-                // the new map, with a new error of its own.
-                if noise.epoch() != epoch {
+                // the new map, with a new error of its own (the warning
+                // mode has no app: its wearer's goal is its own).
+                if noise.epoch() != epoch && guidance != Guidance::Warn {
                     epoch = noise.epoch();
                     target = app_goal(&noise);
                     dev.pipeline

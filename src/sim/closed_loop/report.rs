@@ -455,9 +455,9 @@ fn quantile(v: &[f32], q: f64) -> Option<f32> {
     Some(s[((s.len() - 1) as f64 * q).round() as usize])
 }
 
-/// The baselines ratios are taken against: the navigation app alone, and
-/// today's guide.
-const AGAINST: [Guidance; 2] = [Guidance::AppOnly, Guidance::RuntimeCv];
+/// The baselines ratios are taken against: the navigation app alone,
+/// today's guide, and the wearer with no device (the warning mode's).
+const AGAINST: [Guidance; 3] = [Guidance::AppOnly, Guidance::RuntimeCv, Guidance::Unaided];
 
 /// `summary.md`, `walks.csv`, `summary.csv`, `intervals.svg` and
 /// `ttc-at-stop.svg` in `out`.

@@ -260,11 +260,14 @@ impl Wearer {
         self.act = Act::Walk { yaw, pace: 1.0 };
     }
 
-    /// Walk on its own towards a world yaw (the unaided baseline, no cues):
-    /// every `REORIENT_S` it aims at it again, with its aim error and bias,
-    /// and veers in between.
+    /// Walk on its own towards a world yaw (the unaided baseline, and the
+    /// warning mode's wearer): every `REORIENT_S` it aims at it again, with
+    /// its aim error and bias, and veers in between.
+    /// A wearer held by a cue (STOP, WAIT, slow down) re-orients once it
+    /// walks again.
     pub fn steer_own(&mut self, t_s: f32, yaw: f32) {
-        if self.oriented_at.is_some_and(|t| t_s - t < REORIENT_S) {
+        let held = matches!(self.act, Act::Stop | Act::Hold | Act::Slow);
+        if held || self.oriented_at.is_some_and(|t| t_s - t < REORIENT_S) {
             return;
         }
         self.oriented_at = Some(t_s);
