@@ -1,6 +1,6 @@
-//! The board's cores and memory: pinning a thread to one, locking pages. At the bottom of the imports,
-//! so the runtime's threads and the engine's worker pin the same way. It
-//! imports nothing of the crate.
+//! The board's cores and memory: pinning a thread to one, locking pages.
+//! At the bottom of the imports, so the runtime's threads and the engine's
+//! worker pin the same way. It imports nothing of the crate.
 
 /// Pins the calling thread to `core`; false when the OS refused.
 pub fn pin_to(core: usize) -> bool {
