@@ -253,3 +253,73 @@ fn the_unaided_walker_veers_but_reorients_to_its_own_goal() {
         r.path_m / r.straight_m
     );
 }
+
+/// The oracle of issue 25 forecasts a tracked person with the world's own
+/// future: a replayed person who turns after 2 s is forecast round the
+/// turn, where constant velocity carries them straight on.
+#[test]
+fn the_oracle_forecasts_a_replayed_turn_that_constant_velocity_misses() {
+    use egonav::forecast::{ConstantVelocity, Forecast, PersonForecast, TrackEstimate};
+    use egonav::sim::closed_loop::{Capture, TrueFutures};
+    use egonav::sim::world::noise::{NoiseConfig, NoiseState};
+    use egonav::sim::world::{PHYSICS_HZ, ReplayRecording, ReplayTrack, Rng};
+    use std::sync::Arc;
+
+    // Walker 5: +z at 1 m/s from (2, 0) for 2 s, then +x at 1 m/s.
+    let n = (4.0 * PHYSICS_HZ) as usize;
+    let pos = (0..=n)
+        .map(|i| {
+            let t = i as f32 / PHYSICS_HZ;
+            if t <= 2.0 {
+                [2.0, t]
+            } else {
+                [2.0 + (t - 2.0), 2.0]
+            }
+        })
+        .collect();
+    let rec = ReplayRecording::new(
+        "turn".into(),
+        Layout::default(),
+        vec![],
+        vec![ReplayTrack {
+            id: 5,
+            ped: 5,
+            k0: 0,
+            pos,
+        }],
+    );
+    let mut world = World::replay(Arc::new(rec), 0, World::walker(0, [0.0, 0.0], [0.0, 9.0], 1.2));
+    for _ in 0..PHYSICS_HZ as usize {
+        world.step(1.0 / PHYSICS_HZ);
+    }
+    let noise = NoiseState::new(&NoiseConfig::default(), Rng::new(1));
+    let oracle = TrueFutures::default();
+    oracle.fork(&world, [0.0, 0.0], 1.0);
+    oracle.judge(Capture::of(&world, &noise, 1.0));
+    let est = TrackEstimate {
+        id: 5,
+        pos: [2.0, 1.0],
+        vel: [0.0, 1.0],
+        pos_sd: 0.1,
+        vel_sd: 0.1,
+        unseen_s: 0.0,
+    };
+    let (mut o, mut cv) = (PersonForecast::default(), PersonForecast::default());
+    oracle.forecast(&est, &[], &mut o);
+    ConstantVelocity.forecast(&est, &[], &mut cv);
+    // 2 s ahead (t = 3 s): at (3, 2).
+    let (p, _) = o.at_time(2.0);
+    assert!((p[0] - 3.0).abs() < 0.05 && (p[1] - 2.0).abs() < 0.05, "oracle {p:?}");
+    let (q, _) = cv.at_time(2.0);
+    assert!((q[0] - 3.0).hypot(q[1] - 2.0) > 1.0, "constant velocity {q:?}");
+    // A track the oracle cannot place (an unknown id, nobody near) is
+    // forecast by constant velocity.
+    let lost = TrackEstimate {
+        id: 99,
+        pos: [-4.0, 6.0],
+        ..est
+    };
+    oracle.forecast(&lost, &[], &mut o);
+    ConstantVelocity.forecast(&lost, &[], &mut cv);
+    assert_eq!(o, cv);
+}

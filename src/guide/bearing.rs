@@ -150,6 +150,11 @@ impl Heading {
         best.unwrap_or(self.yaw_now)
     }
 
+    /// World yaw of a bearing relative to the wearer at frame time `t0_us`.
+    pub fn world_of(&self, t0_us: Micros, bearing: f32) -> f32 {
+        wrap_pi(self.yaw_at(t0_us) + bearing)
+    }
+
     /// A new aim (bearing relative to the wearer at frame time `t0_us`);
     /// `alpha` is the weight of the new direction in the circular average.
     pub fn on_aim(&mut self, t0_us: Micros, bearing: f32, alpha: f32) {

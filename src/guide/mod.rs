@@ -168,6 +168,9 @@ pub struct Guide {
     hold_reason: &'static str,
     /// Without a goal: a BEAR warning holds the direction until then.
     warn_until: Option<Micros>,
+    /// Without a goal: where the forecast says the wearer is walking (world
+    /// yaw) and when, the heading the warning mode checks.
+    own_way: Option<(Micros, f32)>,
 }
 
 /// The planner's side of the guide (`guide = "planner"`), boxed at start-up.
@@ -207,6 +210,10 @@ const PERSON_STOP: &str = "person approaching";
 
 /// Below this walking speed the wearer stands, m/s (a step is about 0.5 m/s).
 const STAND_MPS: f32 = 0.3;
+
+/// The warning mode checks the forecast's heading while it is this recent;
+/// after that (predictions missing), the heading of the frame poses.
+const OWN_WAY_FRESH_US: Micros = 1_000_000;
 
 /// Longest frame interval added to the STOP time-to-contact threshold.
 const MAX_FRAME_GAP_US: Micros = 200_000;
@@ -312,6 +319,7 @@ impl Guide {
             }),
             hold_reason: "person in the way",
             warn_until: None,
+            own_way: None,
         }
     }
 
@@ -565,7 +573,15 @@ impl Guide {
         let p = ps.params;
         let pose_speed = self.pace.speed_mps();
         let pose_dir = self.pace.direction();
-        let walking_dir = pose_dir.filter(|_| pose_speed.is_some_and(|v| v >= STAND_MPS));
+        // Without a goal the wearer walks on their own intent: the way the
+        // forecast (the model's or constant velocity's) says they are
+        // walking; without a recent forecast, the way the frame poses move.
+        let own = self
+            .own_way
+            .filter(|&(t, _)| self.goal.is_none() && now.saturating_sub(t) <= OWN_WAY_FRESH_US)
+            .map(|(_, y)| y);
+        let walking = pose_speed.is_some_and(|v| v >= STAND_MPS);
+        let walking_dir = own.or(pose_dir).filter(|_| walking);
         // The velocity the cue shown asks for (what the wearer reacts to).
         let response = &mut ps.planner.response;
         if self.goal.is_some() {
@@ -711,6 +727,9 @@ impl Guide {
                 let follow_forecast =
                     self.goal.is_none() && self.warn_until.is_none_or(|u| now >= u);
                 if warning_only {
+                    self.own_way = a
+                        .has_direction()
+                        .then(|| (now, self.heading.world_of(input.t0_us, a.bearing)));
                     if self.warn_until.is_none_or(|u| now >= u) {
                         self.heading.forget();
                     }
@@ -724,6 +743,8 @@ impl Guide {
                 }
             }
             Err(why) => {
+                // An untrusted forecast says nothing of the wearer's way.
+                self.own_way = None;
                 self.bad_run = self.bad_run.saturating_add(1);
                 self.good_run = 0;
                 if !self.uncertain && self.bad_run >= self.cfg.uncertain_after {

@@ -462,7 +462,8 @@ pub struct ClosedLoopArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// Comma-separated: no-guidance, unaided, app-only, runtime-cv, runtime-model, runtime-planner,
-    /// runtime-warn, oracle-cue, sighted (default: all but runtime-planner and runtime-warn).
+    /// runtime-warn, runtime-warn-model, oracle-cue, sighted (default: all but
+    /// runtime-planner and the two runtime-warn modes).
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
     /// Longest straight-line walk, metres (walks are 10 m to this).

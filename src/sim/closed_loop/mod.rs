@@ -15,6 +15,7 @@
 mod crowd;
 pub mod felt;
 mod metrics;
+mod oracle;
 mod perceive;
 pub mod picture;
 #[cfg(feature = "train")]
@@ -47,6 +48,7 @@ use crate::window::Window;
 pub use crowd::CrowdKind;
 pub use felt::{Felt, Percept};
 pub use metrics::{CONTACT_GAP_M, Contact, NEAR_M, StopInfo, Tracker};
+pub use oracle::{Capture, TrueFutures};
 pub use perceive::{PerceiveSink, Perceived};
 pub use wearer::{Sense, Wearer, WearerConfig};
 
@@ -70,10 +72,17 @@ pub enum Guidance {
     /// The runtime on constant velocity with the people model and planner
     /// of issue 24 (`cues.guide = "planner"`), whatever the profile says.
     Planner,
+    /// The oracle bound of issue 25: the same planner, forecasting the
+    /// people it tracks with the world's own future (`oracle`).
+    PlannerOracle,
     /// The warning mode of issue 24: the runtime's planner with no goal, the
     /// wearer walking to its own goal as `Unaided` does and heeding what the
-    /// device says (STOP, WAIT, a BEAR away).
+    /// device says (STOP, WAIT, a BEAR away); constant velocity forecasts
+    /// the wearer's way.
     Warn,
+    /// The warning mode with the model forecasting the wearer's way
+    /// (constant velocity behind it, as in `RuntimeModel`).
+    WarnModel,
     /// The runtime on constant velocity fed the truth of what the camera
     /// sees (clean detections, exact pose, no latency): the same guide and
     /// wearer, perception taken out.
@@ -93,14 +102,16 @@ impl Guidance {
         Guidance::Oracle,
         Guidance::Sighted,
     ];
-    pub const ALL: [Guidance; 9] = [
+    pub const ALL: [Guidance; 11] = [
         Guidance::Blind,
         Guidance::Unaided,
         Guidance::AppOnly,
         Guidance::RuntimeCv,
         Guidance::RuntimeModel,
         Guidance::Planner,
+        Guidance::PlannerOracle,
         Guidance::Warn,
+        Guidance::WarnModel,
         Guidance::Oracle,
         Guidance::Sighted,
     ];
@@ -113,7 +124,9 @@ impl Guidance {
             Guidance::RuntimeCv => "runtime-cv",
             Guidance::RuntimeModel => "runtime-model",
             Guidance::Planner => "runtime-planner",
+            Guidance::PlannerOracle => "runtime-planner-oracle",
             Guidance::Warn => "runtime-warn",
+            Guidance::WarnModel => "runtime-warn-model",
             Guidance::Oracle => "oracle-cue",
             Guidance::Sighted => "sighted",
         }
@@ -123,6 +136,11 @@ impl Guidance {
         Guidance::ALL.into_iter().find(|g| g.name() == s)
     }
 
+    /// The warning mode: the device knows no goal, the wearer walks its own.
+    pub fn warns_only(self) -> bool {
+        matches!(self, Guidance::Warn | Guidance::WarnModel)
+    }
+
     pub fn uses_runtime(self) -> bool {
         matches!(
             self,
@@ -130,7 +148,9 @@ impl Guidance {
                 | Guidance::RuntimeCv
                 | Guidance::RuntimeModel
                 | Guidance::Planner
+                | Guidance::PlannerOracle
                 | Guidance::Warn
+                | Guidance::WarnModel
                 | Guidance::Oracle
         )
     }
@@ -291,7 +311,7 @@ fn clear_line(site: &Site, a: [f32; 2], b: [f32; 2], margin: f32) -> bool {
 /// its own benches, not here).
 fn predictor(g: Guidance, cfg: &LoopConfig) -> Forecaster {
     match (g, &cfg.model) {
-        (Guidance::RuntimeModel, Some(m)) => {
+        (Guidance::RuntimeModel | Guidance::WarnModel, Some(m)) => {
             match Engine::new(m, Precision::of(m), kernels::detect()) {
                 Ok(e) => Forecaster {
                     predictor: Box::new(
@@ -349,15 +369,27 @@ fn board(rt: &Config, origin_us: Micros) -> (Outputs, Felt, bool) {
 }
 
 impl Device {
-    fn new(g: Guidance, cfg: &LoopConfig, goal: [f32; 2]) -> (Device, bool) {
+    /// `people`: the planner's forecaster of the people around (None: the
+    /// runtime's constant velocity).
+    fn new(
+        g: Guidance,
+        cfg: &LoopConfig,
+        goal: [f32; 2],
+        people: Option<TrueFutures>,
+    ) -> (Device, bool) {
         let mut rt = cfg.runtime.clone();
         match g {
             Guidance::AppOnly => rt.cues.hazards = false,
-            Guidance::Planner | Guidance::Warn => rt.cues.guide = GuideKind::Planner,
+            Guidance::Planner
+            | Guidance::PlannerOracle
+            | Guidance::Warn
+            | Guidance::WarnModel => {
+                rt.cues.guide = GuideKind::Planner
+            }
             _ => {}
         }
         // The warning mode's device knows nothing of the wearer's goal.
-        let use_goal = cfg.use_goal && g != Guidance::Warn;
+        let use_goal = cfg.use_goal && !g.warns_only();
         let Forecaster {
             predictor: p,
             scene,
@@ -366,6 +398,9 @@ impl Device {
         let mut guide = Guide::with_camera(&rt.cues, &rt.camera).with_max_fps(rt.input.max_fps);
         if use_goal {
             guide = guide.with_goal(goal);
+        }
+        if let Some(f) = people {
+            guide = guide.with_forecast(Box::new(f));
         }
         let seen = PerceiveSink::default();
         let (outputs, felt, coarse) = board(&rt, T0_US);
@@ -451,6 +486,8 @@ fn state_index(s: Option<CueState>) -> f32 {
 struct InFlight {
     due_s: f32,
     frame: Frame,
+    /// The truth at its capture, for the oracle's forecasts.
+    capture: Option<Capture>,
 }
 
 /// One walk: `world` with the wearer (walker 0) at the start, `goal`, under
@@ -501,14 +538,16 @@ pub fn run(
         [goal[0] + e[0], goal[1] + e[1]]
     };
     let mut target = match guidance {
-        Guidance::Blind | Guidance::Unaided | Guidance::Warn => goal,
+        Guidance::Blind | Guidance::Unaided | Guidance::Warn | Guidance::WarnModel => goal,
         Guidance::Oracle => app_goal(&NoiseState::new(&cfg.noise, Rng::new(seed).fork(1))),
         _ => app_goal(&noise),
     };
     let mut epoch = noise.epoch();
+    let oracle = (guidance == Guidance::PlannerOracle).then(TrueFutures::default);
+    let mut next_fork_s = f32::NEG_INFINITY;
     let (mut device, coarse) = match guidance.uses_runtime() {
         true => {
-            let (d, coarse) = Device::new(guidance, cfg, noise.to_slam(target));
+            let (d, coarse) = Device::new(guidance, cfg, noise.to_slam(target), oracle.clone());
             (Some(d), coarse)
         }
         false => (None, false),
@@ -566,7 +605,9 @@ pub fn run(
             let to_goal = bearing(goal[0] - p[0], goal[1] - p[1]);
             match guidance {
                 Guidance::Blind => wearer.steer_blind(to_goal),
-                Guidance::Unaided | Guidance::Warn => wearer.steer_own(t_s, to_goal),
+                Guidance::Unaided | Guidance::Warn | Guidance::WarnModel => {
+                    wearer.steer_own(t_s, to_goal)
+                }
                 _ => {}
             }
             let v = wearer.step(t_s, dt);
@@ -634,11 +675,18 @@ pub fn run(
                     frame_dt,
                 );
                 noise.detect(cam, frame_s, &mut people, &vis);
+                let capture = oracle.as_ref().map(|o| {
+                    if t_s >= next_fork_s {
+                        o.fork(&world, world.walkers[0].vel, t_s);
+                        next_fork_s = t_s + oracle::FORK_S;
+                    }
+                    Capture::of(&world, &noise, t_s)
+                });
                 let (s, d) = render_maps(cam, &true_pose, &world.site.layout, &agents);
                 // After a re-initialisation the app registers its goal in
                 // the new map, with a new error of its own (the warning
                 // mode has no app: its wearer's goal is its own).
-                if noise.epoch() != epoch && guidance != Guidance::Warn {
+                if noise.epoch() != epoch && !guidance.warns_only() {
                     epoch = noise.epoch();
                     target = app_goal(&noise);
                     dev.pipeline
@@ -653,6 +701,7 @@ pub fn run(
                         semantics: Scene::Map(s),
                         depth: Scene::Map(d),
                     },
+                    capture,
                 });
             }
         }
@@ -663,6 +712,9 @@ pub fn run(
                 let Some(f) = in_flight.pop_front() else {
                     break;
                 };
+                if let (Some(o), Some(c)) = (&oracle, f.capture) {
+                    o.judge(c);
+                }
                 dev.on_frame(f.frame);
                 let seen = dev.seen.0.borrow();
                 for e in &seen.events[events_seen..] {

@@ -456,8 +456,16 @@ fn quantile(v: &[f32], q: f64) -> Option<f32> {
 }
 
 /// The baselines ratios are taken against: the navigation app alone,
-/// today's guide, and the wearer with no device (the warning mode's).
-const AGAINST: [Guidance; 3] = [Guidance::AppOnly, Guidance::RuntimeCv, Guidance::Unaided];
+/// today's guide, the wearer with no device (the warning mode's), the
+/// planner on constant velocity (its forecasts of the people against it)
+/// and the warning mode on constant velocity (its model against it).
+const AGAINST: [Guidance; 5] = [
+    Guidance::AppOnly,
+    Guidance::RuntimeCv,
+    Guidance::Unaided,
+    Guidance::Planner,
+    Guidance::Warn,
+];
 
 /// `summary.md`, `walks.csv`, `summary.csv`, `intervals.svg` and
 /// `ttc-at-stop.svg` in `out`.

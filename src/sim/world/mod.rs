@@ -122,6 +122,7 @@ pub enum Crowd {
     Replay(ReplayCrowd),
 }
 
+#[derive(Clone)]
 pub struct World {
     pub site: Site,
     pub wearer_role: WearerRole,

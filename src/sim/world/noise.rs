@@ -364,13 +364,24 @@ impl NoiseState {
     /// Relative to the reported pose, a point is where it truly is relative
     /// to the wearer, times the SLAM scale.
     pub fn to_slam(&self, p: [f32; 2]) -> [f32; 2] {
-        let (s, co) = self.offset[2].sin_cos();
-        let rx = co * p[0] + s * p[1];
-        let rz = -s * p[0] + co * p[1];
+        let [rx, rz] = self.to_slam_orientation(p);
         [
             self.scale * (rx + self.offset[0]),
             self.scale * (rz + self.offset[1]),
         ]
+    }
+
+    /// A world floor direction (metres, not a point) in the SLAM frame's
+    /// orientation, unscaled: where a person lies relative to the wearer,
+    /// in metres, as the runtime's people model places them.
+    pub fn to_slam_orientation(&self, v: [f32; 2]) -> [f32; 2] {
+        let (s, co) = self.offset[2].sin_cos();
+        [co * v[0] + s * v[1], -s * v[0] + co * v[1]]
+    }
+
+    /// The tracker's current ids and the true walker each stands for.
+    pub fn track_ids(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        self.tracks.iter().map(|s| (s.id, s.truth))
     }
 
     /// Re-initialisations so far: when it changes, the map the poses are in
