@@ -132,6 +132,10 @@ struct Extras {
     /// The same scores as JSON, for scripts.
     #[arg(long)]
     score_json: Option<PathBuf>,
+    /// Write the robot base's velocity commands and waypoints (JSON lines,
+    /// docs/robot.md) to this file, or `stdout`.
+    #[arg(long)]
+    robot_out: Option<PathBuf>,
     #[command(flatten)]
     goal: GoalArgs,
 }
@@ -169,6 +173,10 @@ fn go(
         ("--audio-out", extras.audio_out.as_deref()),
         ("--plot", extras.plot.as_deref()),
         ("--score-json", extras.score_json.as_deref()),
+        (
+            "--robot-out",
+            extras.robot_out.as_deref().filter(|p| *p != Path::new("stdout")),
+        ),
     ]
     .into_iter()
     .filter_map(|(k, p)| p.map(|p| (k, p)))
@@ -184,8 +192,15 @@ fn go(
     if let Some(e) = missing {
         return fail(2, &e);
     }
-    let mut notes = Vec::new();
     let live = mode == Mode::Live;
+    let robot_out = extras.robot_out.as_deref();
+    if cues_out.is_none() && output::build::robot_on_stdout(&cfg.output, live, robot_out) {
+        return fail(
+            2,
+            "the robot output is on stdout, where the cue log goes too: give --cues-out",
+        );
+    }
+    let mut notes = Vec::new();
     let runtime::source::Opened {
         reader,
         reopen,
@@ -210,8 +225,12 @@ fn go(
     };
     let (out, user, wav) = (&cfg.output, &cfg.user, extras.audio_out.as_deref());
     let plot = extras.plot.as_ref().map(|_| output::build::plot_recorder());
+    let robot = match output::build::robot(out, user, live, robot_out) {
+        Ok(r) => r,
+        Err(e) => return fail(2, &e),
+    };
     let outs = match output::build::build(out, user, live, events, &log_name, wav) {
-        Ok(o) => Tee(o, plot),
+        Ok(o) => Tee(Tee(o, plot), robot),
         Err(e) => return fail(2, &e),
     };
     let motors = output::build::watchdog_motors(out, user, live);
@@ -237,8 +256,11 @@ fn go(
     );
     report.notes.extend(notes);
     eprint!("{report}");
-    let Tee(outs, plot) = outs;
+    let Tee(Tee(outs, plot), robot) = outs;
     eprint!("{}", outs.into_summary());
+    if let Some(r) = &robot {
+        eprint!("{}", r.summary());
+    }
     if let Some(p) = &extras.audio_out {
         eprintln!("audio: {}", p.display());
     }

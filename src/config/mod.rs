@@ -163,6 +163,10 @@ impl Config {
         crate::guide::window_fits(self.cues.ttc_window_s, self.input.max_fps)
             .map_err(|i| ("cues", i))?;
         self.output.validate()?;
+        if let Some(r) = &self.output.robot {
+            r.fits_gap(self.input.max_gap_ms)
+                .map_err(|i| ("output.robot", i))?;
+        }
         self.user.validate().map_err(|i| ("user", i))?;
         Ok(())
     }

@@ -15,6 +15,7 @@ use crate::output::fanout::Channel;
 use crate::output::log::SpeechLog;
 use crate::output::player::PipePlayer;
 use crate::output::pwm::SysfsPwm;
+use crate::output::robot::{RobotConfig, RobotOut, RobotSink};
 use crate::output::tts::SpeechCommand;
 use crate::output::wav::WavWriter;
 use crate::output::{
@@ -28,6 +29,7 @@ pub struct OutputConfig {
     pub haptic: Option<HapticConfig>,
     pub audio: Option<AudioConfig>,
     pub speech: Option<SpeechConfig>,
+    pub robot: Option<RobotConfig>,
 }
 
 /// `[user]`: what the wearer may change (the on-axis width is `cues.on_axis_deg`).
@@ -72,6 +74,9 @@ impl OutputConfig {
         }
         if let Some(sp) = &self.speech {
             sp.validate().map_err(|i| ("output.speech", i))?;
+        }
+        if let Some(r) = &self.robot {
+            r.validate().map_err(|i| ("output.robot", i))?;
         }
         Ok(())
     }
@@ -160,6 +165,33 @@ pub(crate) fn haptic_renderer(h: &HapticConfig, u: &UserConfig) -> HapticRendere
     let mut r = HapticRenderer::new(h);
     r.set_intensity(h.intensity * u.intensity);
     r
+}
+
+/// The robot sink: live, on `[output.robot] out` when the section is there;
+/// in a replay, on `--robot-out` (a file or "stdout") with the section's
+/// speeds and gains, or the defaults. None when neither asks for it.
+pub fn robot(
+    out: &OutputConfig,
+    u: &UserConfig,
+    live: bool,
+    flag: Option<&Path>,
+) -> Result<Option<RobotSink>, String> {
+    let to = match (flag, &out.robot) {
+        (Some(p), _) => RobotOut::from_flag(p),
+        (None, Some(r)) if live => RobotOut::from_config(&r.out),
+        _ => return Ok(None),
+    };
+    let cfg = out.robot.clone().unwrap_or_default();
+    RobotSink::open(&cfg, &to, u.paused).map(Some)
+}
+
+/// Whether the robot's lines go to stdout (the cue log must then go elsewhere).
+pub fn robot_on_stdout(out: &OutputConfig, live: bool, flag: Option<&Path>) -> bool {
+    match (flag, &out.robot) {
+        (Some(p), _) => RobotOut::from_flag(p).is_stdout(),
+        (None, Some(r)) if live => RobotOut::from_config(&r.out).is_stdout(),
+        _ => false,
+    }
 }
 
 /// The replay picture's recorder: two hours of walk; beyond that the

@@ -3,7 +3,8 @@
 //! trait, the fan-out (`fanout::Outputs`), the renderers (`haptic`, `audio`,
 //! `speech`: pure schedulers on the frame clock), the devices they write
 //! through small traits (`pwm`, `wav`, `player`, `alsa`, `tts`, `log`), the
-//! replay picture (`plot`, a tee sink), each with its config section, and
+//! replay picture (`plot`, a tee sink), the robot base (`robot`, a tee sink
+//! of velocity commands and waypoints), each with its config section, and
 //! `build`, which makes the outputs a config names. It must not reach back
 //! into the runtime, the window or the predictor: it sees only events,
 //! frames and predicted paths.
@@ -29,6 +30,7 @@ pub mod player;
 pub(crate) mod playing;
 pub mod plot;
 pub mod pwm;
+pub mod robot;
 pub mod speech;
 pub mod tts;
 pub mod wav;
@@ -47,6 +49,7 @@ pub(crate) use haptic::MAX_MOTORS;
 pub use haptic::{HapticConfig, HapticLayout, HapticRenderer, MotorOut};
 pub use plot::PlotRecorder;
 pub use pwm::PwmConfig;
+pub use robot::{RobotConfig, RobotOut, RobotSink};
 pub use speech::{Speaker, SpeechConfig, SpeechOut, Verbosity};
 
 pub trait CueSink {
@@ -66,6 +69,12 @@ pub trait CueSink {
         _path: Option<&Path>,
         _latency: Duration,
     ) {
+    }
+    /// Whether the sink can still reach the wearer: false once every safety
+    /// channel (haptics, audio) it had has failed, so the service's watchdog
+    /// stops its pings. A sink with none (a log, a picture) is always alive.
+    fn alive(&self) -> bool {
+        true
     }
 }
 
@@ -105,6 +114,9 @@ impl<S: CueSink + ?Sized> CueSink for Box<S> {
         latency: Duration,
     ) {
         (**self).on_prediction(t_us, input, path, latency)
+    }
+    fn alive(&self) -> bool {
+        (**self).alive()
     }
 }
 
@@ -200,6 +212,9 @@ impl<A: CueSink, B: CueSink> CueSink for Tee<A, B> {
         self.0.on_prediction(t_us, input, path, latency);
         self.1.on_prediction(t_us, input, path, latency);
     }
+    fn alive(&self) -> bool {
+        self.0.alive() && self.1.alive()
+    }
 }
 
 /// A sink that may be absent (an output the flags did not ask for).
@@ -228,5 +243,8 @@ impl<S: CueSink> CueSink for Option<S> {
         if let Some(s) = self {
             s.on_prediction(t_us, input, path, latency);
         }
+    }
+    fn alive(&self) -> bool {
+        self.as_ref().is_none_or(|s| s.alive())
     }
 }
