@@ -19,7 +19,7 @@ use crate::output::robot::{RobotConfig, RobotOut, RobotSink};
 use crate::output::tts::SpeechCommand;
 use crate::output::wav::WavWriter;
 use crate::output::{
-    AudioConfig, AudioRenderer, CueSink, HapticConfig, HapticRenderer, JsonLines, Outputs,
+    AudioConfig, AudioOut, AudioRenderer, CueSink, HapticConfig, HapticRenderer, JsonLines, Outputs,
     PlotRecorder, Speaker, SpeechConfig, Verbosity, find_program,
 };
 
@@ -91,7 +91,9 @@ impl UserConfig {
 /// The wearer's outputs the config and flags ask for: audio to a WAV file
 /// (`audio_out`, replay), haptics on sysfs PWM and speech through its command
 /// (`live` only, so a replay on a desk drives no hardware), cue events to
-/// `events` (named `log_name` in messages).
+/// `events` (named `log_name` in messages). Live, when the config has both
+/// haptics and audio and the wearer turned one off, that one is built on
+/// standby: it plays only if the other fails.
 pub fn build(
     out: &OutputConfig,
     u: &UserConfig,
@@ -116,17 +118,23 @@ pub fn build(
             .named(Channel::Audio, format!("audio {}", p.display()));
     }
     if live {
-        if let Some(a) = out.audio.as_ref().filter(|_| u.audio) {
-            outs = live_audio(outs, a, a.volume * u.intensity)?;
+        let (haptic, audio) = (live_haptic(out, u), live_audio_wanted(out, u));
+        if let Some((a, standby)) = out.audio.as_ref().zip(audio) {
+            outs = live_audio(outs, a, a.volume * u.intensity, standby)?;
         }
-        if let Some(h) = out.haptic.as_ref().filter(|_| u.haptic)
+        if let Some((h, standby)) = out.haptic.as_ref().zip(haptic)
             && let Some(pwm) = &h.pwm
         {
             let dev = SysfsPwm::open(pwm).map_err(|e| format!("haptics: {e}"))?;
-            outs = outs
-                .with_haptic(haptic_renderer(h, u), dev)
-                .named(Channel::Haptic, format!("haptics {}", pwm.root.display()));
+            let r = haptic_renderer(h, u);
+            outs = if standby {
+                outs.with_haptic_standby(r, dev)
+            } else {
+                outs.with_haptic(r, dev)
+            }
+            .named(Channel::Haptic, format!("haptics {}", pwm.root.display()));
         }
+        outs = outs.settle_standby();
         if let Some(sp) = out.speech.as_ref().filter(|_| u.speech) {
             outs = live_speech(outs, sp, u)?;
         }
@@ -138,6 +146,27 @@ pub fn build(
         );
     }
     Ok(outs)
+}
+
+/// Live haptics: None (not built), or whether on standby (the wearer has
+/// them off, audio on, and the config has both).
+fn live_haptic(out: &OutputConfig, u: &UserConfig) -> Option<bool> {
+    let pwm = out.haptic.as_ref().is_some_and(|h| h.pwm.is_some());
+    match (pwm, u.haptic) {
+        (false, _) => None,
+        (true, true) => Some(false),
+        (true, false) => (u.audio && out.audio.is_some()).then_some(true),
+    }
+}
+
+/// Live audio: as `live_haptic`, the other way round.
+fn live_audio_wanted(out: &OutputConfig, u: &UserConfig) -> Option<bool> {
+    let pwm = out.haptic.as_ref().is_some_and(|h| h.pwm.is_some());
+    match (out.audio.is_some(), u.audio) {
+        (false, _) => None,
+        (true, true) => Some(false),
+        (true, false) => (u.haptic && pwm).then_some(true),
+    }
 }
 
 /// The cue event log (JSON lines) to `path` or stdout, and its name for
@@ -204,7 +233,9 @@ pub fn plot_recorder() -> PlotRecorder {
 /// a stuck predict thread cannot stop a direction it left on, the watchdog can.
 pub fn watchdog_motors(out: &OutputConfig, u: &UserConfig, live: bool) -> Option<SysfsPwm> {
     match &out.haptic {
-        Some(h) if live && u.haptic => h.pwm.as_ref().and_then(|p| SysfsPwm::open(p).ok()),
+        Some(_) if live && live_haptic(out, u).is_some() => {
+            out.haptic.as_ref()?.pwm.as_ref().and_then(|p| SysfsPwm::open(p).ok())
+        }
         _ => None,
     }
 }
@@ -229,15 +260,33 @@ fn live_speech(outs: Outputs, sp: &SpeechConfig, u: &UserConfig) -> Result<Outpu
     })
 }
 
+fn add_audio(
+    out: Outputs,
+    r: AudioRenderer,
+    dev: impl AudioOut + Send + 'static,
+    standby: bool,
+) -> Outputs {
+    if standby {
+        out.with_audio_standby(r, dev)
+    } else {
+        out.with_audio(r, dev)
+    }
+}
+
 /// Live sound: the ALSA device when the build has the `alsa` feature and the
 /// config names one (a device that cannot be opened is one line, and the run
 /// goes on without sound), else the player program, else none.
-fn live_audio(out: Outputs, a: &AudioConfig, volume: f32) -> Result<Outputs, String> {
+fn live_audio(
+    out: Outputs,
+    a: &AudioConfig,
+    volume: f32,
+    standby: bool,
+) -> Result<Outputs, String> {
     let renderer = AudioRenderer::new(a.sample_rate, volume);
     #[cfg(feature = "alsa")]
     if let Some(d) = &a.device {
         return Ok(match AlsaSink::open(d, a.sample_rate) {
-            Ok(dev) => out.with_audio(renderer, dev),
+            Ok(dev) => add_audio(out, renderer, dev, standby),
             Err(e) => {
                 eprintln!("egonav: audio: {e}; running without sound");
                 out
@@ -262,8 +311,7 @@ fn live_audio(out: Outputs, a: &AudioConfig, volume: f32) -> Result<Outputs, Str
         }
         Some(argv) => {
             let dev = PipePlayer::spawn(argv).map_err(|e| format!("audio: {e}"))?;
-            Ok(out
-                .with_audio(renderer, dev)
+            Ok(add_audio(out, renderer, dev, standby)
                 .named(Channel::Audio, format!("audio player {}", argv.join(" "))))
         }
         None => Ok(out),

@@ -5,6 +5,9 @@
 //! Everything is built at start-up (renderer buffers, the STOP records), so playing cues on the predict thread allocates nothing.
 //! It also keeps what a person wants to know after a replay: entries per
 //! state and, for each STOP, how long after the hazard came into view it fired.
+//! When a safety channel (haptics, audio) fails, its cues go to the other,
+//! started from standby if the wearer had it off (`fallback`); `alive` says
+//! whether any is left.
 
 use std::fmt;
 use std::io;
@@ -12,6 +15,7 @@ use std::time::Duration;
 
 use crate::frame::{Frame, Micros};
 use crate::guide::{CueEvent, CueState, Guide, HazardView};
+use crate::output::fallback::{self, AudioGate, MotorGate};
 use crate::output::haptic::turn_ahead;
 use crate::output::{
     AudioOut, AudioRenderer, CueSink, HapticRenderer, MotorOut, Speaker, SpeechOut,
@@ -95,6 +99,10 @@ pub struct OutputSummary {
     /// were off from the start (a helper program missing).
     pub failed: Vec<String>,
     pub off: Vec<String>,
+    /// Safety channels built on standby (the wearer had them off), and the
+    /// hand-overs when a safety channel failed (or that none was left).
+    pub standby: Vec<String>,
+    pub handovers: Vec<String>,
 }
 
 impl fmt::Display for OutputSummary {
@@ -138,6 +146,12 @@ impl fmt::Display for OutputSummary {
         for o in &self.failed {
             writeln!(f, "output failed: {o}")?;
         }
+        for o in &self.standby {
+            writeln!(f, "output on standby: {o}")?;
+        }
+        for o in &self.handovers {
+            writeln!(f, "output hand-over: {o}")?;
+        }
         if !self.phrases.is_empty() {
             write!(f, "speech ({} phrases):", self.phrases.len())?;
             for (t, p) in &self.phrases {
@@ -162,6 +176,12 @@ pub struct Outputs {
     /// Per channel (`Channel` order): its name for the user, and whether it failed.
     names: [Option<String>; 4],
     failed: [bool; 4],
+    /// Per channel: on standby (renders, plays nothing), and failed but not
+    /// yet handed over (`hand_over` does it, with the time).
+    standby: [bool; 4],
+    to_hand: [bool; 4],
+    /// "No safety channel left" has been said.
+    none_left: bool,
     first_failure: Option<io::Error>,
     summary: OutputSummary,
     /// STOP records still waiting for the hazard view.
@@ -201,6 +221,24 @@ impl Outputs {
         self.audio = Some((r, Box::new(out)));
         self
     }
+    /// Haptics on standby: felt only once audio fails.
+    pub fn with_haptic_standby(
+        mut self,
+        r: HapticRenderer,
+        out: impl MotorOut + Send + 'static,
+    ) -> Self {
+        self.standby[Channel::Haptic as usize] = true;
+        self.with_haptic(r, out)
+    }
+    /// Audio on standby: heard only once haptics fail.
+    pub fn with_audio_standby(
+        mut self,
+        r: AudioRenderer,
+        out: impl AudioOut + Send + 'static,
+    ) -> Self {
+        self.standby[Channel::Audio as usize] = true;
+        self.with_audio(r, out)
+    }
     pub fn with_speech(mut self, s: Speaker, out: impl SpeechOut + Send + 'static) -> Self {
         self.speech = Some((s, Box::new(out)));
         self
@@ -235,6 +273,107 @@ impl Outputs {
             self.first_failure
                 .get_or_insert_with(|| io::Error::new(e.kind(), line.clone()));
             self.summary.failed.push(line);
+            self.to_hand[ch as usize] = matches!(ch, Channel::Haptic | Channel::Audio);
+        }
+    }
+
+    fn has(&self, ch: Channel) -> bool {
+        match ch {
+            Channel::Haptic => self.haptic.is_some(),
+            Channel::Audio => self.audio.is_some(),
+            _ => false,
+        }
+    }
+
+    /// A standby whose partner was never built (its program missing) is the
+    /// primary from the start; listed in the summary either way.
+    pub(crate) fn settle_standby(mut self) -> Self {
+        for (ch, other) in [
+            (Channel::Haptic, Channel::Audio),
+            (Channel::Audio, Channel::Haptic),
+        ] {
+            if !self.standby[ch as usize] {
+                continue;
+            }
+            if self.has(other) {
+                let line = format!("{} (plays if {} fail)", self.name(ch), self.name(other));
+                self.summary.standby.push(line);
+            } else {
+                self.standby[ch as usize] = false;
+                eprintln!(
+                    "egonav: {} is not running: {} (standby) take its cues",
+                    Channel::DEFAULT_NAMES[other as usize],
+                    self.name(ch)
+                );
+            }
+        }
+        self
+    }
+
+    /// After a safety channel failed: the other takes its cues (from
+    /// standby, in the state it is in), said once by speech and in the
+    /// summary; with none left, one line says so and `alive` turns false.
+    fn hand_over(&mut self, now: Micros) {
+        for (ch, other, phrase, alone) in [
+            (
+                Channel::Haptic,
+                Channel::Audio,
+                fallback::HAPTICS_TO_SOUND,
+                fallback::HAPTICS_GONE,
+            ),
+            (
+                Channel::Audio,
+                Channel::Haptic,
+                fallback::SOUND_TO_HAPTICS,
+                fallback::SOUND_GONE,
+            ),
+        ] {
+            if !std::mem::take(&mut self.to_hand[ch as usize]) {
+                continue;
+            }
+            let at = now as f64 / 1e6;
+            if self.has(other) && self.live(other) {
+                self.standby[other as usize] = false;
+                let line = format!(
+                    "{} failed at {at:.3} s; its cues go to {}",
+                    self.name(ch),
+                    self.name(other)
+                );
+                eprintln!("egonav: output hand-over: {line}");
+                self.summary.handovers.push(line);
+                self.announce(now, phrase);
+            } else if !self.alive() && !self.none_left {
+                self.none_left = true;
+                let line = format!(
+                    "no safety output left at {at:.3} s ({} failed): the wearer gets no cues",
+                    if self.has(other) {
+                        "haptics and audio"
+                    } else {
+                        Channel::DEFAULT_NAMES[ch as usize]
+                    }
+                );
+                eprintln!("egonav: {line}");
+                self.summary.handovers.push(line);
+                let said = if self.has(other) {
+                    fallback::BOTH_GONE
+                } else {
+                    alone
+                };
+                self.announce(now, said);
+            }
+        }
+    }
+
+    /// Says a fallback phrase at once (not through the cue phrases' rate limits).
+    fn announce(&mut self, now: Micros, phrase: &'static str) {
+        if self.live(Channel::Speech)
+            && let Some((_, out)) = &mut self.speech
+        {
+            let r = out.say(now, phrase, false);
+            if r.is_ok() && self.summary.phrases.push((now, phrase)).is_err() {
+                self.summary.phrases_dropped += 1;
+            }
+            self.note(Channel::Speech, r);
         }
     }
 
@@ -283,14 +422,20 @@ impl CueSink for Outputs {
             if self.live(Channel::Haptic)
                 && let Some((r, out)) = &mut self.haptic
             {
-                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out.as_mut());
+                let standby = self.standby[Channel::Haptic as usize];
+                let out = &mut MotorGate { out: out.as_mut(), standby };
+                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
                 self.note(Channel::Haptic, res);
+                self.hand_over(ev.t_us);
             }
             if self.live(Channel::Audio)
                 && let Some((r, out)) = &mut self.audio
             {
-                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out.as_mut());
+                let standby = self.standby[Channel::Audio as usize];
+                let out = &mut AudioGate { out: out.as_mut(), standby };
+                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
                 self.note(Channel::Audio, res);
+                self.hand_over(ev.t_us);
             }
             if let Some((s, _)) = &mut self.speech {
                 s.on_event(ev.t_us, ev.state, ev.bearing_deg);
@@ -321,14 +466,20 @@ impl CueSink for Outputs {
         if self.live(Channel::Haptic)
             && let Some((r, out)) = &mut self.haptic
         {
-            let res = r.advance(now, bearing, last, out.as_mut());
+            let standby = self.standby[Channel::Haptic as usize];
+            let out = &mut MotorGate { out: out.as_mut(), standby };
+            let res = r.advance(now, bearing, last, out);
             self.note(Channel::Haptic, res);
+            self.hand_over(now);
         }
         if self.live(Channel::Audio)
             && let Some((r, out)) = &mut self.audio
         {
-            let res = r.advance(now, bearing, last, out.as_mut());
+            let standby = self.standby[Channel::Audio as usize];
+            let out = &mut AudioGate { out: out.as_mut(), standby };
+            let res = r.advance(now, bearing, last, out);
             self.note(Channel::Audio, res);
+            self.hand_over(now);
         }
         if self.live(Channel::Speech)
             && let Some((s, out)) = &mut self.speech
@@ -399,5 +550,11 @@ impl CueSink for Outputs {
             Some(e) => Err(io::Error::new(e.kind(), e.to_string())),
             None => Ok(()),
         }
+    }
+
+    /// A safety channel (haptics or audio) still works, or none was built.
+    fn alive(&self) -> bool {
+        let (h, a) = (self.has(Channel::Haptic), self.has(Channel::Audio));
+        !(h || a) || (h && self.live(Channel::Haptic)) || (a && self.live(Channel::Audio))
     }
 }

@@ -23,6 +23,7 @@
 pub mod alsa;
 pub mod audio;
 pub mod build;
+pub(crate) mod fallback;
 pub(crate) mod fanout;
 pub mod haptic;
 pub mod log;

@@ -494,6 +494,8 @@ pub struct RobotSink {
     /// The command of the newest `advance`, and its state.
     cmd: Command,
     state: CueState,
+    /// The guide's live bearing the command steers by, degrees (positive right).
+    bearing: Option<f32>,
     /// Time, state and reason of the newest velocity line.
     sent: Option<(Micros, CueState, &'static str)>,
     sum: RobotSummary,
@@ -520,6 +522,7 @@ impl RobotSink {
             },
             cmd: Command::zero(NO_INPUT),
             state: CueState::Fail,
+            bearing: None,
             sent: None,
             sum: RobotSummary {
                 to,
@@ -578,9 +581,13 @@ impl RobotSink {
             c.reason
         )?;
         if kind == "cmd" {
+            match self.bearing.filter(|_| !c.is_zero()) {
+                Some(b) => write!(self.line, ",\"bearing_deg\":{:.2}", unsigned_zero(b)),
+                None => self.line.write_str(",\"bearing_deg\":null"),
+            }?;
             match age_us {
                 Some(a) => write!(self.line, ",\"input_age_ms\":{}", a / 1000),
-                None => write!(self.line, ",\"input_age_ms\":null"),
+                None => self.line.write_str(",\"input_age_ms\":null"),
             }?;
         }
         Ok(())
@@ -615,6 +622,7 @@ impl CueSink for RobotSink {
     fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
         self.cmd = self.command(now, guide);
         self.state = guide.state();
+        self.bearing = guide.bearing_deg();
         let due = match self.sent {
             None => true,
             Some((t, s, r)) => {
