@@ -52,11 +52,14 @@ impl CueSink for Probe {
     }
 }
 
+/// Motor levels as they were set: (time, levels).
+type Levels = Vec<(u64, Vec<f32>)>;
+
 /// Motors that work for `ok` writes, then fail like a PWM sysfs write (EIO).
 #[derive(Clone)]
 struct Motors {
     ok: usize,
-    set: Arc<Mutex<Vec<(u64, Vec<f32>)>>>,
+    set: Arc<Mutex<Levels>>,
     failed_at: Arc<Mutex<Option<u64>>>,
 }
 
@@ -189,24 +192,43 @@ fn a_failing_pwm_hands_its_cues_to_audio_on_standby() {
     let at = |t: u64| ((t - origin) as u128 * RATE as u128 / 1_000_000) as usize;
     // On standby the WAV kept time in silence, up to the frame before the failure.
     let quiet = at(failed - 100_000);
-    assert!(s.len() / 2 > at(stops[stops.len() - 1]), "the WAV covers the walk");
-    assert!(s[..2 * quiet].iter().all(|&v| v == 0), "standby audio played");
+    assert!(
+        s.len() / 2 > at(stops[stops.len() - 1]),
+        "the WAV covers the walk"
+    );
+    assert!(
+        s[..2 * quiet].iter().all(|&v| v == 0),
+        "standby audio played"
+    );
     // From the failure on, the cues are heard: each STOP's 700 Hz burst.
     for &t in stops.iter().filter(|&&t| t > failed) {
         let burst = tone(&s, 700.0, at(t), at(t + 460_000));
         let before = tone(&s, 700.0, at(t - 300_000), at(t));
-        assert!(burst > 1e5, "no STOP burst at {t} after the hand-over: {burst}");
+        assert!(
+            burst > 1e5,
+            "no STOP burst at {t} after the hand-over: {burst}"
+        );
         assert!(before < burst / 100.0, "{before} before the STOP at {t}");
     }
     let summary = outs.summary();
     assert!(outs.alive(), "audio still works");
     assert_eq!(summary.failed.len(), 1, "{:?}", summary.failed);
-    assert!(summary.failed[0].contains("haptics"), "{:?}", summary.failed);
+    assert!(
+        summary.failed[0].contains("haptics"),
+        "{:?}",
+        summary.failed
+    );
     assert_eq!(summary.handovers.len(), 1, "{:?}", summary.handovers);
     let h = &summary.handovers[0];
-    assert!(h.contains("haptics failed at") && h.ends_with("its cues go to audio"), "{h}");
+    assert!(
+        h.contains("haptics failed at") && h.ends_with("its cues go to audio"),
+        "{h}"
+    );
     let text = summary.to_string();
-    assert!(text.contains("output hand-over: haptics failed at"), "{text}");
+    assert!(
+        text.contains("output hand-over: haptics failed at"),
+        "{text}"
+    );
     // Said once, at the failure, and listed with what speech said.
     let said = said.0.lock().unwrap();
     let told: Vec<_> = said
@@ -214,7 +236,10 @@ fn a_failing_pwm_hands_its_cues_to_audio_on_standby() {
         .filter(|(_, p)| *p == "haptics failed, using sound")
         .collect();
     assert_eq!(told.len(), 1, "{said:?}");
-    assert!(told[0].0 >= failed && told[0].0 < failed + 100_000, "{told:?}");
+    assert!(
+        told[0].0 >= failed && told[0].0 < failed + 100_000,
+        "{told:?}"
+    );
     assert!(text.contains("\"haptics failed, using sound\""), "{text}");
     eprintln!(
         "haptics failed at {:.3} s, said at {:.3} s; STOP bursts heard at {:?} s",
@@ -314,7 +339,11 @@ fn with_both_safety_channels_failed_alive_is_false_and_one_line_says_so() {
         let s = outs.summary();
         assert_eq!(s.failed.len(), 2, "{:?}", s.failed);
         assert_eq!(s.handovers.len(), 2, "{:?}", s.handovers);
-        assert!(s.handovers[1].starts_with("no safety output left at"), "{:?}", s.handovers);
+        assert!(
+            s.handovers[1].starts_with("no safety output left at"),
+            "{:?}",
+            s.handovers
+        );
         let count = |p: &str| said.iter().filter(|(_, q)| *q == p).count();
         assert_eq!(count("haptics failed, using sound"), 1, "{said:?}");
         assert_eq!(count("haptics and sound failed"), 1, "{said:?}");
@@ -337,7 +366,10 @@ fn with_both_safety_channels_failed_alive_is_false_and_one_line_says_so() {
         .filter(|l| l.contains("no safety output left"))
         .collect();
     assert_eq!(lines.len(), 1, "{err}");
-    assert!(lines[0].starts_with("egonav: no safety output left at "), "{err}");
+    assert!(
+        lines[0].starts_with("egonav: no safety output left at "),
+        "{err}"
+    );
     assert_eq!(err.matches("egonav: output hand-over:").count(), 1, "{err}");
 }
 

@@ -32,8 +32,12 @@ fn the_robot_sink_allocates_nothing_for_1000_predictions() {
     drop(frames);
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("robot.sock");
-    let robot = RobotSink::open(&RobotConfig::default(), &RobotOut::Socket(sock.clone()), false)
-        .unwrap();
+    let robot = RobotSink::open(
+        &RobotConfig::default(),
+        &RobotOut::Socket(sock.clone()),
+        false,
+    )
+    .unwrap();
     let mut conn = UnixStream::connect(&sock).unwrap();
     // The reader drains into a fixed buffer (allocating nothing while counted).
     let reader = std::thread::spawn(move || {
@@ -75,7 +79,10 @@ fn the_robot_sink_allocates_nothing_for_1000_predictions() {
     let (bytes, lines) = reader.join().unwrap();
     assert!(c.predictions >= 1000, "only {} predictions", c.predictions);
     assert!(sum.path_lines >= 1000 && sum.cmd_lines > 7_500, "{sum:?}");
-    assert_eq!(lines, sum.cmd_lines + sum.path_lines - sum.dropped - sum.unsent);
+    assert_eq!(
+        lines,
+        sum.cmd_lines + sum.path_lines - sum.dropped - sum.unsent
+    );
     assert!(bytes > 1_000_000, "{bytes} bytes");
     assert_eq!(
         (c.allocs, c.frees),

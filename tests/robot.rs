@@ -43,7 +43,10 @@ fn field<'a>(l: &'a str, key: &str) -> &'a str {
 }
 
 fn parse(l: &str) -> Line {
-    assert!(l.starts_with("{\"t\":") && l.ends_with('}'), "not a whole line: {l}");
+    assert!(
+        l.starts_with("{\"t\":") && l.ends_with('}'),
+        "not a whole line: {l}"
+    );
     let waypoints = match l.find("\"waypoints\":[") {
         Some(i) => {
             let s = &l[i + 13..l.len() - 2];
@@ -113,7 +116,11 @@ fn replay_lines_are_in_the_base_frame_follow_the_cue_and_are_zero_on_stop() {
         // A path line per prediction; a velocity line at least every 100 ms of the walk.
         assert_eq!(paths.len(), preds, "{rec}");
         let span = cmds.last().unwrap().t_us - cmds[0].t_us;
-        assert!(cmds.len() as u64 >= span / 100_000, "{rec}: {} lines", cmds.len());
+        assert!(
+            cmds.len() as u64 >= span / 100_000,
+            "{rec}: {} lines",
+            cmds.len()
+        );
         for w in cmds.windows(2) {
             assert!(w[1].t_us >= w[0].t_us, "{rec}: time runs back: {w:?}");
             assert!(w[1].t_us - w[0].t_us <= 100_000, "{rec}: a gap: {w:?}");
@@ -130,7 +137,10 @@ fn replay_lines_are_in_the_base_frame_follow_the_cue_and_are_zero_on_stop() {
                 (0.0..=f64::from(cfg.linear_mps)).contains(&l.linear),
                 "{rec}: {l:?}"
             );
-            assert!(l.angular.abs() <= f64::from(cfg.max_angular_rps) + 1e-9, "{l:?}");
+            assert!(
+                l.angular.abs() <= f64::from(cfg.max_angular_rps) + 1e-9,
+                "{l:?}"
+            );
             if directional(&l.state) {
                 assert_eq!(l.reason, robot::GUIDE, "{rec}: {l:?}");
                 assert!(l.linear > 0.0, "{rec}: {l:?}");
@@ -144,7 +154,10 @@ fn replay_lines_are_in_the_base_frame_follow_the_cue_and_are_zero_on_stop() {
             } else {
                 assert_eq!((l.linear, l.angular), (0.0, 0.0), "{rec}: {l:?}");
                 assert_eq!(l.reason, l.state, "{rec}: {l:?}");
-                assert!(l.waypoints.is_empty(), "{rec}: waypoints while stopped: {l:?}");
+                assert!(
+                    l.waypoints.is_empty(),
+                    "{rec}: waypoints while stopped: {l:?}"
+                );
             }
         }
         assert!(moving > 20, "{rec}: {moving} moving lines");
@@ -204,9 +217,10 @@ fn frames_that_stop_give_zero_velocity_within_max_gap_of_the_last_frame() {
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("camera.sock");
     let listener = UnixListener::bind(&sock).unwrap();
-    let mut rec =
-        RecordingReader::open(BufReader::new(File::open("sim-inputs/corridor.egr").unwrap()))
-            .unwrap();
+    let mut rec = RecordingReader::open(BufReader::new(
+        File::open("sim-inputs/corridor.egr").unwrap(),
+    ))
+    .unwrap();
     let header = rec.header().clone();
     let mut frames = Vec::new();
     let mut f = Frame::empty();
@@ -281,7 +295,10 @@ fn frames_that_stop_give_zero_velocity_within_max_gap_of_the_last_frame() {
         .iter()
         .filter(|l| l.t_us <= last_frame + 1_000_000)
         .count();
-    assert!(in_second >= 10, "{in_second} lines in the second after the frames stopped");
+    assert!(
+        in_second >= 10,
+        "{in_second} lines in the second after the frames stopped"
+    );
     assert!(late.iter().any(|l| l.reason == robot::STALE), "{late:?}");
     eprintln!(
         "last frame {:.3} s, last moving line {:.3} s, first zero {:.3} s ({} ms after, {}), {in_second} zero lines in the next second",
@@ -309,7 +326,11 @@ fn a_lagging_reader_loses_whole_lines_and_blocks_no_one() {
     let sock = dir.path().join("robot.sock");
     let cfg = RobotConfig::default();
     let mut sink = RobotSink::open(&cfg, &RobotOut::Socket(sock.clone()), false).unwrap();
-    let guide = Guide::new(&Config::load(Path::new("firmware-config/default.toml")).unwrap().cues);
+    let guide = Guide::new(
+        &Config::load(Path::new("firmware-config/default.toml"))
+            .unwrap()
+            .cues,
+    );
     let step = 50_000u64;
     // No reader: lines go nowhere, nothing waits.
     for k in 0..100 {
@@ -400,8 +421,11 @@ fn robot_section_parses_and_names_bad_keys() {
         ("stale_ms = 450", "output.robot.stale_ms"),
         ("speed = 1.0", "output.robot.speed"),
     ] {
-        let e = Config::parse(&format!("{base}\n[output.robot]\n{extra}\n"), Path::new("x.toml"))
-            .unwrap_err();
+        let e = Config::parse(
+            &format!("{base}\n[output.robot]\n{extra}\n"),
+            Path::new("x.toml"),
+        )
+        .unwrap_err();
         assert_eq!(e.key, key, "{e}");
         assert_eq!(e.to_string().lines().count(), 1, "{e}");
     }
@@ -431,9 +455,13 @@ fn a_robot_on_stdout_needs_the_cue_log_elsewhere_and_a_file_in_the_way_is_kept()
     // A regular file where the socket should be is not replaced.
     let plain = dir.path().join("not-a-socket");
     fs::write(&plain, "keep").unwrap();
-    let e = RobotSink::open(&RobotConfig::default(), &RobotOut::Socket(plain.clone()), false)
-        .err()
-        .unwrap();
+    let e = RobotSink::open(
+        &RobotConfig::default(),
+        &RobotOut::Socket(plain.clone()),
+        false,
+    )
+    .err()
+    .unwrap();
     assert!(e.contains("not a socket"), "{e}");
     assert_eq!(fs::read_to_string(&plain).unwrap(), "keep");
 }

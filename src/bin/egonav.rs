@@ -175,7 +175,10 @@ fn go(
         ("--score-json", extras.score_json.as_deref()),
         (
             "--robot-out",
-            extras.robot_out.as_deref().filter(|p| *p != Path::new("stdout")),
+            extras
+                .robot_out
+                .as_deref()
+                .filter(|p| *p != Path::new("stdout")),
         ),
     ]
     .into_iter()

@@ -19,8 +19,8 @@ use crate::output::robot::{RobotConfig, RobotOut, RobotSink};
 use crate::output::tts::SpeechCommand;
 use crate::output::wav::WavWriter;
 use crate::output::{
-    AudioConfig, AudioOut, AudioRenderer, CueSink, HapticConfig, HapticRenderer, JsonLines, Outputs,
-    PlotRecorder, Speaker, SpeechConfig, Verbosity, find_program,
+    AudioConfig, AudioOut, AudioRenderer, CueSink, HapticConfig, HapticRenderer, JsonLines,
+    Outputs, PlotRecorder, Speaker, SpeechConfig, Verbosity, find_program,
 };
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
@@ -233,9 +233,12 @@ pub fn plot_recorder() -> PlotRecorder {
 /// a stuck predict thread cannot stop a direction it left on, the watchdog can.
 pub fn watchdog_motors(out: &OutputConfig, u: &UserConfig, live: bool) -> Option<SysfsPwm> {
     match &out.haptic {
-        Some(_) if live && live_haptic(out, u).is_some() => {
-            out.haptic.as_ref()?.pwm.as_ref().and_then(|p| SysfsPwm::open(p).ok())
-        }
+        Some(_) if live && live_haptic(out, u).is_some() => out
+            .haptic
+            .as_ref()?
+            .pwm
+            .as_ref()
+            .and_then(|p| SysfsPwm::open(p).ok()),
         _ => None,
     }
 }

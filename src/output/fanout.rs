@@ -423,7 +423,10 @@ impl CueSink for Outputs {
                 && let Some((r, out)) = &mut self.haptic
             {
                 let standby = self.standby[Channel::Haptic as usize];
-                let out = &mut MotorGate { out: out.as_mut(), standby };
+                let out = &mut MotorGate {
+                    out: out.as_mut(),
+                    standby,
+                };
                 let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
                 self.note(Channel::Haptic, res);
                 self.hand_over(ev.t_us);
@@ -432,7 +435,10 @@ impl CueSink for Outputs {
                 && let Some((r, out)) = &mut self.audio
             {
                 let standby = self.standby[Channel::Audio as usize];
-                let out = &mut AudioGate { out: out.as_mut(), standby };
+                let out = &mut AudioGate {
+                    out: out.as_mut(),
+                    standby,
+                };
                 let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
                 self.note(Channel::Audio, res);
                 self.hand_over(ev.t_us);
@@ -467,7 +473,10 @@ impl CueSink for Outputs {
             && let Some((r, out)) = &mut self.haptic
         {
             let standby = self.standby[Channel::Haptic as usize];
-            let out = &mut MotorGate { out: out.as_mut(), standby };
+            let out = &mut MotorGate {
+                out: out.as_mut(),
+                standby,
+            };
             let res = r.advance(now, bearing, last, out);
             self.note(Channel::Haptic, res);
             self.hand_over(now);
@@ -476,7 +485,10 @@ impl CueSink for Outputs {
             && let Some((r, out)) = &mut self.audio
         {
             let standby = self.standby[Channel::Audio as usize];
-            let out = &mut AudioGate { out: out.as_mut(), standby };
+            let out = &mut AudioGate {
+                out: out.as_mut(),
+                standby,
+            };
             let res = r.advance(now, bearing, last, out);
             self.note(Channel::Audio, res);
             self.hand_over(now);
