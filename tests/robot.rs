@@ -465,3 +465,73 @@ fn a_robot_on_stdout_needs_the_cue_log_elsewhere_and_a_file_in_the_way_is_kept()
     assert!(e.contains("not a socket"), "{e}");
     assert_eq!(fs::read_to_string(&plain).unwrap(), "keep");
 }
+
+/// `egonav run` with `[output.robot] out = "stdout"`: frames of corridor.egr
+/// paced into stdin, then a second without frames, then EOF. The lines come
+/// on stdout (the cue log in its file), moving first, zero at the end.
+#[test]
+fn egonav_run_sends_the_robot_lines_the_profile_asks_for() {
+    use std::io::Write as _;
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("cfg.toml");
+    let text = fs::read_to_string("firmware-config/default.toml")
+        .unwrap()
+        .replace(
+            "path = \"models/cxa-int8.egm\"",
+            &format!(
+                "path = \"{}/models/cxa-int8.egm\"",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+        );
+    fs::write(&cfg, format!("{text}\n[output.robot]\nout = \"stdout\"\n")).unwrap();
+    let cues = dir.path().join("cues.jsonl");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_egonav"))
+        .args(["run", "--input", "-", "--config"])
+        .arg(&cfg)
+        .arg("--cues-out")
+        .arg(&cues)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let feeder = std::thread::spawn(move || {
+        let mut rec = RecordingReader::open(BufReader::new(
+            File::open("sim-inputs/corridor.egr").unwrap(),
+        ))
+        .unwrap();
+        let header = rec.header().clone();
+        let mut w = RecordingWriter::new(&mut stdin, &header).unwrap();
+        let mut f = Frame::empty();
+        let mut prev = None;
+        while rec.next_frame(&mut f).unwrap() && f.t_us <= 7_000_000 {
+            std::thread::sleep(Duration::from_micros((f.t_us - prev.unwrap_or(f.t_us)) / 2));
+            prev = Some(f.t_us);
+            w.write_frame(&f).unwrap();
+            w.flush().unwrap();
+        }
+        std::thread::sleep(Duration::from_secs(1));
+        prev.unwrap()
+    });
+    let last_frame = feeder.join().unwrap();
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("robot: ") && err.contains("lines to stdout"),
+        "{err}"
+    );
+    let ls = lines(&String::from_utf8(out.stdout).unwrap());
+    assert!(ls.iter().any(|l| l.kind == "path"), "{err}");
+    assert!(ls.iter().any(|l| l.linear > 0.0), "never moved: {err}");
+    let last = ls.iter().rfind(|l| l.kind == "cmd").unwrap();
+    assert!(last.t_us > last_frame + 500_000, "{last:?}");
+    assert_eq!((last.linear, last.angular), (0.0, 0.0), "{last:?}");
+    assert!(
+        fs::read_to_string(&cues)
+            .unwrap()
+            .contains("\"state\":\"ON\"")
+    );
+}
