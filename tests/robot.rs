@@ -131,7 +131,15 @@ fn replay_lines_are_in_the_base_frame_follow_the_cue_and_are_zero_on_stop() {
             let w = (f64::from(cfg.angular_gain) * err).clamp(-1.0, 1.0);
             (f64::from(cfg.linear_mps) * err.cos().max(0.0), w)
         };
-        for l in &ls {
+        // A walk that ends while moving ends with a zero line, and only it.
+        let end = ls.iter().filter(|l| l.reason == robot::END).count();
+        let last = ls.last().unwrap();
+        assert!(
+            end == 0 || (end == 1 && last.reason == robot::END),
+            "{rec}: {last:?}"
+        );
+        assert_eq!((last.linear, last.angular), (0.0, 0.0), "{rec}: {last:?}");
+        for l in ls.iter().filter(|l| l.reason != robot::END) {
             assert_eq!(l.frame, "base_link");
             assert!(
                 (0.0..=f64::from(cfg.linear_mps)).contains(&l.linear),
@@ -383,6 +391,71 @@ fn a_lagging_reader_loses_whole_lines_and_blocks_no_one() {
         sum.dropped,
         sum.unsent
     );
+}
+
+#[test]
+fn a_reader_beyond_the_fourth_is_closed_at_once_and_a_run_ending_while_moving_ends_at_zero() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("robot.sock");
+    let cfg = Config::load(Path::new("firmware-config/default.toml")).unwrap();
+    let mut sink = RobotSink::open(
+        &RobotConfig::default(),
+        &RobotOut::Socket(sock.clone()),
+        false,
+    )
+    .unwrap();
+    let readers: Vec<_> = (0..=robot::MAX_READERS)
+        .map(|_| {
+            let c = UnixStream::connect(&sock).unwrap();
+            std::thread::spawn(move || read_all(c))
+        })
+        .collect();
+    // A guide in ON: a straight walk and a prediction along it.
+    let rec = RecordingReader::open(BufReader::new(
+        File::open("sim-inputs/corridor.egr").unwrap(),
+    ))
+    .unwrap();
+    let (report, sink_back) = runtime::run(
+        rec,
+        "corridor".into(),
+        &cfg,
+        Box::new(ConstantVelocity),
+        std::mem::replace(
+            &mut sink,
+            RobotSink::open(
+                &RobotConfig::default(),
+                &RobotOut::File(dir.path().join("x")),
+                false,
+            )
+            .unwrap(),
+        ),
+        Arc::new(egonav::runtime::VirtualClock::default()),
+        Mode::Replay,
+    );
+    assert!(report.sink_error.is_none());
+    let sum = sink_back.summary().clone();
+    drop(sink_back);
+    assert_eq!(
+        (sum.readers, sum.refused),
+        (robot::MAX_READERS as u64, 1),
+        "{sum:?}"
+    );
+    assert_eq!((sum.dropped, sum.unsent), (0, 0), "{sum:?}");
+    let got: Vec<Vec<Line>> = readers.into_iter().map(|r| r.join().unwrap()).collect();
+    assert_eq!(
+        got.iter().filter(|g| g.is_empty()).count(),
+        1,
+        "one reader refused"
+    );
+    for g in got.iter().filter(|g| !g.is_empty()) {
+        // corridor.egr ends in ON: the last line stops the robot.
+        let last = g.last().unwrap();
+        assert_eq!(
+            (last.linear, last.angular, last.reason.as_str()),
+            (0.0, 0.0, robot::END)
+        );
+        assert!(g[g.len() - 2].linear > 0.0, "{:?}", &g[g.len() - 2]);
+    }
 }
 
 #[test]

@@ -185,6 +185,8 @@ pub const NO_INPUT: &str = "no input";
 pub const STALE: &str = "stale input";
 pub const NO_BEARING: &str = "no bearing";
 pub const GUIDE: &str = "guide";
+/// The last line of a run that ended while moving.
+pub const END: &str = "end of run";
 
 /// What the robot sink did over a run.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -662,7 +664,16 @@ impl CueSink for RobotSink {
         }
     }
 
+    /// The end of the run: a robot left moving gets a zero command, then
+    /// the readers take what is buffered.
     fn flush(&mut self) -> io::Result<()> {
+        if let Some((t, _, _)) = self.sent.filter(|_| !self.cmd.is_zero()) {
+            self.cmd = Command::zero(END);
+            if self.write_head(t, "cmd", None).is_ok() && self.line.write_str("}\n").is_ok() {
+                self.send_line();
+                self.sum.cmd_lines += 1;
+            }
+        }
         self.readers.drain(&mut self.sum);
         Ok(())
     }
