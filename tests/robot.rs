@@ -544,7 +544,6 @@ fn a_robot_on_stdout_needs_the_cue_log_elsewhere_and_a_file_in_the_way_is_kept()
 /// on stdout (the cue log in its file), moving first, zero at the end.
 #[test]
 fn egonav_run_sends_the_robot_lines_the_profile_asks_for() {
-    use std::io::Write as _;
     use std::process::Stdio;
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("cfg.toml");
