@@ -301,38 +301,29 @@ fn path_towards(theta: f32) -> Path {
 }
 
 /// Without a goal the warning mode checks the way the forecast says the
-/// wearer is walking, not only the way the frame poses moved: with the
-/// poses straight on past someone 2.5 m to the side, a forecast that turns
-/// the wearer towards them is warned of, and a forecast straight on is not.
-/// (So a forecaster that knows where the wearer is turning changes warnings.)
+/// wearer is walking, not only the way the frame poses moved: walking on
+/// into someone standing ahead is warned of while the forecast goes
+/// straight on, and not when the forecast turns the wearer 50° away from
+/// them. (So a forecaster that knows where the wearer turns changes the
+/// warnings.)
 #[test]
 fn without_a_goal_the_forecast_way_is_the_one_checked() {
-    let person = [2.5f32, 7.0];
-    let run = |towards: bool| {
+    let run = |theta_deg: f32| {
         let mut g = Guide::new(&planner());
         let mut out = Events::new();
         let mut warned = false;
         for k in 0..60u64 {
             let w = [0.0, 1.2 * k as f32 * FRAME_US as f32 * 1e-6];
-            let f = frame(k, w, 1.0, &[(5, person)]);
+            let f = frame(k, w, 1.0, &[(5, [0.0, 7.0])]);
             g.on_frame(f.t_us, &f, Quality::GOOD, &mut out);
             if k % 7 == 0 {
-                let theta = if towards {
-                    (person[0] - w[0]).atan2(person[1] - w[1])
-                } else {
-                    0.0
-                };
-                g.on_prediction(
-                    f.t_us,
-                    &walk_input(f.t_us),
-                    Some(&path_towards(theta)),
-                    &mut out,
-                );
+                let path = path_towards(theta_deg.to_radians());
+                g.on_prediction(f.t_us, &walk_input(f.t_us), Some(&path), &mut out);
             }
             warned |= matches!(g.state(), CueState::Stop | CueState::Bear | CueState::Turn);
         }
         warned
     };
-    assert!(run(true), "a forecast turning into someone is warned of");
-    assert!(!run(false), "straight on passes 2.5 m from them");
+    assert!(run(0.0), "the forecast walks on into them");
+    assert!(!run(-50.0), "the forecast turns away from them");
 }
