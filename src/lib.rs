@@ -30,6 +30,7 @@ pub mod frame;
 pub mod geom;
 pub mod guide;
 pub mod io;
+pub mod log;
 pub mod model;
 pub mod output;
 pub mod predict;

@@ -64,6 +64,8 @@ enum Cmd {
 
 /// Exit codes: 2 unusable input or config, 3 recording damaged part-way, 1 output failed.
 fn main() -> ExitCode {
+    // Under systemd: log levels as journal prefixes (src/log.rs).
+    egonav::log::init_from_env();
     match Cli::parse().cmd {
         Cmd::Replay {
             recording,
@@ -108,7 +110,7 @@ fn main() -> ExitCode {
 }
 
 fn fail(code: u8, line: &str) -> ExitCode {
-    eprintln!("egonav: {line}");
+    egonav::log::error!("{line}");
     ExitCode::from(code)
 }
 

@@ -183,7 +183,7 @@ fn live_speech(outs: Outputs, sp: &SpeechConfig, u: &UserConfig) -> Result<Outpu
     let speaker = Speaker::new(u.verbosity, sp.limits());
     Ok(match &sp.command {
         Some(cmd) if !find_program(cmd) => {
-            eprintln!("egonav: speech: `{cmd}` not found; running without speech");
+            crate::log::warning!("speech: `{cmd}` not found; running without speech");
             outs.off(format!("speech (`{cmd}` not found)"))
         }
         Some(cmd) => {
@@ -207,25 +207,26 @@ fn live_audio(out: Outputs, a: &AudioConfig, volume: f32) -> Result<Outputs, Str
         return Ok(match AlsaSink::open(d, a.sample_rate) {
             Ok(dev) => out.with_audio(renderer, dev),
             Err(e) => {
-                eprintln!("egonav: audio: {e}; running without sound");
+                crate::log::error!("audio: {e}; running without sound");
                 out
             }
         });
     }
     #[cfg(not(feature = "alsa"))]
     if a.device.is_some() {
-        eprintln!(
-            "egonav: audio: `[output.audio] device` needs a build with the `alsa` feature; {}",
-            if a.player.is_some() {
-                "playing through `player`"
-            } else {
-                "running without sound"
-            }
+        let (level, then) = if a.player.is_some() {
+            (crate::log::Level::Warning, "playing through `player`")
+        } else {
+            (crate::log::Level::Error, "running without sound")
+        };
+        crate::log::line(
+            level,
+            format_args!("audio: `[output.audio] device` needs a build with the `alsa` feature; {then}"),
         );
     }
     match a.player.as_deref() {
         Some([prog, ..]) if !find_program(prog) => {
-            eprintln!("egonav: audio: player `{prog}` not found; running without sound");
+            crate::log::error!("audio: player `{prog}` not found; running without sound");
             Ok(out.off(format!("audio (player `{prog}` not found)")))
         }
         Some(argv) => {

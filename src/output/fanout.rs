@@ -231,7 +231,7 @@ impl Outputs {
         {
             self.failed[ch as usize] = true;
             let line = format!("{}: {e}", self.name(ch));
-            eprintln!("egonav: output failed: {line}; the other outputs go on");
+            crate::log::error!("output failed: {line}; the other outputs go on");
             self.first_failure
                 .get_or_insert_with(|| io::Error::new(e.kind(), line.clone()));
             self.summary.failed.push(line);

@@ -65,7 +65,7 @@ pub fn select(w: &Wanted) -> (Forecaster, String) {
             if let [first, _] = w.cores[..]
                 && let Err(err) = e.split_onto(Some(first))
             {
-                eprintln!("egonav: engine worker on core {first}: {err}; predicting on one core");
+                crate::log::warning!("engine worker on core {first}: {err}; predicting on one core");
             }
             let maps: Vec<&str> = model.scene.iter().map(|s| s.kind().name()).collect();
             let note = format!(

@@ -91,7 +91,7 @@ impl GoalArgs {
                         let file = match std::fs::File::open(&path) {
                             Ok(f) => f,
                             Err(e) => {
-                                eprintln!("egonav: {}: cannot open: {e}", path.display());
+                                crate::log::error!("{}: cannot open: {e}", path.display());
                                 return;
                             }
                         };
@@ -185,7 +185,7 @@ impl<R: Read> GoalReader<R> {
             let goal = match self.next_line() {
                 Ok(None) => return true,
                 Err(e) => {
-                    eprintln!("egonav: {}: line {}: {e}", self.name, self.line + 1);
+                    crate::log::warning!("{}: line {}: {e}", self.name, self.line + 1);
                     return true;
                 }
                 Ok(Some(Ok(text))) if text.trim().is_empty() => continue,
@@ -204,8 +204,8 @@ impl<R: Read> GoalReader<R> {
                 Err(e) => {
                     self.bad += 1;
                     if self.bad <= REPORT {
-                        eprintln!(
-                            "egonav: {}: line {}: {e}{}",
+                        crate::log::warning!(
+                            "{}: line {}: {e}{}",
                             self.name,
                             self.line,
                             if self.bad == REPORT {

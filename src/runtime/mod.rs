@@ -268,8 +268,8 @@ where
         && cfg.board.lock_memory
         && let Err(e) = crate::cpu::lock_memory()
     {
-        eprintln!(
-            "egonav: [board] lock_memory: cannot lock the program's pages ({e}); they fault in on first use (raise LimitMEMLOCK)"
+        crate::log::warning!(
+            "[board] lock_memory: cannot lock the program's pages ({e}); they fault in on first use (raise LimitMEMLOCK)"
         );
     }
     let beat = Arc::new(Heartbeat::default());
@@ -357,7 +357,7 @@ where
                 match read {
                     Ok(true) => {}
                     Ok(false) if reopen.is_some() => {
-                        eprintln!("egonav: {source_name}: closed; reconnecting");
+                        crate::log::warning!("{source_name}: closed; reconnecting");
                         connected = false;
                         continue;
                     }
@@ -366,7 +366,7 @@ where
                         let fatal = mode != Mode::Live
                             || matches!(e.kind, CodecErrorKind::Io(_) | CodecErrorKind::Truncated);
                         if fatal && reopen.is_some() {
-                            eprintln!("egonav: {source_name}: {e}; reconnecting");
+                            crate::log::warning!("{source_name}: {e}; reconnecting");
                             keep_note(&mut notes, format_args!("{source_name}: {e}"));
                             connected = false;
                             continue;
@@ -693,7 +693,7 @@ fn retry<T>(
             Err(why) => why,
         };
         if why != last_why && said < 4 {
-            eprintln!("egonav: {source}: cannot connect ({why}); retrying");
+            crate::log::warning!("{source}: cannot connect ({why}); retrying");
             keep_note(
                 notes,
                 format_args!("{source}: cannot connect ({why}); retried"),

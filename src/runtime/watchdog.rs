@@ -34,8 +34,8 @@ pub fn motors_off(mut motors: Option<impl MotorOut + Send + 'static>) -> OnStall
         }
         said += 1;
         if said <= 3 {
-            eprintln!(
-                "egonav: watchdog: the {stage} stage was busy {:.0} ms, past the frame budget; motors off, cues to FAIL{}",
+            crate::log::error!(
+                "watchdog: the {stage} stage was busy {:.0} ms, past the frame budget; motors off, cues to FAIL{}",
                 busy.as_secs_f64() * 1e3,
                 if said == 3 {
                     " (further stalls are counted in the summary)"
