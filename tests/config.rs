@@ -113,12 +113,21 @@ fn missing_file_names_the_file() {
 }
 
 #[test]
-fn model_path_is_resolved_against_the_project_root() {
+fn a_relative_model_path_is_resolved_from_the_profiles_folder() {
     let cfg = parse(DEFAULT).unwrap();
     let p = cfg
         .model_path(Path::new("/opt/egonav/firmware-config/default.toml"))
         .unwrap();
-    assert_eq!(p, Path::new("/opt/egonav/models/cxa-int8.egm"));
+    assert_eq!(p, Path::new("/opt/egonav/firmware-config/../models/cxa-int8.egm"));
+    let beside = parse(&DEFAULT.replace("../models/", "")).unwrap();
+    let p = beside.model_path(Path::new("/etc/egonav/board.toml")).unwrap();
+    assert_eq!(p, Path::new("/etc/egonav/cxa-int8.egm"));
+    let absolute = parse(&DEFAULT.replace("../models/", "/usr/share/egonav/models/")).unwrap();
+    let p = absolute.model_path(Path::new("/etc/egonav/board.toml")).unwrap();
+    assert_eq!(p, Path::new("/usr/share/egonav/models/cxa-int8.egm"));
+    // A profile named without a folder: from the working directory.
+    let p = cfg.model_path(Path::new("board.toml")).unwrap();
+    assert_eq!(p, Path::new("../models/cxa-int8.egm"));
 }
 
 #[test]

@@ -392,7 +392,7 @@ fn a_socket_that_refuses_at_start_is_retried_until_the_camera_comes() {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!(
                 "path = \"{}/models/cxa-int8.egm\"",
                 env!("CARGO_MANIFEST_DIR")
@@ -516,7 +516,7 @@ fn config_with(dir: &Path, extra: &str) -> std::path::PathBuf {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!(
                 "path = \"{}/models/cxa-int8.egm\"",
                 env!("CARGO_MANIFEST_DIR")
@@ -659,7 +659,7 @@ fn live_config(dir: &Path, input: &str) -> std::path::PathBuf {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!(
                 "path = \"{}/models/cxa-int8.egm\"",
                 env!("CARGO_MANIFEST_DIR")
@@ -999,7 +999,7 @@ fn outputs_never_overwrite_inputs_or_each_other() {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!("path = \"{}\"", model.display()),
         );
     std::fs::write(&cfg, text).unwrap();

@@ -64,7 +64,9 @@ pub struct BoardConfig {
 #[serde(deny_unknown_fields, default)]
 #[derive(Default)]
 pub struct ModelConfig {
-    /// Model file, relative to the config file's folder's parent (the project root) when relative.
+    /// Model file; a relative path is from the profile's own folder (so a
+    /// profile and its model move together, and `/etc/egonav/board.toml`
+    /// names its model absolutely).
     pub path: Option<PathBuf>,
 }
 
@@ -179,17 +181,14 @@ impl Config {
         }
     }
 
-    /// The model path resolved against the project root (the config folder's parent).
+    /// The model path, a relative one resolved from the profile's folder.
     pub fn model_path(&self, config_file: &Path) -> Option<PathBuf> {
         let p = self.model.path.as_ref()?;
         if p.is_absolute() {
             return Some(p.clone());
         }
-        let root = config_file
-            .parent()
-            .and_then(Path::parent)
-            .unwrap_or(Path::new("."));
-        Some(root.join(p))
+        let folder = config_file.parent().unwrap_or(Path::new("."));
+        Some(folder.join(p))
     }
 }
 
