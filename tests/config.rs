@@ -118,12 +118,19 @@ fn a_relative_model_path_is_resolved_from_the_profiles_folder() {
     let p = cfg
         .model_path(Path::new("/opt/egonav/firmware-config/default.toml"))
         .unwrap();
-    assert_eq!(p, Path::new("/opt/egonav/firmware-config/../models/cxa-int8.egm"));
+    assert_eq!(
+        p,
+        Path::new("/opt/egonav/firmware-config/../models/cxa-int8.egm")
+    );
     let beside = parse(&DEFAULT.replace("../models/", "")).unwrap();
-    let p = beside.model_path(Path::new("/etc/egonav/board.toml")).unwrap();
+    let p = beside
+        .model_path(Path::new("/etc/egonav/board.toml"))
+        .unwrap();
     assert_eq!(p, Path::new("/etc/egonav/cxa-int8.egm"));
     let absolute = parse(&DEFAULT.replace("../models/", "/usr/share/egonav/models/")).unwrap();
-    let p = absolute.model_path(Path::new("/etc/egonav/board.toml")).unwrap();
+    let p = absolute
+        .model_path(Path::new("/etc/egonav/board.toml"))
+        .unwrap();
     assert_eq!(p, Path::new("/usr/share/egonav/models/cxa-int8.egm"));
     // A profile named without a folder: from the working directory.
     let p = cfg.model_path(Path::new("board.toml")).unwrap();

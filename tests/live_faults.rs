@@ -343,6 +343,7 @@ fn a_closed_socket_raises_fail_and_the_run_reconnects() {
         reopen: Some(reopen),
         on_stall: None,
         goals: None,
+        notify: None,
     };
     let (report, sink) = runtime::run_with(
         reader,
@@ -616,6 +617,7 @@ fn a_stalled_predict_stage_is_caught_by_the_watchdog_and_turned_into_fail() {
             seen.lock().unwrap().push((stage, busy))
         })),
         goals: None,
+        notify: None,
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(

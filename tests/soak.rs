@@ -89,6 +89,7 @@ fn a_live_feeder_killed_and_restarted_twice_is_followed_each_time() {
         reopen: Some(Box::new(move || source.open())),
         on_stall: None,
         goals: None,
+        notify: None,
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(

@@ -222,10 +222,20 @@ fn go(
         Ok(g) => g,
         Err(e) => return fail(2, &e),
     };
+    // Under systemd (`Type=notify`): READY and the watchdog's pings.
+    let notify = match live.then(runtime::notify::Notifier::from_env) {
+        Some(Ok(n)) => n,
+        Some(Err(e)) => {
+            egonav::log::warning!("systemd notify: {e}; running without it");
+            None
+        }
+        None => None,
+    };
     let hooks = runtime::Hooks {
         reopen,
         on_stall,
         goals,
+        notify,
     };
     let (mut report, outs) = runtime::run_with(
         reader,

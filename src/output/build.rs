@@ -221,7 +221,9 @@ fn live_audio(out: Outputs, a: &AudioConfig, volume: f32) -> Result<Outputs, Str
         };
         crate::log::line(
             level,
-            format_args!("audio: `[output.audio] device` needs a build with the `alsa` feature; {then}"),
+            format_args!(
+                "audio: `[output.audio] device` needs a build with the `alsa` feature; {then}"
+            ),
         );
     }
     match a.player.as_deref() {

@@ -65,7 +65,9 @@ pub fn select(w: &Wanted) -> (Forecaster, String) {
             if let [first, _] = w.cores[..]
                 && let Err(err) = e.split_onto(Some(first))
             {
-                crate::log::warning!("engine worker on core {first}: {err}; predicting on one core");
+                crate::log::warning!(
+                    "engine worker on core {first}: {err}; predicting on one core"
+                );
             }
             let maps: Vec<&str> = model.scene.iter().map(|s| s.kind().name()).collect();
             let note = format!(

@@ -14,6 +14,7 @@
 pub mod clock;
 pub mod faults;
 pub mod goals;
+pub mod notify;
 pub mod pipeline;
 pub mod source;
 pub mod stats;
@@ -224,6 +225,8 @@ pub struct Hooks<R> {
     pub on_stall: Option<OnStall>,
     /// The navigation app's goal changes (see `goals`).
     pub goals: Option<goals::Goals>,
+    /// systemd's notification socket (live runs; see `notify`).
+    pub notify: Option<notify::Notifier>,
 }
 
 impl<R> Default for Hooks<R> {
@@ -232,6 +235,7 @@ impl<R> Default for Hooks<R> {
             reopen: None,
             on_stall: None,
             goals: None,
+            notify: None,
         }
     }
 }
@@ -259,10 +263,12 @@ where
         mut reopen,
         on_stall,
         goals,
+        mut notify,
     } = hooks;
     let Forecaster { predictor, scene } = predictor.into();
     if mode != Mode::Live {
         reopen = None;
+        notify = None;
     }
     if mode == Mode::Live
         && cfg.board.lock_memory
@@ -275,7 +281,7 @@ where
     let beat = Arc::new(Heartbeat::default());
     let watchdog = (mode != Mode::Replay).then(|| {
         let limit = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
-        Watchdog::start(beat.clone(), limit, clock.clone(), on_stall)
+        Watchdog::start(beat.clone(), limit, clock.clone(), on_stall, notify)
     });
     let (ingest_beat, predict_beat) = (beat.clone(), beat.clone());
     let input_cfg = cfg.input.clone();
@@ -447,6 +453,8 @@ where
             let pinned = pin_to(predict_core);
             warm_up_receiver(&rx, &empty_done);
             full_done.wait();
+            // Both threads are up and warmed: a live run is ready.
+            predict_beat.set_running();
             let goals = goals.as_ref();
             predict_loop(
                 &mut pipeline,

@@ -10,6 +10,11 @@
 //! It watches paced runs only (live, `--realtime`): a fast replay runs on
 //! the recorded clock, where a wall-clock stall means nothing, and must give
 //! the same cues however the machine is loaded.
+//!
+//! Under systemd it also speaks for the run (`notify`): READY once the
+//! stages are up, then a WATCHDOG ping every half timeout, but only while
+//! no stage is stalled and a safety output is left, so systemd restarts a
+//! runtime that hangs or can no longer reach the wearer.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
@@ -19,6 +24,7 @@ use std::time::Duration;
 use crate::frame::Micros;
 use crate::output::MotorOut;
 use crate::runtime::Clock;
+use crate::runtime::notify::Notifier;
 
 /// Called from the watchdog thread when a stage stalls: the stage's name and how long it has been busy.
 pub type OnStall = Box<dyn FnMut(&'static str, Duration) + Send>;
@@ -72,6 +78,10 @@ pub struct Heartbeat {
     stalls: [AtomicU32; 2],
     longest_us: [AtomicU64; 2],
     stop: AtomicBool,
+    /// Both stages are up and warmed (the run guides from here on).
+    running: AtomicBool,
+    /// No output is left that can carry a safety state to the wearer.
+    outputs_lost: AtomicBool,
 }
 
 impl Heartbeat {
@@ -100,6 +110,25 @@ impl Heartbeat {
     pub fn longest_us(&self, s: Stage) -> u64 {
         self.longest_us[s as usize].load(Ordering::Relaxed)
     }
+
+    /// The stages are up and warmed: the watchdog tells systemd READY.
+    pub fn set_running(&self) {
+        self.running.store(true, Ordering::Release);
+    }
+
+    pub fn running(&self) -> bool {
+        self.running.load(Ordering::Acquire)
+    }
+
+    /// No safety output channel is left (set from the predict side): the
+    /// watchdog pings stop for good, and systemd restarts the service.
+    pub fn set_outputs_lost(&self) {
+        self.outputs_lost.store(true, Ordering::Release);
+    }
+
+    pub fn outputs_lost(&self) -> bool {
+        self.outputs_lost.load(Ordering::Acquire)
+    }
 }
 
 /// The watchdog thread; stops when dropped.
@@ -109,12 +138,14 @@ pub struct Watchdog {
 }
 
 impl Watchdog {
-    /// Checks `beat` every quarter of `limit` on `clock`.
+    /// Checks `beat` every quarter of `limit` (1 to 10 ms) on `clock`; with
+    /// `notify`, says READY once `beat` is running and pings at its period.
     pub fn start(
         beat: Arc<Heartbeat>,
         limit: Duration,
         clock: Arc<dyn Clock>,
         mut on_stall: Option<OnStall>,
+        notify: Option<Notifier>,
     ) -> Watchdog {
         let b = beat.clone();
         let limit_us = limit.as_micros() as Micros;
@@ -124,16 +155,19 @@ impl Watchdog {
             .spawn(move || {
                 // Which piece of work (its start mark) was already reported, per stage.
                 let mut reported = [0u64; 2];
+                let mut pings = Pings::new(notify);
                 while !b.stop.load(Ordering::Acquire) {
                     std::thread::sleep(poll);
                     let now = clock.now();
+                    let mut stalled = false;
                     for s in [Stage::Ingest, Stage::Predict] {
                         let since = b.busy_since[s as usize].load(Ordering::Acquire);
-                        if since == 0 || since == reported[s as usize] {
+                        if since == 0 {
                             continue;
                         }
                         let busy = now.saturating_sub(since - 1);
-                        if busy > limit_us {
+                        stalled |= busy > limit_us;
+                        if busy > limit_us && since != reported[s as usize] {
                             reported[s as usize] = since;
                             b.stalls[s as usize].fetch_add(1, Ordering::Relaxed);
                             b.pending.store(true, Ordering::Release);
@@ -142,10 +176,62 @@ impl Watchdog {
                             }
                         }
                     }
+                    pings.check(&b, now, stalled);
                 }
             })
             .ok();
         Watchdog { beat, thread }
+    }
+}
+
+/// The systemd side of the watchdog thread.
+struct Pings {
+    notify: Option<Notifier>,
+    every_us: Micros,
+    ready: bool,
+    next: Micros,
+    said_lost: bool,
+}
+
+impl Pings {
+    fn new(notify: Option<Notifier>) -> Pings {
+        let every = notify.as_ref().and_then(Notifier::ping_every);
+        Pings {
+            every_us: every.map_or(0, |d| d.as_micros() as Micros),
+            notify,
+            ready: false,
+            next: 0,
+            said_lost: false,
+        }
+    }
+
+    fn check(&mut self, beat: &Heartbeat, now: Micros, stalled: bool) {
+        let Some(n) = &self.notify else { return };
+        if !self.ready {
+            if !beat.running() {
+                return;
+            }
+            self.ready = true;
+            if let Err(e) = n.ready() {
+                crate::log::warning!("systemd notify: READY: {e}");
+            }
+            self.next = now;
+        }
+        if self.every_us == 0 || now < self.next || stalled {
+            return;
+        }
+        if beat.outputs_lost() {
+            if !self.said_lost {
+                self.said_lost = true;
+                crate::log::error!(
+                    "no output is left for the safety cues; watchdog pings to systemd stopped (it restarts the service)"
+                );
+            }
+            return;
+        }
+        // A refused ping is not retried: systemd acts on the missing ones.
+        let _ = n.ping();
+        self.next = now + self.every_us;
     }
 }
 
