@@ -231,7 +231,13 @@ impl Pings {
         }
         // A refused ping is not retried: systemd acts on the missing ones.
         let _ = n.ping();
-        self.next = now + self.every_us;
+        // On the period's own beat (a late poll does not push the next one
+        // later), unless pings were held back past a whole period.
+        self.next = if now >= self.next + self.every_us {
+            now + self.every_us
+        } else {
+            self.next + self.every_us
+        };
     }
 }
 
