@@ -327,3 +327,15 @@ fn a_watchdog_meant_for_another_process_or_a_replay_is_not_pinged() {
     assert!(o.status.success());
     assert_eq!(next_msg(&manager, QUIET), None);
 }
+
+#[test]
+fn a_manager_that_reads_nothing_never_blocks_the_watchdog() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notify.sock");
+    let _manager = UnixDatagram::bind(&path).unwrap();
+    let n = Notifier::connect(path.as_os_str(), Some(Duration::from_secs(1))).unwrap();
+    // Its queue fills; the next ping is refused at once instead of waiting.
+    let refused = (0..100_000).find_map(|_| n.ping().err());
+    let e = refused.expect("the queue never filled");
+    assert_eq!(e.kind(), std::io::ErrorKind::WouldBlock, "{e}");
+}

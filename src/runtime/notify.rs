@@ -42,6 +42,9 @@ impl Notifier {
         };
         let sock = UnixDatagram::unbound()?;
         sock.connect_addr(&addr)?;
+        // Never block the watchdog thread (it also stops the motors on a
+        // stall): a manager whose queue is full just misses that datagram.
+        sock.set_nonblocking(true)?;
         Ok(Notifier {
             sock,
             every: watchdog.filter(|d| !d.is_zero()).map(|d| d / 2),
