@@ -343,6 +343,7 @@ fn a_closed_socket_raises_fail_and_the_run_reconnects() {
         reopen: Some(reopen),
         on_stall: None,
         goals: None,
+        notify: None,
     };
     let (report, sink) = runtime::run_with(
         reader,
@@ -392,7 +393,7 @@ fn a_socket_that_refuses_at_start_is_retried_until_the_camera_comes() {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!(
                 "path = \"{}/models/cxa-int8.egm\"",
                 env!("CARGO_MANIFEST_DIR")
@@ -516,7 +517,7 @@ fn config_with(dir: &Path, extra: &str) -> std::path::PathBuf {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!(
                 "path = \"{}/models/cxa-int8.egm\"",
                 env!("CARGO_MANIFEST_DIR")
@@ -616,6 +617,7 @@ fn a_stalled_predict_stage_is_caught_by_the_watchdog_and_turned_into_fail() {
             seen.lock().unwrap().push((stage, busy))
         })),
         goals: None,
+        notify: None,
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(
@@ -659,7 +661,7 @@ fn live_config(dir: &Path, input: &str) -> std::path::PathBuf {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!(
                 "path = \"{}/models/cxa-int8.egm\"",
                 env!("CARGO_MANIFEST_DIR")
@@ -999,7 +1001,7 @@ fn outputs_never_overwrite_inputs_or_each_other() {
     let text = std::fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!("path = \"{}\"", model.display()),
         );
     std::fs::write(&cfg, text).unwrap();

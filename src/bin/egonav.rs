@@ -64,6 +64,8 @@ enum Cmd {
 
 /// Exit codes: 2 unusable input or config, 3 recording damaged part-way, 1 output failed.
 fn main() -> ExitCode {
+    // Under systemd: log levels as journal prefixes (src/log.rs).
+    egonav::log::init_from_env();
     match Cli::parse().cmd {
         Cmd::Replay {
             recording,
@@ -108,7 +110,7 @@ fn main() -> ExitCode {
 }
 
 fn fail(code: u8, line: &str) -> ExitCode {
-    eprintln!("egonav: {line}");
+    egonav::log::error!("{line}");
     ExitCode::from(code)
 }
 
@@ -242,10 +244,20 @@ fn go(
         Ok(g) => g,
         Err(e) => return fail(2, &e),
     };
+    // Under systemd (`Type=notify`): READY and the watchdog's pings.
+    let notify = match live.then(runtime::notify::Notifier::from_env) {
+        Some(Ok(n)) => n,
+        Some(Err(e)) => {
+            egonav::log::warning!("systemd notify: {e}; running without it");
+            None
+        }
+        None => None,
+    };
     let hooks = runtime::Hooks {
         reopen,
         on_stall,
         goals,
+        notify,
     };
     let (mut report, outs) = runtime::run_with(
         reader,

@@ -14,6 +14,7 @@
 pub mod clock;
 pub mod faults;
 pub mod goals;
+pub mod notify;
 pub mod pipeline;
 pub mod source;
 pub mod stats;
@@ -224,6 +225,8 @@ pub struct Hooks<R> {
     pub on_stall: Option<OnStall>,
     /// The navigation app's goal changes (see `goals`).
     pub goals: Option<goals::Goals>,
+    /// systemd's notification socket (live runs; see `notify`).
+    pub notify: Option<notify::Notifier>,
 }
 
 impl<R> Default for Hooks<R> {
@@ -232,6 +235,7 @@ impl<R> Default for Hooks<R> {
             reopen: None,
             on_stall: None,
             goals: None,
+            notify: None,
         }
     }
 }
@@ -259,23 +263,25 @@ where
         mut reopen,
         on_stall,
         goals,
+        mut notify,
     } = hooks;
     let Forecaster { predictor, scene } = predictor.into();
     if mode != Mode::Live {
         reopen = None;
+        notify = None;
     }
     if mode == Mode::Live
         && cfg.board.lock_memory
         && let Err(e) = crate::cpu::lock_memory()
     {
-        eprintln!(
-            "egonav: [board] lock_memory: cannot lock the program's pages ({e}); they fault in on first use (raise LimitMEMLOCK)"
+        crate::log::warning!(
+            "[board] lock_memory: cannot lock the program's pages ({e}); they fault in on first use (raise LimitMEMLOCK)"
         );
     }
     let beat = Arc::new(Heartbeat::default());
     let watchdog = (mode != Mode::Replay).then(|| {
         let limit = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
-        Watchdog::start(beat.clone(), limit, clock.clone(), on_stall)
+        Watchdog::start(beat.clone(), limit, clock.clone(), on_stall, notify)
     });
     let (ingest_beat, predict_beat) = (beat.clone(), beat.clone());
     let input_cfg = cfg.input.clone();
@@ -357,7 +363,7 @@ where
                 match read {
                     Ok(true) => {}
                     Ok(false) if reopen.is_some() => {
-                        eprintln!("egonav: {source_name}: closed; reconnecting");
+                        crate::log::warning!("{source_name}: closed; reconnecting");
                         connected = false;
                         continue;
                     }
@@ -366,7 +372,7 @@ where
                         let fatal = mode != Mode::Live
                             || matches!(e.kind, CodecErrorKind::Io(_) | CodecErrorKind::Truncated);
                         if fatal && reopen.is_some() {
-                            eprintln!("egonav: {source_name}: {e}; reconnecting");
+                            crate::log::warning!("{source_name}: {e}; reconnecting");
                             keep_note(&mut notes, format_args!("{source_name}: {e}"));
                             connected = false;
                             continue;
@@ -447,6 +453,8 @@ where
             let pinned = pin_to(predict_core);
             warm_up_receiver(&rx, &empty_done);
             full_done.wait();
+            // Both threads are up and warmed: a live run is ready.
+            predict_beat.set_running();
             let goals = goals.as_ref();
             predict_loop(
                 &mut pipeline,
@@ -693,7 +701,7 @@ fn retry<T>(
             Err(why) => why,
         };
         if why != last_why && said < 4 {
-            eprintln!("egonav: {source}: cannot connect ({why}); retrying");
+            crate::log::warning!("{source}: cannot connect ({why}); retrying");
             keep_note(
                 notes,
                 format_args!("{source}: cannot connect ({why}); retried"),
