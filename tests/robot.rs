@@ -550,7 +550,7 @@ fn egonav_run_sends_the_robot_lines_the_profile_asks_for() {
     let text = fs::read_to_string("firmware-config/default.toml")
         .unwrap()
         .replace(
-            "path = \"models/cxa-int8.egm\"",
+            "path = \"../models/cxa-int8.egm\"",
             &format!(
                 "path = \"{}/models/cxa-int8.egm\"",
                 env!("CARGO_MANIFEST_DIR")

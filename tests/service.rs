@@ -339,3 +339,71 @@ fn a_manager_that_reads_nothing_never_blocks_the_watchdog() {
     let e = refused.expect("the queue never filled");
     assert_eq!(e.kind(), std::io::ErrorKind::WouldBlock, "{e}");
 }
+
+/// A sink whose safety outputs are all gone (`CueSink::alive` false once
+/// it has had `after` events): the runtime tells the heartbeat, and the
+/// watchdog's pings stop, so systemd restarts the service.
+struct DiesAfter {
+    after: usize,
+    seen: usize,
+}
+
+impl egonav::output::CueSink for DiesAfter {
+    fn emit(&mut self, _: &egonav::guide::CueEvent) -> std::io::Result<()> {
+        self.seen += 1;
+        Ok(())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+    fn alive(&self) -> bool {
+        self.seen < self.after
+    }
+}
+
+#[test]
+fn a_live_run_whose_outputs_all_fail_stops_pinging() {
+    let run = |after: usize| {
+        let dir = tempfile::tempdir().unwrap();
+        let notify = dir.path().join("notify.sock");
+        let manager = UnixDatagram::bind(&notify).unwrap();
+        let sock = dir.path().join("camera.sock");
+        let listener = UnixListener::bind(&sock).unwrap();
+        let feeder = std::thread::spawn(move || serve_corridor(listener, 2.0));
+        let stream = std::os::unix::net::UnixStream::connect(&sock).unwrap();
+        let reader = RecordingReader::open(stream).unwrap();
+        let cfg = egonav::config::Config::load(Path::new("firmware-config/default.toml")).unwrap();
+        let n = Notifier::connect(notify.as_os_str(), Some(Duration::from_millis(200))).unwrap();
+        let hooks = egonav::runtime::Hooks {
+            notify: Some(n),
+            ..Default::default()
+        };
+        let clock: Arc<dyn Clock> = Arc::new(egonav::runtime::MonotonicClock::default());
+        let (_, sink) = egonav::runtime::run_with(
+            reader,
+            hooks,
+            "socket".into(),
+            &cfg,
+            Box::new(egonav::predict::cv::ConstantVelocity),
+            DiesAfter { after, seen: 0 },
+            clock,
+            egonav::runtime::Mode::Live,
+        );
+        feeder.join().unwrap();
+        let mut got = Vec::new();
+        while let Some(m) = next_msg(&manager, QUIET) {
+            got.push(m);
+        }
+        (got, sink.seen)
+    };
+    // Outputs working throughout: READY, then pings all along the 2 s.
+    let (ok, seen) = run(usize::MAX);
+    assert_eq!(ok.first().map(String::as_str), Some("READY=1"), "{ok:?}");
+    let pings = ok.iter().filter(|m| *m == "WATCHDOG=1").count();
+    assert!(pings >= 10, "{pings} pings with working outputs ({seen} events)");
+    // Gone after the first event (FAIL at start-up): no ping after it.
+    let (lost, seen) = run(1);
+    assert!(seen >= 2, "{seen} events");
+    let pings = lost.iter().filter(|m| *m == "WATCHDOG=1").count();
+    assert!(pings <= 2, "{pings} pings after the outputs were lost: {lost:?}");
+}

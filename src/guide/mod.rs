@@ -573,15 +573,19 @@ impl Guide {
         let p = ps.params;
         let pose_speed = self.pace.speed_mps();
         let pose_dir = self.pace.direction();
-        // Without a goal the wearer walks on their own intent: the way the
-        // forecast (the model's or constant velocity's) says they are
-        // walking; without a recent forecast, the way the frame poses move.
-        let own = self
+        let walking = pose_speed.is_some_and(|v| v >= STAND_MPS);
+        let walking_dir = pose_dir.filter(|_| walking);
+        // Without a goal the wearer walks on their own intent, and the
+        // warnings check the way the forecast (the model's or constant
+        // velocity's) says they are walking; without a recent forecast, the
+        // way the frame poses move. (The wearer's velocity now, which the
+        // people model's ground velocities rest on, stays the poses'.)
+        let own_way = self
             .own_way
             .filter(|&(t, _)| self.goal.is_none() && now.saturating_sub(t) <= OWN_WAY_FRESH_US)
-            .map(|(_, y)| y);
-        let walking = pose_speed.is_some_and(|v| v >= STAND_MPS);
-        let walking_dir = own.or(pose_dir).filter(|_| walking);
+            .map(|(_, y)| y)
+            .or(pose_dir)
+            .filter(|_| walking);
         // The velocity the cue shown asks for (what the wearer reacts to).
         let response = &mut ps.planner.response;
         if self.goal.is_some() {
@@ -654,7 +658,7 @@ impl Guide {
             }
             None => ps
                 .planner
-                .warn(&p, now, walking_dir, y, &ps.forecasts, free_at),
+                .warn(&p, now, own_way, y, &ps.forecasts, free_at),
         };
         match decision {
             Some(Decision::Go(th)) => {

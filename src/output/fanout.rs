@@ -300,8 +300,8 @@ impl Outputs {
                 self.summary.standby.push(line);
             } else {
                 self.standby[ch as usize] = false;
-                eprintln!(
-                    "egonav: {} is not running: {} (standby) take its cues",
+                crate::log::warning!(
+                    "{} is not running: {} (standby) take its cues",
                     Channel::DEFAULT_NAMES[other as usize],
                     self.name(ch)
                 );
@@ -339,7 +339,7 @@ impl Outputs {
                     self.name(ch),
                     self.name(other)
                 );
-                eprintln!("egonav: output hand-over: {line}");
+                crate::log::warning!("output hand-over: {line}");
                 self.summary.handovers.push(line);
                 self.announce(now, phrase);
             } else if !self.alive() && !self.none_left {
@@ -352,7 +352,7 @@ impl Outputs {
                         Channel::DEFAULT_NAMES[ch as usize]
                     }
                 );
-                eprintln!("egonav: {line}");
+                crate::log::error!("{line}");
                 self.summary.handovers.push(line);
                 let said = if self.has(other) {
                     fallback::BOTH_GONE

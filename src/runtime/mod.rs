@@ -594,6 +594,11 @@ fn predict_loop<S: CueSink>(
             Some(Msg::End) => return,
             _ => {}
         }
+        // No safety output left: the service's watchdog pings stop, and
+        // systemd restarts the service (docs/service.md).
+        if !p.outputs_alive() && !beat.outputs_lost() {
+            beat.set_outputs_lost();
+        }
         if mode == Mode::Live {
             let now = clock.now();
             if now >= next_tick {

@@ -215,6 +215,11 @@ impl<S: CueSink> Pipeline<S> {
         self.render(now);
     }
 
+    /// Whether the sink still has a working safety output (`CueSink::alive`).
+    pub fn outputs_alive(&self) -> bool {
+        self.sink.alive()
+    }
+
     pub fn stats(&self) -> &PredictStats {
         &self.stats
     }
