@@ -364,6 +364,7 @@ fn live(minutes: f32, restarts: u32, freeze_every_s: f32) -> bool {
         on_stall: None,
         goals: None,
         notify: None,
+        controls: None,
     };
     let start = Instant::now();
     let ((report, sink), samples) = sampled(minutes as f64 * 60.0 + 30.0, || {

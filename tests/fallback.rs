@@ -450,6 +450,7 @@ fn the_build_keeps_the_channel_the_wearer_turned_off_on_standby() {
         let outs = build::build(
             &cfg.output,
             &cfg.user,
+            &cfg.control,
             true,
             JsonLines::new(Cursor::new(Vec::new())),
             "mem",

@@ -184,12 +184,16 @@ fn fail_is_three_falling_pulses_on_all_motors_every_10_s() {
 fn on_is_silent_unless_the_front_tick_is_enabled() {
     let rec = play(&pair(), CueState::On, Some(3.0), 6 * S);
     assert!(pulses(&rec).is_empty());
+    // `on_tick` is the heartbeat on haptics every 3 s: 40 ms, in ON and in
+    // every other state but FAIL (docs/cues.md, "Heartbeat").
     let cfg = HapticConfig {
         on_tick: true,
         ..pair()
     };
     let rec = play(&cfg, CueState::On, Some(3.0), 6 * S);
-    assert_eq!(pulses(&rec), ms_pairs(&[(0, 60), (3000, 3060)]));
+    assert_eq!(pulses(&rec), ms_pairs(&[(0, 40), (3000, 3040)]));
+    let rec = play(&cfg, CueState::Fail, None, 6 * S);
+    assert_eq!(pulses(&rec), ms_pairs(&[(0, 200), (300, 500), (600, 800)]));
 }
 
 #[test]

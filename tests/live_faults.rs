@@ -344,6 +344,7 @@ fn a_closed_socket_raises_fail_and_the_run_reconnects() {
         on_stall: None,
         goals: None,
         notify: None,
+        controls: None,
     };
     let (report, sink) = runtime::run_with(
         reader,
@@ -618,6 +619,7 @@ fn a_stalled_predict_stage_is_caught_by_the_watchdog_and_turned_into_fail() {
         })),
         goals: None,
         notify: None,
+        controls: None,
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(

@@ -90,6 +90,7 @@ fn a_live_feeder_killed_and_restarted_twice_is_followed_each_time() {
         on_stall: None,
         goals: None,
         notify: None,
+        controls: None,
     };
     let clock: Arc<dyn Clock> = Arc::new(MonotonicClock::default());
     let (report, sink) = runtime::run_with(

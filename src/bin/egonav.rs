@@ -52,6 +52,16 @@ enum Cmd {
         #[command(flatten)]
         goal: GoalArgs,
     },
+    /// Send one control action to a running egonav (`pause`, `resume`,
+    /// `mute`, `unmute`, `repeat`, `intensity up`, `intensity down`,
+    /// `verbosity [LEVEL]`, `heading`, `toggle-pause`, `toggle-mute`) and
+    /// print its reply. Exit 0 on `ok`, 2 on an error reply, 1 without a socket.
+    Ctl {
+        #[arg(required = true, num_args = 1..=3)]
+        action: Vec<String>,
+        #[arg(long, default_value = egonav::output::control::DEFAULT_SOCKET)]
+        socket: PathBuf,
+    },
     /// Quantise a model file's weight matrices to int8 (the file a board ships).
     Quantize { input: PathBuf, output: PathBuf },
     /// Print a recording's header, frame count, duration, rate and validation problems.
@@ -99,6 +109,7 @@ fn main() -> ExitCode {
             Err(e) => fail(2, &e),
         },
         Cmd::Inspect { recording, config } => inspect(&recording, &config),
+        Cmd::Ctl { action, socket } => ctl(&action.join(" "), &socket),
         Cmd::Quantize { input, output } => match ModelFile::quantize_file(&input, &output) {
             Ok(line) => {
                 eprintln!("{line}");
@@ -140,6 +151,23 @@ struct Extras {
     robot_out: Option<PathBuf>,
     #[command(flatten)]
     goal: GoalArgs,
+    /// Apply control actions at their times: `T_SECONDS ACTION` lines, T
+    /// on the recording's clock from its first frame (e.g. `12.5 mute`).
+    #[arg(long)]
+    controls: Option<PathBuf>,
+}
+
+/// `egonav ctl`.
+fn ctl(action: &str, socket: &Path) -> ExitCode {
+    use egonav::runtime::controls::{CtlError, request};
+    match request(socket, action) {
+        Ok(reply) => {
+            println!("{reply}");
+            ExitCode::from(if reply.starts_with("ok") { 0 } else { 2 })
+        }
+        Err(CtlError::NoSocket(line)) => fail(1, &line),
+        Err(CtlError::Io(line)) => fail(2, &line),
+    }
 }
 
 fn go(
@@ -169,6 +197,9 @@ fn go(
     }
     if let Some(g) = extras.goal.goals.as_deref() {
         inputs.push(("the goals file", g));
+    }
+    if let Some(c) = extras.controls.as_deref() {
+        inputs.push(("the controls file", c));
     }
     let outputs: Vec<(&str, &Path)> = [
         ("--cues-out", cues_out),
@@ -234,7 +265,8 @@ fn go(
         Ok(r) => r,
         Err(e) => return fail(2, &e),
     };
-    let outs = match output::build::build(out, user, live, events, &log_name, wav) {
+    let ctl = &cfg.control;
+    let outs = match output::build::build(out, user, ctl, live, events, &log_name, wav) {
         Ok(o) => Tee(Tee(o, plot), robot),
         Err(e) => return fail(2, &e),
     };
@@ -253,11 +285,33 @@ fn go(
         }
         None => None,
     };
+    // Live: the control socket (a run goes on without it, said once);
+    // a replay: the timed actions of `--controls`.
+    let mut _socket = None;
+    let controls = if let Some(path) = extras.controls.as_deref() {
+        match runtime::controls::read_timed(path) {
+            Ok(list) => Some(runtime::controls::Controls::timed(list)),
+            Err(e) => return fail(2, &e),
+        }
+    } else if live && (ctl.socket().is_some() || !ctl.gpio.is_empty()) {
+        let (tx, rx) = crossbeam_channel::bounded(runtime::controls::QUEUE);
+        runtime::gpio::start(ctl, &tx);
+        if let Some(path) = ctl.socket() {
+            match runtime::controls::listen(path, tx) {
+                Ok(s) => _socket = Some(s),
+                Err(e) => egonav::log::warning!("control: {e}; running without the control socket"),
+            }
+        }
+        Some(runtime::controls::Controls::live(rx))
+    } else {
+        None
+    };
     let hooks = runtime::Hooks {
         reopen,
         on_stall,
         goals,
         notify,
+        controls,
     };
     let (mut report, outs) = runtime::run_with(
         reader,

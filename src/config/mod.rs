@@ -17,7 +17,7 @@ use crate::check::{Invalid, in_range};
 use crate::frame::Camera;
 use crate::frame::validate::InputConfig;
 use crate::guide::CueConfig;
-use crate::output::{OutputConfig, UserConfig};
+use crate::output::{ControlConfig, OutputConfig, UserConfig};
 use crate::window::WindowConfig;
 
 /// The whole board profile.
@@ -41,6 +41,8 @@ pub struct Config {
     pub output: OutputConfig,
     #[serde(default)]
     pub user: UserConfig,
+    #[serde(default)]
+    pub control: ControlConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -170,6 +172,7 @@ impl Config {
                 .map_err(|i| ("output.robot", i))?;
         }
         self.user.validate().map_err(|i| ("user", i))?;
+        self.control.validate().map_err(|i| ("control", i))?;
         Ok(())
     }
 

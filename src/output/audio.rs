@@ -13,6 +13,8 @@ use std::io;
 
 use crate::frame::Micros;
 use crate::guide::CueState;
+use crate::output::control::Gate;
+use crate::output::pace::{BEAT_AUDIO_LEVEL, BEAT_HZ, BEAT_US, beats_in};
 use crate::output::playing::{Playing, freshness};
 
 use serde::Deserialize;
@@ -100,6 +102,37 @@ const FAIL: &[Note] = &[
     n(400, 150, 495.0, 0.6, 0.0, false),
 ];
 
+/// The control acknowledgement: two 40 ms notes 20 ms apart, centred, above
+/// every cue's pitch; rising when something comes on (resume, unmute,
+/// louder), falling when it goes off or down, one note for the rest.
+const ACK_UP: &[Note] = &[
+    n(0, 40, 1320.0, 0.35, 0.0, false),
+    n(60, 40, 1760.0, 0.35, 0.0, false),
+];
+const ACK_DOWN: &[Note] = &[
+    n(0, 40, 1760.0, 0.35, 0.0, false),
+    n(60, 40, 1320.0, 0.35, 0.0, false),
+];
+const ACK_ONE: &[Note] = &[n(0, 40, 1568.0, 0.35, 0.0, false)];
+
+/// The acknowledgement's direction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Ack {
+    Up,
+    Down,
+    One,
+}
+
+impl Ack {
+    fn notes(self) -> &'static [Note] {
+        match self {
+            Ack::Up => ACK_UP,
+            Ack::Down => ACK_DOWN,
+            Ack::One => ACK_ONE,
+        }
+    }
+}
+
 /// Length of the earcon that opens a state's sound, ms (speech waits for it).
 pub(crate) const STOP_BURST_MS: u32 = 460;
 pub(crate) const FAIL_FIGURE_MS: u32 = 550;
@@ -144,6 +177,13 @@ pub struct AudioRenderer {
     /// sample is timeline sample k + skipped).
     skipped: u64,
     buf: Box<[i16]>,
+    /// Paused or muted: only the alarms kept on play.
+    gate: Gate,
+    /// Heartbeat period in samples, on a grid from the first cue's sample.
+    beat: Option<u64>,
+    beat_origin: Option<u64>,
+    /// A control acknowledgement playing from this sample.
+    ack: Option<(u64, Ack)>,
 }
 
 impl AudioRenderer {
@@ -163,7 +203,52 @@ impl AudioRenderer {
             done: 0,
             skipped: 0,
             buf: vec![0i16; 2 * BLOCK].into_boxed_slice(),
+            gate: Gate::default(),
+            beat: None,
+            beat_origin: None,
+            ack: None,
         }
+    }
+
+    /// The heartbeat every `period_us` (see `pace`).
+    pub fn with_heartbeat(mut self, period_us: Micros) -> Self {
+        self.beat = Some((period_us as u128 * self.rate as u128 / 1_000_000).max(1) as u64);
+        self
+    }
+
+    pub(crate) fn set_gate(&mut self, gate: Gate) {
+        self.gate = gate;
+    }
+
+    pub(crate) fn volume(&self) -> f32 {
+        self.volume
+    }
+
+    pub(crate) fn set_volume(&mut self, v: f32) {
+        self.volume = if v.is_finite() {
+            v.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// Renders up to `now`, then plays the current cue again from its start.
+    pub(crate) fn repeat(&mut self, now: Micros, out: &mut dyn AudioOut) -> io::Result<()> {
+        let n = self.samples_at(now);
+        self.render_to(n, out)?;
+        if let Some(p) = &mut self.playing {
+            p.since_us = now;
+            self.start_n = n.max(self.done);
+        }
+        Ok(())
+    }
+
+    /// Renders up to `now`, then the acknowledgement from there.
+    pub(crate) fn ack(&mut self, now: Micros, ack: Ack, out: &mut dyn AudioOut) -> io::Result<()> {
+        let n = self.samples_at(now);
+        self.render_to(n, out)?;
+        self.ack = Some((n.max(self.done), ack));
+        Ok(())
     }
 
     /// Samples due by frame-clock time `t`.
@@ -184,6 +269,7 @@ impl AudioRenderer {
         self.render_to(n, out)?;
         self.playing = Some(Playing::from_event(t_us, state, bearing_deg));
         self.start_n = n.max(self.done);
+        self.beat_origin.get_or_insert(self.start_n);
         if let Some(b) = bearing_deg.filter(|b| b.is_finite()) {
             self.pan = b.to_radians().sin();
         }
@@ -232,8 +318,57 @@ impl AudioRenderer {
         self.origin.unwrap_or(0) + (n as u128 * 1_000_000 / self.rate as u128) as Micros
     }
 
-    fn sample(&self, n: u64) -> (f32, f32) {
-        let Some(play) = self.playing else {
+    fn sample(&self, k: u64) -> (f32, f32) {
+        let (mut l, mut r) = self.cue_sample(k);
+        let mut add = |notes: &[Note], phase: u64| {
+            if let Some(v) = self.note_at(notes, phase) {
+                let g = v * self.volume * std::f32::consts::FRAC_1_SQRT_2;
+                l += g;
+                r += g;
+            }
+        };
+        if let (Some(period), Some(origin), Some(play)) =
+            (self.beat, self.beat_origin, self.playing)
+            && !self.gate.quiet
+            && beats_in(play.state)
+            && k >= origin
+        {
+            const BEAT: &[Note] = &[n(
+                0,
+                (BEAT_US / 1000) as u32,
+                BEAT_HZ,
+                BEAT_AUDIO_LEVEL,
+                0.0,
+                false,
+            )];
+            add(BEAT, (k - origin) % period);
+        }
+        if let Some((from, ack)) = self.ack
+            && k >= from
+        {
+            add(ack.notes(), k - from);
+        }
+        (l, r)
+    }
+
+    /// A centred note sounding at `phase` samples into `notes`, before the volume.
+    fn note_at(&self, notes: &[Note], phase: u64) -> Option<f32> {
+        let rate = self.rate as u64;
+        notes.iter().find_map(|note| {
+            let at = note.at_ms as u64 * rate / 1000;
+            let len = note.dur_ms as u64 * rate / 1000;
+            if phase < at || phase >= at + len {
+                return None;
+            }
+            let t = (phase - at) as f32 / self.rate as f32;
+            let dur = len as f32 / self.rate as f32;
+            let env = (t / RAMP_S).min((dur - t) / RAMP_S).clamp(0.0, 1.0);
+            Some((TAU * note.freq_hz * t).sin() * env * note.level)
+        })
+    }
+
+    fn cue_sample(&self, n: u64) -> (f32, f32) {
+        let Some(play) = self.playing.filter(|p| self.gate.allows(p.state)) else {
             return (0.0, 0.0);
         };
         let snd = sound(play.state);

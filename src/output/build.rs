@@ -11,8 +11,10 @@ use serde::Deserialize;
 use crate::check::{Invalid, in_range};
 #[cfg(feature = "alsa")]
 use crate::output::alsa::AlsaSink;
+use crate::output::control::ControlConfig;
 use crate::output::fanout::Channel;
 use crate::output::log::SpeechLog;
+use crate::output::pace::{BudgetConfig, HeartbeatConfig};
 use crate::output::player::PipePlayer;
 use crate::output::pwm::SysfsPwm;
 use crate::output::robot::{RobotConfig, RobotOut, RobotSink};
@@ -30,6 +32,8 @@ pub struct OutputConfig {
     pub audio: Option<AudioConfig>,
     pub speech: Option<SpeechConfig>,
     pub robot: Option<RobotConfig>,
+    pub heartbeat: HeartbeatConfig,
+    pub budget: BudgetConfig,
 }
 
 /// `[user]`: what the wearer may change (the on-axis width is `cues.on_axis_deg`).
@@ -45,7 +49,8 @@ pub struct UserConfig {
     pub verbosity: Verbosity,
     /// A button replays the last phrase.
     pub repeat_last: bool,
-    /// Start paused: outputs silent (the state machine still runs and logs).
+    /// Start paused, as the `pause` control: outputs silent but for the
+    /// alarms `[control]` keeps on (the state machine still runs and logs).
     pub paused: bool,
 }
 
@@ -78,6 +83,10 @@ impl OutputConfig {
         if let Some(r) = &self.robot {
             r.validate().map_err(|i| ("output.robot", i))?;
         }
+        self.heartbeat
+            .validate()
+            .map_err(|i| ("output.heartbeat", i))?;
+        self.budget.validate().map_err(|i| ("output.budget", i))?;
         Ok(())
     }
 }
@@ -91,12 +100,14 @@ impl UserConfig {
 /// The wearer's outputs the config and flags ask for: audio to a WAV file
 /// (`audio_out`, replay), haptics on sysfs PWM and speech through its command
 /// (`live` only, so a replay on a desk drives no hardware), cue events to
-/// `events` (named `log_name` in messages). Live, when the config has both
-/// haptics and audio and the wearer turned one off, that one is built on
-/// standby: it plays only if the other fails.
+/// `events` (named `log_name` in messages); `ctl`: what the wearer's
+/// controls do. Live, when the config has both haptics and audio and the
+/// wearer turned one off, that one is built on standby: it plays only if
+/// the other fails.
 pub fn build(
     out: &OutputConfig,
     u: &UserConfig,
+    ctl: &ControlConfig,
     live: bool,
     events: impl CueSink + Send + 'static,
     log_name: &str,
@@ -114,19 +125,20 @@ pub fn build(
         let wav = WavWriter::create(p, rate)
             .map_err(|e| format!("{}: cannot create: {e}", p.display()))?;
         outs = outs
-            .with_audio(AudioRenderer::new(rate, volume * u.intensity), wav)
+            .with_audio(audio_renderer(rate, volume, &out.heartbeat), wav)
             .named(Channel::Audio, format!("audio {}", p.display()));
     }
     if live {
         let (haptic, audio) = (live_haptic(out, u), live_audio_wanted(out, u));
         if let Some((a, standby)) = out.audio.as_ref().zip(audio) {
-            outs = live_audio(outs, a, a.volume * u.intensity, standby)?;
+            outs = live_audio(outs, a, &out.heartbeat, standby)?;
         }
         if let Some((h, standby)) = out.haptic.as_ref().zip(haptic)
             && let Some(pwm) = &h.pwm
         {
             let dev = SysfsPwm::open(pwm).map_err(|e| format!("haptics: {e}"))?;
-            let r = haptic_renderer(h, u);
+            // At its own intensity: the wearer's scales it in `Outputs`.
+            let r = with_beat(HapticRenderer::new(h), &out.heartbeat);
             outs = if standby {
                 outs.with_haptic_standby(r, dev)
             } else {
@@ -136,16 +148,39 @@ pub fn build(
         }
         outs = outs.settle_standby();
         if let Some(sp) = out.speech.as_ref().filter(|_| u.speech) {
-            outs = live_speech(outs, sp, u)?;
+            outs = live_speech(outs, sp, u, &out.budget)?;
         }
     } else if let Some(sp) = out.speech.as_ref().filter(|_| u.speech) {
         // A replay says nothing aloud; the summary lists what would have been said.
-        outs = outs.with_speech(
-            Speaker::new(u.verbosity, sp.limits()),
-            SpeechLog::new(io::sink()),
-        );
+        outs = outs.with_speech(speaker(sp, u, &out.budget), SpeechLog::new(io::sink()));
     }
-    Ok(outs)
+    Ok(outs
+        .with_controls(ctl, u.intensity, u.repeat_last)
+        .with_change_budget(out.budget.changes_per_min))
+}
+
+/// The audio renderer at its own volume (the wearer's intensity scales it
+/// in `Outputs`), with the heartbeat when `[output.heartbeat] audio`.
+fn audio_renderer(rate: u32, volume: f32, hb: &HeartbeatConfig) -> AudioRenderer {
+    let r = AudioRenderer::new(rate, volume);
+    if hb.audio {
+        r.with_heartbeat(hb.period_us())
+    } else {
+        r
+    }
+}
+
+/// The haptic heartbeat when `[output.heartbeat] haptic`.
+fn with_beat(r: HapticRenderer, hb: &HeartbeatConfig) -> HapticRenderer {
+    if hb.haptic {
+        r.with_heartbeat(hb.period_us())
+    } else {
+        r
+    }
+}
+
+fn speaker(sp: &SpeechConfig, u: &UserConfig, b: &BudgetConfig) -> Speaker {
+    Speaker::new(u.verbosity, sp.limits()).with_budget(b.phrases_per_min)
 }
 
 /// Live haptics: None (not built), or whether on standby (the wearer has
@@ -189,7 +224,9 @@ pub fn event_log(
     Ok((JsonLines::new(w), name))
 }
 
-/// The haptic renderer at the config's intensity scaled by the wearer's.
+/// The haptic renderer at the config's intensity scaled by the wearer's
+/// (the closed loop's felt cues; the board's scale lives in `Outputs`).
+#[cfg(feature = "data")]
 pub(crate) fn haptic_renderer(h: &HapticConfig, u: &UserConfig) -> HapticRenderer {
     let mut r = HapticRenderer::new(h);
     r.set_intensity(h.intensity * u.intensity);
@@ -245,8 +282,13 @@ pub fn watchdog_motors(out: &OutputConfig, u: &UserConfig, live: bool) -> Option
 
 /// Live speech: the configured program (a missing one is one line, and the
 /// run goes on without speech), or the phrases logged on stderr.
-fn live_speech(outs: Outputs, sp: &SpeechConfig, u: &UserConfig) -> Result<Outputs, String> {
-    let speaker = Speaker::new(u.verbosity, sp.limits());
+fn live_speech(
+    outs: Outputs,
+    sp: &SpeechConfig,
+    u: &UserConfig,
+    b: &BudgetConfig,
+) -> Result<Outputs, String> {
+    let speaker = speaker(sp, u, b);
     Ok(match &sp.command {
         Some(cmd) if !find_program(cmd) => {
             crate::log::warning!("speech: `{cmd}` not found; running without speech");
@@ -282,10 +324,10 @@ fn add_audio(
 fn live_audio(
     out: Outputs,
     a: &AudioConfig,
-    volume: f32,
+    hb: &HeartbeatConfig,
     standby: bool,
 ) -> Result<Outputs, String> {
-    let renderer = AudioRenderer::new(a.sample_rate, volume);
+    let renderer = audio_renderer(a.sample_rate, a.volume, hb);
     #[cfg(feature = "alsa")]
     if let Some(d) = &a.device {
         return Ok(match AlsaSink::open(d, a.sample_rate) {

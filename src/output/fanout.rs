@@ -15,8 +15,11 @@ use std::time::Duration;
 
 use crate::frame::{Frame, Micros};
 use crate::guide::{CueEvent, CueState, Guide, HazardView};
+use crate::output::audio::Ack;
+use crate::output::control::{self, Action, ControlConfig, Gate};
 use crate::output::fallback::{self, AudioGate, MotorGate};
 use crate::output::haptic::turn_ahead;
+use crate::output::pace::ChangeBudget;
 use crate::output::{
     AudioOut, AudioRenderer, CueSink, HapticRenderer, MotorOut, Speaker, SpeechOut,
 };
@@ -173,6 +176,17 @@ pub struct Outputs {
     audio: Option<(AudioRenderer, Box<dyn AudioOut + Send>)>,
     speech: Option<(Speaker, Box<dyn SpeechOut + Send>)>,
     paused: bool,
+    /// Live controls: audio and speech muted, the alarms a pause or mute
+    /// keeps on, the wearer's intensity (scaling each renderer's own) and its step.
+    muted: bool,
+    keep: (bool, bool),
+    level: f32,
+    step: f32,
+    /// The renderers' intensity and volume at level 1 (taken at the first change).
+    base: Option<(f32, f32)>,
+    repeat_speech: bool,
+    /// Direction changes over the budget wait here.
+    changes: ChangeBudget,
     /// Per channel (`Channel` order): its name for the user, and whether it failed.
     names: [Option<String>; 4],
     failed: [bool; 4],
@@ -207,7 +221,13 @@ fn index_of(s: CueState) -> usize {
 
 impl Outputs {
     pub fn new() -> Self {
-        Outputs::default()
+        Outputs {
+            level: 1.0,
+            step: ControlConfig::default().intensity_step,
+            keep: (true, true),
+            repeat_speech: true,
+            ..Outputs::default()
+        }
     }
     pub fn with_events(mut self, s: impl CueSink + Send + 'static) -> Self {
         self.events = Some(Box::new(s));
@@ -387,6 +407,57 @@ impl Outputs {
         self
     }
 
+    /// The wearer's controls (`[control]`, `[user]`): call after the
+    /// renderers are added; their intensities are the scale's top.
+    pub fn with_controls(mut self, c: &ControlConfig, intensity: f32, repeat_speech: bool) -> Self {
+        self.keep = (c.keep_stop, c.keep_fail);
+        self.step = c.intensity_step;
+        self.repeat_speech = repeat_speech;
+        self.base = None;
+        self.set_level(intensity);
+        self.gates();
+        self
+    }
+
+    /// At most `per_min` direction changes a minute (see `pace::ChangeBudget`).
+    pub fn with_change_budget(mut self, per_min: u32) -> Self {
+        self.changes = ChangeBudget::new(per_min);
+        self
+    }
+
+    fn set_level(&mut self, v: f32) {
+        let base = *self.base.get_or_insert((
+            self.haptic.as_ref().map_or(1.0, |(r, _)| r.intensity()),
+            self.audio.as_ref().map_or(1.0, |(r, _)| r.volume()),
+        ));
+        self.level = v.clamp(0.0, 1.0);
+        if let Some((r, _)) = &mut self.haptic {
+            r.set_intensity(base.0 * self.level);
+        }
+        if let Some((r, _)) = &mut self.audio {
+            r.set_volume(base.1 * self.level);
+        }
+    }
+
+    /// What each renderer may play now.
+    fn gates(&mut self) {
+        let gate = |quiet| Gate {
+            quiet,
+            keep_stop: self.keep.0,
+            keep_fail: self.keep.1,
+        };
+        let (felt, heard) = (gate(self.paused), gate(self.paused || self.muted));
+        if let Some((r, _)) = &mut self.haptic {
+            r.set_gate(felt);
+        }
+        if let Some((r, _)) = &mut self.audio {
+            r.set_gate(heard);
+        }
+        if let Some((s, _)) = &mut self.speech {
+            s.set_gate(heard);
+        }
+    }
+
     pub fn summary(&self) -> &OutputSummary {
         &self.summary
     }
@@ -397,8 +468,9 @@ impl Outputs {
     }
 }
 
-impl CueSink for Outputs {
-    fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
+impl Outputs {
+    /// A cue event the budget let through, to every channel.
+    fn play(&mut self, ev: &CueEvent) {
         if self.live(Channel::Log)
             && let Some(s) = &mut self.events
         {
@@ -418,39 +490,146 @@ impl CueSink for Outputs {
                 self.summary.stops_dropped += 1;
             }
         }
-        if !self.paused {
-            if self.live(Channel::Haptic)
-                && let Some((r, out)) = &mut self.haptic
-            {
-                let standby = self.standby[Channel::Haptic as usize];
-                let out = &mut MotorGate {
-                    out: out.as_mut(),
-                    standby,
-                };
-                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
-                self.note(Channel::Haptic, res);
-                self.hand_over(ev.t_us);
-            }
-            if self.live(Channel::Audio)
-                && let Some((r, out)) = &mut self.audio
-            {
-                let standby = self.standby[Channel::Audio as usize];
-                let out = &mut AudioGate {
-                    out: out.as_mut(),
-                    standby,
-                };
-                let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
-                self.note(Channel::Audio, res);
-                self.hand_over(ev.t_us);
-            }
-            if let Some((s, _)) = &mut self.speech {
-                s.on_event(ev.t_us, ev.state, ev.bearing_deg);
-            }
+        // Paused or muted, the renderers still follow the cues (the gates
+        // silence them), so a resume plays the state the guide is in.
+        if self.live(Channel::Haptic)
+            && let Some((r, out)) = &mut self.haptic
+        {
+            let standby = self.standby[Channel::Haptic as usize];
+            let out = &mut MotorGate {
+                out: out.as_mut(),
+                standby,
+            };
+            let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
+            self.note(Channel::Haptic, res);
+            self.hand_over(ev.t_us);
+        }
+        if self.live(Channel::Audio)
+            && let Some((r, out)) = &mut self.audio
+        {
+            let standby = self.standby[Channel::Audio as usize];
+            let out = &mut AudioGate {
+                out: out.as_mut(),
+                standby,
+            };
+            let res = r.on_event(ev.t_us, ev.state, ev.bearing_deg, out);
+            self.note(Channel::Audio, res);
+            self.hand_over(ev.t_us);
+        }
+        if let Some((s, _)) = &mut self.speech {
+            s.on_event(ev.t_us, ev.state, ev.bearing_deg);
+        }
+    }
+
+    /// The acknowledgement of a control: an earcon unless audio is muted or
+    /// absent, else a haptic tick.
+    fn acknowledge(&mut self, now: Micros, ack: Ack) {
+        let playing = |ch: Channel, outs: &Self| outs.live(ch) && !outs.standby[ch as usize];
+        if !self.muted
+            && playing(Channel::Audio, self)
+            && let Some((r, out)) = &mut self.audio
+        {
+            let res = r.ack(now, ack, out.as_mut());
+            self.note(Channel::Audio, res);
+        } else if playing(Channel::Haptic, self)
+            && let Some((r, out)) = &mut self.haptic
+        {
+            let res = r.ack(now, out.as_mut());
+            self.note(Channel::Haptic, res);
+        }
+    }
+}
+
+impl CueSink for Outputs {
+    fn emit(&mut self, ev: &CueEvent) -> io::Result<()> {
+        if self.changes.admit(ev) {
+            self.play(ev);
         }
         Ok(())
     }
 
+    fn control(&mut self, now: Micros, action: Action, guide: &Guide) -> io::Result<()> {
+        if self.live(Channel::Log)
+            && let Some(s) = &mut self.events
+        {
+            let r = s.control(now, action, guide);
+            self.note(Channel::Log, r);
+        }
+        let ack = match action {
+            Action::Pause | Action::Resume | Action::TogglePause => {
+                self.paused = match action {
+                    Action::Pause => true,
+                    Action::Resume => false,
+                    _ => !self.paused,
+                };
+                if self.paused { Ack::Down } else { Ack::Up }
+            }
+            Action::Mute | Action::Unmute | Action::ToggleMute => {
+                self.muted = match action {
+                    Action::Mute => true,
+                    Action::Unmute => false,
+                    _ => !self.muted,
+                };
+                if self.muted { Ack::Down } else { Ack::Up }
+            }
+            Action::IntensityUp => {
+                self.set_level(self.level + self.step);
+                Ack::Up
+            }
+            Action::IntensityDown => {
+                self.set_level(self.level - self.step);
+                Ack::Down
+            }
+            Action::Repeat => {
+                if self.live(Channel::Haptic)
+                    && let Some((r, out)) = &mut self.haptic
+                {
+                    let standby = self.standby[Channel::Haptic as usize];
+                    let out = &mut MotorGate {
+                        out: out.as_mut(),
+                        standby,
+                    };
+                    let res = r.repeat(now, out);
+                    self.note(Channel::Haptic, res);
+                }
+                if self.live(Channel::Audio)
+                    && let Some((r, out)) = &mut self.audio
+                {
+                    let standby = self.standby[Channel::Audio as usize];
+                    let out = &mut AudioGate {
+                        out: out.as_mut(),
+                        standby,
+                    };
+                    let res = r.repeat(now, out);
+                    self.note(Channel::Audio, res);
+                }
+                if let (Some((s, _)), true) = (&mut self.speech, self.repeat_speech) {
+                    s.repeat_last(now);
+                }
+                Ack::One
+            }
+            Action::Verbosity(v) => {
+                if let Some((s, _)) = &mut self.speech {
+                    s.set_verbosity(v.unwrap_or_else(|| control::next_verbosity(s.verbosity())));
+                }
+                Ack::One
+            }
+            Action::Heading => {
+                if let Some((s, _)) = &mut self.speech {
+                    s.say_asked(now, control::heading(now, guide));
+                }
+                Ack::One
+            }
+        };
+        self.gates();
+        self.acknowledge(now, ack);
+        Ok(())
+    }
+
     fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
+        if let Some(ev) = self.changes.release(now) {
+            self.play(&ev);
+        }
         if self.unfilled > 0 {
             let n = self.summary.stops.len();
             for s in &mut self.summary.stops[n - self.unfilled..] {
@@ -463,9 +642,6 @@ impl CueSink for Outputs {
         {
             let r = s.advance(now, guide);
             self.note(Channel::Log, r);
-        }
-        if self.paused {
-            return Ok(());
         }
         let bearing = guide.bearing_deg();
         let last = guide.last_frame_us();

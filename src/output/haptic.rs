@@ -18,6 +18,8 @@ use std::io;
 use crate::frame::Micros;
 use crate::geom::{iso_of7, yaw_of};
 use crate::guide::CueState;
+use crate::output::control::Gate;
+use crate::output::pace::{BEAT_HAPTIC_LEVEL, BEAT_US, ON_TICK_PERIOD_US, beats_in};
 use crate::output::playing::{Playing, freshness};
 use crate::predict::{ModelInput, Path};
 use serde::Deserialize;
@@ -71,7 +73,6 @@ const fn p(at_ms: u32, dur_ms: u32, level: f32, place: Place) -> Pulse {
     }
 }
 
-const ON_TICK: &[Pulse] = &[p(0, 60, 0.5, Place::Front)];
 const BEAR: &[Pulse] = &[p(0, 120, 1.0, Place::Bearing)];
 const TURN: &[Pulse] = &[
     p(0, 150, 1.0, Place::Bearing),
@@ -94,10 +95,10 @@ const FAIL: &[Pulse] = &[
     p(600, 200, 0.33, Place::All),
 ];
 
-/// The spec's pattern for a state (`on_tick`: the optional 60 ms front tick every 3 s in ON).
-pub(crate) fn pattern(state: CueState, on_tick: bool) -> Pattern {
+/// The spec's pattern for a state (ON is silent; the heartbeat of `pace`
+/// is laid over every state but FAIL when configured).
+pub(crate) fn pattern(state: CueState) -> Pattern {
     let (period_ms, pulses) = match state {
-        CueState::On if on_tick => (3000, ON_TICK),
         CueState::On => (3000, &[][..]),
         CueState::Bear => (1000, BEAR),
         CueState::Turn => (1000, TURN),
@@ -129,7 +130,13 @@ pub struct HapticRenderer {
     layout: Layout,
     intensity: f32,
     blend: bool,
-    on_tick: bool,
+    /// Heartbeat period, on a grid from the first event.
+    beat: Option<Micros>,
+    beat_origin: Option<Micros>,
+    /// Paused: only the alarms kept on play.
+    gate: Gate,
+    /// A control acknowledgement from this time.
+    ack: Option<Micros>,
     tick_us: Micros,
 
     playing: Option<Playing>,
@@ -193,7 +200,10 @@ impl HapticRenderer {
             layout,
             intensity: cfg.intensity.clamp(0.0, 1.0),
             blend: cfg.blend,
-            on_tick: cfg.on_tick,
+            beat: cfg.on_tick.then_some(ON_TICK_PERIOD_US),
+            beat_origin: None,
+            gate: Gate::default(),
+            ack: None,
             tick_us: ((1e6 / hz as f64).round() as Micros).max(1),
             playing: None,
             bearing_deg: None,
@@ -213,6 +223,37 @@ impl HapticRenderer {
             Layout::Pair => 2,
             Layout::Belt(n) => n,
         }
+    }
+
+    /// The heartbeat every `period_us` (see `pace`).
+    pub fn with_heartbeat(mut self, period_us: Micros) -> Self {
+        self.beat = Some(period_us.max(1));
+        self
+    }
+
+    pub(crate) fn set_gate(&mut self, gate: Gate) {
+        self.gate = gate;
+    }
+
+    pub(crate) fn intensity(&self) -> f32 {
+        self.intensity
+    }
+
+    /// Plays up to `now`, then the current cue again from its start.
+    pub(crate) fn repeat(&mut self, now: Micros, out: &mut dyn MotorOut) -> io::Result<()> {
+        if let Some(p) = self.playing {
+            self.on_event(now, p.state, None, out)?;
+        }
+        Ok(())
+    }
+
+    /// Plays up to `now`, then the acknowledgement from the next tick.
+    pub(crate) fn ack(&mut self, now: Micros, out: &mut dyn MotorOut) -> io::Result<()> {
+        if self.playing.is_some() {
+            self.run(now, false, out)?;
+        }
+        self.ack = Some(self.next_tick.max(now));
+        Ok(())
     }
 
     /// Scales every pulse (user setting); 0 silences the haptics.
@@ -237,7 +278,15 @@ impl HapticRenderer {
             self.run(t_us, false, out)?;
         }
         let t = t_us.max(self.next_tick.saturating_sub(self.tick_us));
-        self.playing = Some(Playing::from_event(t, state, bearing_deg));
+        self.beat_origin.get_or_insert(t);
+        let mut play = Playing::from_event(t, state, bearing_deg);
+        if bearing_deg.is_none()
+            && let Some(p) = self.playing.filter(|p| p.state == state)
+        {
+            // A repeat keeps the side the guide chose.
+            play.side = p.side;
+        }
+        self.playing = Some(play);
         if bearing_deg.is_some() {
             self.bearing_deg = bearing_deg;
         }
@@ -318,7 +367,35 @@ impl HapticRenderer {
         let Some(play) = self.playing else {
             return;
         };
-        self.render_pattern(t, play);
+        if self.gate.allows(play.state) {
+            self.render_pattern(t, play);
+        }
+        let front = |frame: &mut [f32], layout: Layout, g: f32| {
+            let k = if layout == Layout::Pair { 2 } else { 1 };
+            for v in &mut frame[..k] {
+                *v = v.max(g.clamp(0.0, 1.0));
+            }
+        };
+        if let (Some(period), Some(origin)) = (self.beat, self.beat_origin)
+            && !self.gate.quiet
+            && beats_in(play.state)
+            && t.saturating_sub(origin) % period < BEAT_US
+        {
+            front(
+                &mut self.frame,
+                self.layout,
+                BEAT_HAPTIC_LEVEL * self.intensity,
+            );
+        }
+        if let Some(from) = self.ack.filter(|&a| t >= a) {
+            // Two 20 ms front ticks 60 ms apart.
+            let ph = t - from;
+            if ph < 20_000 || (60_000..80_000).contains(&ph) {
+                front(&mut self.frame, self.layout, 0.7 * self.intensity.max(0.3));
+            } else if ph >= 80_000 {
+                self.ack = None;
+            }
+        }
         if let Some((start, side)) = self.preview {
             if t >= start + PREVIEW_LEN_US {
                 self.preview = None;
@@ -349,7 +426,7 @@ impl HapticRenderer {
 
     fn render_pattern(&mut self, t: Micros, play: Playing) {
         let n = self.motors();
-        let pat = pattern(play.state, self.on_tick);
+        let pat = pattern(play.state);
         let period = pat.period_ms as Micros * 1000;
         let since = t.saturating_sub(play.since_us);
         let (cycle, phase) = (since / period, since % period);
@@ -476,7 +553,8 @@ pub struct HapticConfig {
     /// Belt: a bearing between two motors drives both (else one motor, switched with hysteresis).
     #[serde(default = "yes")]
     pub blend: bool,
-    /// ON: the optional 60 ms front tick every 3 s.
+    /// The heartbeat on haptics every 3 s (the old ON tick, now
+    /// `[output.heartbeat]` with `period_s = 3`, `haptic = true`).
     #[serde(default)]
     pub on_tick: bool,
     /// Linux sysfs PWM channels driving the motors (none: the log sink only).

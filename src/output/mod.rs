@@ -23,10 +23,12 @@
 pub mod alsa;
 pub mod audio;
 pub mod build;
+pub mod control;
 pub(crate) mod fallback;
 pub(crate) mod fanout;
 pub mod haptic;
 pub mod log;
+pub mod pace;
 pub mod player;
 pub(crate) mod playing;
 pub mod plot;
@@ -45,6 +47,7 @@ use crate::predict::{ModelInput, Path};
 
 pub use audio::{AudioConfig, AudioOut, AudioRenderer};
 pub use build::{OutputConfig, UserConfig};
+pub use control::{Action, ControlConfig};
 pub use fanout::Outputs;
 pub(crate) use haptic::MAX_MOTORS;
 pub use haptic::{HapticConfig, HapticLayout, HapticRenderer, MotorOut};
@@ -58,6 +61,10 @@ pub trait CueSink {
     fn flush(&mut self) -> io::Result<()>;
     /// Time has reached `now` (frame clock); `guide` has the live bearing.
     fn advance(&mut self, _now: Micros, _guide: &Guide) -> io::Result<()> {
+        Ok(())
+    }
+    /// The wearer's control `action` at `now` (frame clock), `guide` as it is then.
+    fn control(&mut self, _now: Micros, _action: Action, _guide: &Guide) -> io::Result<()> {
         Ok(())
     }
     /// Every accepted frame, before the guide sees it.
@@ -103,6 +110,9 @@ impl<S: CueSink + ?Sized> CueSink for Box<S> {
     }
     fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
         (**self).advance(now, guide)
+    }
+    fn control(&mut self, now: Micros, action: Action, guide: &Guide) -> io::Result<()> {
+        (**self).control(now, action, guide)
     }
     fn on_frame(&mut self, frame: &Frame) {
         (**self).on_frame(frame)
@@ -162,6 +172,21 @@ impl<W: Write> CueSink for JsonLines<W> {
         }
         w.write_all(b"\"}\n")
     }
+    /// `{"t":12.500000,"control":"pause"}`; a heading adds what is said.
+    fn control(&mut self, now: Micros, action: Action, guide: &Guide) -> io::Result<()> {
+        let w = &mut self.w;
+        write!(
+            w,
+            "{{\"t\":{}.{:06},\"control\":\"{}\"",
+            now / 1_000_000,
+            now % 1_000_000,
+            action.name()
+        )?;
+        if action == Action::Heading {
+            write!(w, ",\"say\":\"{}\"", control::heading(now, guide))?;
+        }
+        w.write_all(b"}\n")
+    }
     fn flush(&mut self) -> io::Result<()> {
         self.w.flush()
     }
@@ -199,6 +224,11 @@ impl<A: CueSink, B: CueSink> CueSink for Tee<A, B> {
         let b = self.1.advance(now, guide);
         a.and(b)
     }
+    fn control(&mut self, now: Micros, action: Action, guide: &Guide) -> io::Result<()> {
+        let a = self.0.control(now, action, guide);
+        let b = self.1.control(now, action, guide);
+        a.and(b)
+    }
     fn on_frame(&mut self, frame: &Frame) {
         self.0.on_frame(frame);
         self.1.on_frame(frame);
@@ -228,6 +258,10 @@ impl<S: CueSink> CueSink for Option<S> {
     }
     fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
         self.as_mut().map_or(Ok(()), |s| s.advance(now, guide))
+    }
+    fn control(&mut self, now: Micros, action: Action, guide: &Guide) -> io::Result<()> {
+        self.as_mut()
+            .map_or(Ok(()), |s| s.control(now, action, guide))
     }
     fn on_frame(&mut self, frame: &Frame) {
         if let Some(s) = self {

@@ -15,6 +15,8 @@ use crate::frame::Micros;
 use crate::guide::CueState;
 
 use crate::check::{Invalid, in_range};
+use crate::output::control::Gate;
+use crate::output::pace::Budget;
 
 /// How much is said (user setting).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Deserialize, Default)]
@@ -84,8 +86,11 @@ struct Pending {
     due_us: Micros,
     phrase: &'static str,
     interrupt: bool,
-    /// Asked for by the wearer (repeat-last): exempt from the same-message rule.
+    /// Asked for by the wearer (repeat-last, heading): exempt from the
+    /// same-message rule, the budget and a pause.
     asked: bool,
+    /// An alarm phrase (exempt from the budget).
+    alarm: bool,
 }
 
 pub struct Speaker {
@@ -96,6 +101,10 @@ pub struct Speaker {
     /// When each recent message was last said (a few distinct ones suffice).
     said: heapless::Vec<(&'static str, Micros), 8>,
     state: Option<CueState>,
+    /// Paused or muted: only the alarms kept on are said.
+    gate: Gate,
+    /// Callouts a minute (`[output.budget] phrases_per_min`).
+    budget: Budget,
 }
 
 impl Speaker {
@@ -107,7 +116,44 @@ impl Speaker {
             last: None,
             said: heapless::Vec::new(),
             state: None,
+            gate: Gate::default(),
+            budget: Budget::default(),
         }
+    }
+
+    /// At most `per_min` callouts a minute (0: no limit; alarms and asked phrases pass).
+    pub fn with_budget(mut self, per_min: u32) -> Self {
+        self.budget = Budget::new(per_min);
+        self
+    }
+
+    pub(crate) fn set_gate(&mut self, gate: Gate) {
+        self.gate = gate;
+        if self
+            .pending
+            .is_some_and(|p| !p.asked && self.state.is_some_and(|s| !gate.allows(s)))
+        {
+            self.pending = None;
+        }
+    }
+
+    pub(crate) fn verbosity(&self) -> Verbosity {
+        self.verbosity
+    }
+
+    pub(crate) fn set_verbosity(&mut self, v: Verbosity) {
+        self.verbosity = v;
+    }
+
+    /// A phrase the wearer asked for (e.g. the heading), said as soon as the gaps allow.
+    pub(crate) fn say_asked(&mut self, t_us: Micros, phrase: &'static str) {
+        self.pending = Some(Pending {
+            due_us: t_us,
+            phrase,
+            interrupt: false,
+            asked: true,
+            alarm: false,
+        });
     }
 
     /// A cue event: queues its phrase after its earcon, if the verbosity says it.
@@ -126,7 +172,7 @@ impl Speaker {
             self.pending = None;
             return;
         };
-        if self.verbosity < least {
+        if self.verbosity < least || !self.gate.allows(state) {
             // A stale direction must not be said after the state moved on.
             self.pending = None;
             return;
@@ -137,6 +183,7 @@ impl Speaker {
             phrase,
             interrupt,
             asked: false,
+            alarm: least == Verbosity::Alarms,
         });
     }
 
@@ -148,6 +195,7 @@ impl Speaker {
                 phrase,
                 interrupt: false,
                 asked: true,
+                alarm: false,
             });
         }
     }
@@ -176,6 +224,9 @@ impl Speaker {
             .find(|(m, _)| *m == p.phrase)
             .is_some_and(|&(_, t)| at < t.saturating_add(self.limits.same_gap_us));
         if recent && !p.interrupt && !p.asked {
+            return Ok(None);
+        }
+        if !p.alarm && !p.asked && !self.budget.spend(at) {
             return Ok(None);
         }
         out.say(at, p.phrase, p.interrupt)?;

@@ -401,6 +401,14 @@ impl<S: CueSink> CueSink for FaultyLog<S> {
     fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {
         self.inner.advance(now, guide)
     }
+    fn control(
+        &mut self,
+        now: Micros,
+        action: crate::output::Action,
+        guide: &Guide,
+    ) -> io::Result<()> {
+        self.inner.control(now, action, guide)
+    }
 }
 
 /// One fault on one recording, replayed and checked (`fault_table`).

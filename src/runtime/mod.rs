@@ -12,8 +12,10 @@
 //! left after the process was stopped, is drained unused behind a FAIL.
 
 pub mod clock;
+pub mod controls;
 pub mod faults;
 pub mod goals;
+pub mod gpio;
 pub mod notify;
 pub mod pipeline;
 pub mod source;
@@ -227,6 +229,8 @@ pub struct Hooks<R> {
     pub goals: Option<goals::Goals>,
     /// systemd's notification socket (live runs; see `notify`).
     pub notify: Option<notify::Notifier>,
+    /// The wearer's controls (see `controls`).
+    pub controls: Option<controls::Controls>,
 }
 
 impl<R> Default for Hooks<R> {
@@ -236,6 +240,7 @@ impl<R> Default for Hooks<R> {
             on_stall: None,
             goals: None,
             notify: None,
+            controls: None,
         }
     }
 }
@@ -264,6 +269,7 @@ where
         on_stall,
         goals,
         mut notify,
+        mut controls,
     } = hooks;
     let Forecaster { predictor, scene } = predictor.into();
     if mode != Mode::Live {
@@ -460,11 +466,17 @@ where
                 &mut pipeline,
                 &rx,
                 goals,
+                controls.as_mut(),
                 mode,
                 &*predict_clock,
                 &predict_beat,
                 frame_us,
             );
+            if let Some(n) = controls.as_ref().map(|c| c.left()).filter(|&n| n > 0) {
+                eprintln!(
+                    "egonav: controls: {n} action(s) timed after the recording's end, not applied"
+                );
+            }
             let summary = (
                 pipeline.predictor_summary(),
                 pipeline.scene_note(),
@@ -510,10 +522,12 @@ where
     (report, sink)
 }
 
+#[allow(clippy::too_many_arguments)] // the loop's inputs, its clock and its heartbeat
 fn predict_loop<S: CueSink>(
     p: &mut Pipeline<S>,
     rx: &Receiver<Msg>,
     goals: Option<&goals::Goals>,
+    mut controls: Option<&mut controls::Controls>,
     mode: Mode,
     clock: &dyn Clock,
     beat: &Heartbeat,
@@ -556,6 +570,18 @@ fn predict_loop<S: CueSink>(
         if beat.take_stall() {
             let now = anchor.map_or(p.last_time(), |(f, l)| f + clock.now().saturating_sub(l));
             p.on_stall(now);
+        }
+        if let Some(c) = controls.as_deref_mut() {
+            let now = anchor.map_or(p.last_time(), |(f, l)| f + clock.now().saturating_sub(l));
+            c.apply_live(p, now);
+            let t = match &msg {
+                Some(Msg::Frame { frame, .. }) => Some(frame.t_us),
+                Some(Msg::Rejected { t_us }) => *t_us,
+                _ => None,
+            };
+            if let Some(t) = t {
+                c.apply_due(p, t);
+            }
         }
         match msg {
             Some(Msg::Frame {

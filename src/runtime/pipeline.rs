@@ -110,6 +110,16 @@ impl<S: CueSink> Pipeline<S> {
         self.guide.set_goal(goal);
     }
 
+    /// The wearer's control at `t` (frame clock; not before the newest
+    /// time seen): the outputs play on to it, then apply it.
+    pub fn control(&mut self, t: Micros, action: crate::output::Action) {
+        let t = t.max(self.last_t);
+        self.render(t);
+        if let Err(e) = self.sink.control(t, action, &self.guide) {
+            self.sink_error.get_or_insert(e);
+        }
+    }
+
     pub fn predictor_name(&self) -> &'static str {
         self.predictor.name()
     }
