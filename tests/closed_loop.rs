@@ -288,7 +288,11 @@ fn the_oracle_forecasts_a_replayed_turn_that_constant_velocity_misses() {
             pos,
         }],
     );
-    let mut world = World::replay(Arc::new(rec), 0, World::walker(0, [0.0, 0.0], [0.0, 9.0], 1.2));
+    let mut world = World::replay(
+        Arc::new(rec),
+        0,
+        World::walker(0, [0.0, 0.0], [0.0, 9.0], 1.2),
+    );
     for _ in 0..PHYSICS_HZ as usize {
         world.step(1.0 / PHYSICS_HZ);
     }
@@ -309,9 +313,15 @@ fn the_oracle_forecasts_a_replayed_turn_that_constant_velocity_misses() {
     ConstantVelocity.forecast(&est, &[], &mut cv);
     // 2 s ahead (t = 3 s): at (3, 2).
     let (p, _) = o.at_time(2.0);
-    assert!((p[0] - 3.0).abs() < 0.05 && (p[1] - 2.0).abs() < 0.05, "oracle {p:?}");
+    assert!(
+        (p[0] - 3.0).abs() < 0.05 && (p[1] - 2.0).abs() < 0.05,
+        "oracle {p:?}"
+    );
     let (q, _) = cv.at_time(2.0);
-    assert!((q[0] - 3.0).hypot(q[1] - 2.0) > 1.0, "constant velocity {q:?}");
+    assert!(
+        (q[0] - 3.0).hypot(q[1] - 2.0) > 1.0,
+        "constant velocity {q:?}"
+    );
     // A track the oracle cannot place (an unknown id, nobody near) is
     // forecast by constant velocity.
     let lost = TrackEstimate {

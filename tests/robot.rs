@@ -607,3 +607,48 @@ fn egonav_run_sends_the_robot_lines_the_profile_asks_for() {
             .contains("\"state\":\"ON\"")
     );
 }
+
+/// The wearer's pause reaches the robot: from the pause to the resume every
+/// velocity line is zero with the reason "paused", and the robot moves again
+/// after the resume (a replay with `--controls`, times from the first frame).
+#[test]
+fn a_pause_stands_the_robot_until_the_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("corridor.robot");
+    let controls = dir.path().join("controls.txt");
+    fs::write(&controls, "2.0 pause\n4.0 resume\n").unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_egonav"))
+        .args(["replay", "sim-inputs/corridor.egr", "--robot-out"])
+        .arg(&out)
+        .arg("--cues-out")
+        .arg(dir.path().join("cues"))
+        .arg("--controls")
+        .arg(&controls)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{run:?}");
+    let ls = lines(&fs::read_to_string(&out).unwrap());
+    let cmds: Vec<&Line> = ls.iter().filter(|l| l.kind == "cmd").collect();
+    let t0 = ls[0].t_us;
+    let during: Vec<&&Line> = cmds
+        .iter()
+        .filter(|l| l.t_us >= t0 + 2_000_000 && l.t_us < t0 + 4_000_000)
+        .collect();
+    assert!(during.len() >= 10, "{} lines while paused", during.len());
+    for l in &during {
+        assert!(
+            l.linear == 0.0 && l.angular == 0.0 && l.reason == robot::PAUSED,
+            "{l:?}"
+        );
+    }
+    assert!(
+        cmds.iter()
+            .any(|l| l.t_us >= t0 + 4_000_000 && l.linear > 0.0),
+        "the robot never moved after the resume"
+    );
+    assert!(
+        cmds.iter()
+            .any(|l| l.t_us < t0 + 2_000_000 && l.linear > 0.0),
+        "the robot never moved before the pause"
+    );
+}

@@ -400,10 +400,16 @@ fn a_live_run_whose_outputs_all_fail_stops_pinging() {
     let (ok, seen) = run(usize::MAX);
     assert_eq!(ok.first().map(String::as_str), Some("READY=1"), "{ok:?}");
     let pings = ok.iter().filter(|m| *m == "WATCHDOG=1").count();
-    assert!(pings >= 10, "{pings} pings with working outputs ({seen} events)");
+    assert!(
+        pings >= 10,
+        "{pings} pings with working outputs ({seen} events)"
+    );
     // Gone after the first event (FAIL at start-up): no ping after it.
     let (lost, seen) = run(1);
     assert!(seen >= 2, "{seen} events");
     let pings = lost.iter().filter(|m| *m == "WATCHDOG=1").count();
-    assert!(pings <= 2, "{pings} pings after the outputs were lost: {lost:?}");
+    assert!(
+        pings <= 2,
+        "{pings} pings after the outputs were lost: {lost:?}"
+    );
 }

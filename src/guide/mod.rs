@@ -656,9 +656,7 @@ impl Guide {
                     free_at,
                 ))
             }
-            None => ps
-                .planner
-                .warn(&p, now, own_way, y, &ps.forecasts, free_at),
+            None => ps.planner.warn(&p, now, own_way, y, &ps.forecasts, free_at),
         };
         match decision {
             Some(Decision::Go(th)) => {

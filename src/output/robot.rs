@@ -28,6 +28,7 @@ use crate::frame::Micros;
 use crate::geom::iso_of7;
 use crate::guide::{CueEvent, CueState, Guide};
 use crate::output::CueSink;
+use crate::output::control::Action;
 use crate::predict::{ModelInput, Path};
 
 /// Readers a socket serves at once; one more is closed at once (counted).
@@ -619,6 +620,19 @@ fn unsigned_zero(v: f32) -> f32 {
 impl CueSink for RobotSink {
     fn emit(&mut self, _ev: &CueEvent) -> io::Result<()> {
         Ok(())
+    }
+
+    /// The wearer's pause reaches the robot too: a paused robot stands.
+    fn control(&mut self, now: Micros, action: Action, guide: &Guide) -> io::Result<()> {
+        match action {
+            Action::Pause => self.set_paused(true),
+            Action::Resume => self.set_paused(false),
+            Action::TogglePause => self.set_paused(!self.paused),
+            _ => return Ok(()),
+        }
+        // Said at once, not at the next command's time.
+        self.sent = None;
+        self.advance(now, guide)
     }
 
     fn advance(&mut self, now: Micros, guide: &Guide) -> io::Result<()> {

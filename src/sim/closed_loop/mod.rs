@@ -380,10 +380,7 @@ impl Device {
         let mut rt = cfg.runtime.clone();
         match g {
             Guidance::AppOnly => rt.cues.hazards = false,
-            Guidance::Planner
-            | Guidance::PlannerOracle
-            | Guidance::Warn
-            | Guidance::WarnModel => {
+            Guidance::Planner | Guidance::PlannerOracle | Guidance::Warn | Guidance::WarnModel => {
                 rt.cues.guide = GuideKind::Planner
             }
             _ => {}

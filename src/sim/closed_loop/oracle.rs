@@ -19,8 +19,8 @@ use crate::forecast::{
     ConstantVelocity, FORECAST_DT_S, FORECAST_STEPS, Forecast, GroundSample, PersonForecast,
     TrackEstimate,
 };
-use crate::sim::world::{PHYSICS_HZ, World};
 use crate::sim::world::noise::NoiseState;
+use crate::sim::world::{PHYSICS_HZ, World};
 
 /// The world is run ahead this often, seconds of walk.
 pub const FORK_S: f32 = 0.4;
@@ -98,7 +98,11 @@ impl Truth {
             .iter()
             .find(|(id, _)| *id == est.id)
             .map_or(est.id, |&(_, t)| t);
-        if let Some((_, p)) = self.paths.iter().find(|(w, p)| *w == truth && !p.is_empty()) {
+        if let Some((_, p)) = self
+            .paths
+            .iter()
+            .find(|(w, p)| *w == truth && !p.is_empty())
+        {
             return Some(p);
         }
         // The estimate's place in the world, and the walker nearest it.
@@ -128,10 +132,8 @@ impl TrueFutures {
         let mut w = world.clone();
         let dt = 1.0 / PHYSICS_HZ;
         let steps = (HORIZON_S * PHYSICS_HZ).ceil() as usize;
-        let mut paths: Vec<(u32, Vec<[f32; 2]>)> = w.walkers[1..]
-            .iter()
-            .map(|p| (p.id, vec![p.pos]))
-            .collect();
+        let mut paths: Vec<(u32, Vec<[f32; 2]>)> =
+            w.walkers[1..].iter().map(|p| (p.id, vec![p.pos])).collect();
         let p0 = w.walkers[0].pos;
         for k in 1..=steps {
             w.walkers[0].vel = vel;
