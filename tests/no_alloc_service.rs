@@ -1,10 +1,12 @@
 //! The service's per-beat work allocates nothing: a watchdog ping to
 //! systemd and a log line, with and without the journal's level prefix.
-//! (One test per binary: the test harness's own thread allocates while it reports.)
+//! Both run on the calling thread, and only its allocations are counted:
+//! on a loaded machine the test harness's own thread, waiting on the test,
+//! allocated a few times inside the count (4 allocations in 1 run of 3).
 
 mod common;
 
-use common::counting::{ALLOCS, COUNTING, Counting, FREES, settle};
+use common::counting::{ALLOCS, COUNTING, Counting, FREES, count_this_thread_only, settle};
 
 use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixDatagram;
@@ -36,6 +38,7 @@ fn pings_and_log_lines_allocate_nothing() {
     n.ping().unwrap();
     pings += (manager.recv(&mut buf).unwrap() == 10) as u32;
     egonav::log::warning!("warm-up {}", 0);
+    count_this_thread_only();
     settle();
     COUNTING.store(true, Ordering::SeqCst);
     for i in 0..1000u32 {

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 pub struct Counting;
@@ -9,21 +10,41 @@ pub struct Counting;
 pub static COUNTING: AtomicBool = AtomicBool::new(false);
 pub static ALLOCS: AtomicU64 = AtomicU64::new(0);
 pub static FREES: AtomicU64 = AtomicU64::new(0);
+/// Set by `count_this_thread_only`: only the marked thread is counted.
+static ONE_THREAD: AtomicBool = AtomicBool::new(false);
+
+thread_local! {
+    static THIS_THREAD: Cell<bool> = const { Cell::new(false) };
+}
+
+/// From now on only the calling thread's allocations count: for a proof
+/// about work done on one thread, which the test harness's own threads
+/// (waiting on the test, a slow machine's timers) must not disturb.
+pub fn count_this_thread_only() {
+    THIS_THREAD.with(|t| t.set(true));
+    ONE_THREAD.store(true, Ordering::SeqCst);
+}
+
+fn counts() -> bool {
+    COUNTING.load(Ordering::Relaxed)
+        && (!ONE_THREAD.load(Ordering::Relaxed) || THIS_THREAD.try_with(Cell::get).unwrap_or(false))
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counts() {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counts() {
             FREES.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counts() {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.realloc(p, l, n) }
