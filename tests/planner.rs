@@ -302,19 +302,21 @@ fn path_towards(theta: f32) -> Path {
 
 /// Without a goal the warning mode checks the way the forecast says the
 /// wearer is walking, not only the way the frame poses moved: walking on
-/// into someone standing ahead is warned of while the forecast goes
+/// into someone standing 11 m ahead is warned of while the forecast goes
 /// straight on, and not when the forecast turns the wearer 50° away from
 /// them. (So a forecaster that knows where the wearer turns changes the
-/// warnings.)
+/// warnings.) The rollout keeps the wearer on the poses' way for the
+/// reaction delay before the turn, so the person stands far enough ahead
+/// for a turn begun that late to pass them.
 #[test]
 fn without_a_goal_the_forecast_way_is_the_one_checked() {
     let run = |theta_deg: f32| {
         let mut g = Guide::new(&planner());
         let mut out = Events::new();
         let mut warned = false;
-        for k in 0..60u64 {
+        for k in 0..90u64 {
             let w = [0.0, 1.2 * k as f32 * FRAME_US as f32 * 1e-6];
-            let f = frame(k, w, 1.0, &[(5, [0.0, 7.0])]);
+            let f = frame(k, w, 1.0, &[(5, [0.0, 11.0])]);
             g.on_frame(f.t_us, &f, Quality::GOOD, &mut out);
             if k % 7 == 0 {
                 let path = path_towards(theta_deg.to_radians());

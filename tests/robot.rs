@@ -609,14 +609,15 @@ fn egonav_run_sends_the_robot_lines_the_profile_asks_for() {
 }
 
 /// The wearer's pause reaches the robot: from the pause to the resume every
-/// velocity line is zero with the reason "paused", and the robot moves again
-/// after the resume (a replay with `--controls`, times from the first frame).
+/// velocity line is zero (the reason "paused" where the guide itself gives
+/// a direction), and the robot moves before the pause and again after the
+/// resume (a replay with `--controls`, times from the first frame).
 #[test]
 fn a_pause_stands_the_robot_until_the_resume() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("corridor.robot");
     let controls = dir.path().join("controls.txt");
-    fs::write(&controls, "2.0 pause\n4.0 resume\n").unwrap();
+    fs::write(&controls, "6.0 pause\n9.0 resume\n").unwrap();
     let run = Command::new(env!("CARGO_BIN_EXE_egonav"))
         .args(["replay", "sim-inputs/corridor.egr", "--robot-out"])
         .arg(&out)
@@ -632,23 +633,30 @@ fn a_pause_stands_the_robot_until_the_resume() {
     let t0 = ls[0].t_us;
     let during: Vec<&&Line> = cmds
         .iter()
-        .filter(|l| l.t_us >= t0 + 2_000_000 && l.t_us < t0 + 4_000_000)
+        .filter(|l| l.t_us > t0 + 6_000_000 && l.t_us < t0 + 9_000_000)
         .collect();
-    assert!(during.len() >= 10, "{} lines while paused", during.len());
+    assert!(during.len() >= 20, "{} lines while paused", during.len());
     for l in &during {
+        assert!(l.linear == 0.0 && l.angular == 0.0, "{l:?}");
         assert!(
-            l.linear == 0.0 && l.angular == 0.0 && l.reason == robot::PAUSED,
-            "{l:?}"
+            l.reason == robot::PAUSED || !directional(&l.state),
+            "a direction while paused: {l:?}"
         );
     }
     assert!(
+        during.iter().any(|l| l.reason == robot::PAUSED),
+        "no line says paused"
+    );
+    let moving = |from: u64, to: u64| {
         cmds.iter()
-            .any(|l| l.t_us >= t0 + 4_000_000 && l.linear > 0.0),
-        "the robot never moved after the resume"
+            .any(|l| l.t_us >= t0 + from && l.t_us < t0 + to && l.linear > 0.0)
+    };
+    assert!(
+        moving(0, 6_000_000),
+        "the robot never moved before the pause"
     );
     assert!(
-        cmds.iter()
-            .any(|l| l.t_us < t0 + 2_000_000 && l.linear > 0.0),
-        "the robot never moved before the pause"
+        moving(9_000_000, u64::MAX / 2),
+        "the robot never moved after the resume"
     );
 }

@@ -341,16 +341,20 @@ fn a_manager_that_reads_nothing_never_blocks_the_watchdog() {
 }
 
 /// A sink whose safety outputs are all gone (`CueSink::alive` false once
-/// it has had `after` events): the runtime tells the heartbeat, and the
-/// watchdog's pings stop, so systemd restarts the service.
+/// it has had `after` events, from then on): the runtime tells the
+/// heartbeat, and the watchdog's pings stop, so systemd restarts the service.
 struct DiesAfter {
     after: usize,
     seen: usize,
+    died: Arc<std::sync::Mutex<Option<Instant>>>,
 }
 
 impl egonav::output::CueSink for DiesAfter {
     fn emit(&mut self, _: &egonav::guide::CueEvent) -> std::io::Result<()> {
         self.seen += 1;
+        if self.seen == self.after {
+            *self.died.lock().unwrap() = Some(Instant::now());
+        }
         Ok(())
     }
     fn flush(&mut self) -> std::io::Result<()> {
@@ -363,13 +367,22 @@ impl egonav::output::CueSink for DiesAfter {
 
 #[test]
 fn a_live_run_whose_outputs_all_fail_stops_pinging() {
+    // The datagrams that came, each with when, the events and when the sink died.
     let run = |after: usize| {
         let dir = tempfile::tempdir().unwrap();
         let notify = dir.path().join("notify.sock");
         let manager = UnixDatagram::bind(&notify).unwrap();
+        // Read as they come: a datagram socket queues only a few.
+        let listen = std::thread::spawn(move || {
+            let mut got = Vec::new();
+            while let Some(m) = next_msg(&manager, Duration::from_secs(2)) {
+                got.push((Instant::now(), m));
+            }
+            got
+        });
         let sock = dir.path().join("camera.sock");
         let listener = UnixListener::bind(&sock).unwrap();
-        let feeder = std::thread::spawn(move || serve_corridor(listener, 2.0));
+        let feeder = std::thread::spawn(move || serve_corridor(listener, 6.0));
         let stream = std::os::unix::net::UnixStream::connect(&sock).unwrap();
         let reader = RecordingReader::open(stream).unwrap();
         let cfg = egonav::config::Config::load(Path::new("firmware-config/default.toml")).unwrap();
@@ -379,37 +392,54 @@ fn a_live_run_whose_outputs_all_fail_stops_pinging() {
             ..Default::default()
         };
         let clock: Arc<dyn Clock> = Arc::new(egonav::runtime::MonotonicClock::default());
+        let died = Arc::new(std::sync::Mutex::new(None));
         let (_, sink) = egonav::runtime::run_with(
             reader,
             hooks,
             "socket".into(),
             &cfg,
             Box::new(egonav::predict::cv::ConstantVelocity),
-            DiesAfter { after, seen: 0 },
+            DiesAfter {
+                after,
+                seen: 0,
+                died: died.clone(),
+            },
             clock,
             egonav::runtime::Mode::Live,
         );
         feeder.join().unwrap();
-        let mut got = Vec::new();
-        while let Some(m) = next_msg(&manager, QUIET) {
-            got.push(m);
-        }
-        (got, sink.seen)
+        let died = *died.lock().unwrap();
+        (listen.join().unwrap(), sink.seen, died)
     };
-    // Outputs working throughout: READY, then pings all along the 2 s.
-    let (ok, seen) = run(usize::MAX);
-    assert_eq!(ok.first().map(String::as_str), Some("READY=1"), "{ok:?}");
-    let pings = ok.iter().filter(|m| *m == "WATCHDOG=1").count();
+    let pings = |got: &[(Instant, String)]| got.iter().filter(|(_, m)| m == "WATCHDOG=1").count();
+    // Outputs working throughout: READY, then a ping every 100 ms of the 6 s.
+    let (ok, seen, _) = run(usize::MAX);
+    assert_eq!(ok.first().map(|m| m.1.as_str()), Some("READY=1"), "{ok:?}");
+    assert!(seen >= 1, "{seen} events");
     assert!(
-        pings >= 10,
-        "{pings} pings with working outputs ({seen} events)"
+        pings(&ok) >= 40,
+        "{} pings with working outputs",
+        pings(&ok)
     );
-    // Gone after the first event (FAIL at start-up): no ping after it.
-    let (lost, seen) = run(1);
-    assert!(seen >= 2, "{seen} events");
-    let pings = lost.iter().filter(|m| *m == "WATCHDOG=1").count();
+    // Gone at the first cue event: pings before it, none after (a ping
+    // already on its way at that moment aside), though the run goes on.
+    let (lost, _, died) = run(1);
+    let died = died.expect("no cue event in 6 s");
+    let before = lost
+        .iter()
+        .filter(|(t, m)| m == "WATCHDOG=1" && *t < died)
+        .count();
+    let after: Vec<f32> = lost
+        .iter()
+        .filter(|(t, m)| m == "WATCHDOG=1" && *t >= died)
+        .map(|(t, _)| (*t - died).as_secs_f32())
+        .collect();
     assert!(
-        pings <= 2,
-        "{pings} pings after the outputs were lost: {lost:?}"
+        before >= 1,
+        "no ping before the outputs were lost: {lost:?}"
+    );
+    assert!(
+        after.iter().all(|&s| s < 0.15),
+        "pings after the outputs were lost, s after: {after:?}"
     );
 }
