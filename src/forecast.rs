@@ -81,12 +81,37 @@ impl PersonForecast {
     }
 }
 
+/// The wearer on this frame, as a forecaster of the others sees them:
+/// people react to the wearer, and a forecaster that keeps score of its
+/// forecasts needs the frame the histories are drawn in.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Wearer {
+    /// Frame time, µs.
+    pub t_us: u64,
+    /// The wearer's velocity now (the guide's response model), m/s.
+    pub vel: [f32; 2],
+    /// The velocity the last cue asked of the wearer (the planner's chosen
+    /// candidate; the wearer's own way without a goal), m/s.
+    pub plan: [f32; 2],
+    /// The wearer's dead-reckoned position since start-up, metres: a
+    /// history's `rel` plus `odo` is a ground position that stays put from
+    /// frame to frame.
+    pub odo: [f32; 2],
+}
+
 /// Forecasts one tracked person from its estimate and ground history
 /// (oldest first). Implementations must not allocate: this runs per track
-/// per frame on the predict thread.
+/// per frame on the predict thread. `&mut self`: a forecaster may keep
+/// score of its past forecasts per track.
 pub trait Forecast {
     fn name(&self) -> &'static str;
-    fn forecast(&self, now: &TrackEstimate, history: &[GroundSample], out: &mut PersonForecast);
+    fn forecast(
+        &mut self,
+        wearer: &Wearer,
+        now: &TrackEstimate,
+        history: &[GroundSample],
+        out: &mut PersonForecast,
+    );
 }
 
 /// Constant velocity: the estimate carried on, its uncertainty growing with
@@ -99,7 +124,13 @@ impl Forecast for ConstantVelocity {
         "constant velocity"
     }
 
-    fn forecast(&self, now: &TrackEstimate, _history: &[GroundSample], out: &mut PersonForecast) {
+    fn forecast(
+        &mut self,
+        _wearer: &Wearer,
+        now: &TrackEstimate,
+        _history: &[GroundSample],
+        out: &mut PersonForecast,
+    ) {
         out.id = now.id;
         out.now = now.pos;
         out.now_sd = now.pos_sd;
@@ -126,7 +157,7 @@ mod tests {
             unseen_s: 0.0,
         };
         let mut f = PersonForecast::default();
-        ConstantVelocity.forecast(&e, &[], &mut f);
+        ConstantVelocity.forecast(&Wearer::default(), &e, &[], &mut f);
         assert_eq!(f.id, 3);
         let (p, sd) = f.at_time(2.0);
         assert!(

@@ -588,7 +588,7 @@ impl Guide {
             .filter(|_| walking);
         // The velocity the cue shown asks for (what the wearer reacts to).
         let response = &mut ps.planner.response;
-        if self.goal.is_some() {
+        let asked = if self.goal.is_some() {
             let cmd = match (self.state.is_directional(), self.heading.world_yaw(), yaw) {
                 (true, Some(th), Some(y)) => Command {
                     heading: th,
@@ -601,6 +601,7 @@ impl Guide {
             };
             response.asked(now, cmd, pose_speed);
             response.step(&p, now, pose_speed.zip(pose_dir.or(yaw)));
+            cmd
         } else {
             // On their own intent the wearer keeps on as they walk now.
             let cmd = Command {
@@ -612,7 +613,8 @@ impl Guide {
                 },
             };
             response.assume(now, cmd);
-        }
+            cmd
+        };
         ps.people.shift_velocity(response.take_correction());
         let wv = response.velocity();
         ps.people.observe(
@@ -634,7 +636,12 @@ impl Guide {
                 None
             };
         };
-        ps.people.forecast(&*ps.forecaster, now, &mut ps.forecasts);
+        let plan = [
+            asked.speed * asked.heading.sin(),
+            asked.speed * asked.heading.cos(),
+        ];
+        ps.people
+            .forecast(&mut *ps.forecaster, now, wv, plan, &mut ps.forecasts);
         let (camera, band) = (self.camera, self.cfg.depth_band);
         let free_at =
             |b: f32| hazard::free_toward_m(&frame.depth, &frame.semantics, &camera, b, band);

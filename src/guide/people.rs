@@ -16,7 +16,7 @@
 
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
 
-use crate::forecast::{Forecast, GroundSample, HISTORY, PersonForecast, TrackEstimate};
+use crate::forecast::{Forecast, GroundSample, HISTORY, PersonForecast, TrackEstimate, Wearer};
 use crate::frame::{Camera, MAX_PEOPLE, Micros, Person};
 
 /// People held: those of a frame and as many more coasting.
@@ -226,14 +226,23 @@ impl People {
         self.tracks.iter().map(move |t| t.estimate(now))
     }
 
-    /// Every track's forecast by `f`, into `out`.
+    /// Every track's forecast by `f` for a wearer now moving at `vel` and
+    /// asked to move at `plan` (m/s), into `out`.
     pub fn forecast(
         &mut self,
-        f: &dyn Forecast,
+        f: &mut dyn Forecast,
         now: Micros,
+        vel: [f32; 2],
+        plan: [f32; 2],
         out: &mut heapless::Vec<PersonForecast, TRACKS>,
     ) {
         out.clear();
+        let wearer = Wearer {
+            t_us: now,
+            vel,
+            plan,
+            odo: self.odo,
+        };
         for tr in self.tracks.iter() {
             let n = tr.history.len();
             for (s, h) in self.scratch.iter_mut().zip(tr.history.iter()) {
@@ -243,7 +252,7 @@ impl People {
                 };
             }
             let mut pf = PersonForecast::default();
-            f.forecast(&tr.estimate(now), &self.scratch[..n], &mut pf);
+            f.forecast(&wearer, &tr.estimate(now), &self.scratch[..n], &mut pf);
             let _ = out.push(pf);
         }
     }
@@ -597,12 +606,18 @@ mod tests {
             fn name(&self) -> &'static str {
                 "counts"
             }
-            fn forecast(&self, now: &TrackEstimate, h: &[GroundSample], out: &mut PersonForecast) {
+            fn forecast(
+                &mut self,
+                w: &Wearer,
+                now: &TrackEstimate,
+                h: &[GroundSample],
+                out: &mut PersonForecast,
+            ) {
                 self.0.set(h.len());
                 // The newest history sample is where the track is now.
                 let last = h.last().unwrap();
                 assert!((last.rel[0] - now.pos[0]).abs() < 0.3);
-                ConstantVelocity.forecast(now, h, out);
+                ConstantVelocity.forecast(w, now, h, out);
             }
         }
         let cam = Camera::default();
@@ -618,9 +633,9 @@ mod tests {
                 &people,
             );
         }
-        let f = Counts(core::cell::Cell::new(0));
+        let mut f = Counts(core::cell::Cell::new(0));
         let mut out = heapless::Vec::new();
-        m.forecast(&f, 1_000_000 + 59 * 66_667, &mut out);
+        m.forecast(&mut f, 1_000_000 + 59 * 66_667, [0.0; 2], [0.0; 2], &mut out);
         assert_eq!(out.len(), 1);
         // 3 s of history at 15 Hz.
         assert!((45..=47).contains(&f.0.get()), "{}", f.0.get());

@@ -584,7 +584,7 @@ impl Planner {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::forecast::{ConstantVelocity, Forecast, TrackEstimate};
+    use crate::forecast::{ConstantVelocity, Forecast, TrackEstimate, Wearer};
 
     fn params() -> PlanParams {
         PlanParams {
@@ -612,7 +612,7 @@ mod tests {
             vel_sd: 0.1,
             unseen_s: 0.0,
         };
-        ConstantVelocity.forecast(&e, &[], &mut f);
+        ConstantVelocity.forecast(&Wearer::default(), &e, &[], &mut f);
         f
     }
 

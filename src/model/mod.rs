@@ -16,6 +16,7 @@
 //! by its version, not halfway through decoding.
 
 pub mod arch;
+pub mod people;
 pub mod random;
 pub mod scene;
 
@@ -139,16 +140,53 @@ impl fmt::Display for ModelError {
 
 impl std::error::Error for ModelError {}
 
+/// The container around a payload: magic, u16 LE version, u64 LE length,
+/// the payload, its CRC32.
+pub(crate) fn container(magic: [u8; 8], version: u16, payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(payload.len() + 22);
+    out.extend_from_slice(&magic);
+    out.extend_from_slice(&version.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(payload);
+    out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    out
+}
+
+/// The version and payload of a container, its magic, length and CRC checked.
+pub(crate) fn open_container<'a>(
+    bytes: &'a [u8],
+    magic: [u8; 8],
+    name: &str,
+) -> Result<(u16, &'a [u8]), ModelError> {
+    let err = |msg: String| ModelError {
+        file: name.to_string(),
+        msg,
+    };
+    if bytes.len() < 18 || bytes[..8] != magic {
+        return Err(err("not an egonav model file (bad magic)".into()));
+    }
+    let version = u16::from_le_bytes([bytes[8], bytes[9]]);
+    let len = u64::from_le_bytes(bytes[10..18].try_into().unwrap_or([0; 8]));
+    let body = &bytes[18..];
+    if (body.len() as u64) < len.saturating_add(4) {
+        return Err(err(format!(
+            "truncated: payload of {len} bytes announced, {} present",
+            body.len().saturating_sub(4)
+        )));
+    }
+    let len = len as usize;
+    let payload = &body[..len];
+    let crc = u32::from_le_bytes(body[len..len + 4].try_into().unwrap_or([0; 4]));
+    if crc32fast::hash(payload) != crc {
+        return Err(err("CRC mismatch (file damaged)".into()));
+    }
+    Ok((version, payload))
+}
+
 impl ModelFile {
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let payload = postcard::to_stdvec(self).map_err(|e| e.to_string())?;
-        let mut out = Vec::with_capacity(payload.len() + 22);
-        out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&VERSION.to_le_bytes());
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&payload);
-        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-        Ok(out)
+        Ok(container(MAGIC, VERSION, &payload))
     }
 
     /// Decodes and validates; `name` is used in errors.
@@ -157,29 +195,18 @@ impl ModelFile {
             file: name.to_string(),
             msg,
         };
-        if bytes.len() < 18 || bytes[..8] != MAGIC {
-            return Err(err("not an egonav model file (bad magic)".into()));
+        if bytes.len() >= 8 && bytes[..8] == people::MAGIC {
+            return Err(err(
+                "a people forecaster, not a wearer model (CXA-Transformer)".into(),
+            ));
         }
-        let version = u16::from_le_bytes([bytes[8], bytes[9]]);
+        let (version, payload) = open_container(bytes, MAGIC, name)?;
         if !(VERSION_NO_SCENE..=VERSION).contains(&version) {
             return Err(err(format!(
                 "model format version {version}, this build reads versions {VERSION_NO_SCENE} to {VERSION}"
             )));
         }
-        let len = u64::from_le_bytes(bytes[10..18].try_into().unwrap_or([0; 8]));
-        let body = &bytes[18..];
-        if (body.len() as u64) < len.saturating_add(4) {
-            return Err(err(format!(
-                "truncated: payload of {len} bytes announced, {} present",
-                body.len().saturating_sub(4)
-            )));
-        }
-        let len = len as usize;
-        let payload = &body[..len];
-        let crc = u32::from_le_bytes(body[len..len + 4].try_into().unwrap_or([0; 4]));
-        if crc32fast::hash(payload) != crc {
-            return Err(err("CRC mismatch (file damaged)".into()));
-        }
+        let len = payload.len();
         let decoded = if version == VERSION_NO_SCENE {
             // The missing last field: an empty Vec is one zero length byte.
             let mut p = Vec::with_capacity(len + 1);

@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 
 use crate::forecast::{
     ConstantVelocity, FORECAST_DT_S, FORECAST_STEPS, Forecast, GroundSample, PersonForecast,
-    TrackEstimate,
+    TrackEstimate, Wearer,
 };
 use crate::sim::world::noise::NoiseState;
 use crate::sim::world::{PHYSICS_HZ, World};
@@ -168,10 +168,16 @@ impl Forecast for TrueFutures {
         "oracle (the world's future)"
     }
 
-    fn forecast(&self, now: &TrackEstimate, history: &[GroundSample], out: &mut PersonForecast) {
+    fn forecast(
+        &mut self,
+        wearer: &Wearer,
+        now: &TrackEstimate,
+        history: &[GroundSample],
+        out: &mut PersonForecast,
+    ) {
         let t = self.0.lock().unwrap_or_else(|e| e.into_inner());
         let Some(path) = t.path_of(now) else {
-            return ConstantVelocity.forecast(now, history, out);
+            return ConstantVelocity.forecast(wearer, now, history, out);
         };
         let f = &t.frame;
         let rel = |s: f32| {
