@@ -4,12 +4,21 @@
 //! at 5 and 10 tracks, against the looming guide on the same frames. Ten
 //! tracks are five people in view and five coasting: two groups of five
 //! seen on alternate frames. The frame budget is 33 ms; the planner must
-//! stay under a tenth of it.
+//! stay under a tenth of it. `planner-learned` is the planner with the
+//! learned people forecaster (`models/people-int8.egm`, or a seeded 64×64
+//! one), and `predict_step` the whole step of a frame that carries a
+//! prediction: the shipped CXA's int8 forward and that guide's frame at 10
+//! tracks.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use egonav::frame::validate::Quality;
 use egonav::frame::{Camera, Frame, KEYPOINTS, Keypoint, Person, TrackState, WearerPose};
 use egonav::guide::{CueConfig, Events, Guide, GuideKind};
+use egonav::model::ModelFile;
+use egonav::model::people::{self, PeopleFile};
+use egonav::predict::engine::{Engine, Precision, kernels};
+use egonav::predict::people::{Learned, MIN_SCORED};
+use egonav::predict::{ModelInput, Path as WearerPath, Predictor};
 
 const FRAME_US: u64 = 66_667;
 
@@ -55,27 +64,50 @@ fn frame(k: u64, tracks: u32, f: &mut Frame) {
     }
 }
 
+/// The shipped people model, or seeded weights of its size.
+fn people_model() -> PeopleFile {
+    let shipped = std::path::Path::new("models/people-int8.egm");
+    match PeopleFile::load(shipped) {
+        Ok(m) => m,
+        Err(_) => people::random(&[64, 64], 1).quantized(),
+    }
+}
+
+fn guide(kind: GuideKind, learned: bool) -> Guide {
+    let cfg = CueConfig {
+        guide: kind,
+        ..CueConfig::default()
+    };
+    let mut g = Guide::new(&cfg).with_goal([0.0, 1.0e4]);
+    if learned {
+        let f = Learned::new(&people_model(), kernels::detect(), MIN_SCORED);
+        g = g.with_forecast(Box::new(f), true);
+    }
+    g
+}
+
+fn bare() -> Frame {
+    Frame::bare(
+        0,
+        WearerPose {
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            state: TrackState::Tracking,
+        },
+    )
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("guide_on_frame");
-    for (name, kind) in [
-        ("planner", GuideKind::Planner),
-        ("looming", GuideKind::Looming),
+    for (name, kind, learned) in [
+        ("planner", GuideKind::Planner, false),
+        ("planner-learned", GuideKind::Planner, true),
+        ("looming", GuideKind::Looming, false),
     ] {
         for tracks in [5u32, 10] {
-            let cfg = CueConfig {
-                guide: kind,
-                ..CueConfig::default()
-            };
-            let mut guide = Guide::new(&cfg).with_goal([0.0, 1.0e4]);
+            let mut guide = guide(kind, learned);
             let mut out = Events::new();
-            let mut f = Frame::bare(
-                0,
-                WearerPose {
-                    position: [0.0; 3],
-                    orientation: [0.0, 0.0, 0.0, 1.0],
-                    state: TrackState::Tracking,
-                },
-            );
+            let mut f = bare();
             let mut k = 0u64;
             // Warm: every track has its history.
             for _ in 0..90 {
@@ -95,6 +127,39 @@ fn bench(c: &mut Criterion) {
         }
     }
     g.finish();
+
+    // The whole step: the wearer's forecast by the shipped int8 model, then
+    // the planner with the learned people forecaster at 10 tracks.
+    let m = ModelFile::load(std::path::Path::new("models/cxa-int8.egm"))
+        .expect("models/cxa-int8.egm");
+    let mut engine = Engine::new(&m, Precision::of(&m), kernels::detect()).expect("engine");
+    let spec = &m.spec;
+    let mut input = ModelInput::zeroed(spec.t_obs as usize, spec.t_pred as usize, 0.5);
+    for t in 0..input.t_obs {
+        input.y[t] = [0.0, 0.0, 0.6 * t as f32, 0.0, 0.0, 0.0, 1.0];
+    }
+    input.semantics = Some([[0.1; egonav::frame::MAX_CODE]; egonav::predict::MAX_OBS]);
+    input.code_dim = spec.code_dim as usize;
+    let mut path = WearerPath::default();
+    let mut guide = guide(GuideKind::Planner, true);
+    let mut out = Events::new();
+    let mut f = bare();
+    let mut k = 0u64;
+    for _ in 0..90 {
+        frame(k, 10, &mut f);
+        guide.on_frame(f.t_us, &f, Quality::GOOD, &mut out);
+        out.clear();
+        k += 1;
+    }
+    c.bench_function("predict_step/cxa-int8+planner-learned/10", |b| {
+        b.iter(|| {
+            let _ = engine.predict(&input, &mut path);
+            frame(k, 10, &mut f);
+            guide.on_frame(f.t_us, &f, Quality::GOOD, &mut out);
+            out.clear();
+            k += 1;
+        })
+    });
 }
 
 criterion_group! {

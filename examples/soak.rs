@@ -89,6 +89,7 @@ fn predictor(cfg: &Config) -> Forecaster {
             Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0),
         )),
         scene: m.scene,
+        people: None,
     }
 }
 

@@ -259,7 +259,7 @@ fn the_unaided_walker_veers_but_reorients_to_its_own_goal() {
 /// turn, where constant velocity carries them straight on.
 #[test]
 fn the_oracle_forecasts_a_replayed_turn_that_constant_velocity_misses() {
-    use egonav::forecast::{ConstantVelocity, Forecast, PersonForecast, TrackEstimate};
+    use egonav::forecast::{ConstantVelocity, Forecast, PersonForecast, TrackEstimate, Wearer};
     use egonav::sim::closed_loop::{Capture, TrueFutures};
     use egonav::sim::world::noise::{NoiseConfig, NoiseState};
     use egonav::sim::world::{PHYSICS_HZ, ReplayRecording, ReplayTrack, Rng};
@@ -297,7 +297,7 @@ fn the_oracle_forecasts_a_replayed_turn_that_constant_velocity_misses() {
         world.step(1.0 / PHYSICS_HZ);
     }
     let noise = NoiseState::new(&NoiseConfig::default(), Rng::new(1));
-    let oracle = TrueFutures::default();
+    let mut oracle = TrueFutures::default();
     oracle.fork(&world, [0.0, 0.0], 1.0);
     oracle.judge(Capture::of(&world, &noise, 1.0));
     let est = TrackEstimate {
@@ -309,8 +309,8 @@ fn the_oracle_forecasts_a_replayed_turn_that_constant_velocity_misses() {
         unseen_s: 0.0,
     };
     let (mut o, mut cv) = (PersonForecast::default(), PersonForecast::default());
-    oracle.forecast(&est, &[], &mut o);
-    ConstantVelocity.forecast(&est, &[], &mut cv);
+    oracle.forecast(&Wearer::default(), &est, &[], &mut o);
+    ConstantVelocity.forecast(&Wearer::default(), &est, &[], &mut cv);
     // 2 s ahead (t = 3 s): at (3, 2).
     let (p, _) = o.at_time(2.0);
     assert!(
@@ -329,7 +329,7 @@ fn the_oracle_forecasts_a_replayed_turn_that_constant_velocity_misses() {
         pos: [-4.0, 6.0],
         ..est
     };
-    oracle.forecast(&lost, &[], &mut o);
-    ConstantVelocity.forecast(&lost, &[], &mut cv);
+    oracle.forecast(&Wearer::default(), &lost, &[], &mut o);
+    ConstantVelocity.forecast(&Wearer::default(), &lost, &[], &mut cv);
     assert_eq!(o, cv);
 }

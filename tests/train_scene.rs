@@ -41,6 +41,7 @@ fn by_model(model: &ModelFile, recording: &[u8]) -> (u64, String) {
     let forecaster = Forecaster {
         predictor: Box::new(predictor),
         scene: model.scene.clone(),
+        people: None,
     };
     let (report, _) = runtime::run(
         reader,

@@ -70,6 +70,10 @@ pub struct ModelConfig {
     /// profile and its model move together, and `/etc/egonav/board.toml`
     /// names its model absolutely).
     pub path: Option<PathBuf>,
+    /// The people forecaster's model file (`egonav-train people-train`),
+    /// resolved the same way; without one the planner forecasts the people
+    /// around with constant velocity.
+    pub people: Option<PathBuf>,
 }
 
 /// A config file that cannot be used: the file, the dotted key, what is wrong.
@@ -185,18 +189,22 @@ impl Config {
             arbiter: &self.arbiter,
             cores: &self.board.cores,
             budget: std::time::Duration::from_secs_f32(self.board.frame_budget_ms / 1000.0),
+            people: self.model.people.as_ref().map(|p| resolve(p, config_file)),
         }
     }
 
     /// The model path, a relative one resolved from the profile's folder.
     pub fn model_path(&self, config_file: &Path) -> Option<PathBuf> {
-        let p = self.model.path.as_ref()?;
-        if p.is_absolute() {
-            return Some(p.clone());
-        }
-        let folder = config_file.parent().unwrap_or(Path::new("."));
-        Some(folder.join(p))
+        self.model.path.as_ref().map(|p| resolve(p, config_file))
     }
+}
+
+/// A path from a profile: absolute, or relative to the profile's folder.
+fn resolve(p: &Path, config_file: &Path) -> PathBuf {
+    if p.is_absolute() {
+        return p.to_path_buf();
+    }
+    config_file.parent().unwrap_or(Path::new(".")).join(p)
 }
 
 fn unknown_field(msg: &str) -> Option<&str> {

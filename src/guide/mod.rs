@@ -180,6 +180,9 @@ struct PlanState {
     planner: Planner,
     forecaster: Box<dyn Forecast + Send>,
     forecasts: heapless::Vec<PersonForecast, { people::TRACKS }>,
+    /// Constant velocity's forecasts beside another forecaster's, for
+    /// safety alone (`with_forecast`); empty with constant velocity.
+    union: Option<heapless::Vec<PersonForecast, { people::TRACKS }>>,
 }
 
 /// What the hazard detector saw on the newest frame.
@@ -315,6 +318,7 @@ impl Guide {
                     planner: Planner::new(&params),
                     forecaster: Box::new(CvPeople),
                     forecasts: heapless::Vec::new(),
+                    union: None,
                 })
             }),
             hold_reason: "person in the way",
@@ -331,10 +335,13 @@ impl Guide {
     }
 
     /// The same guide with another forecaster of the people around (the
-    /// planner's; constant velocity by default). No effect on the looming guide.
-    pub fn with_forecast(mut self, f: Box<dyn Forecast + Send>) -> Self {
+    /// planner's; constant velocity by default). With `union`, constant
+    /// velocity's forecasts count for safety too, so `f` may add a STOP but
+    /// never remove one. No effect on the looming guide.
+    pub fn with_forecast(mut self, f: Box<dyn Forecast + Send>, union: bool) -> Self {
         if let Some(p) = self.plan.as_mut() {
             p.forecaster = f;
+            p.union = union.then(heapless::Vec::new);
         }
         self
     }
@@ -642,6 +649,10 @@ impl Guide {
         ];
         ps.people
             .forecast(&mut *ps.forecaster, now, wv, plan, &mut ps.forecasts);
+        if let Some(cv) = ps.union.as_mut() {
+            ps.people.forecast(&mut CvPeople, now, wv, plan, cv);
+        }
+        let also = ps.union.as_deref().unwrap_or(&[]);
         let (camera, band) = (self.camera, self.cfg.depth_band);
         let free_at =
             |b: f32| hazard::free_toward_m(&frame.depth, &frame.semantics, &camera, b, band);
@@ -660,10 +671,13 @@ impl Guide {
                     y,
                     standing,
                     &ps.forecasts,
+                    also,
                     free_at,
                 ))
             }
-            None => ps.planner.warn(&p, now, own_way, y, &ps.forecasts, free_at),
+            None => ps
+                .planner
+                .warn(&p, now, own_way, y, &ps.forecasts, also, free_at),
         };
         match decision {
             Some(Decision::Go(th)) => {

@@ -334,17 +334,21 @@ pub(crate) struct Judged {
 }
 
 /// Judges a rollout against every person's forecast (widened by its
-/// uncertainty) within `safe_s` for safety and over the horizon for cost.
+/// uncertainty) within `safe_s` for safety and over the horizon for cost;
+/// `also` are more forecasts of the same people that count for safety
+/// alone (the conservative union: constant velocity's beside a learned
+/// forecaster's, so a learned forecast may add a STOP, never remove one).
 pub(crate) fn judge(
     p: &PlanParams,
     path: &Rollout,
     people: &[PersonForecast],
+    also: &[PersonForecast],
     safe_s: f32,
 ) -> Judged {
     let mut min_gap = f32::INFINITY;
     let mut min_all = f32::INFINITY;
     let mut cost = 0.0;
-    for pf in people {
+    for (i, pf) in people.iter().chain(also).enumerate() {
         // Someone already inside the margin (walking alongside in a crowd)
         // cannot be helped by any cue: a candidate only has to bring them
         // no closer than they are now.
@@ -367,7 +371,7 @@ pub(crate) fn judge(
             }
         }
         min_all = min_all.min(worst);
-        if worst.is_finite() && worst < SOFT_M {
+        if i < people.len() && worst.is_finite() && worst < SOFT_M {
             cost +=
                 PERSON_COST * (1.0 - worst.max(0.0) / SOFT_M) * (1.0 - 0.5 * worst_t / HORIZON_S);
         }
@@ -429,6 +433,7 @@ impl Planner {
         yaw: f32,
         standing: bool,
         people: &[PersonForecast],
+        also: &[PersonForecast],
         free_at: impl Fn(f32) -> Option<f32>,
     ) -> Decision {
         let safe = safe_s(p, self.response.delay_s(), self.response.speed());
@@ -449,7 +454,7 @@ impl Planner {
                 speed: pace_for(p, cam),
             };
             self.response.rollout(p, now, cmd, &mut self.scratch);
-            let j = judge(p, &self.scratch, people, safe);
+            let j = judge(p, &self.scratch, people, also, safe);
             let mut cost = off.abs() + j.cost;
             let mut blocked = false;
             if cam.abs() < VIEW_RAD
@@ -493,7 +498,7 @@ impl Planner {
             speed: 0.0,
         };
         self.response.rollout(p, now, stand, &mut self.scratch);
-        let j_stop = judge(p, &self.scratch, people, safe);
+        let j_stop = judge(p, &self.scratch, people, also, safe);
         if let Some((gap, off)) = escape
             && standing
             && j_stop.min_gap_m < 0.0
@@ -529,6 +534,7 @@ impl Planner {
         heading: Option<f32>,
         yaw: f32,
         people: &[PersonForecast],
+        also: &[PersonForecast],
         free_at: impl Fn(f32) -> Option<f32>,
     ) -> Option<Decision> {
         let Some(h) = heading else {
@@ -546,7 +552,7 @@ impl Planner {
                 speed: p.pace_mps,
             };
             self.response.rollout(p, now, cmd, &mut self.scratch);
-            let j = judge(p, &self.scratch, people, safe);
+            let j = judge(p, &self.scratch, people, also, safe);
             let cam = wrap_pi(th - yaw);
             let blocked = cam.abs() < VIEW_RAD && free_at(cam).is_some_and(|f| f < p.stop_free_m);
             if off == 0.0 {
@@ -668,9 +674,39 @@ mod tests {
             0.0,
             false,
             &[person(1, [3.0, 6.0], [0.0, 0.0])],
+            &[],
             |_| None,
         );
         assert_eq!(d, Decision::Go(0.0));
+    }
+
+    #[test]
+    fn a_forecast_for_safety_alone_may_add_a_stop_but_never_remove_one() {
+        let p = params();
+        // A row across the whole fan by constant velocity; a learned
+        // forecast that has them all step aside does not clear it.
+        let row: heapless::Vec<PersonForecast, 10> = (0..10)
+            .map(|i| person(i, [-2.7 + 0.6 * i as f32, 3.5], [0.0, -0.5]))
+            .collect();
+        let aside: heapless::Vec<PersonForecast, 10> = (0..10)
+            .map(|i| person(i, [-2.7 + 0.6 * i as f32, 3.5], [4.0, 0.0]))
+            .collect();
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &aside, &[], |_| None);
+        assert!(matches!(d, Decision::Go(_)), "the learned alone walks on: {d:?}");
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &aside, &row, |_| None);
+        assert!(matches!(d, Decision::Stop(_)), "the union stops: {d:?}");
+        // And a person constant velocity leaves clear whom the learned
+        // forecast puts in the way is kept clear of.
+        let clear = [person(1, [2.5, 4.0], [0.0, 0.0])];
+        let crossing = [person(1, [2.5, 4.0], [-1.0, -0.3])];
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &clear, &[], |_| None);
+        assert_eq!(d, Decision::Go(0.0));
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &crossing, &clear, |_| None);
+        assert_ne!(d, Decision::Go(0.0), "the learned forecast's conflict counts");
     }
 
     #[test]
@@ -678,7 +714,7 @@ mod tests {
         let p = params();
         let mut pl = walking(&p);
         let head_on = [person(1, [0.0, 6.0], [0.0, -1.2])];
-        match pl.decide(&p, 5_000_000, 0.0, 0.0, false, &head_on, |_| None) {
+        match pl.decide(&p, 5_000_000, 0.0, 0.0, false, &head_on, &[], |_| None) {
             Decision::Go(th) => assert!(th.abs() > 0.2, "must turn off the goal: {th}"),
             d => panic!("expected a direction, got {d:?}"),
         }
@@ -687,14 +723,14 @@ mod tests {
         let row: heapless::Vec<PersonForecast, 10> = (0..10)
             .map(|i| person(i, [-2.7 + 0.6 * i as f32, 3.5], [0.0, -0.5]))
             .collect();
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &row, |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &row, &[], |_| None);
         assert!(matches!(d, Decision::Stop(_)), "{d:?}");
         // The same for a standing wearer is WAIT, never a direction into them.
         let mut pl = Planner::new(&p);
         let row: heapless::Vec<PersonForecast, 10> = (0..9)
             .map(|i| person(i, [-2.4 + 0.6 * i as f32, 1.2], [0.0, 0.0]))
             .collect();
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, true, &row, |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, true, &row, &[], |_| None);
         assert!(matches!(d, Decision::Wait(_)), "{d:?}");
     }
 
@@ -702,7 +738,7 @@ mod tests {
     fn an_obstacle_along_the_goal_is_walked_around() {
         let p = params();
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &[], |b| {
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &[], &[], |b| {
             (b.abs() < 0.3).then_some(1.0)
         });
         match d {
@@ -744,6 +780,7 @@ mod tests {
                 Some(0.0),
                 0.0,
                 &[person(1, [3.0, 6.0], [0.0; 2])],
+                &[],
                 |_| None
             ),
             None
@@ -754,6 +791,7 @@ mod tests {
             Some(0.0),
             0.0,
             &[person(1, [0.0, 8.0], [0.0, -1.0])],
+            &[],
             |_| None,
         );
         assert!(
@@ -767,6 +805,7 @@ mod tests {
             Some(0.0),
             0.0,
             &[person(1, [0.0, 1.3], [0.0, 0.0])],
+            &[],
             |_| None,
         );
         assert!(matches!(d, Some(Decision::Stop(_))), "{d:?}");

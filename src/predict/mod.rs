@@ -11,6 +11,7 @@ pub mod arbiter;
 pub mod cv;
 pub mod engine;
 pub mod fallback;
+pub mod people;
 pub mod select;
 
 pub(crate) use crate::io::MAX_PRED;
@@ -54,11 +55,14 @@ pub trait Predictor {
 }
 
 /// A predictor with the encoders that turn frames' scene maps into the
-/// codes it reads (its model file's; none for constant velocity). The window
-/// runs the encoders, so the predictor keeps no copy; `select` makes both.
+/// codes it reads (its model file's; none for constant velocity), and the
+/// forecaster of the people around the planner uses (None: constant
+/// velocity). The window runs the encoders, so the predictor keeps no
+/// copy; `select` makes them all.
 pub struct Forecaster {
     pub predictor: Box<dyn Predictor + Send>,
     pub scene: Vec<crate::model::SceneEncoder>,
+    pub people: Option<Box<dyn crate::forecast::Forecast + Send>>,
 }
 
 impl From<Box<dyn Predictor + Send>> for Forecaster {
@@ -66,6 +70,7 @@ impl From<Box<dyn Predictor + Send>> for Forecaster {
         Forecaster {
             predictor,
             scene: Vec::new(),
+            people: None,
         }
     }
 }
@@ -75,6 +80,7 @@ impl<P: Predictor + Send + 'static> From<Box<P>> for Forecaster {
         Forecaster {
             predictor,
             scene: Vec::new(),
+            people: None,
         }
     }
 }

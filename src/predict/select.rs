@@ -26,11 +26,41 @@ pub struct Wanted<'a> {
     pub cores: &'a [usize],
     /// Arrival to cues, per prediction.
     pub budget: Duration,
+    /// The people forecaster's model file, if any (`[model] people`).
+    pub people: Option<PathBuf>,
+}
+
+/// The planner's forecaster of the people around: the model `path` names
+/// (arbitrated per track against constant velocity), or None with the
+/// reason; one line for the run's notes either way.
+pub fn select_people(
+    path: Option<&std::path::Path>,
+) -> (Option<Box<dyn crate::forecast::Forecast + Send>>, String) {
+    let Some(path) = path else {
+        return (None, "people: constant velocity".into());
+    };
+    match crate::predict::people::load(path) {
+        Ok(f) => (
+            Some(Box::new(f)),
+            format!("people: learned, {}", path.display()),
+        ),
+        Err(e) => (
+            None,
+            format!("people model {e}; people forecast with constant velocity"),
+        ),
+    }
 }
 
 /// The predictor with its model's scene encoders, and one line for the
 /// run's notes saying what it is (or why the model is not in use).
 pub fn select(w: &Wanted) -> (Forecaster, String) {
+    let (people, people_note) = select_people(w.people.as_deref());
+    let (mut f, note) = select_wearer(w);
+    f.people = people;
+    (f, format!("{note}; {people_note}"))
+}
+
+fn select_wearer(w: &Wanted) -> (Forecaster, String) {
     let cv = |why: String| -> (Forecaster, String) {
         (
             Box::new(ConstantVelocity).into(),
@@ -89,6 +119,7 @@ pub fn select(w: &Wanted) -> (Forecaster, String) {
                 Forecaster {
                     predictor: Box::new(predictor),
                     scene,
+                    people: None,
                 },
                 note,
             )

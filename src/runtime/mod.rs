@@ -271,7 +271,11 @@ where
         mut notify,
         mut controls,
     } = hooks;
-    let Forecaster { predictor, scene } = predictor.into();
+    let Forecaster {
+        predictor,
+        scene,
+        people,
+    } = predictor.into();
     if mode != Mode::Live {
         reopen = None;
         notify = None;
@@ -294,7 +298,11 @@ where
     let budget = Duration::from_secs_f32(cfg.board.frame_budget_ms / 1000.0);
     let code_dim = reader.header().code_dim as usize;
     let window = Window::new(&cfg.window, code_dim).with_scene_encoders(scene);
-    let guide = Guide::with_camera(&cfg.cues, &cfg.camera).with_max_fps(cfg.input.max_fps);
+    let mut guide = Guide::with_camera(&cfg.cues, &cfg.camera).with_max_fps(cfg.input.max_fps);
+    if let Some(f) = people {
+        // A learned forecast may add a STOP, never remove one.
+        guide = guide.with_forecast(f, true);
+    }
     let deadline = if mode == Mode::Replay {
         Deadline::Stage
     } else {

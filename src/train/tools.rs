@@ -462,7 +462,7 @@ pub struct ClosedLoopArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// Comma-separated: no-guidance, unaided, app-only, runtime-cv, runtime-model, runtime-planner,
-    /// runtime-warn, runtime-warn-model, oracle-cue, sighted (default: all but
+    /// runtime-planner-oracle, runtime-planner-learned, runtime-warn, runtime-warn-model, oracle-cue, sighted (default: all but
     /// runtime-planner and the two runtime-warn modes).
     #[arg(long, value_delimiter = ',')]
     modes: Option<Vec<String>>,
@@ -513,6 +513,62 @@ pub struct ClosedLoopArgs {
     /// The ETH/UCY or TrajNet data folder of `--crowd replay`.
     #[arg(long)]
     crowd_data: Option<PathBuf>,
+    /// The people forecaster of `runtime-planner-learned`: a model file, or
+    /// a folder of leave-one-scene-out folds (`fold-<scene>/model-int8.egm`,
+    /// each used on the recordings of the scene it never saw; `ship/` on
+    /// simulated crowds).
+    #[arg(long)]
+    people_model: Option<PathBuf>,
+    /// What `runtime-planner-learned` keeps clear of: `union` (the learned
+    /// forecasts and constant velocity's, the runtime's rule) or `model`
+    /// (the learned forecasts alone).
+    #[arg(long, default_value = "union")]
+    people_stop: String,
+    /// Score `runtime-planner-learned`'s people forecasts against the
+    /// world's future (runs the world ahead as the oracle does: slow).
+    #[arg(long)]
+    people_score: bool,
+    /// With --people-score: keep the runtime's tracks and their true futures
+    /// as people-forecaster training samples in this folder (a file per walk).
+    #[arg(long)]
+    people_harvest: Option<PathBuf>,
+}
+
+/// The people models of `--people-model`, checked against the crowd: every
+/// recording (or the simulated crowd) must have its fold.
+fn closed_loop_people(
+    a: &ClosedLoopArgs,
+    crowd: &CrowdKind,
+    modes: &[crate::sim::closed_loop::Guidance],
+) -> Result<Option<crate::sim::closed_loop::PeopleModels>, String> {
+    use crate::sim::closed_loop::{Guidance, PeopleModels, fold_of};
+    let wanted = modes.contains(&Guidance::PlannerLearned);
+    let Some(path) = &a.people_model else {
+        return if wanted {
+            Err("--modes runtime-planner-learned needs --people-model FILE|DIR".into())
+        } else {
+            Ok(None)
+        };
+    };
+    let m = PeopleModels::load(path)?;
+    if let PeopleModels::Folds(folds) = &m {
+        let need: Vec<&str> = match crowd {
+            CrowdKind::Replay(recs) => recs.iter().map(|r| fold_of(&r.name)).collect(),
+            _ => vec!["ship"],
+        };
+        if let Some(f) = need.iter().find(|f| !folds.iter().any(|(g, _)| g == *f)) {
+            return Err(format!(
+                "--people-model {}: no model for fold `{f}` ({})",
+                path.display(),
+                if *f == "ship" {
+                    "ship/model-int8.egm".to_string()
+                } else {
+                    format!("fold-{f}/model-int8.egm")
+                }
+            ));
+        }
+    }
+    Ok(Some(m))
 }
 
 /// The crowd of `--crowd` (its recordings read once), and the modes it
@@ -580,6 +636,17 @@ pub fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
     }
     let mut lc = LoopConfig::new(cfg, model);
     let (crowd, modes) = closed_loop_crowd(a, modes)?;
+    lc.people = closed_loop_people(a, &crowd, &modes)?;
+    lc.people_union = match a.people_stop.as_str() {
+        "union" => true,
+        "model" => false,
+        o => return Err(format!("--people-stop: `{o}` is not union or model")),
+    };
+    lc.people_score = a.people_score || a.people_harvest.is_some();
+    if let Some(d) = &a.people_harvest {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        lc.people_harvest = Some(d.clone());
+    }
     lc.crowd = crowd;
     lc.walk_m[1] = a.walk_m.max(lc.walk_m[0]);
     lc.wearer = match a.wearer.as_str() {
@@ -643,6 +710,20 @@ pub fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
         lc.use_goal,
         perception,
     );
+    let settings = match &a.people_model {
+        Some(p) => format!(
+            "{} people_model={} people_stop={}{}\n",
+            settings.trim_end(),
+            p.display(),
+            a.people_stop,
+            if a.people_score || a.people_harvest.is_some() {
+                " people_score"
+            } else {
+                ""
+            }
+        ),
+        None => settings,
+    };
     let settings = match &lc.crowd {
         CrowdKind::SocialForce => settings,
         CrowdKind::Orca => format!("{} crowd=orca\n", settings.trim_end()),

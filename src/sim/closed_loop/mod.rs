@@ -22,6 +22,7 @@ pub mod picture;
 pub mod report;
 mod wearer;
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
@@ -37,7 +38,10 @@ use crate::output::{AudioRenderer, HapticConfig, HapticLayout, Outputs, Tee};
 use crate::predict::Forecaster;
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::engine::{Engine, Precision, kernels};
+use crate::forecast::Forecast;
+use crate::model::people::PeopleFile;
 use crate::predict::fallback::Fallback;
+use crate::predict::people::{Learned, MIN_SCORED};
 use crate::runtime::pipeline::{Deadline, Pipeline};
 use crate::sim::camera::{Wearer as CameraPose, observe_people_seen, render_maps};
 use crate::sim::world::force::{closest_on_segment, segments_cross};
@@ -48,7 +52,7 @@ use crate::window::Window;
 pub use crowd::CrowdKind;
 pub use felt::{Felt, Percept};
 pub use metrics::{CONTACT_GAP_M, Contact, NEAR_M, StopInfo, Tracker};
-pub use oracle::{Capture, TrueFutures};
+pub use oracle::{Capture, HARVEST_MAGIC, Harvest, PeopleErrors, Scored, TrueFutures};
 pub use perceive::{PerceiveSink, Perceived};
 pub use wearer::{Sense, Wearer, WearerConfig};
 
@@ -75,6 +79,9 @@ pub enum Guidance {
     /// The oracle bound of issue 25: the same planner, forecasting the
     /// people it tracks with the world's own future (`oracle`).
     PlannerOracle,
+    /// The same planner with the learned people forecaster of
+    /// `LoopConfig::people` (arbitrated per track against constant velocity).
+    PlannerLearned,
     /// The warning mode of issue 24: the runtime's planner with no goal, the
     /// wearer walking to its own goal as `Unaided` does and heeding what the
     /// device says (STOP, WAIT, a BEAR away); constant velocity forecasts
@@ -102,7 +109,7 @@ impl Guidance {
         Guidance::Oracle,
         Guidance::Sighted,
     ];
-    pub const ALL: [Guidance; 11] = [
+    pub const ALL: [Guidance; 12] = [
         Guidance::Blind,
         Guidance::Unaided,
         Guidance::AppOnly,
@@ -110,6 +117,7 @@ impl Guidance {
         Guidance::RuntimeModel,
         Guidance::Planner,
         Guidance::PlannerOracle,
+        Guidance::PlannerLearned,
         Guidance::Warn,
         Guidance::WarnModel,
         Guidance::Oracle,
@@ -125,6 +133,7 @@ impl Guidance {
             Guidance::RuntimeModel => "runtime-model",
             Guidance::Planner => "runtime-planner",
             Guidance::PlannerOracle => "runtime-planner-oracle",
+            Guidance::PlannerLearned => "runtime-planner-learned",
             Guidance::Warn => "runtime-warn",
             Guidance::WarnModel => "runtime-warn-model",
             Guidance::Oracle => "oracle-cue",
@@ -149,6 +158,7 @@ impl Guidance {
                 | Guidance::RuntimeModel
                 | Guidance::Planner
                 | Guidance::PlannerOracle
+                | Guidance::PlannerLearned
                 | Guidance::Warn
                 | Guidance::WarnModel
                 | Guidance::Oracle
@@ -183,6 +193,81 @@ pub struct LoopConfig {
     pub noise: NoiseConfig,
     /// Give the guide the goal (false: the guide aims along the forecast, as before issue 18).
     pub use_goal: bool,
+    /// The people forecaster of `Guidance::PlannerLearned`.
+    pub people: Option<PeopleModels>,
+    /// Constant velocity's forecasts count for its safety too (the
+    /// runtime's rule); false: the learned forecasts alone.
+    pub people_union: bool,
+    /// Score the planner's people forecasts against the world's future (the
+    /// oracle's forks: slow).
+    pub people_score: bool,
+    /// With `people_score`: keep the runtime's tracks and their true
+    /// futures as training samples, a file per walk in this folder
+    /// (`<fold>-<walk seed>.bin`, `Harvest`).
+    pub people_harvest: Option<std::path::PathBuf>,
+}
+
+/// The learned people forecaster of a run: one model, or one per fold of
+/// leave-one-scene-out, each used on the replayed recordings of the scene
+/// it never saw (and `ship` on simulated crowds).
+#[derive(Clone, Debug)]
+pub enum PeopleModels {
+    One(Arc<PeopleFile>),
+    Folds(Vec<(String, Arc<PeopleFile>)>),
+}
+
+/// The fold a recording belongs to: its ETH/UCY scene, else TrajNet.
+pub fn fold_of(recording: &str) -> &'static str {
+    let base = recording.rsplit('/').next().unwrap_or(recording);
+    match base {
+        b if b.starts_with("biwi_eth") => "eth",
+        b if b.starts_with("biwi_hotel") => "hotel",
+        b if b.starts_with("crowds_zara01") => "zara1",
+        b if b.starts_with("crowds_zara02") => "zara2",
+        _ => "trajnet",
+    }
+}
+
+impl PeopleModels {
+    /// A people model file, or a folder of folds (`fold-<scene>/model-int8.egm`,
+    /// and `ship/model-int8.egm` for simulated crowds).
+    pub fn load(path: &std::path::Path) -> Result<PeopleModels, String> {
+        if !path.is_dir() {
+            let m = PeopleFile::load(path).map_err(|e| e.to_string())?;
+            return Ok(PeopleModels::One(Arc::new(m)));
+        }
+        let mut folds = Vec::new();
+        for f in ["eth", "hotel", "zara1", "zara2", "trajnet", "ship"] {
+            let dir = if f == "ship" { f.to_string() } else { format!("fold-{f}") };
+            let p = path.join(dir).join("model-int8.egm");
+            if p.exists() {
+                let m = PeopleFile::load(&p).map_err(|e| e.to_string())?;
+                folds.push((f.to_string(), Arc::new(m)));
+            }
+        }
+        if folds.is_empty() {
+            return Err(format!(
+                "{}: no fold-<scene>/model-int8.egm or ship/model-int8.egm in it",
+                path.display()
+            ));
+        }
+        Ok(PeopleModels::Folds(folds))
+    }
+
+    /// The model for a walk in `world`, or why there is none.
+    fn for_world(&self, world: &World) -> Result<&PeopleFile, String> {
+        match self {
+            PeopleModels::One(m) => Ok(m),
+            PeopleModels::Folds(folds) => {
+                let want = world.replayed().map_or("ship", fold_of);
+                folds
+                    .iter()
+                    .find(|(f, _)| f == want)
+                    .map(|(_, m)| &**m)
+                    .ok_or_else(|| format!("no people model of fold `{want}`"))
+            }
+        }
+    }
 }
 
 impl LoopConfig {
@@ -201,6 +286,10 @@ impl LoopConfig {
             crowd: CrowdKind::SocialForce,
             noise: NoiseConfig::default(),
             use_goal: true,
+            people: None,
+            people_union: true,
+            people_score: false,
+            people_harvest: None,
         }
     }
 }
@@ -233,6 +322,10 @@ pub struct WalkResult {
     pub state_s: [f32; 8],
     /// Per frame: t (s), x, z, cue state index in `CueState::ALL` (-1: none).
     pub trace: Vec<[f32; 4]>,
+    /// The learned people forecasts against the world's future
+    /// (`runtime-planner-learned` with `LoopConfig::people_score`).
+    #[serde(default)]
+    pub people_errors: Option<PeopleErrors>,
     /// The others' paths (for the picture; not kept in the cache).
     #[serde(skip)]
     pub others: Vec<(u32, Vec<[f32; 2]>)>,
@@ -319,6 +412,7 @@ fn predictor(g: Guidance, cfg: &LoopConfig) -> Forecaster {
                             .with_arbiter(&cfg.runtime.arbiter),
                     ),
                     scene: m.scene.clone(),
+                    people: None,
                 },
                 Err(_) => Box::new(ConstantVelocity).into(),
             }
@@ -370,19 +464,22 @@ fn board(rt: &Config, origin_us: Micros) -> (Outputs, Felt, bool) {
 
 impl Device {
     /// `people`: the planner's forecaster of the people around (None: the
-    /// runtime's constant velocity).
+    /// runtime's constant velocity), `union` as `Guide::with_forecast`'s.
     fn new(
         g: Guidance,
         cfg: &LoopConfig,
         goal: [f32; 2],
-        people: Option<TrueFutures>,
+        people: Option<Box<dyn Forecast + Send>>,
+        union: bool,
     ) -> (Device, bool) {
         let mut rt = cfg.runtime.clone();
         match g {
             Guidance::AppOnly => rt.cues.hazards = false,
-            Guidance::Planner | Guidance::PlannerOracle | Guidance::Warn | Guidance::WarnModel => {
-                rt.cues.guide = GuideKind::Planner
-            }
+            Guidance::Planner
+            | Guidance::PlannerOracle
+            | Guidance::PlannerLearned
+            | Guidance::Warn
+            | Guidance::WarnModel => rt.cues.guide = GuideKind::Planner,
             _ => {}
         }
         // The warning mode's device knows nothing of the wearer's goal.
@@ -390,6 +487,7 @@ impl Device {
         let Forecaster {
             predictor: p,
             scene,
+            ..
         } = predictor(g, cfg);
         let window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(scene);
         let mut guide = Guide::with_camera(&rt.cues, &rt.camera).with_max_fps(rt.input.max_fps);
@@ -397,7 +495,7 @@ impl Device {
             guide = guide.with_goal(goal);
         }
         if let Some(f) = people {
-            guide = guide.with_forecast(Box::new(f));
+            guide = guide.with_forecast(f, union);
         }
         let seen = PerceiveSink::default();
         let (outputs, felt, coarse) = board(&rt, T0_US);
@@ -540,11 +638,36 @@ pub fn run(
         _ => app_goal(&noise),
     };
     let mut epoch = noise.epoch();
-    let oracle = (guidance == Guidance::PlannerOracle).then(TrueFutures::default);
+    let scoring =
+        matches!(guidance, Guidance::Planner | Guidance::PlannerLearned) && cfg.people_score;
+    let harvest = cfg
+        .people_harvest
+        .as_ref()
+        .filter(|_| scoring)
+        .map(|_| Arc::new(std::sync::Mutex::new(Harvest::default())));
+    let fold = world.replayed().map_or("synth", fold_of);
+    let oracle = (guidance == Guidance::PlannerOracle || scoring).then(TrueFutures::default);
+    let people_errors = std::sync::Arc::new(std::sync::Mutex::new(PeopleErrors::default()));
     let mut next_fork_s = f32::NEG_INFINITY;
     let (mut device, coarse) = match guidance.uses_runtime() {
         true => {
-            let (d, coarse) = Device::new(guidance, cfg, noise.to_slam(target), oracle.clone());
+            let people: Option<Box<dyn Forecast + Send>> = match (guidance, &cfg.people) {
+                (Guidance::PlannerOracle, _) => oracle.clone().map(|o| Box::new(o) as _),
+                (Guidance::PlannerLearned, Some(m)) => m.for_world(&world).ok().map(|f| {
+                    Box::new(Learned::new(f, kernels::detect(), MIN_SCORED)) as Box<dyn Forecast + Send>
+                }),
+                _ => None,
+            };
+            let people = match &oracle {
+                Some(o) if scoring => {
+                    let inner = people.unwrap_or_else(|| Box::new(crate::forecast::ConstantVelocity));
+                    Some(Box::new(Scored::new(inner, o.clone(), people_errors.clone(), harvest.clone()))
+                        as Box<dyn Forecast + Send>)
+                }
+                _ => people,
+            };
+            let union = guidance != Guidance::PlannerLearned || cfg.people_union;
+            let (d, coarse) = Device::new(guidance, cfg, noise.to_slam(target), people, union);
             (Some(d), coarse)
         }
         false => (None, false),
@@ -788,7 +911,7 @@ pub fn run(
             state_s[i.min(7)] += w[1][0] - w[0][0];
         }
     }
-    WalkResult {
+    let result = WalkResult {
         scene: scene.to_string(),
         seed,
         guidance: guidance.name().to_string(),
@@ -812,7 +935,16 @@ pub fn run(
         state_s,
         trace,
         others,
+        people_errors: scoring.then(|| *people_errors.lock().unwrap_or_else(|e| e.into_inner())),
+    };
+    if let (Some(dir), Some(h)) = (&cfg.people_harvest, &harvest) {
+        let h = h.lock().unwrap_or_else(|e| e.into_inner());
+        let path = dir.join(format!("{fold}-{seed}.bin"));
+        if let Err(e) = crate::file::write_atomic(&path, &h.to_bytes()) {
+            crate::log::warning!("{}: cannot write the harvest: {e}", path.display());
+        }
     }
+    result
 }
 
 fn me_pos(w: &World) -> [f32; 2] {

@@ -19,6 +19,7 @@ use crate::forecast::{
     ConstantVelocity, FORECAST_DT_S, FORECAST_STEPS, Forecast, GroundSample, PersonForecast,
     TrackEstimate, Wearer,
 };
+use crate::model::people;
 use crate::sim::world::noise::NoiseState;
 use crate::sim::world::{PHYSICS_HZ, World};
 
@@ -190,6 +191,148 @@ impl Forecast for TrueFutures {
         for k in 0..FORECAST_STEPS {
             out.at[k] = rel((k + 1) as f32 * FORECAST_DT_S);
             out.sd[k] = SD_M;
+        }
+    }
+}
+
+/// Errors of a forecaster of the people against the world's future (the
+/// oracle's) now and at 1, 2 and 3 s ahead: sums of displacement errors
+/// (metres) and counts, for the forecaster and for constant velocity on
+/// the same tracks (the runtime's own, as the noisy perception gives them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PeopleErrors {
+    pub n: [u64; 4],
+    pub model: [f64; 4],
+    pub cv: [f64; 4],
+}
+
+impl PeopleErrors {
+    pub fn add(&mut self, o: &PeopleErrors) {
+        for k in 0..4 {
+            self.n[k] += o.n[k];
+            self.model[k] += o.model[k];
+            self.cv[k] += o.cv[k];
+        }
+    }
+}
+
+/// Training samples for the people forecaster from the runtime's own
+/// tracks: per sample the features (`model::people::features`) and the
+/// head that would have given the true future (its correction over
+/// constant velocity), `INPUTS + OUTPUTS` floats; one per track every
+/// `FORK_S` at most.
+#[derive(Default)]
+pub struct Harvest {
+    pub samples: Vec<f32>,
+    last: Vec<(u32, u64)>,
+}
+
+/// The magic of a harvest file; then u32 LE `INPUTS`, u32 LE `OUTPUTS`,
+/// then the samples as f32 LE.
+pub const HARVEST_MAGIC: [u8; 8] = *b"EGONAVH\0";
+
+impl Harvest {
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(16 + 4 * self.samples.len());
+        b.extend_from_slice(&HARVEST_MAGIC);
+        b.extend_from_slice(&(people::INPUTS as u32).to_le_bytes());
+        b.extend_from_slice(&(people::OUTPUTS as u32).to_le_bytes());
+        for v in &self.samples {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b
+    }
+}
+
+/// A forecaster of the people scored as it runs: every forecast of a track
+/// seen on the frame and placed on a walker is compared with the walker's
+/// true future (and, with a harvest, kept as a training sample). The
+/// forecasts it gives are the inner forecaster's.
+pub struct Scored {
+    inner: Box<dyn Forecast + Send>,
+    truth: TrueFutures,
+    errors: Arc<Mutex<PeopleErrors>>,
+    harvest: Option<Arc<Mutex<Harvest>>>,
+}
+
+impl Scored {
+    pub fn new(
+        inner: Box<dyn Forecast + Send>,
+        truth: TrueFutures,
+        errors: Arc<Mutex<PeopleErrors>>,
+        harvest: Option<Arc<Mutex<Harvest>>>,
+    ) -> Scored {
+        Scored {
+            inner,
+            truth,
+            errors,
+            harvest,
+        }
+    }
+}
+
+impl Forecast for Scored {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+
+    fn forecast(
+        &mut self,
+        wearer: &Wearer,
+        now: &TrackEstimate,
+        history: &[GroundSample],
+        out: &mut PersonForecast,
+    ) {
+        self.inner.forecast(wearer, now, history, out);
+        if now.unseen_s > 0.0 {
+            return;
+        }
+        let mut cv = PersonForecast::default();
+        ConstantVelocity.forecast(wearer, now, history, &mut cv);
+        let t = self.truth.0.lock().unwrap_or_else(|e| e.into_inner());
+        let Some(path) = t.path_of(now) else {
+            return;
+        };
+        let f = &t.frame;
+        let mut e = self.errors.lock().unwrap_or_else(|e| e.into_inner());
+        for k in 0..4 {
+            let s = k as f32;
+            let q = t.at(path, f.t_s + s);
+            let truth = f.rotate([q[0] - f.wearer[0], q[1] - f.wearer[1]]);
+            let err = |pf: &PersonForecast| {
+                let (p, _) = pf.at_time(s);
+                (p[0] - truth[0]).hypot(p[1] - truth[1]) as f64
+            };
+            e.n[k] += 1;
+            e.model[k] += err(out);
+            e.cv[k] += err(&cv);
+        }
+        let Some(h) = &self.harvest else {
+            return;
+        };
+        let mut h = h.lock().unwrap_or_else(|e| e.into_inner());
+        let every_us = (FORK_S * 1e6) as u64 - 1_000;
+        match h.last.iter_mut().find(|(id, _)| *id == now.id) {
+            Some((_, t)) if wearer.t_us.saturating_sub(*t) < every_us => return,
+            Some((_, t)) => *t = wearer.t_us,
+            None => h.last.push((now.id, wearer.t_us)),
+        }
+        let (x, turn) = people::features(wearer, now, history);
+        let mut head = [0.0f32; people::OUTPUTS];
+        for k in 0..FORECAST_STEPS {
+            let s = (k + 1) as f32 * FORECAST_DT_S;
+            let q = t.at(path, f.t_s + s);
+            let truth = f.rotate([q[0] - f.wearer[0], q[1] - f.wearer[1]]);
+            let d = turn.to_features([
+                truth[0] - (now.pos[0] + now.vel[0] * s),
+                truth[1] - (now.pos[1] + now.vel[1] * s),
+            ]);
+            head[2 * k] = d[0];
+            head[2 * k + 1] = d[1];
+        }
+        if x.iter().chain(&head).all(|v| v.is_finite()) {
+            h.samples.extend_from_slice(&x);
+            h.samples.extend_from_slice(&head);
         }
     }
 }

@@ -564,6 +564,28 @@ pub fn write_report(
             });
         }
     }
+    // The learned people forecasts against the world's future, if scored.
+    let mut pe = super::PeopleErrors::default();
+    for r in results.iter().filter_map(|r| r.people_errors.as_ref()) {
+        pe.add(r);
+    }
+    if pe.n[0] > 0 {
+        let _ = writeln!(
+            md,
+            "\nPeople forecasts of the runtime's own tracks against the world's future (runtime-planner-learned; mean displacement error now and at 1 / 2 / 3 s, {} forecasts):\n\n| forecast | now | 1 s | 2 s | 3 s |\n|---|---|---|---|---|",
+            pe.n[0]
+        );
+        for (name, e) in [("learned (arbitrated)", &pe.model), ("constant velocity", &pe.cv)] {
+            let _ = writeln!(
+                md,
+                "| {name} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                e[0] / pe.n[0] as f64,
+                e[1] / pe.n[1].max(1) as f64,
+                e[2] / pe.n[2].max(1) as f64,
+                e[3] / pe.n[3].max(1) as f64
+            );
+        }
+    }
     // Ratios on the same walks, with their intervals.
     let against: Vec<Guidance> = AGAINST.into_iter().filter(|g| modes.contains(g)).collect();
     let mut rows = Vec::new();

@@ -273,6 +273,14 @@ fn first_heading(t: &ReplayTrack) -> f32 {
 impl World {
     /// A world of `rec`'s people from recording tick `tick0` on, and `wearer`
     /// as walker 0 (its id should be 0).
+    /// The name of the recording a replayed crowd plays (None: simulated people).
+    pub fn replayed(&self) -> Option<&str> {
+        match &self.crowd {
+            super::Crowd::Replay(c) => Some(&c.rec.name),
+            _ => None,
+        }
+    }
+
     pub fn replay(rec: Arc<ReplayRecording>, tick0: i64, wearer: Walker) -> World {
         let mut w = World::with_walkers(rec.site(), 0, vec![wearer]);
         let state = rec
