@@ -157,6 +157,11 @@ enum Cmd {
     /// runtime's cues through the crowd world, against no guidance and the
     /// sighted walker; outcome table, a picture per walk, resumable.
     ClosedLoop(ClosedLoopArgs),
+    /// Train the people forecaster (the others' motion) on ETH/UCY and
+    /// TrajNet tracks, one scene held out: model.egm and model-int8.egm.
+    PeopleTrain(egonav::train::people::PeopleTrainCmd),
+    /// People forecasters against constant velocity at 1, 2, 3 s per scene.
+    PeopleEval(egonav::train::people::PeopleEvalCmd),
 }
 
 fn main() -> ExitCode {
@@ -236,6 +241,8 @@ fn main() -> ExitCode {
             out,
         } => run_show(&dataset, index, split.as_deref(), &out),
         Cmd::ClosedLoop(a) => run_closed_loop(&a),
+        Cmd::PeopleTrain(a) => egonav::train::people::people_train(&a),
+        Cmd::PeopleEval(a) => egonav::train::people::people_eval(&a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

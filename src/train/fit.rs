@@ -97,13 +97,19 @@ impl Loss {
 impl TrainConfig {
     /// The learning rate at batch `i` of `n`.
     pub(crate) fn lr_at(&self, i: usize, n: usize) -> f64 {
-        match self.lr_final {
-            Some(end) if n > 1 => {
-                let f = (i.min(n) as f64 / (n - 1) as f64).min(1.0);
-                end + (self.lr - end) * 0.5 * (1.0 + (std::f64::consts::PI * f).cos())
-            }
-            _ => self.lr,
+        cosine_lr(self.lr, self.lr_final, i, n)
+    }
+}
+
+/// The learning rate at batch `i` of `n`: cosine decay from `lr` to `end`,
+/// or constant without an end (the people trainer's schedule too).
+pub(crate) fn cosine_lr(lr: f64, end: Option<f64>, i: usize, n: usize) -> f64 {
+    match end {
+        Some(end) if n > 1 => {
+            let f = (i.min(n) as f64 / (n - 1) as f64).min(1.0);
+            end + (lr - end) * 0.5 * (1.0 + (std::f64::consts::PI * f).cos())
         }
+        _ => lr,
     }
 }
 

@@ -12,6 +12,7 @@ pub mod features;
 pub mod fit;
 pub(crate) mod metrics;
 pub mod model;
+pub mod people;
 pub mod scene_ae;
 pub mod sha256;
 pub mod tools;

@@ -1,0 +1,38 @@
+#!/bin/bash
+# The people forecaster's recipe (issue 25, docs/people-forecaster.md): one
+# run per leave-one-scene-out fold (eth, hotel, zara1, zara2, trajnet) and
+# the shipped model (every recording), then the offline table against
+# constant velocity, each fold on its own held-out scene, clean and noisy.
+# Resumable: a run whose model-int8.egm exists is skipped (a run takes a
+# minute or two, so a stopped one starts again).
+#
+#   scripts/people-recipe.sh [OUT]       # default: people-recipe/
+#   BIN=path/to/egonav-train SHARED=../shared/data scripts/people-recipe.sh OUT
+set -euo pipefail
+BIN=${BIN:-target/release/egonav-train}
+SHARED=$(realpath "${SHARED:-../shared/data}")
+OUT=${1:-people-recipe}
+mkdir -p "$OUT"
+OUT=$(realpath "$OUT")
+
+# Chosen on the folds' validation parts (docs/people-forecaster.md).
+OPTS=${PEOPLE_OPTS:---hidden 64,64 --epochs 20 --lr 2e-3 --lr-final 1e-4 --noise 1 --mirror --seed 1 --select}
+
+for f in eth hotel zara1 zara2 trajnet none; do
+    run="$OUT/fold-$f"
+    [ "$f" = none ] && run="$OUT/ship"
+    [ -f "$run/model-int8.egm" ] && continue
+    # shellcheck disable=SC2086
+    "$BIN" people-train --eth-ucy "$SHARED/eth_ucy" --trajnet "$SHARED/trajnet" \
+        --holdout "$f" --run "$run" $OPTS 2>&1 | tee "$OUT/train-$f.log"
+done
+
+{
+    echo "# people-recipe: $(git rev-parse --short HEAD 2>/dev/null || echo unknown), $(lscpu | grep 'Model name' | sed 's/  */ /g')"
+    echo "# $BIN people-eval --eth-ucy DATA/eth_ucy --trajnet DATA/trajnet --model $OUT --noise {0,1}"
+    echo
+    "$BIN" people-eval --eth-ucy "$SHARED/eth_ucy" --trajnet "$SHARED/trajnet" --model "$OUT" --noise 0
+    echo
+    "$BIN" people-eval --eth-ucy "$SHARED/eth_ucy" --trajnet "$SHARED/trajnet" --model "$OUT" --noise 1
+} > "$OUT/eval.txt"
+cat "$OUT/eval.txt"
