@@ -85,6 +85,11 @@ pub struct PeopleEvalCmd {
     /// Also write the table here.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Test instead on the validation parts of this fold's training
+    /// recordings (the choices of the recipe are made there, never on a
+    /// held-out scene); the model arguments must be files.
+    #[arg(long)]
+    pub on_val: Option<String>,
 }
 
 /// A seed for a recording: the same wearers whatever else is loaded.
@@ -260,12 +265,64 @@ pub fn evaluate(
     Ok(rows)
 }
 
+/// The rows of models (files) on the validation parts of fold `holdout`'s
+/// training recordings.
+pub fn evaluate_val(
+    sources: &[Source],
+    holdout: &str,
+    models: &[PathBuf],
+    noise: f32,
+    seed: u64,
+) -> Result<Vec<eval::Row>, String> {
+    let files: Vec<PeopleFile> = models
+        .iter()
+        .map(|m| PeopleFile::load(m).map_err(|e| e.to_string()))
+        .collect::<Result<_, _>>()?;
+    let (_, val, _) = fold_data(sources, holdout, seed);
+    let mut rng = Rng::new(seed);
+    let mut cv = eval::Errors::default();
+    let mut errs = vec![eval::Errors::default(); files.len()];
+    let how = Draw {
+        noise,
+        mirror: false,
+    };
+    for r in &val {
+        let d = draw(r, how, &mut rng);
+        cv.add(&eval::cv_forecast(&d), &d);
+        for (m, e) in files.iter().zip(errs.iter_mut()) {
+            e.add(&eval::model_forecast(m, &d), &d);
+        }
+    }
+    let scene = format!("val (fold {holdout})");
+    let mut rows = vec![eval::Row {
+        scene: scene.clone(),
+        predictor: "constant velocity".into(),
+        errors: cv,
+    }];
+    for (m, e) in models.iter().zip(errs) {
+        rows.push(eval::Row {
+            scene: scene.clone(),
+            predictor: label(m),
+            errors: e,
+        });
+    }
+    Ok(rows)
+}
+
 pub fn people_eval(a: &PeopleEvalCmd) -> Result<(), String> {
     if !(a.noise.is_finite() && a.noise >= 0.0) {
         return Err("--noise must be a number ≥ 0".into());
     }
     let sources = samples::load(&a.eth_ucy, a.trajnet.as_deref())?;
-    let rows = evaluate(&sources, &a.scenes, &a.models, a.noise, a.seed)?;
+    let rows = match &a.on_val {
+        Some(h) => {
+            if h != "none" {
+                check_scene(h)?;
+            }
+            evaluate_val(&sources, h, &a.models, a.noise, a.seed)?
+        }
+        None => evaluate(&sources, &a.scenes, &a.models, a.noise, a.seed)?,
+    };
     let mode = if a.noise > 0.0 {
         format!(
             "noisy inputs (--noise {}: tracker noise, history cut to 0.4-2.8 s)",

@@ -141,7 +141,7 @@ fn a_short_run_learns_the_turn_constant_velocity_misses() {
     let (_, vy) = draw_all(val_raw, CLEAN, 1);
     let cv: f64 = vy
         .chunks_exact(2)
-        .map(|d| (d[0].hypot(d[1]) as f64))
+        .map(|d| d[0].hypot(d[1]) as f64)
         .sum::<f64>()
         / (vy.len() / 2) as f64;
     let t = train(&cfg, train_raw, val_raw, "test", &mut |_| {}).unwrap();
