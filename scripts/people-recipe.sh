@@ -16,7 +16,7 @@ mkdir -p "$OUT"
 OUT=$(realpath "$OUT")
 
 # Chosen on the folds' validation parts (docs/people-forecaster.md).
-OPTS=${PEOPLE_OPTS:---hidden 64,64 --epochs 20 --lr 2e-3 --lr-final 1e-4 --noise 1 --mirror --seed 1 --select}
+OPTS=${PEOPLE_OPTS:---hidden 128,128 --epochs 40 --lr 2e-3 --lr-final 1e-4 --noise 0.5 --mirror --seed 1 --select}
 
 for f in eth hotel zara1 zara2 trajnet none; do
     run="$OUT/fold-$f"
