@@ -121,10 +121,7 @@ pub fn export<B: BackendT>(
                 data: t,
             },
         );
-        let b = l
-            .bias
-            .as_ref()
-            .map_or(vec![0.0; rows], |b| values(b.val()));
+        let b = l.bias.as_ref().map_or(vec![0.0; rows], |b| values(b.val()));
         tensors.insert(
             bias_name(i),
             FileTensor::F32 {
@@ -192,7 +189,10 @@ fn batch_loss<B: BackendT>(
     match loss {
         PeopleLoss::Mse => d.powf_scalar(2.0).mean(),
         PeopleLoss::Distance => {
-            let sq = d.powf_scalar(2.0).reshape([b, FORECAST_STEPS, 2]).sum_dim(2);
+            let sq = d
+                .powf_scalar(2.0)
+                .reshape([b, FORECAST_STEPS, 2])
+                .sum_dim(2);
             // The ε keeps the gradient finite at a perfect prediction.
             (sq + 1e-6).sqrt().mean()
         }
@@ -206,7 +206,11 @@ struct Batcher<'a> {
 }
 
 impl Batcher<'_> {
-    fn tensors<B: BackendT>(&self, idx: &[usize], dev: &burn::tensor::Device<B>) -> (Tensor<B, 2>, Tensor<B, 2>) {
+    fn tensors<B: BackendT>(
+        &self,
+        idx: &[usize],
+        dev: &burn::tensor::Device<B>,
+    ) -> (Tensor<B, 2>, Tensor<B, 2>) {
         let mut x = Vec::with_capacity(idx.len() * INPUTS);
         let mut y = Vec::with_capacity(idx.len() * OUTPUTS);
         for &i in idx {
@@ -316,7 +320,7 @@ fn train_on<B: AutodiffBackendT>(
             noise: cfg.noise,
             mirror: false,
         },
-        cfg.seed ^ 0x5EED_0F_7A11,
+        cfg.seed ^ 0x005E_ED0F_7A11,
     );
     let dev = burn::tensor::Device::<B>::default();
     B::seed(&dev, cfg.seed);
@@ -342,7 +346,11 @@ fn train_on<B: AutodiffBackendT>(
             n,
             describe,
             cfg.epochs,
-            if cfg.select { " (lowest validation loss)" } else { "" },
+            if cfg.select {
+                " (lowest validation loss)"
+            } else {
+                ""
+            },
             cfg.batch,
             cfg.lr,
             cfg.lr_final

@@ -74,7 +74,11 @@ pub struct PeopleEvalCmd {
     /// runs (`fold-<scene>/model-int8.egm` tested on its own held-out scene).
     #[arg(long = "model")]
     pub models: Vec<PathBuf>,
-    #[arg(long, value_delimiter = ',', default_value = "eth,hotel,zara1,zara2,trajnet")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "eth,hotel,zara1,zara2,trajnet"
+    )]
     pub scenes: Vec<String>,
     /// The tracker's noise scale (0: clean inputs, the whole history).
     #[arg(long, default_value_t = 0.0)]
@@ -103,20 +107,13 @@ fn check_scene(s: &str) -> Result<(), String> {
     if TEST_SCENES.contains(&s) {
         Ok(())
     } else {
-        Err(format!(
-            "unknown scene `{s}` ({})",
-            TEST_SCENES.join(", ")
-        ))
+        Err(format!("unknown scene `{s}` ({})", TEST_SCENES.join(", ")))
     }
 }
 
 /// The training data of a fold: every recording but the held-out scene's
 /// (`none`: all), each cut into its first 80 % (train) and last 20 % (val).
-pub fn fold_data(
-    sources: &[Source],
-    holdout: &str,
-    seed: u64,
-) -> (Vec<Raw>, Vec<Raw>, String) {
+pub fn fold_data(sources: &[Source], holdout: &str, seed: u64) -> (Vec<Raw>, Vec<Raw>, String) {
     let (mut train, mut val) = (Vec::new(), Vec::new());
     let mut files = Vec::new();
     for s in sources.iter().filter(|s| s.scene != holdout) {
@@ -147,9 +144,11 @@ pub fn people_train(a: &PeopleTrainCmd) -> Result<(), String> {
     let trajnet = if a.holdout == "trajnet" {
         None
     } else {
-        Some(a.trajnet.as_deref().ok_or(
-            "--trajnet DIR is needed (every fold but --holdout trajnet trains on it)",
-        )?)
+        Some(
+            a.trajnet
+                .as_deref()
+                .ok_or("--trajnet DIR is needed (every fold but --holdout trajnet trains on it)")?,
+        )
     };
     let cfg = PeopleConfig {
         hidden: a.hidden.clone(),
@@ -166,6 +165,10 @@ pub fn people_train(a: &PeopleTrainCmd) -> Result<(), String> {
     if cfg.hidden.is_empty() || !(cfg.noise.is_finite() && cfg.noise >= 0.0) {
         return Err("--hidden needs at least one width, --noise a number ≥ 0".into());
     }
+    // The widths the runtime's file allows, checked before any training.
+    crate::model::people::random(&cfg.hidden, 0)
+        .validate()
+        .map_err(|e| format!("--hidden: {e}"))?;
     let sources = samples::load(&a.eth_ucy, trajnet)?;
     let (train, val, describe) = fold_data(&sources, &a.holdout, a.seed);
     eprintln!(

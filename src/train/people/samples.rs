@@ -77,7 +77,11 @@ pub fn load(eth_ucy: &Path, trajnet_dir: Option<&Path>) -> Result<Vec<Source>, S
             let text =
                 std::fs::read_to_string(&path).map_err(|e| format!("{name}: cannot read: {e}"))?;
             let rec = trajnet::parse_str(&name, &text, fps).map_err(|e| e.to_string())?;
-            let rel = path.strip_prefix(dir).unwrap_or(&path).display().to_string();
+            let rel = path
+                .strip_prefix(dir)
+                .unwrap_or(&path)
+                .display()
+                .to_string();
             out.push(Source {
                 scene: "trajnet".into(),
                 val_only: false,
@@ -134,8 +138,7 @@ pub(crate) fn raw_samples(tracks: &[TickTrack], rng: &mut Rng) -> Vec<Raw> {
             near.clear();
             for &j in &by_tick[(tick - lo) as usize] {
                 let w = &tracks[j];
-                if j == pi || w.at(tick - 1).is_none() || w.at(tick + PLAN_TICKS as i64).is_none()
-                {
+                if j == pi || w.at(tick - 1).is_none() || w.at(tick + PLAN_TICKS as i64).is_none() {
                     continue;
                 }
                 let q = w.at(tick).unwrap_or(here);
@@ -236,7 +239,11 @@ pub fn draw(r: &Raw, how: Draw, rng: &mut Rng) -> Drawn {
     } else {
         r.past
     };
-    let sigma = if s > 0.0 { rng.range(0.0, s * 0.3) } else { 0.0 };
+    let sigma = if s > 0.0 {
+        rng.range(0.0, s * 0.3)
+    } else {
+        0.0
+    };
     let mut e = [sigma * rng.normal(), sigma * rng.normal()];
     let innov = sigma * (1.0 - NOISE_RHO * NOISE_RHO).sqrt();
     let t_now = (r.tick + 1_000) as u64 * TICK_US;
@@ -315,7 +322,11 @@ pub fn draw(r: &Raw, how: Draw, rng: &mut Rng) -> Drawn {
 pub fn truth_at(d: &Drawn, t: f32) -> [f32; 2] {
     let x = (t / FORECAST_DT_S).max(0.0);
     let k = (x.floor() as usize).min(FORECAST_STEPS);
-    let f = if k == FORECAST_STEPS { 0.0 } else { x - k as f32 };
+    let f = if k == FORECAST_STEPS {
+        0.0
+    } else {
+        x - k as f32
+    };
     let pt = |i: usize| {
         if i == 0 {
             d.now

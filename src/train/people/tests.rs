@@ -56,7 +56,11 @@ fn a_straight_walker_needs_no_correction_and_the_wearer_is_the_neighbour() {
         // The person relative to the wearer now; the last history sample is now.
         let px = if walker_is_p { 0.0 } else { 2.0 };
         assert!((d.est.pos[0] - (px - wx)).abs() < 1e-5, "{:?}", d.est.pos);
-        assert!((d.est.pos[1] - (pv - wv) * t).abs() < 1e-3, "{:?}", d.est.pos);
+        assert!(
+            (d.est.pos[1] - (pv - wv) * t).abs() < 1e-3,
+            "{:?}",
+            d.est.pos
+        );
         assert!((d.est.vel[1] - pv).abs() < 1e-3 && d.est.vel[0].abs() < 1e-5);
         assert_eq!(d.history.last().map(|h| h.rel), Some(d.est.pos));
         assert_eq!(d.history.last().map(|h| h.t_us), Some(d.wearer.t_us));
@@ -147,7 +151,10 @@ fn a_short_run_learns_the_turn_constant_velocity_misses() {
     let t = train(&cfg, train_raw, val_raw, "test", &mut |_| {}).unwrap();
     let best = t.log.iter().map(|e| e.val_loss).fold(f64::MAX, f64::min);
     assert!(t.log[0].train_loss > t.log[14].train_loss, "{:?}", t.log);
-    assert!(best < 0.6 * cv, "val {best} against constant velocity's {cv}");
+    assert!(
+        best < 0.6 * cv,
+        "val {best} against constant velocity's {cv}"
+    );
     // The exported model forecasts better than constant velocity too.
     let mut rng = Rng::new(5);
     let (mut a, mut b) = (Errors::default(), Errors::default());
@@ -156,7 +163,12 @@ fn a_short_run_learns_the_turn_constant_velocity_misses() {
         a.add(&cv_forecast(&d), &d);
         b.add(&model_forecast(&t.file.quantized(), &d), &d);
     }
-    assert!(b.means()[3] < 0.8 * a.means()[3], "{:?} {:?}", b.means(), a.means());
+    assert!(
+        b.means()[3] < 0.8 * a.means()[3],
+        "{:?} {:?}",
+        b.means(),
+        a.means()
+    );
 
     // Export round-trips through the file, f32 and int8.
     let dir = tempfile::tempdir().unwrap();
@@ -164,7 +176,13 @@ fn a_short_run_learns_the_turn_constant_velocity_misses() {
     assert_eq!(PeopleFile::load(&f).unwrap(), t.file);
     let back = PeopleFile::load(&q).unwrap();
     assert_eq!(back, t.file.quantized());
-    assert!(std::fs::read_to_string(dir.path().join("log.csv")).unwrap().lines().count() == 16);
+    assert!(
+        std::fs::read_to_string(dir.path().join("log.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            == 16
+    );
 }
 
 #[test]
@@ -181,7 +199,9 @@ fn the_exported_file_computes_what_burn_computes() {
     let file = export(&m, &[8, 6], &norm, &scale, "test".into());
     file.validate().unwrap();
     let x: [f32; INPUTS] = std::array::from_fn(|i| (i as f32 * 0.37).sin());
-    let xn: Vec<f32> = (0..INPUTS).map(|i| (x[i] - norm.mean[i]) / norm.std[i]).collect();
+    let xn: Vec<f32> = (0..INPUTS)
+        .map(|i| (x[i] - norm.mean[i]) / norm.std[i])
+        .collect();
     let t = burn::tensor::Tensor::<B, 2>::from_data(
         burn::tensor::TensorData::new(xn, [1, INPUTS]),
         &dev,
