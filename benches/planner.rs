@@ -130,8 +130,8 @@ fn bench(c: &mut Criterion) {
 
     // The whole step: the wearer's forecast by the shipped int8 model, then
     // the planner with the learned people forecaster at 10 tracks.
-    let m = ModelFile::load(std::path::Path::new("models/cxa-int8.egm"))
-        .expect("models/cxa-int8.egm");
+    let m =
+        ModelFile::load(std::path::Path::new("models/cxa-int8.egm")).expect("models/cxa-int8.egm");
     let mut engine = Engine::new(&m, Precision::of(&m), kernels::detect()).expect("engine");
     let spec = &m.spec;
     let mut input = ModelInput::zeroed(spec.t_obs as usize, spec.t_pred as usize, 0.5);

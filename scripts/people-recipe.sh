@@ -8,6 +8,12 @@
 #
 #   scripts/people-recipe.sh [OUT]       # default: people-recipe/
 #   BIN=path/to/egonav-train SHARED=../shared/data scripts/people-recipe.sh OUT
+#
+# With the runtime's own tracks (docs/closed-loop.md, "Learned forecasts of
+# the people around"): HARVEST=DIR first runs the closed loop's harvest into
+# DIR/{eth_ucy,trajnet,social} (seeds 30-33, skipped where present) and
+# trains on it too, 12 epochs:
+#   HARVEST=harvest PEOPLE_EPOCHS=12 scripts/people-recipe.sh OUT
 set -euo pipefail
 BIN=${BIN:-target/release/egonav-train}
 SHARED=$(realpath "${SHARED:-../shared/data}")
@@ -16,7 +22,23 @@ mkdir -p "$OUT"
 OUT=$(realpath "$OUT")
 
 # Chosen on the folds' validation parts (docs/people-forecaster.md).
-OPTS=${PEOPLE_OPTS:---hidden 128,128 --epochs 40 --lr 2e-3 --lr-final 1e-4 --noise 0.5 --mirror --seed 1 --select}
+OPTS=${PEOPLE_OPTS:---hidden 128,128 --epochs ${PEOPLE_EPOCHS:-40} --lr 2e-3 --lr-final 1e-4 --noise 0.5 --mirror --seed 1 --select}
+
+if [ -n "${HARVEST:-}" ]; then
+    mkdir -p "$HARVEST"
+    HARVEST=$(realpath "$HARVEST")
+    for c in eth_ucy trajnet social; do
+        [ -d "$HARVEST/$c" ] && continue
+        # A harvest stopped part-way starts again (its cached walks would write no samples).
+        rm -rf "$HARVEST/$c.part" "$HARVEST/walks-$c"
+        crowd=()
+        [ "$c" != social ] && crowd=(--crowd replay --crowd-data "$SHARED/$c")
+        "$BIN" closed-loop --walks 100 --seed 30,31,32,33 --modes runtime-planner "${crowd[@]}" \
+            --people-harvest "$HARVEST/$c.part" --out "$HARVEST/walks-$c"
+        mv "$HARVEST/$c.part" "$HARVEST/$c"
+    done
+    OPTS="$OPTS --harvest $HARVEST/eth_ucy --harvest $HARVEST/trajnet --harvest $HARVEST/social"
+fi
 
 for f in eth hotel zara1 zara2 trajnet none; do
     run="$OUT/fold-$f"

@@ -635,7 +635,13 @@ mod tests {
         }
         let mut f = Counts(core::cell::Cell::new(0));
         let mut out = heapless::Vec::new();
-        m.forecast(&mut f, 1_000_000 + 59 * 66_667, [0.0; 2], [0.0; 2], &mut out);
+        m.forecast(
+            &mut f,
+            1_000_000 + 59 * 66_667,
+            [0.0; 2],
+            [0.0; 2],
+            &mut out,
+        );
         assert_eq!(out.len(), 1);
         // 3 s of history at 15 Hz.
         assert!((45..=47).contains(&f.0.get()), "{}", f.0.get());

@@ -527,6 +527,7 @@ impl Planner {
     /// velocity along `heading` at the pace; None: standing) keeps clear over
     /// the horizon; if not, a BEAR either side that does, else, once the
     /// conflict is within the safe time, STOP. None: no warning.
+    #[allow(clippy::too_many_arguments)] // one frame's inputs, each a plain value
     pub fn warn(
         &mut self,
         p: &PlanParams,
@@ -693,7 +694,10 @@ mod tests {
             .collect();
         let mut pl = walking(&p);
         let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &aside, &[], |_| None);
-        assert!(matches!(d, Decision::Go(_)), "the learned alone walks on: {d:?}");
+        assert!(
+            matches!(d, Decision::Go(_)),
+            "the learned alone walks on: {d:?}"
+        );
         let mut pl = walking(&p);
         let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &aside, &row, |_| None);
         assert!(matches!(d, Decision::Stop(_)), "the union stops: {d:?}");
@@ -706,7 +710,11 @@ mod tests {
         assert_eq!(d, Decision::Go(0.0));
         let mut pl = walking(&p);
         let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &crossing, &clear, |_| None);
-        assert_ne!(d, Decision::Go(0.0), "the learned forecast's conflict counts");
+        assert_ne!(
+            d,
+            Decision::Go(0.0),
+            "the learned forecast's conflict counts"
+        );
     }
 
     #[test]

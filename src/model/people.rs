@@ -110,7 +110,11 @@ impl PeopleFile {
         if self.norm_in.mean.len() != INPUTS
             || self.norm_in.std.len() != INPUTS
             || !finite(&self.norm_in.mean)
-            || self.norm_in.std.iter().any(|s| !(s.is_finite() && *s > 0.0))
+            || self
+                .norm_in
+                .std
+                .iter()
+                .any(|s| !(s.is_finite() && *s > 0.0))
         {
             return Err(format!(
                 "norm_in: {INPUTS} finite means and positive stds expected"
@@ -143,7 +147,8 @@ impl PeopleFile {
             }
             let b = bias_name(i);
             match self.tensors.get(&b) {
-                Some(Tensor::F32 { shape, data }) if shape[..] == [rows as u32] && finite(data) => {}
+                Some(Tensor::F32 { shape, data }) if shape[..] == [rows as u32] && finite(data) => {
+                }
                 Some(_) => return Err(format!("tensor {b}: expected finite [{rows}] f32")),
                 None => return Err(format!("tensor {b}: missing")),
             }
@@ -434,7 +439,10 @@ mod tests {
         let v = t.to_features([-1.0, 0.0]);
         assert!(v[0].abs() < 1e-6 && (v[1] - 1.0).abs() < 1e-6, "{v:?}");
         let w = t.back(t.to_features([0.3, -2.0]));
-        assert!((w[0] - 0.3).abs() < 1e-6 && (w[1] + 2.0).abs() < 1e-6, "{w:?}");
+        assert!(
+            (w[0] - 0.3).abs() < 1e-6 && (w[1] + 2.0).abs() < 1e-6,
+            "{w:?}"
+        );
         assert_eq!(Turn::of([0.0, 0.0]).to_features([0.3, 0.4]), [0.3, 0.4]);
     }
 
@@ -496,7 +504,9 @@ mod tests {
     fn files_round_trip_and_bad_ones_are_refused_by_name() {
         let mut m = random(&[8], 1);
         if let Some(Tensor::F32 { data, .. }) = m.tensors.get_mut(&weight_name(1)) {
-            data.iter_mut().enumerate().for_each(|(i, v)| *v = i as f32 * 1e-3);
+            data.iter_mut()
+                .enumerate()
+                .for_each(|(i, v)| *v = i as f32 * 1e-3);
         }
         let q = m.quantized();
         let bytes = q.to_bytes().unwrap();
@@ -504,11 +514,16 @@ mod tests {
         assert_eq!(back, q);
         let x = [0.3; INPUTS];
         let (a, b) = (m.forward_f32(&x), q.forward_f32(&x));
-        assert!(a.iter().zip(&b).all(|(a, b)| (a - b).abs() < 0.02), "{a:?} {b:?}");
+        assert!(
+            a.iter().zip(&b).all(|(a, b)| (a - b).abs() < 0.02),
+            "{a:?} {b:?}"
+        );
         let mut bad = bytes.clone();
         let n = bad.len();
         bad[n - 10] ^= 1;
-        let e = PeopleFile::from_bytes(&bad, "p.egm").unwrap_err().to_string();
+        let e = PeopleFile::from_bytes(&bad, "p.egm")
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("p.egm: ") && e.contains("CRC"), "{e}");
         let mut wide = m.clone();
         wide.spec.hidden = vec![9];

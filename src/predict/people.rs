@@ -268,9 +268,10 @@ impl Forecast for Learned {
             while s.kept.front().is_some_and(|k| k.scored >= FORECAST_STEPS) {
                 s.kept.pop_front();
             }
-            let due = s.kept.back().is_none_or(|k| {
-                t.saturating_sub(k.t_us) as f32 * 1e-6 >= KEEP_EVERY_S - 1e-3
-            });
+            let due = s
+                .kept
+                .back()
+                .is_none_or(|k| t.saturating_sub(k.t_us) as f32 * 1e-6 >= KEEP_EVERY_S - 1e-3);
             if due {
                 if s.kept.is_full() {
                     s.kept.pop_front();
@@ -391,7 +392,10 @@ mod tests {
         let mut out = PersonForecast::default();
         let (w, now, h) = walker(1, 2.0);
         f.forecast(&w, &now, &h, &mut out);
-        assert!((out.at[4][0] - now.pos[0]).abs() > 1.5, "the model first: {out:?}");
+        assert!(
+            (out.at[4][0] - now.pos[0]).abs() > 1.5,
+            "the model first: {out:?}"
+        );
         for i in 1..=20 {
             let (w, now, h) = walker(1, 2.0 + 0.1 * i as f32);
             f.forecast(&w, &now, &h, &mut out);

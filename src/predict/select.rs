@@ -127,3 +127,32 @@ fn select_wearer(w: &Wanted) -> (Forecaster, String) {
         Err(e) => cv(format!("model {}: {e}", path.display())),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_people_model_is_used_when_it_loads_and_named_when_it_does_not() {
+        let dir = std::env::temp_dir().join(format!("egonav-select-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let good = dir.join("people.egm");
+        crate::model::people::random(&[8], 1)
+            .quantized()
+            .save(&good)
+            .unwrap();
+        let (f, note) = select_people(Some(&good));
+        assert!(f.is_some() && note.starts_with("people: learned"), "{note}");
+        let bad = dir.join("bad.egm");
+        std::fs::write(&bad, b"EGONAVP\0garbage").unwrap();
+        let (f, note) = select_people(Some(&bad));
+        assert!(f.is_none(), "{note}");
+        assert!(
+            note.contains("bad.egm") && note.ends_with("people forecast with constant velocity"),
+            "{note}"
+        );
+        let (f, note) = select_people(None);
+        assert!(f.is_none() && note == "people: constant velocity");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -28,18 +28,18 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
+use crate::forecast::Forecast;
 use crate::frame::validate::Validator;
 use crate::frame::{Frame, MAX_CODE, Micros, Scene};
 use crate::geom::bearing;
 use crate::guide::{CueState, Guide, GuideKind};
 use crate::model::ModelFile;
+use crate::model::people::PeopleFile;
 use crate::output::build::haptic_renderer;
 use crate::output::{AudioRenderer, HapticConfig, HapticLayout, Outputs, Tee};
 use crate::predict::Forecaster;
 use crate::predict::cv::ConstantVelocity;
 use crate::predict::engine::{Engine, Precision, kernels};
-use crate::forecast::Forecast;
-use crate::model::people::PeopleFile;
 use crate::predict::fallback::Fallback;
 use crate::predict::people::{Learned, MIN_SCORED};
 use crate::runtime::pipeline::{Deadline, Pipeline};
@@ -238,7 +238,11 @@ impl PeopleModels {
         }
         let mut folds = Vec::new();
         for f in ["eth", "hotel", "zara1", "zara2", "trajnet", "ship"] {
-            let dir = if f == "ship" { f.to_string() } else { format!("fold-{f}") };
+            let dir = if f == "ship" {
+                f.to_string()
+            } else {
+                format!("fold-{f}")
+            };
             let p = path.join(dir).join("model-int8.egm");
             if p.exists() {
                 let m = PeopleFile::load(&p).map_err(|e| e.to_string())?;
@@ -654,15 +658,21 @@ pub fn run(
             let people: Option<Box<dyn Forecast + Send>> = match (guidance, &cfg.people) {
                 (Guidance::PlannerOracle, _) => oracle.clone().map(|o| Box::new(o) as _),
                 (Guidance::PlannerLearned, Some(m)) => m.for_world(&world).ok().map(|f| {
-                    Box::new(Learned::new(f, kernels::detect(), MIN_SCORED)) as Box<dyn Forecast + Send>
+                    Box::new(Learned::new(f, kernels::detect(), MIN_SCORED))
+                        as Box<dyn Forecast + Send>
                 }),
                 _ => None,
             };
             let people = match &oracle {
                 Some(o) if scoring => {
-                    let inner = people.unwrap_or_else(|| Box::new(crate::forecast::ConstantVelocity));
-                    Some(Box::new(Scored::new(inner, o.clone(), people_errors.clone(), harvest.clone()))
-                        as Box<dyn Forecast + Send>)
+                    let inner =
+                        people.unwrap_or_else(|| Box::new(crate::forecast::ConstantVelocity));
+                    Some(Box::new(Scored::new(
+                        inner,
+                        o.clone(),
+                        people_errors.clone(),
+                        harvest.clone(),
+                    )) as Box<dyn Forecast + Send>)
                 }
                 _ => people,
             };

@@ -572,10 +572,13 @@ pub fn write_report(
     if pe.n[0] > 0 {
         let _ = writeln!(
             md,
-            "\nPeople forecasts of the runtime's own tracks against the world's future (runtime-planner-learned; mean displacement error now and at 1 / 2 / 3 s, {} forecasts):\n\n| forecast | now | 1 s | 2 s | 3 s |\n|---|---|---|---|---|",
+            "\nPeople forecasts of the runtime's own tracks against the world's future (the planner's forecaster; mean displacement error now and at 1 / 2 / 3 s, {} forecasts):\n\n| forecast | now | 1 s | 2 s | 3 s |\n|---|---|---|---|---|",
             pe.n[0]
         );
-        for (name, e) in [("learned (arbitrated)", &pe.model), ("constant velocity", &pe.cv)] {
+        for (name, e) in [
+            ("learned (arbitrated)", &pe.model),
+            ("constant velocity", &pe.cv),
+        ] {
             let _ = writeln!(
                 md,
                 "| {name} | {:.3} | {:.3} | {:.3} | {:.3} |",

@@ -14,6 +14,7 @@ use burn::tensor::activation::relu;
 use burn::tensor::backend::{AutodiffBackend as AutodiffBackendT, Backend as BackendT};
 use burn::tensor::{Tensor, TensorData};
 
+use super::harvest::{Fixed, Harvested};
 use super::samples::{Draw, Raw, draw};
 use crate::forecast::FORECAST_STEPS;
 use crate::model::people::{INPUTS, OUTPUTS, PeopleFile, PeopleSpec, bias_name, weight_name};
@@ -278,28 +279,51 @@ pub fn train(
     cfg: &PeopleConfig,
     train: &[Raw],
     val: &[Raw],
+    extra: &Harvested,
     describe: &str,
     on_epoch: &mut dyn FnMut(&PeopleEpoch),
 ) -> Result<Trained, String> {
     match super::super::selected_backend()? {
         super::super::BackendKind::NdArray => {
-            train_on::<super::super::AutodiffBackend>(cfg, train, val, describe, on_epoch)
+            train_on::<super::super::AutodiffBackend>(cfg, train, val, extra, describe, on_epoch)
         }
         #[cfg(feature = "train-tch")]
         super::super::BackendKind::Tch => {
-            train_on::<super::super::TchAutodiff>(cfg, train, val, describe, on_epoch)
+            train_on::<super::super::TchAutodiff>(cfg, train, val, extra, describe, on_epoch)
         }
     }
+}
+
+/// `draw_all` of `raw` followed by the fixed samples of `extra`, each
+/// mirrored at random when `mirror` (seeded by `seed`).
+fn with_fixed(raw: &[Raw], how: Draw, seed: u64, extra: &Fixed) -> (Vec<f32>, Vec<f32>) {
+    let (mut x, mut y) = draw_all(raw, how, seed);
+    let (x0, y0) = (x.len(), y.len());
+    x.extend_from_slice(&extra.x);
+    y.extend_from_slice(&extra.y);
+    if how.mirror {
+        let mut rng = Rng::new(seed ^ 0x4841_5256);
+        for (xi, yi) in x[x0..]
+            .chunks_exact_mut(INPUTS)
+            .zip(y[y0..].chunks_exact_mut(OUTPUTS))
+        {
+            if rng.chance(0.5) {
+                super::harvest::mirror(xi, yi);
+            }
+        }
+    }
+    (x, y)
 }
 
 fn train_on<B: AutodiffBackendT>(
     cfg: &PeopleConfig,
     train: &[Raw],
     val: &[Raw],
+    extra: &Harvested,
     describe: &str,
     on_epoch: &mut dyn FnMut(&PeopleEpoch),
 ) -> Result<Trained, String> {
-    if train.is_empty() {
+    if train.is_empty() && extra.train.is_empty() {
         return Err("no training samples".into());
     }
     if cfg.epochs == 0 || cfg.batch == 0 {
@@ -311,16 +335,17 @@ fn train_on<B: AutodiffBackendT>(
     };
     let epoch_seed = |e: usize| cfg.seed ^ (e as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
     // Normalisation from the first epoch's draw.
-    let (x0, y0) = draw_all(train, how, epoch_seed(0));
+    let (x0, y0) = with_fixed(train, how, epoch_seed(0), &extra.train);
     let norm_in = column_stats(&x0, INPUTS, 1e-2);
     let out_scale = column_stats(&y0, OUTPUTS, 1e-3).std;
-    let (vx, vy) = draw_all(
+    let (vx, vy) = with_fixed(
         val,
         Draw {
             noise: cfg.noise,
             mirror: false,
         },
         cfg.seed ^ 0x005E_ED0F_7A11,
+        &extra.val,
     );
     let dev = burn::tensor::Device::<B>::default();
     B::seed(&dev, cfg.seed);
@@ -330,7 +355,7 @@ fn train_on<B: AutodiffBackendT>(
         Tensor::<B::InnerBackend, 2>::from_data(TensorData::new(out_scale.clone(), [1, OUTPUTS]), d)
     };
     let scale = Tensor::<B, 2>::from_data(TensorData::new(out_scale.clone(), [1, OUTPUTS]), &dev);
-    let n = train.len();
+    let n = train.len() + extra.train.len();
     let batches = n.div_ceil(cfg.batch);
     let total = cfg.epochs * batches;
     let mut log = Vec::new();
@@ -366,7 +391,7 @@ fn train_on<B: AutodiffBackendT>(
         let (x, y) = if epoch == 0 {
             (x0.clone(), y0.clone())
         } else {
-            draw_all(train, how, epoch_seed(epoch))
+            with_fixed(train, how, epoch_seed(epoch), &extra.train)
         };
         let data = Batcher {
             x: &x,

@@ -5,6 +5,7 @@
 
 pub mod eval;
 pub mod fit;
+pub mod harvest;
 pub mod samples;
 #[cfg(test)]
 mod tests;
@@ -61,6 +62,10 @@ pub struct PeopleTrainCmd {
     /// Export the epoch with the lowest validation loss instead of the last.
     #[arg(long)]
     pub select: bool,
+    /// Also train on the runtime's own tracks harvested by `closed-loop
+    /// --people-harvest DIR` (repeatable; the held-out fold's walks left out).
+    #[arg(long)]
+    pub harvest: Vec<PathBuf>,
 }
 
 /// `egonav-train people-eval`.
@@ -171,13 +176,25 @@ pub fn people_train(a: &PeopleTrainCmd) -> Result<(), String> {
         .map_err(|e| format!("--hidden: {e}"))?;
     let sources = samples::load(&a.eth_ucy, trajnet)?;
     let (train, val, describe) = fold_data(&sources, &a.holdout, a.seed);
+    let extra = if a.harvest.is_empty() {
+        harvest::Harvested::default()
+    } else {
+        harvest::load(&a.harvest, &a.holdout)?
+    };
+    let describe = if a.harvest.is_empty() {
+        describe
+    } else {
+        format!("{describe}; {}", extra.describe)
+    };
     eprintln!(
-        "people-train {}: {} train samples, {} val samples",
+        "people-train {}: {} train samples, {} val samples (of them harvested: {} and {})",
         a.run.display(),
-        train.len(),
-        val.len()
+        train.len() + extra.train.len(),
+        val.len() + extra.val.len(),
+        extra.train.len(),
+        extra.val.len()
     );
-    let t = fit::train(&cfg, &train, &val, &describe, &mut |e| {
+    let t = fit::train(&cfg, &train, &val, &extra, &describe, &mut |e| {
         eprintln!(
             "epoch {:>3}: train {:.4}  val {:.4}  ({:.1} s)",
             e.epoch, e.train_loss, e.val_loss, e.seconds

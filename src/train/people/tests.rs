@@ -148,7 +148,15 @@ fn a_short_run_learns_the_turn_constant_velocity_misses() {
         .map(|d| d[0].hypot(d[1]) as f64)
         .sum::<f64>()
         / (vy.len() / 2) as f64;
-    let t = train(&cfg, train_raw, val_raw, "test", &mut |_| {}).unwrap();
+    let t = train(
+        &cfg,
+        train_raw,
+        val_raw,
+        &super::harvest::Harvested::default(),
+        "test",
+        &mut |_| {},
+    )
+    .unwrap();
     let best = t.log.iter().map(|e| e.val_loss).fold(f64::MAX, f64::min);
     assert!(t.log[0].train_loss > t.log[14].train_loss, "{:?}", t.log);
     assert!(
