@@ -5,7 +5,7 @@
 //! tracks are five people in view and five coasting: two groups of five
 //! seen on alternate frames. The frame budget is 33 ms; the planner must
 //! stay under a tenth of it. `planner-learned` is the planner with the
-//! learned people forecaster (`models/people-int8.egm`, or a seeded 64×64
+//! learned people forecaster (`models/people-int8.egm`, or a seeded 128×128
 //! one), and `predict_step` the whole step of a frame that carries a
 //! prediction: the shipped CXA's int8 forward and that guide's frame at 10
 //! tracks.
@@ -69,7 +69,7 @@ fn people_model() -> PeopleFile {
     let shipped = std::path::Path::new("models/people-int8.egm");
     match PeopleFile::load(shipped) {
         Ok(m) => m,
-        Err(_) => people::random(&[64, 64], 1).quantized(),
+        Err(_) => people::random(&[128, 128], 1).quantized(),
     }
 }
 

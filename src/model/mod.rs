@@ -152,6 +152,32 @@ pub(crate) fn container(magic: [u8; 8], version: u16, payload: &[u8]) -> Vec<u8>
     out
 }
 
+/// A model file's bytes (a regular file of at most `MAX_MODEL_BYTES`) and
+/// its name for errors.
+pub(crate) fn read_file(path: &Path) -> Result<(Vec<u8>, String), ModelError> {
+    let name = path.display().to_string();
+    match crate::file::read_regular(path, MAX_MODEL_BYTES) {
+        Ok(b) => Ok((b, name)),
+        Err(e) => Err(ModelError {
+            file: name,
+            msg: format!("cannot read: {e}"),
+        }),
+    }
+}
+
+/// Writes encoded model bytes whole, then renames them into place.
+pub(crate) fn write_file(path: &Path, bytes: Result<Vec<u8>, String>) -> Result<(), ModelError> {
+    let file = path.display().to_string();
+    let bytes = bytes.map_err(|msg| ModelError {
+        file: file.clone(),
+        msg,
+    })?;
+    crate::file::write_atomic(path, &bytes).map_err(|e| ModelError {
+        file,
+        msg: format!("cannot write: {e}"),
+    })
+}
+
 /// The version and payload of a container, its magic, length and CRC checked.
 pub(crate) fn open_container<'a>(
     bytes: &'a [u8],
@@ -223,24 +249,12 @@ impl ModelFile {
 
     /// Reads a model file: a regular file of at most `MAX_MODEL_BYTES`.
     pub fn load(path: &Path) -> Result<ModelFile, ModelError> {
-        let name = path.display().to_string();
-        let bytes = crate::file::read_regular(path, MAX_MODEL_BYTES).map_err(|e| ModelError {
-            file: name.clone(),
-            msg: format!("cannot read: {e}"),
-        })?;
+        let (bytes, name) = read_file(path)?;
         ModelFile::from_bytes(&bytes, &name)
     }
 
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let name = path.display().to_string();
-        let bytes = self.to_bytes().map_err(|e| ModelError {
-            file: name.clone(),
-            msg: e,
-        })?;
-        crate::file::write_atomic(path, &bytes).map_err(|e| ModelError {
-            file: name,
-            msg: format!("cannot write: {e}"),
-        })
+        write_file(path, self.to_bytes())
     }
 
     /// Every tensor the spec implies is present with its shape, finite, and nothing else is there.

@@ -193,25 +193,12 @@ impl PeopleFile {
 
     /// Reads a people model: a regular file of at most `MAX_MODEL_BYTES`.
     pub fn load(path: &Path) -> Result<PeopleFile, ModelError> {
-        let name = path.display().to_string();
-        let bytes =
-            crate::file::read_regular(path, super::MAX_MODEL_BYTES).map_err(|e| ModelError {
-                file: name.clone(),
-                msg: format!("cannot read: {e}"),
-            })?;
+        let (bytes, name) = super::read_file(path)?;
         PeopleFile::from_bytes(&bytes, &name)
     }
 
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let name = path.display().to_string();
-        let bytes = self.to_bytes().map_err(|e| ModelError {
-            file: name.clone(),
-            msg: e,
-        })?;
-        crate::file::write_atomic(path, &bytes).map_err(|e| ModelError {
-            file: name,
-            msg: format!("cannot write: {e}"),
-        })
+        super::write_file(path, self.to_bytes())
     }
 
     /// The hidden layers' weights in int8 per output channel; the head
