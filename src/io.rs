@@ -14,6 +14,28 @@ pub(crate) const MAX_PRED: usize = 16;
 pub(crate) const C_DIM: usize = 2 * MAX_PEOPLE;
 pub(crate) const B_DIM: usize = 4 * MAX_PEOPLE;
 pub(crate) const P_DIM: usize = 2 * KEYPOINTS * MAX_PEOPLE;
+/// Width of the goal token G: unit direction (x, z) from the observed pose
+/// to the goal, the distance clipped to `GOAL_RANGE_M`, and 1 (0 for the
+/// whole row when there is no goal).
+pub(crate) const G_DIM: usize = 4;
+/// Goals further than this read as this far (direction is what matters there).
+pub(crate) const GOAL_RANGE_M: f32 = 20.0;
+
+/// The goal token of one observed tick: where the goal lies from the pose
+/// `p` (both in the window's frame, walking plane x, z). The window and the
+/// trainer's samples both build it here, so the model sees one definition.
+pub fn goal_row(p: &Pose7, goal: Option<[f32; 2]>) -> [f32; G_DIM] {
+    let Some(g) = goal else {
+        return [0.0; G_DIM];
+    };
+    let (dx, dz) = (g[0] - p[0], g[1] - p[2]);
+    let d = dx.hypot(dz);
+    if !d.is_finite() {
+        return [0.0; G_DIM];
+    }
+    let (ux, uz) = if d > 1e-3 { (dx / d, dz / d) } else { (0.0, 0.0) };
+    [ux, uz, d.min(GOAL_RANGE_M), 1.0]
+}
 
 /// A pose as the model sees it: `[px, py, pz, qx, qy, qz, qw]`, relative to
 /// the first observed pose (camera axes: x right, y down, z forward).
@@ -44,6 +66,9 @@ pub struct ModelInput {
     pub code_dim: usize,
     /// Observed ticks built from degraded frames (tracker relocalising/lost, jumps, clipped keypoints).
     pub degraded_ticks: usize,
+    /// The navigation app's goal in the window's frame (walking plane x, z),
+    /// if it has one: the goal-aware model's G stream (`goal_row`).
+    pub goal: Option<[f32; 2]>,
 }
 
 impl ModelInput {
@@ -62,6 +87,7 @@ impl ModelInput {
             depth: None,
             code_dim: 0,
             degraded_ticks: 0,
+            goal: None,
         }
     }
 
@@ -77,6 +103,9 @@ impl ModelInput {
 pub struct Path {
     pub len: usize,
     pub poses: [Pose7; MAX_PRED],
+    /// Made by a model that read the input's goal: the path a sighted walker
+    /// would take towards it, which the planner may take as a candidate.
+    pub toward_goal: bool,
 }
 
 impl Default for Path {
@@ -84,6 +113,7 @@ impl Default for Path {
         Path {
             len: 0,
             poses: [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]; MAX_PRED],
+            toward_goal: false,
         }
     }
 }

@@ -12,6 +12,8 @@ pub struct Snapshot {
     pub(crate) wearer_radius: f32,
     /// Sorted by id.
     pub people: Vec<SnapshotPerson>,
+    /// Where the wearer is walking to (x, z), where the source knows it.
+    pub goal: Option<[f32; 2]>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

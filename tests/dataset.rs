@@ -391,3 +391,54 @@ fn gen_without_maps_writes_no_scene_streams() {
     }
     assert_eq!(n, 30);
 }
+
+#[test]
+fn a_samples_goals_are_where_the_walk_ends_and_where_it_is_nine_seconds_on() {
+    let frames = scripted_frames(Script::Turn, &Camera::default());
+    let samples = samples_from_frames(frames.clone(), BuildConfig::default(), origin("turn"));
+    assert!(samples.len() > 10);
+    let world = |f: &Frame| {
+        let (p, q) = (f.pose.position, f.pose.orientation);
+        iso_of7(&[p[0], p[1], p[2], q[0], q[1], q[2], q[3]])
+    };
+    // The camera's pose at time t, interpolated as the window does.
+    let at = |t: u64| -> Option<nalgebra::Isometry3<f32>> {
+        let b = frames.iter().position(|f| f.t_us >= t)?;
+        if frames[b].t_us == t {
+            return Some(world(&frames[b]));
+        }
+        let a = &frames[b.checked_sub(1)?];
+        let alpha = (t - a.t_us) as f32 / (frames[b].t_us - a.t_us) as f32;
+        Some(world(a).lerp_slerp(&world(&frames[b]), alpha))
+    };
+    // Where the camera is at t in the frame of its pose at `t_first`,
+    // walking plane (x, z).
+    let local = |t_first: u64, t: u64| -> Option<[f32; 2]> {
+        let o = at(t_first)?;
+        let mut g = at(t)?.translation.vector;
+        g.y = o.translation.vector.y;
+        let l = o.inverse_transform_point(&nalgebra::Point3::from(g));
+        Some([l.x, l.z])
+    };
+    let last_t = frames.last().unwrap().t_us / 500_000 * 500_000;
+    let mut checked = 0;
+    for s in &samples {
+        let first = s.meta.t0_us - 1_000_000;
+        let (Some(goal), Some(later)) = (s.goal, s.later) else {
+            panic!("{}: no goal", s.meta.id)
+        };
+        let want_later = local(first, (s.meta.t0_us + 9_000_000).min(last_t));
+        let want_end = local(first, last_t);
+        if let (Some(wl), Some(we)) = (want_later, want_end) {
+            assert!(close(&later, &wl, 2e-3), "{}: later {later:?} vs {wl:?}", s.meta.id);
+            assert!(close(&goal, &we, 2e-3), "{}: goal {goal:?} vs {we:?}", s.meta.id);
+            checked += 1;
+        }
+    }
+    assert!(checked > 10, "{checked} samples checked");
+    // The token the model reads points from each observed pose to the goal.
+    let s = &samples[0];
+    let g = s.g_row(2);
+    let (dx, dz) = (s.goal.unwrap()[0] - s.poses[2][0], s.goal.unwrap()[1] - s.poses[2][2]);
+    assert!((g[0] - dx / dx.hypot(dz)).abs() < 1e-5 && g[3] == 1.0);
+}

@@ -49,7 +49,34 @@ fn input(spec: &ModelSpec) -> ModelInput {
     m.semantics = Some(codes);
     m.depth = Some(codes);
     m.code_dim = spec.code_dim as usize;
+    m.goal = Some([-2.0, 9.0]);
     m
+}
+
+#[test]
+fn a_goal_aware_model_reads_the_goal_and_says_so() {
+    let spec = small(
+        Fusion::Cxa,
+        vec![Modality::Pose, Modality::Goal],
+        PosEncoding::Sinusoidal,
+    );
+    let m = model(&spec, 7);
+    let mut e = Engine::new(&m, Precision::F32, kernels::detect()).unwrap();
+    let mut inp = input(&spec);
+    let (mut left, mut right, mut none) = (Path::default(), Path::default(), Path::default());
+    e.predict(&inp, &mut left).unwrap();
+    inp.goal = Some([6.0, 4.0]);
+    e.predict(&inp, &mut right).unwrap();
+    inp.goal = None;
+    e.predict(&inp, &mut none).unwrap();
+    assert!(left.toward_goal && right.toward_goal && !none.toward_goal);
+    assert!(max_rel_err(&left, right.poses()) > 1e-3, "the goal changed nothing");
+    // A model without the goal stream never claims the goal.
+    let plain = model(&small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal), 7);
+    let mut e = Engine::new(&plain, Precision::F32, kernels::detect()).unwrap();
+    inp.goal = Some([6.0, 4.0]);
+    e.predict(&inp, &mut none).unwrap();
+    assert!(!none.toward_goal);
 }
 
 /// A model with non-trivial normalisation and LayerNorm parameters.
@@ -211,6 +238,7 @@ impl Ref<'_> {
                         Modality::Pose => input.keypoints[t].to_vec(),
                         Modality::Semantics => input.semantics.as_ref().unwrap()[t][..k].to_vec(),
                         Modality::Depth => input.depth.as_ref().unwrap()[t][..k].to_vec(),
+                        Modality::Goal => egonav::io::goal_row(&input.y[t], input.goal).to_vec(),
                     };
                     norm(&raw, &self.m.norm[i])
                 })
@@ -327,6 +355,7 @@ fn f32_engine_equals_the_reference_for_every_fusion_position_encoding_and_output
         (Fusion::AvgPool, vec![Modality::Center, Modality::Semantics]),
         (Fusion::MaxPool, vec![Modality::Pose, Modality::Depth]),
         (Fusion::Linear, vec![Modality::Pose, Modality::Semantics]),
+        (Fusion::Cxa, vec![Modality::Pose, Modality::Goal]),
     ];
     let outputs = [Output::Absolute, Output::CvResidual];
     for (pos, output) in [PosEncoding::Sinusoidal, PosEncoding::Learned]

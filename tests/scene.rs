@@ -497,6 +497,8 @@ fn encode_samples_swaps_maps_for_the_runtime_codes() {
         },
         degraded_ticks: 0,
         truth: None,
+        goal: None,
+        later: None,
     };
     let mut samples: Vec<Sample> = (0..3).map(sample).collect();
     let enc = SceneEncoder::random(

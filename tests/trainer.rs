@@ -73,6 +73,12 @@ fn burn_and_the_engine_agree_to_1e4_for_every_fusion() {
             PosEncoding::Sinusoidal,
             Output::CvResidual,
         ),
+        (
+            Fusion::Cxa,
+            vec![Modality::Pose, Modality::Goal],
+            PosEncoding::Sinusoidal,
+            Output::CvResidual,
+        ),
     ] {
         let sp = ModelSpec {
             output,
@@ -127,6 +133,7 @@ fn burn_and_the_engine_agree_to_1e4_for_every_fusion() {
         input.semantics = Some(codes);
         input.depth = Some(codes);
         input.code_dim = sp.code_dim as usize;
+        input.goal = Some([3.0 * rng.unit() - 1.5, 6.0 + 4.0 * rng.unit()]);
         let tensor = |rows: Vec<Vec<f32>>, n: &Norm| {
             let d = rows[0].len();
             let flat: Vec<f32> = rows
@@ -151,6 +158,7 @@ fn burn_and_the_engine_agree_to_1e4_for_every_fusion() {
                     Modality::Box => input.boxes[t].to_vec(),
                     Modality::Pose => input.keypoints[t].to_vec(),
                     Modality::Semantics | Modality::Depth => codes[t][..k].to_vec(),
+                    Modality::Goal => egonav::io::goal_row(&input.y[t], input.goal).to_vec(),
                 })
                 .collect();
             xs.push(tensor(rows, n));

@@ -16,7 +16,7 @@ use crate::frame::validate::Quality;
 use crate::frame::{Frame, KEYPOINTS, Scene, SceneMap, TrackState};
 use crate::geom::{self, wrap_pi};
 use crate::predict::{ModelInput, Pose7};
-use crate::window::{Window, WindowConfig};
+use crate::window::{Window, WindowConfig, goal_in};
 
 use super::{
     Meta, Observation, Sample, SceneSeq, Snapshot, SnapshotPerson, Split, T_OBS, T_PRED, TICK_HZ,
@@ -131,8 +131,18 @@ pub struct SampleBuilder {
     seg: u64,
     ticks: VecDeque<TickRec>,
     pending: VecDeque<Pending>,
+    /// Every tick's world position (x, z of the frame pose), for the goals.
+    route: Vec<(u64, [f32; 2])>,
+    /// Samples made and not yet given their goals (`close`): index in the
+    /// caller's `out`, first observed pose, newest observed tick, and the
+    /// wearer's own goal where the source knows it.
+    open: Vec<(usize, Isometry3<f64>, u64, Option<[f32; 2]>)>,
     pub stats: BuildStats,
 }
+
+/// `Sample::later` is the wearer's position this many ticks (9 s at 2 Hz)
+/// after the newest observed tick.
+pub(crate) const LATER_TICKS: u64 = 18;
 
 /// The window's own pose rules, so samples and the runtime agree to the bit.
 fn finite_pose(frame: &Frame) -> Option<Isometry3<f64>> {
@@ -191,6 +201,7 @@ fn blend(a: &Snapshot, b: &Snapshot, alpha: f32) -> Snapshot {
         ],
         wearer_radius: a.wearer_radius,
         people,
+        goal: if alpha < 0.5 { a.goal } else { b.goal },
     }
 }
 
@@ -222,7 +233,32 @@ impl SampleBuilder {
             seg: 0,
             ticks: VecDeque::new(),
             pending: VecDeque::new(),
+            route: Vec::new(),
+            open: Vec::new(),
             stats: BuildStats::default(),
+        }
+    }
+
+    /// Gives the samples made so far their goals, once the walk is over
+    /// (the goals look beyond each sample's horizon): `goal` is the
+    /// wearer's own goal where the source knows one (the synthetic world),
+    /// else where the walk ends; `later` is where the wearer is
+    /// `LATER_TICKS` after the newest observed tick, or the walk's end if
+    /// it ends sooner. `out` is the vector every `push` appended to.
+    pub fn close(&mut self, out: &mut [Sample]) {
+        let Some(&(_, end)) = self.route.last() else {
+            return;
+        };
+        for (i, origin, k, own) in self.open.drain(..) {
+            let Some(s) = out.get_mut(i) else { continue };
+            let at = k + LATER_TICKS;
+            let later = self
+                .route
+                .iter()
+                .find(|(t, _)| *t >= at)
+                .map_or(end, |r| r.1);
+            s.goal = Some(goal_in(&origin, own.unwrap_or(end)));
+            s.later = Some(goal_in(&origin, later));
         }
     }
 
@@ -239,6 +275,12 @@ impl SampleBuilder {
         self.stats.frames += 1;
         let quality = quality_of(frame, self.last_t_us, self.cfg.max_gap_us);
         let completed = self.resample(frame, truth, quality);
+        for &k in &completed {
+            if let Some(t) = self.ticks.iter().rev().find(|t| t.k == k) {
+                let v = t.pose.translation.vector;
+                self.route.push((k, [v.x as f32, v.z as f32]));
+            }
+        }
         if self.window.push(frame, quality) {
             self.observe();
         }
@@ -406,6 +448,8 @@ impl SampleBuilder {
                 None => maps(ticks[..n].iter().map(|t| t.dep.as_ref())),
             };
             let truth = self.truth(&ticks);
+            let own = ticks[n - 1].truth.as_ref().and_then(|t| t.goal);
+            self.open.push((out.len(), ticks[0].pose, p.k, own));
             self.stats.samples += 1;
             out.push(Sample {
                 meta: Meta {
@@ -424,6 +468,8 @@ impl SampleBuilder {
                 depth,
                 degraded_ticks: p.degraded,
                 truth,
+                goal: None,
+                later: None,
             });
         }
     }
@@ -523,5 +569,6 @@ pub fn samples_from_frames(
     for f in frames {
         b.push(&f, None, &mut out);
     }
+    b.close(&mut out);
     out
 }

@@ -22,7 +22,8 @@ use serde::{Deserialize, Serialize};
 use super::{Sample, SceneForm, Split};
 
 pub(crate) const MAGIC: [u8; 8] = *b"EGONAVDS";
-pub(crate) const VERSION: u16 = 1;
+/// Version 2 added the samples' goals (`Sample::goal`, `Sample::later`).
+pub(crate) const VERSION: u16 = 2;
 /// Largest record accepted; a corrupted length must not become a huge allocation.
 pub(crate) const MAX_RECORD: u32 = 16 << 20;
 const TAG_SAMPLE: u8 = 1;

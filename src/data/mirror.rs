@@ -47,6 +47,9 @@ pub(crate) fn mirrored(s: &Sample, cx: f32) -> Result<Sample, String> {
         }
     }
     m.poses.iter_mut().for_each(mirror_pose);
+    for g in [&mut m.goal, &mut m.later].into_iter().flatten() {
+        g[0] = -g[0];
+    }
     for t in &mut m.people {
         for o in t.obs.iter_mut().flatten() {
             mirror_person(o, cx);
@@ -172,6 +175,8 @@ pub(crate) mod tests {
                 back.poses == s.poses && back.semantics == s.semantics && back.depth == s.depth
             );
             assert!(back.truth == s.truth, "{}: truth", s.meta.id);
+            assert!(back.goal == s.goal && back.later == s.later);
+            assert!(s.goal.is_some() && m.goal.map(|g| -g[0]) == s.goal.map(|g| g[0]));
             let px = |t: &crate::data::Track| -> Vec<f32> {
                 t.obs
                     .iter()

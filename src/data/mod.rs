@@ -152,6 +152,13 @@ pub struct Sample {
     /// Observed ticks built from degraded frames (tracker relocalising, ...).
     pub degraded_ticks: u8,
     pub truth: Option<Truth>,
+    /// The goal as a navigation app would give it, in the first observed
+    /// pose's frame (walking plane x, z): the synthetic wearer's own goal,
+    /// a real track's end (`SampleBuilder::close`). None: unknown.
+    pub goal: Option<[f32; 2]>,
+    /// Where the wearer is 9 s after the newest observed tick (the walk's
+    /// end if sooner), same frame: more than an app knows (docs/model.md).
+    pub later: Option<[f32; 2]>,
 }
 
 impl Sample {
@@ -166,6 +173,12 @@ impl Sample {
     }
     pub(crate) fn future(&self) -> &[Pose7] {
         &self.poses[self.t_obs().min(self.poses.len())..]
+    }
+
+    /// The goal token G of observed tick i (`io::goal_row`).
+    pub fn g_row(&self, i: usize) -> [f32; crate::io::G_DIM] {
+        let p = self.poses.get(i).copied().unwrap_or([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        crate::io::goal_row(&p, self.goal)
     }
 
     /// The paper's C vector of observed tick i (5 slots × (x, y), zero padded).

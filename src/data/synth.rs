@@ -161,6 +161,7 @@ pub fn episode_samples(
     while let Some((frame, truth)) = ep.next_frame() {
         b.push(&frame, Some(&truth), &mut out);
     }
+    b.close(&mut out);
     (out, b.stats.clone(), ep.world.stats.clone())
 }
 

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::io::{B_DIM, C_DIM, MAX_OBS, MAX_PRED, P_DIM};
+use crate::io::{B_DIM, C_DIM, G_DIM, MAX_OBS, MAX_PRED, P_DIM};
 
 /// An input stream besides the wearer's own poses Y.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -26,6 +26,8 @@ pub enum Modality {
     Semantics,
     /// Scene depth codes D (k).
     Depth,
+    /// The navigation app's goal G (4, `io::goal_row`): the goal-aware model.
+    Goal,
 }
 
 impl Modality {
@@ -43,6 +45,7 @@ impl Modality {
             Modality::Center => C_DIM,
             Modality::Box => B_DIM,
             Modality::Pose => P_DIM,
+            Modality::Goal => G_DIM,
             Modality::Semantics | Modality::Depth => code_dim,
         }
     }
@@ -54,10 +57,8 @@ impl Modality {
             Modality::Pose => "p",
             Modality::Semantics => "s",
             Modality::Depth => "d",
+            Modality::Goal => "g",
         }
-    }
-    pub(crate) fn is_people(self) -> bool {
-        matches!(self, Modality::Center | Modality::Box | Modality::Pose)
     }
 }
 
@@ -159,7 +160,7 @@ impl ModelSpec {
                 return Err(format!("spec.modalities: {m:?} twice"));
             }
         }
-        if self.modalities.iter().any(|m| !m.is_people()) {
+        if self.modalities.iter().any(|m| m.map().is_some()) {
             r("code_dim", self.code_dim, 1, crate::frame::MAX_CODE as u32)?;
         }
         Ok(())

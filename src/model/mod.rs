@@ -14,6 +14,8 @@
 //! (`scene::Layer::DenseI8`, a new last variant): a version 3 payload reads
 //! unchanged, and a build that reads only version 3 refuses a version 4 file
 //! by its version, not halfway through decoding.
+//! Version 5 added the goal stream (`Modality::Goal`, a new last variant),
+//! on the same terms.
 
 pub mod arch;
 pub mod people;
@@ -30,7 +32,7 @@ pub use arch::{Fusion, Modality, ModelSpec, Output, PosEncoding};
 pub use scene::{MapKind, SceneEncoder};
 
 pub const MAGIC: [u8; 8] = *b"EGONAVM\0";
-pub const VERSION: u16 = 4;
+pub const VERSION: u16 = 5;
 /// Oldest version this build still reads (no scene encoders).
 const VERSION_NO_SCENE: u16 = 2;
 /// The largest model file read (the paper-size f32 model is about 440 MB).

@@ -72,6 +72,7 @@ impl Predictor for ConstantVelocity {
             *pose = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
         }
         out.len = input.t_pred;
+        out.toward_goal = false;
         Ok(())
     }
 }

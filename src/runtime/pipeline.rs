@@ -107,6 +107,7 @@ impl<S: CueSink> Pipeline<S> {
 
     /// The navigation app's goal (see `Guide::set_goal`).
     pub fn set_goal(&mut self, goal: Option<[f32; 2]>) {
+        self.window.set_goal(goal);
         self.guide.set_goal(goal);
     }
 

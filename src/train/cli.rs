@@ -251,9 +251,28 @@ pub struct ModelArgs {
     /// validation files) instead of the last epoch.
     #[arg(long)]
     pub select: bool,
+    /// The goal the goal stream reads (`--modalities ...,goal`): `app` (the
+    /// synthetic walker's own goal, a real track's end: what a navigation
+    /// app knows) or `later` (where the wearer is 9 s on: more than that).
+    #[arg(long, default_value = "app")]
+    pub goal_from: String,
+    /// The fraction of training samples whose goal is withheld, so a
+    /// goal-aware model also forecasts without one (the warning mode).
+    #[arg(long, default_value_t = 0.2)]
+    pub goal_drop: f64,
 }
 
 impl ModelArgs {
+    /// Every sample's goal as `--goal-from` says, and on `train` (the
+    /// training split) `--goal-drop` of them withheld.
+    pub(crate) fn goals(&self, samples: &mut [Sample], train: bool) -> Result<(), String> {
+        crate::train::features::choose_goals(samples, &self.goal_from)?;
+        if train {
+            crate::train::features::drop_goals(samples, self.goal_drop);
+        }
+        Ok(())
+    }
+
     /// The training samples, with their mirror images when `--mirror` is on
     /// (about the default camera's principal point, the camera of the
     /// synthetic and ETH/UCY sets).
@@ -356,6 +375,10 @@ pub struct EvalArgs {
     /// what it saw, against how well constant velocity does there).
     #[arg(long)]
     pub(crate) on_train: bool,
+    /// The goal a goal-aware model reads: `app` (the synthetic walker's own
+    /// goal, a real track's end), `later` (9 s on) or `none`.
+    #[arg(long, default_value = "app")]
+    pub goal_from: String,
 }
 
 pub(crate) fn modality(name: &str) -> Result<Modality, String> {
@@ -365,9 +388,10 @@ pub(crate) fn modality(name: &str) -> Result<Modality, String> {
         "pose" | "p" => Modality::Pose,
         "semantics" | "s" => Modality::Semantics,
         "depth" | "d" => Modality::Depth,
+        "goal" | "g" => Modality::Goal,
         _ => {
             return Err(format!(
-                "unknown modality `{name}` (center, box, pose, semantics, depth)"
+                "unknown modality `{name}` (center, box, pose, semantics, depth, goal)"
             ));
         }
     })
@@ -436,12 +460,15 @@ pub fn train(a: &TrainCmd) -> Result<(), String> {
     for d in &sets {
         let mut train = load_split(&d.dir, Split::Train, a.limit)?;
         a.model.augment(&mut train)?;
+        a.model.goals(&mut train, true)?;
         trains.push(train);
-        tests.push(if d.has(Split::Test) {
+        let mut test = if d.has(Split::Test) {
             load_split(&d.dir, Split::Test, 0)?
         } else {
             Vec::new()
-        });
+        };
+        a.model.goals(&mut test, false)?;
+        tests.push(test);
     }
     std::fs::create_dir_all(&a.run).map_err(|e| format!("{}: {e}", a.run.display()))?;
     let scene = match &init {
@@ -479,6 +506,7 @@ pub fn train(a: &TrainCmd) -> Result<(), String> {
     };
     let dirs: Vec<&Path> = sets.iter().map(|d| d.dir.as_path()).collect();
     let mut val = a.model.val_set(&dirs)?;
+    a.model.goals(&mut val, false)?;
     encode_with(&mut val, &scene)?;
     let val = keep(val);
     let mut train = Vec::new();
@@ -678,7 +706,8 @@ pub fn eval(a: &EvalArgs) -> Result<(), String> {
     } else {
         Split::Test
     };
-    let test = load_split(&a.data, split, a.limit)?;
+    let mut test = load_split(&a.data, split, a.limit)?;
+    crate::train::features::choose_goals(&mut test, &a.goal_from)?;
     let mut files = Vec::new();
     for p in &a.model {
         let m = ModelFile::load(p).map_err(|e| e.to_string())?;

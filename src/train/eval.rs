@@ -19,6 +19,7 @@ pub fn input_of(s: &Sample) -> ModelInput {
     }
     m.people = s.people.len();
     m.degraded_ticks = s.degraded_ticks as usize;
+    m.goal = s.goal;
     let codes = |seq: &SceneSeq| -> Option<([[f32; MAX_CODE]; MAX_OBS], usize)> {
         let SceneSeq::Codes(c) = seq else { return None };
         let k = c.first()?.len();

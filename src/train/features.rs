@@ -6,6 +6,31 @@
 use crate::data::{Sample, SceneSeq};
 use crate::model::{Modality, Norm};
 
+/// Sets every sample's goal (what the goal stream reads) by `from`: `app`
+/// keeps `Sample::goal`, `later` takes `Sample::later`, `none` clears it.
+pub fn choose_goals(samples: &mut [Sample], from: &str) -> Result<(), String> {
+    for s in samples.iter_mut() {
+        s.goal = match from {
+            "app" => s.goal,
+            "later" => s.later,
+            "none" => None,
+            _ => return Err(format!("--goal-from {from}: app, later or none")),
+        };
+    }
+    Ok(())
+}
+
+/// Withholds the goal of about `frac` of the samples, chosen by a hash of
+/// their index (the same samples every run).
+pub fn drop_goals(samples: &mut [Sample], frac: f64) {
+    for (i, s) in samples.iter_mut().enumerate() {
+        let h = crate::model::random::SplitMix(i as u64 ^ 0x9e37_79b9).next_u64();
+        if ((h >> 11) as f64 / (1u64 << 53) as f64) < frac {
+            s.goal = None;
+        }
+    }
+}
+
 /// A dataset held as flat row-major arrays.
 pub struct Features {
     pub n: usize,
@@ -73,6 +98,7 @@ impl Features {
                         Modality::Center => out.extend_from_slice(&s.c_row(t)),
                         Modality::Box => out.extend_from_slice(&s.b_row(t)),
                         Modality::Pose => out.extend_from_slice(&s.p_row(t)),
+                        Modality::Goal => out.extend_from_slice(&s.g_row(t)),
                         Modality::Semantics | Modality::Depth => {
                             let seq = if *m == Modality::Semantics {
                                 &s.semantics

@@ -11,7 +11,13 @@ const IDENTITY: Pose7 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
 
 /// Writes the observation of the `shape.t_obs` ticks ending at `last_k` into
 /// `input`. The caller guarantees those ticks are in the ring.
-pub(super) fn fill(input: &mut ModelInput, ticks: &[Tick; MAX_OBS], last_k: u64, shape: &Shape) {
+pub(super) fn fill(
+    input: &mut ModelInput,
+    ticks: &[Tick; MAX_OBS],
+    last_k: u64,
+    shape: &Shape,
+    goal: Option<[f32; 2]>,
+) {
     let n = shape.t_obs;
     let first_k = last_k - (n as u64 - 1);
     let at = |i: usize| &ticks[((first_k + i as u64) % MAX_OBS as u64) as usize];
@@ -23,6 +29,7 @@ pub(super) fn fill(input: &mut ModelInput, ticks: &[Tick; MAX_OBS], last_k: u64,
     input.code_dim = shape.code_dim;
 
     let origin_inv = at(0).pose.inverse();
+    input.goal = goal.map(|g| goal_in(&at(0).pose, g));
     for i in 0..MAX_OBS {
         input.y[i] = if i < n {
             relative_pose7(&origin_inv, &at(i).pose)
@@ -67,6 +74,16 @@ pub(super) fn fill(input: &mut ModelInput, ticks: &[Tick; MAX_OBS], last_k: u64,
     fill_codes(&mut input.depth, n, dim, |i| &at(i).ctx.depth);
 
     input.degraded_ticks = (0..n).filter(|&i| at(i).degraded).count();
+}
+
+/// A world goal (x, z) in the frame of the observation's first pose
+/// `origin`, walking plane (x, z): the point at the camera's height, so a
+/// level camera sees it as a position the poses could reach. The sample
+/// builder uses it too, so training goals and the runtime's agree.
+pub(crate) fn goal_in(origin: &Isometry3<f64>, g: [f32; 2]) -> [f32; 2] {
+    let p = nalgebra::Point3::new(f64::from(g[0]), origin.translation.vector.y, f64::from(g[1]));
+    let l = origin.inverse_transform_point(&p);
+    [l.x as f32, l.z as f32]
 }
 
 /// `origin_inv · pose` as a Pose7 with `w ≥ 0`: q and −q are the same

@@ -39,6 +39,7 @@
 //! `push` copies into fixed buffers only.
 
 mod build;
+pub(crate) use build::goal_in;
 pub(crate) mod interp;
 
 use nalgebra::Isometry3;
@@ -287,6 +288,8 @@ pub struct Window {
     hist: Box<History>,
     input: ModelInput,
     encoders: Encoders,
+    /// The navigation app's goal, world (SLAM) x, z.
+    goal: Option<[f32; 2]>,
 }
 
 impl Window {
@@ -344,7 +347,14 @@ impl Window {
             hist,
             input,
             encoders: Encoders::NONE,
+            goal: None,
         }
+    }
+
+    /// The navigation app's goal (world x, z; None: no goal). Observations
+    /// from the next tick on carry it in their frame (`ModelInput::goal`).
+    pub fn set_goal(&mut self, goal: Option<[f32; 2]>) {
+        self.goal = goal.filter(|g| g.iter().all(|v| v.is_finite()));
     }
 
     /// Encodes the frames' scene maps with these encoders (the model file's,
@@ -477,7 +487,7 @@ impl Window {
         h.prev = Some(cur);
 
         if completed && h.filled >= shape.t_obs {
-            build::fill(&mut self.input, &h.ticks, h.last_k, &shape);
+            build::fill(&mut self.input, &h.ticks, h.last_k, &shape, self.goal);
             true
         } else {
             false

@@ -53,5 +53,7 @@ pub fn tiny_model_args() -> egonav::train::cli::ModelArgs {
         dropout: 0.0,
         mirror: false,
         select: false,
+        goal_from: "app".into(),
+        goal_drop: 0.2,
     }
 }

@@ -266,6 +266,7 @@ pub(crate) fn recording_samples(
                 b.push(&frame, Some(&snap), out);
             }
         }
+        b.close(out);
         let s = &b.stats;
         stats.frames += s.frames;
         stats.observations += s.observations;
@@ -346,6 +347,7 @@ fn frame_at(
         wearer: [pos[0], pos[1], heading],
         wearer_radius: BODY_RADIUS,
         people,
+        goal: None,
     };
     Some((frame, snap))
 }

@@ -315,6 +315,8 @@ pub(crate) fn sample_of(
         depth: SceneSeq::Codes(depth),
         degraded_ticks: 0,
         truth: None,
+        goal: None,
+        later: None,
     })
 }
 

@@ -469,8 +469,13 @@ impl Engine {
             ),
         };
         for t in 0..t_obs {
+            let goal;
             let src: &[f32] = match which.map(|i| self.modalities[i]) {
                 None => &input.y[t],
+                Some(Modality::Goal) => {
+                    goal = crate::io::goal_row(&input.y[t], input.goal);
+                    &goal
+                }
                 Some(Modality::Center) => &input.centers[t],
                 Some(Modality::Box) => &input.boxes[t],
                 Some(Modality::Pose) => &input.keypoints[t],
@@ -631,6 +636,7 @@ impl Engine {
         let decoding = std::time::Instant::now();
         self.timing.encoder = decoding - started;
         out.len = 0;
+        out.toward_goal = input.goal.is_some() && self.modalities.contains(&Modality::Goal);
         for step in 0..t_pred {
             let b = &mut self.b;
             self.dec_embed

@@ -659,6 +659,7 @@ impl World {
                     radius: w.radius,
                 })
                 .collect(),
+            goal: Some(me.goal),
         }
     }
 }
