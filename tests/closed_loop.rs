@@ -170,7 +170,9 @@ fn stop_alone_keeps_a_compliant_wearer_out_of_a_crossing_collision() {
 fn the_closed_loop_is_deterministic_for_a_seed() {
     let mut c = cfg();
     c.wearer = WearerConfig::default();
-    c.model = egonav::model::ModelFile::load(Path::new("models/cxa-int8.egm")).ok();
+    c.model = egonav::model::ModelFile::load(Path::new("models/cxa-int8.egm"))
+        .ok()
+        .map(egonav::sim::closed_loop::Folds::one);
     assert!(c.model.is_some(), "the shipped model loads");
     let mut seeds = (1..40u64).filter(|&s| closed_loop::plan(SceneKind::Plaza, s, &c).is_some());
     let (s1, s2) = (seeds.next().unwrap(), seeds.next().unwrap());

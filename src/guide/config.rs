@@ -108,6 +108,9 @@ pub struct CueConfig {
     /// Planner: a direction must keep clear for the reaction and stopping
     /// time plus this, seconds.
     pub planner_safe_extra_s: f32,
+    /// Planner: what a radian off the goal costs the way a goal-aware
+    /// forecast takes (every other candidate: 1; 0: free when clear).
+    pub planner_sighted_weight: f32,
 }
 
 impl Default for CueConfig {
@@ -152,6 +155,7 @@ impl Default for CueConfig {
             planner_margin_m: 0.3,
             planner_widen_sd: 1.0,
             planner_safe_extra_s: 1.0,
+            planner_sighted_weight: 0.5,
         }
     }
 }
@@ -220,6 +224,7 @@ impl CueConfig {
         in_range("planner_margin_m", self.planner_margin_m, 0.0, 2.0)?;
         in_range("planner_widen_sd", self.planner_widen_sd, 0.0, 3.0)?;
         in_range("planner_safe_extra_s", self.planner_safe_extra_s, 0.0, 5.0)?;
+        in_range("planner_sighted_weight", self.planner_sighted_weight, 0.0, 2.0)?;
         Ok(())
     }
 }

@@ -168,8 +168,10 @@ pub struct Guide {
     hold_reason: &'static str,
     /// Without a goal: a BEAR warning holds the direction until then.
     warn_until: Option<Micros>,
-    /// Without a goal: where the forecast says the wearer is walking (world
-    /// yaw) and when, the heading the warning mode checks.
+    /// Where the forecast says the wearer walks (world yaw) and when:
+    /// without a goal, the heading the warning mode checks; with one, the
+    /// way a goal-aware forecast takes towards it (a sighted walker's), a
+    /// candidate of the planner.
     own_way: Option<(Micros, f32)>,
 }
 
@@ -311,6 +313,7 @@ impl Guide {
                     bend_rad: cfg.goal_bend_deg.to_radians(),
                     hold_us: micros(cfg.goal_bend_hold_s),
                     stop_free_m: cfg.stop_free_m,
+                    sighted_weight: cfg.planner_sighted_weight,
                 };
                 Box::new(PlanState {
                     params,
@@ -587,12 +590,15 @@ impl Guide {
         // velocity's) says they are walking; without a recent forecast, the
         // way the frame poses move. (The wearer's velocity now, which the
         // people model's ground velocities rest on, stays the poses'.)
-        let own_way = self
+        let fresh = self
             .own_way
-            .filter(|&(t, _)| self.goal.is_none() && now.saturating_sub(t) <= OWN_WAY_FRESH_US)
-            .map(|(_, y)| y)
+            .filter(|&(t, _)| now.saturating_sub(t) <= OWN_WAY_FRESH_US)
+            .map(|(_, y)| y);
+        let own_way = fresh
+            .filter(|_| self.goal.is_none())
             .or(pose_dir)
             .filter(|_| walking);
+        let sighted = fresh.filter(|_| self.goal.is_some());
         // The velocity the cue shown asks for (what the wearer reacts to).
         let response = &mut ps.planner.response;
         let asked = if self.goal.is_some() {
@@ -670,6 +676,7 @@ impl Guide {
                     yaw_to(dx, dz),
                     y,
                     standing,
+                    sighted,
                     &ps.forecasts,
                     also,
                     free_at,
@@ -715,6 +722,7 @@ impl Guide {
     ) {
         let now = self.advance(now, out);
         self.last_pred = Some(now);
+        let toward_goal = path.is_some_and(|p| p.toward_goal);
         let verdict = if input.degraded_ticks > 0 || self.frame_degraded {
             Err("degraded input")
         } else {
@@ -749,6 +757,10 @@ impl Guide {
                 self.waiting = self.goal.is_none() && !warning_only && a.travel_m < limit;
                 let follow_forecast =
                     self.goal.is_none() && self.warn_until.is_none_or(|u| now >= u);
+                if self.goal.is_some() {
+                    self.own_way = (toward_goal && a.has_direction())
+                        .then(|| (now, self.heading.world_of(input.t0_us, a.bearing)));
+                }
                 if warning_only {
                     self.own_way = a
                         .has_direction()

@@ -72,6 +72,9 @@ pub(crate) struct PlanParams {
     pub hold_us: Micros,
     /// A depth return closer than this along a direction blocks it, metres.
     pub stop_free_m: f32,
+    /// What a radian off the goal costs the way a goal-aware forecast
+    /// takes, against 1 for every other candidate (0: free when clear).
+    pub sighted_weight: f32,
 }
 
 /// What the wearer is asked to do: walk along world yaw `heading` at `speed`.
@@ -432,6 +435,7 @@ impl Planner {
         to_goal: f32,
         yaw: f32,
         standing: bool,
+        sighted: Option<f32>,
         people: &[PersonForecast],
         also: &[PersonForecast],
         free_at: impl Fn(f32) -> Option<f32>,
@@ -443,10 +447,18 @@ impl Planner {
         let mut best: Option<(f32, f32, f32)> = None; // (cost, offset, gap)
         let mut escape: Option<(f32, f32)> = None; // (gap, offset)
         let mut obstacle_only = true;
-        for k in 0..=2 * steps {
+        // The directions either side of the goal, then the way a sighted
+        // walker would take (the goal-aware forecast's), within the bend.
+        let sighted_off = sighted
+            .map(|h| wrap_pi(h - to_goal))
+            .filter(|o| o.is_finite() && o.abs() <= p.bend_rad);
+        let grid = (0..=2 * steps).map(|k| {
             let n = (k + 1) / 2;
             let off =
                 (if k % 2 == 1 { n } else { -n } as f32 * STEP_RAD).clamp(-p.bend_rad, p.bend_rad);
+            (off, 1.0)
+        });
+        for (off, weight) in grid.chain(sighted_off.map(|o| (o, p.sighted_weight))) {
             let th = wrap_pi(to_goal + off);
             let cam = wrap_pi(th - yaw);
             let cmd = Command {
@@ -455,7 +467,8 @@ impl Planner {
             };
             self.response.rollout(p, now, cmd, &mut self.scratch);
             let j = judge(p, &self.scratch, people, also, safe);
-            let mut cost = off.abs() + j.cost;
+            // A sighted walker's way costs its turn off the goal at `weight`.
+            let mut cost = weight * off.abs() + j.cost;
             let mut blocked = false;
             if cam.abs() < VIEW_RAD
                 && let Some(f) = free_at(cam)
@@ -606,6 +619,7 @@ mod tests {
             bend_rad: 60f32.to_radians(),
             hold_us: 3_000_000,
             stop_free_m: 1.5,
+            sighted_weight: 0.5,
         }
     }
 
@@ -674,11 +688,40 @@ mod tests {
             0.0,
             0.0,
             false,
+            None,
             &[person(1, [3.0, 6.0], [0.0, 0.0])],
             &[],
             |_| None,
         );
         assert_eq!(d, Decision::Go(0.0));
+    }
+
+    #[test]
+    fn a_sighted_walkers_way_is_taken_where_clear_and_cheaper() {
+        let p = params();
+        let sighted = 0.95; // radians right of the goal, off the 15° grid
+        // Nobody about: straight at the goal is cheaper than any turn.
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(sighted), &[], &[], |_| None);
+        assert_eq!(d, Decision::Go(0.0));
+        // Someone coming head on: the grid's way around costs its whole turn,
+        // the sighted way half of it.
+        let head_on = [person(1, [0.0, 6.0], [0.0, -1.2])];
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(sighted), &head_on, &[], |_| None);
+        assert_eq!(d, Decision::Go(sighted));
+        // The same way with someone on it is judged like any other candidate.
+        let on_it = [
+            person(1, [0.0, 6.0], [0.0, -1.2]),
+            person(2, [1.3, 2.1], [0.0, 0.0]),
+        ];
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(sighted), &on_it, &[], |_| None);
+        assert_ne!(d, Decision::Go(sighted), "{d:?}");
+        // A way beyond the bend is not a candidate.
+        let mut pl = walking(&p);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(2.0), &head_on, &[], |_| None);
+        assert_ne!(d, Decision::Go(2.0));
     }
 
     #[test]
@@ -693,23 +736,23 @@ mod tests {
             .map(|i| person(i, [-2.7 + 0.6 * i as f32, 3.5], [4.0, 0.0]))
             .collect();
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &aside, &[], |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &aside, &[], |_| None);
         assert!(
             matches!(d, Decision::Go(_)),
             "the learned alone walks on: {d:?}"
         );
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &aside, &row, |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &aside, &row, |_| None);
         assert!(matches!(d, Decision::Stop(_)), "the union stops: {d:?}");
         // And a person constant velocity leaves clear whom the learned
         // forecast puts in the way is kept clear of.
         let clear = [person(1, [2.5, 4.0], [0.0, 0.0])];
         let crossing = [person(1, [2.5, 4.0], [-1.0, -0.3])];
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &clear, &[], |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &clear, &[], |_| None);
         assert_eq!(d, Decision::Go(0.0));
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &crossing, &clear, |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &crossing, &clear, |_| None);
         assert_ne!(
             d,
             Decision::Go(0.0),
@@ -722,7 +765,7 @@ mod tests {
         let p = params();
         let mut pl = walking(&p);
         let head_on = [person(1, [0.0, 6.0], [0.0, -1.2])];
-        match pl.decide(&p, 5_000_000, 0.0, 0.0, false, &head_on, &[], |_| None) {
+        match pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &head_on, &[], |_| None) {
             Decision::Go(th) => assert!(th.abs() > 0.2, "must turn off the goal: {th}"),
             d => panic!("expected a direction, got {d:?}"),
         }
@@ -731,14 +774,14 @@ mod tests {
         let row: heapless::Vec<PersonForecast, 10> = (0..10)
             .map(|i| person(i, [-2.7 + 0.6 * i as f32, 3.5], [0.0, -0.5]))
             .collect();
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &row, &[], |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &row, &[], |_| None);
         assert!(matches!(d, Decision::Stop(_)), "{d:?}");
         // The same for a standing wearer is WAIT, never a direction into them.
         let mut pl = Planner::new(&p);
         let row: heapless::Vec<PersonForecast, 10> = (0..9)
             .map(|i| person(i, [-2.4 + 0.6 * i as f32, 1.2], [0.0, 0.0]))
             .collect();
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, true, &row, &[], |_| None);
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, true, None, &row, &[], |_| None);
         assert!(matches!(d, Decision::Wait(_)), "{d:?}");
     }
 
@@ -746,7 +789,7 @@ mod tests {
     fn an_obstacle_along_the_goal_is_walked_around() {
         let p = params();
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, &[], &[], |b| {
+        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &[], &[], |b| {
             (b.abs() < 0.3).then_some(1.0)
         });
         match d {

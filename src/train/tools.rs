@@ -458,7 +458,11 @@ pub struct ClosedLoopArgs {
     /// The board profile the runtime runs with.
     #[arg(long, default_value = "firmware-config/default.toml")]
     config: PathBuf,
-    /// Model for `runtime-model` (default: the profile's `[model] path`).
+    /// The wearer's model for `runtime-model`, `runtime-warn-model` and
+    /// `runtime-planner-goal` (default: the profile's `[model] path`): a
+    /// file, or a folder of the trainer's leave-one-scene-out runs
+    /// (`fold-<scene>/model.egm`, run in int8, each on the recordings of
+    /// the scene it never saw; `ship/` on simulated crowds).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Comma-separated: no-guidance, unaided, app-only, runtime-cv, runtime-model, runtime-planner,
@@ -541,7 +545,8 @@ fn closed_loop_people(
     crowd: &CrowdKind,
     modes: &[crate::sim::closed_loop::Guidance],
 ) -> Result<Option<crate::sim::closed_loop::PeopleModels>, String> {
-    use crate::sim::closed_loop::{Guidance, PeopleModels, fold_of};
+    use crate::model::people::PeopleFile;
+    use crate::sim::closed_loop::{Guidance, PeopleModels};
     let wanted = modes.contains(&Guidance::PlannerLearned);
     let Some(path) = &a.people_model else {
         return if wanted {
@@ -550,25 +555,24 @@ fn closed_loop_people(
             Ok(None)
         };
     };
-    let m = PeopleModels::load(path)?;
-    if let PeopleModels::Folds(folds) = &m {
-        let need: Vec<&str> = match crowd {
-            CrowdKind::Replay(recs) => recs.iter().map(|r| fold_of(&r.name)).collect(),
-            _ => vec!["ship"],
-        };
-        if let Some(f) = need.iter().find(|f| !folds.iter().any(|(g, _)| g == *f)) {
-            return Err(format!(
-                "--people-model {}: no model for fold `{f}` ({})",
-                path.display(),
-                if *f == "ship" {
-                    "ship/model-int8.egm".to_string()
-                } else {
-                    format!("fold-{f}/model-int8.egm")
-                }
-            ));
-        }
+    let m = PeopleModels::load(path, "model-int8.egm", |p| {
+        PeopleFile::load(p).map_err(|e| e.to_string())
+    })?;
+    if let Some(e) = m.missing(&closed_loop_folds(crowd), "model-int8.egm") {
+        return Err(format!("--people-model {}: {e}", path.display()));
     }
     Ok(Some(m))
+}
+
+/// The folds a crowd's walks need: each recording's scene, else `ship`.
+fn closed_loop_folds(crowd: &CrowdKind) -> Vec<&'static str> {
+    match crowd {
+        CrowdKind::Replay(recs) => recs
+            .iter()
+            .map(|r| crate::sim::closed_loop::fold_of(&r.name))
+            .collect(),
+        _ => vec!["ship"],
+    }
 }
 
 /// The crowd of `--crowd` (its recordings read once), and the modes it
@@ -618,10 +622,12 @@ pub fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
     use crate::sim::closed_loop::{Guidance, LoopConfig, WearerConfig, report};
     let cfg = crate::config::Config::load(&a.config).map_err(|e| e.to_string())?;
     let model_path = a.model.clone().or_else(|| cfg.model_path(&a.config));
+    // A folder of folds holds each run's f32 model; the board runs int8.
     let model = match &model_path {
-        Some(p) => {
-            Some(crate::model::ModelFile::load(p).map_err(|e| format!("{}: {e}", p.display()))?)
-        }
+        Some(p) => Some(crate::sim::closed_loop::Folds::load(p, "model.egm", |f| {
+            let m = crate::model::ModelFile::load(f).map_err(|e| format!("{}: {e}", f.display()))?;
+            Ok(if p.is_dir() { m.quantized() } else { m })
+        })?),
         None => None,
     };
     let modes = match &a.modes {
@@ -634,8 +640,14 @@ pub fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
     if a.seed.contains(&1) {
         return Err("--seed: seed 1 is retired (scored after every step of issue 18)".into());
     }
-    let mut lc = LoopConfig::new(cfg, model);
+    let mut lc = LoopConfig::new(cfg, None);
     let (crowd, modes) = closed_loop_crowd(a, modes)?;
+    if let (Some(m), Some(p)) = (&model, &model_path)
+        && let Some(e) = m.missing(&closed_loop_folds(&crowd), "model.egm")
+    {
+        return Err(format!("--model {}: {e}", p.display()));
+    }
+    lc.model = model;
     lc.people = closed_loop_people(a, &crowd, &modes)?;
     lc.people_union = match a.people_stop.as_str() {
         "union" => true,

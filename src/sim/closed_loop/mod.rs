@@ -82,6 +82,11 @@ pub enum Guidance {
     /// The same planner with the learned people forecaster of
     /// `LoopConfig::people` (arbitrated per track against constant velocity).
     PlannerLearned,
+    /// The same planner (people on constant velocity) with the goal-aware
+    /// model forecasting the wearer towards the goal: its way is a
+    /// candidate the planner takes where clear and cheaper. Not arbitrated:
+    /// the candidate is judged for clearance, not trusted for it.
+    PlannerGoal,
     /// The warning mode of issue 24: the runtime's planner with no goal, the
     /// wearer walking to its own goal as `Unaided` does and heeding what the
     /// device says (STOP, WAIT, a BEAR away); constant velocity forecasts
@@ -109,7 +114,7 @@ impl Guidance {
         Guidance::Oracle,
         Guidance::Sighted,
     ];
-    pub const ALL: [Guidance; 12] = [
+    pub const ALL: [Guidance; 13] = [
         Guidance::Blind,
         Guidance::Unaided,
         Guidance::AppOnly,
@@ -118,6 +123,7 @@ impl Guidance {
         Guidance::Planner,
         Guidance::PlannerOracle,
         Guidance::PlannerLearned,
+        Guidance::PlannerGoal,
         Guidance::Warn,
         Guidance::WarnModel,
         Guidance::Oracle,
@@ -134,6 +140,7 @@ impl Guidance {
             Guidance::Planner => "runtime-planner",
             Guidance::PlannerOracle => "runtime-planner-oracle",
             Guidance::PlannerLearned => "runtime-planner-learned",
+            Guidance::PlannerGoal => "runtime-planner-goal",
             Guidance::Warn => "runtime-warn",
             Guidance::WarnModel => "runtime-warn-model",
             Guidance::Oracle => "oracle-cue",
@@ -159,6 +166,7 @@ impl Guidance {
                 | Guidance::Planner
                 | Guidance::PlannerOracle
                 | Guidance::PlannerLearned
+                | Guidance::PlannerGoal
                 | Guidance::Warn
                 | Guidance::WarnModel
                 | Guidance::Oracle
@@ -171,8 +179,9 @@ impl Guidance {
 pub struct LoopConfig {
     /// The board profile (window, cues, camera, arbiter), as `egonav run` reads it.
     pub runtime: Config,
-    /// The model for `Guidance::RuntimeModel` (None: constant velocity stands in).
-    pub model: Option<ModelFile>,
+    /// The model for `Guidance::RuntimeModel` and the other modes that
+    /// forecast the wearer with it (None: constant velocity stands in).
+    pub model: Option<Folds<ModelFile>>,
     pub wearer: WearerConfig,
     pub fps: u32,
     /// Crowd simulated before the walk, the wearer held at the start, seconds.
@@ -207,14 +216,17 @@ pub struct LoopConfig {
     pub people_harvest: Option<std::path::PathBuf>,
 }
 
-/// The learned people forecaster of a run: one model, or one per fold of
-/// leave-one-scene-out, each used on the replayed recordings of the scene
-/// it never saw (and `ship` on simulated crowds).
+/// The models of a run: one, or one per fold of leave-one-scene-out, each
+/// used on the replayed recordings of the scene it never saw (and `ship`
+/// on simulated crowds).
 #[derive(Clone, Debug)]
-pub enum PeopleModels {
-    One(Arc<PeopleFile>),
-    Folds(Vec<(String, Arc<PeopleFile>)>),
+pub enum Folds<T> {
+    One(Arc<T>),
+    Each(Vec<(String, Arc<T>)>),
 }
+
+/// The learned people forecasters of a run.
+pub type PeopleModels = Folds<PeopleFile>;
 
 /// The fold a recording belongs to: its ETH/UCY scene, else TrajNet.
 pub fn fold_of(recording: &str) -> &'static str {
@@ -228,47 +240,67 @@ pub fn fold_of(recording: &str) -> &'static str {
     }
 }
 
-impl PeopleModels {
-    /// A people model file, or a folder of folds (`fold-<scene>/model-int8.egm`,
-    /// and `ship/model-int8.egm` for simulated crowds).
-    pub fn load(path: &std::path::Path) -> Result<PeopleModels, String> {
+/// The folder of fold `f` in a folder of folds.
+pub fn fold_dir(f: &str) -> String {
+    if f == "ship" {
+        f.to_string()
+    } else {
+        format!("fold-{f}")
+    }
+}
+
+impl<T> Folds<T> {
+    pub fn one(m: T) -> Self {
+        Folds::One(Arc::new(m))
+    }
+
+    /// A model file, or a folder of folds (`fold-<scene>/FILE`, and
+    /// `ship/FILE` for simulated crowds), each read by `read`.
+    pub fn load(
+        path: &std::path::Path,
+        file: &str,
+        read: impl Fn(&std::path::Path) -> Result<T, String>,
+    ) -> Result<Self, String> {
         if !path.is_dir() {
-            let m = PeopleFile::load(path).map_err(|e| e.to_string())?;
-            return Ok(PeopleModels::One(Arc::new(m)));
+            return Ok(Folds::one(read(path)?));
         }
         let mut folds = Vec::new();
         for f in ["eth", "hotel", "zara1", "zara2", "trajnet", "ship"] {
-            let dir = if f == "ship" {
-                f.to_string()
-            } else {
-                format!("fold-{f}")
-            };
-            let p = path.join(dir).join("model-int8.egm");
+            let p = path.join(fold_dir(f)).join(file);
             if p.exists() {
-                let m = PeopleFile::load(&p).map_err(|e| e.to_string())?;
-                folds.push((f.to_string(), Arc::new(m)));
+                folds.push((f.to_string(), Arc::new(read(&p)?)));
             }
         }
         if folds.is_empty() {
             return Err(format!(
-                "{}: no fold-<scene>/model-int8.egm or ship/model-int8.egm in it",
+                "{}: no fold-<scene>/{file} or ship/{file} in it",
                 path.display()
             ));
         }
-        Ok(PeopleModels::Folds(folds))
+        Ok(Folds::Each(folds))
+    }
+
+    /// The first of the folds `need` that has no model, as its file's place.
+    pub fn missing(&self, need: &[&str], file: &str) -> Option<String> {
+        let Folds::Each(folds) = self else {
+            return None;
+        };
+        need.iter()
+            .find(|f| !folds.iter().any(|(g, _)| g == *f))
+            .map(|f| format!("no model for fold `{f}` ({}/{file})", fold_dir(f)))
     }
 
     /// The model for a walk in `world`, or why there is none.
-    fn for_world(&self, world: &World) -> Result<&PeopleFile, String> {
+    fn for_world(&self, world: &World) -> Result<&T, String> {
         match self {
-            PeopleModels::One(m) => Ok(m),
-            PeopleModels::Folds(folds) => {
+            Folds::One(m) => Ok(m),
+            Folds::Each(folds) => {
                 let want = world.replayed().map_or("ship", fold_of);
                 folds
                     .iter()
                     .find(|(f, _)| f == want)
                     .map(|(_, m)| &**m)
-                    .ok_or_else(|| format!("no people model of fold `{want}`"))
+                    .ok_or_else(|| format!("no model of fold `{want}`"))
             }
         }
     }
@@ -278,7 +310,7 @@ impl LoopConfig {
     pub fn new(runtime: Config, model: Option<ModelFile>) -> Self {
         LoopConfig {
             runtime,
-            model,
+            model: model.map(Folds::one),
             wearer: WearerConfig::default(),
             fps: 15,
             warmup_s: 6.0,
@@ -406,14 +438,21 @@ fn clear_line(site: &Site, a: [f32; 2], b: [f32; 2], margin: f32) -> bool {
 /// reach: a model benched for running slow on a busy machine would make the
 /// walk depend on the machine's load (the runtime's latency is measured by
 /// its own benches, not here).
-fn predictor(g: Guidance, cfg: &LoopConfig) -> Forecaster {
-    match (g, &cfg.model) {
-        (Guidance::RuntimeModel | Guidance::WarnModel, Some(m)) => {
+fn predictor(g: Guidance, model: Option<&ModelFile>, cfg: &LoopConfig) -> Forecaster {
+    let arbiter = match g {
+        Guidance::PlannerGoal => crate::predict::arbiter::ArbiterConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        _ => cfg.runtime.arbiter.clone(),
+    };
+    match (g, model) {
+        (Guidance::RuntimeModel | Guidance::WarnModel | Guidance::PlannerGoal, Some(m)) => {
             match Engine::new(m, Precision::of(m), kernels::detect()) {
                 Ok(e) => Forecaster {
                     predictor: Box::new(
                         Fallback::new(Box::new(e), Duration::from_secs(3600))
-                            .with_arbiter(&cfg.runtime.arbiter),
+                            .with_arbiter(&arbiter),
                     ),
                     scene: m.scene.clone(),
                     people: None,
@@ -472,6 +511,7 @@ impl Device {
     fn new(
         g: Guidance,
         cfg: &LoopConfig,
+        model: Option<&ModelFile>,
         goal: [f32; 2],
         people: Option<Box<dyn Forecast + Send>>,
         union: bool,
@@ -482,6 +522,7 @@ impl Device {
             Guidance::Planner
             | Guidance::PlannerOracle
             | Guidance::PlannerLearned
+            | Guidance::PlannerGoal
             | Guidance::Warn
             | Guidance::WarnModel => rt.cues.guide = GuideKind::Planner,
             _ => {}
@@ -492,8 +533,11 @@ impl Device {
             predictor: p,
             scene,
             ..
-        } = predictor(g, cfg);
-        let window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(scene);
+        } = predictor(g, model, cfg);
+        let mut window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(scene);
+        if use_goal {
+            window.set_goal(Some(goal));
+        }
         let mut guide = Guide::with_camera(&rt.cues, &rt.camera).with_max_fps(rt.input.max_fps);
         if use_goal {
             guide = guide.with_goal(goal);
@@ -677,7 +721,9 @@ pub fn run(
                 _ => people,
             };
             let union = guidance != Guidance::PlannerLearned || cfg.people_union;
-            let (d, coarse) = Device::new(guidance, cfg, noise.to_slam(target), people, union);
+            let model = cfg.model.as_ref().and_then(|m| m.for_world(&world).ok());
+            let (d, coarse) =
+                Device::new(guidance, cfg, model, noise.to_slam(target), people, union);
             (Some(d), coarse)
         }
         false => (None, false),
