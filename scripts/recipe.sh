@@ -53,3 +53,28 @@ for f in eth hotel zara1 zara2; do
 done
 "$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
     --run "$OUT/runs/ship" --init "$OUT/runs/pretrain/model.egm" $FINE
+
+# The goal-aware model (issue 25, docs/model.md "The goal token"): the same
+# recipe with the navigation app's goal as a fourth stream (G). The
+# synthetic walkers' own goals in pretraining; a real track's end in the
+# folds and the ship run (`--goal-from app`); a fifth of the training
+# samples without a goal, so the model also forecasts without one. The
+# `later` folds read where the wearer is 9 s on instead (more than an app
+# knows) for the offline table only. GOAL=0 skips this stage.
+if [ "${GOAL:-1}" = 1 ]; then
+    GARCH="--modalities pose,semantics,goal --d-model 64 --ff 128 --enc-layers 2 --dec-layers 2"
+    GFINE="$GARCH --loss distance --mirror --epochs 4 --batch 256 --lr 3e-4 --lr-final 3e-5 --seed 1"
+    G="$OUT/runs/goal"
+    "$BIN" train --data "$OUT/synth" --run "$G/pretrain" $GARCH \
+        --epochs ${PRE_EPOCHS:-40} --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1 --select
+    for f in eth hotel zara1 zara2; do
+        "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$G/fold-$f" \
+            --init "$G/pretrain/model.egm" $GFINE --select
+    done
+    for f in eth hotel zara1 zara2; do
+        "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/later/fold-$f" \
+            --init "$G/pretrain/model.egm" $GFINE --goal-from later --select
+    done
+    "$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
+        --run "$G/ship" --init "$G/pretrain/model.egm" $GFINE
+fi

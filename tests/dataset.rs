@@ -436,6 +436,24 @@ fn a_samples_goals_are_where_the_walk_ends_and_where_it_is_nine_seconds_on() {
         }
     }
     assert!(checked > 10, "{checked} samples checked");
+    // The runtime's window puts the app's goal in the same frame.
+    let end = at(last_t).unwrap().translation.vector;
+    let mut w = Window::new(&WindowConfig::default(), 648);
+    w.set_goal(Some([end.x, end.z]));
+    let mut prev = None;
+    let mut same = 0;
+    for f in &frames {
+        let q = quality_of(f, prev, 500_000);
+        prev = Some(f.t_us);
+        if w.push(f, q)
+            && let Some(s) = samples.iter().find(|s| s.meta.t0_us == w.input().t0_us)
+        {
+            let g = w.input().goal.expect("the window carries the goal");
+            assert!(close(&g, &s.goal.unwrap(), 2e-3), "{g:?} vs {:?}", s.goal);
+            same += 1;
+        }
+    }
+    assert!(same > 10);
     // The token the model reads points from each observed pose to the goal.
     let s = &samples[0];
     let g = s.g_row(2);

@@ -329,3 +329,39 @@ fn without_a_goal_the_forecast_way_is_the_one_checked() {
     assert!(run(0.0), "the forecast walks on into them");
     assert!(!run(-50.0), "the forecast turns away from them");
 }
+
+/// With a goal, a goal-aware forecast's way is one more candidate: a person
+/// standing in the way 9 m ahead, the goal beyond them (the test in
+/// `guide::planner` judges the candidate itself). Of the directions
+/// round them, the forecast's (20° left, off the 15° steps) is taken when
+/// the path says it was made towards the goal, and never when the same path
+/// comes from a forecaster that knows no goal.
+#[test]
+fn with_a_goal_the_way_a_goal_aware_forecast_takes_is_walked_where_clear() {
+    let run = |toward_goal: bool| {
+        let mut g = Guide::new(&planner()).with_goal([0.0, 40.0]);
+        let mut out = Events::new();
+        let mut bearings = Vec::new();
+        for k in 0..45u64 {
+            let w = [0.0, 1.2 * k as f32 * FRAME_US as f32 * 1e-6];
+            let f = frame(k, w, 1.0, &[(5, [0.0, 9.0])]);
+            g.on_frame(f.t_us, &f, Quality::GOOD, &mut out);
+            if k % 7 == 0 {
+                let mut path = path_towards(-20f32.to_radians());
+                path.toward_goal = toward_goal;
+                g.on_prediction(f.t_us, &walk_input(f.t_us), Some(&path), &mut out);
+            }
+            // Once the planner has a direction, and before the person is
+            // so near that 20° passes them too closely (then 30° is taken).
+            if (28..40).contains(&k) {
+                bearings.push(g.bearing_deg());
+            }
+        }
+        bearings
+    };
+    let near = |b: &Option<f32>| b.is_some_and(|b| (b + 20.0).abs() < 2.0);
+    let sighted = run(true);
+    assert!(sighted.iter().all(near), "{sighted:?}");
+    let plain = run(false);
+    assert!(!plain.iter().any(near), "{plain:?}");
+}

@@ -347,6 +347,14 @@ impl ModelArgs {
     /// training data ([`describe_all`]).
     pub fn config(&self, spec: ModelSpec, data: String) -> Result<TrainConfig, String> {
         let loss = Loss::parse(&self.loss)?;
+        let data = if spec.modalities.contains(&Modality::Goal) {
+            format!(
+                "{data}; goal from `{}`, withheld from {} of the training samples",
+                self.goal_from, self.goal_drop
+            )
+        } else {
+            data
+        };
         Ok(TrainConfig {
             spec,
             epochs: self.epochs,
