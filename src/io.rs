@@ -33,7 +33,11 @@ pub fn goal_row(p: &Pose7, goal: Option<[f32; 2]>) -> [f32; G_DIM] {
     if !d.is_finite() {
         return [0.0; G_DIM];
     }
-    let (ux, uz) = if d > 1e-3 { (dx / d, dz / d) } else { (0.0, 0.0) };
+    let (ux, uz) = if d > 1e-3 {
+        (dx / d, dz / d)
+    } else {
+        (0.0, 0.0)
+    };
     [ux, uz, d.min(GOAL_RANGE_M), 1.0]
 }
 

@@ -430,8 +430,16 @@ fn a_samples_goals_are_where_the_walk_ends_and_where_it_is_nine_seconds_on() {
         let want_later = local(first, (s.meta.t0_us + 9_000_000).min(last_t));
         let want_end = local(first, last_t);
         if let (Some(wl), Some(we)) = (want_later, want_end) {
-            assert!(close(&later, &wl, 2e-3), "{}: later {later:?} vs {wl:?}", s.meta.id);
-            assert!(close(&goal, &we, 2e-3), "{}: goal {goal:?} vs {we:?}", s.meta.id);
+            assert!(
+                close(&later, &wl, 2e-3),
+                "{}: later {later:?} vs {wl:?}",
+                s.meta.id
+            );
+            assert!(
+                close(&goal, &we, 2e-3),
+                "{}: goal {goal:?} vs {we:?}",
+                s.meta.id
+            );
             checked += 1;
         }
     }
@@ -457,6 +465,9 @@ fn a_samples_goals_are_where_the_walk_ends_and_where_it_is_nine_seconds_on() {
     // The token the model reads points from each observed pose to the goal.
     let s = &samples[0];
     let g = s.g_row(2);
-    let (dx, dz) = (s.goal.unwrap()[0] - s.poses[2][0], s.goal.unwrap()[1] - s.poses[2][2]);
+    let (dx, dz) = (
+        s.goal.unwrap()[0] - s.poses[2][0],
+        s.goal.unwrap()[1] - s.poses[2][2],
+    );
     assert!((g[0] - dx / dx.hypot(dz)).abs() < 1e-5 && g[3] == 1.0);
 }

@@ -70,9 +70,15 @@ fn a_goal_aware_model_reads_the_goal_and_says_so() {
     inp.goal = None;
     e.predict(&inp, &mut none).unwrap();
     assert!(left.toward_goal && right.toward_goal && !none.toward_goal);
-    assert!(max_rel_err(&left, right.poses()) > 1e-3, "the goal changed nothing");
+    assert!(
+        max_rel_err(&left, right.poses()) > 1e-3,
+        "the goal changed nothing"
+    );
     // A model without the goal stream never claims the goal.
-    let plain = model(&small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal), 7);
+    let plain = model(
+        &small(Fusion::Cxa, vec![Modality::Pose], PosEncoding::Sinusoidal),
+        7,
+    );
     let mut e = Engine::new(&plain, Precision::F32, kernels::detect()).unwrap();
     inp.goal = Some([6.0, 4.0]);
     e.predict(&inp, &mut none).unwrap();

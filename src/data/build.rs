@@ -136,9 +136,13 @@ pub struct SampleBuilder {
     /// Samples made and not yet given their goals (`close`): index in the
     /// caller's `out`, first observed pose, newest observed tick, and the
     /// wearer's own goal where the source knows it.
-    open: Vec<(usize, Isometry3<f64>, u64, Option<[f32; 2]>)>,
+    open: Vec<Open>,
     pub stats: BuildStats,
 }
+
+/// A sample waiting for its goals: index in `out`, first observed pose,
+/// newest observed tick, the wearer's own goal if known.
+type Open = (usize, Isometry3<f64>, u64, Option<[f32; 2]>);
 
 /// `Sample::later` is the wearer's position this many ticks (9 s at 2 Hz)
 /// after the newest observed tick.

@@ -177,7 +177,11 @@ impl Sample {
 
     /// The goal token G of observed tick i (`io::goal_row`).
     pub fn g_row(&self, i: usize) -> [f32; crate::io::G_DIM] {
-        let p = self.poses.get(i).copied().unwrap_or([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        let p = self
+            .poses
+            .get(i)
+            .copied()
+            .unwrap_or([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
         crate::io::goal_row(&p, self.goal)
     }
 

@@ -224,7 +224,12 @@ impl CueConfig {
         in_range("planner_margin_m", self.planner_margin_m, 0.0, 2.0)?;
         in_range("planner_widen_sd", self.planner_widen_sd, 0.0, 3.0)?;
         in_range("planner_safe_extra_s", self.planner_safe_extra_s, 0.0, 5.0)?;
-        in_range("planner_sighted_weight", self.planner_sighted_weight, 0.0, 2.0)?;
+        in_range(
+            "planner_sighted_weight",
+            self.planner_sighted_weight,
+            0.0,
+            2.0,
+        )?;
         Ok(())
     }
 }

@@ -702,13 +702,33 @@ mod tests {
         let sighted = 0.95; // radians right of the goal, off the 15° grid
         // Nobody about: straight at the goal is cheaper than any turn.
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(sighted), &[], &[], |_| None);
+        let d = pl.decide(
+            &p,
+            5_000_000,
+            0.0,
+            0.0,
+            false,
+            Some(sighted),
+            &[],
+            &[],
+            |_| None,
+        );
         assert_eq!(d, Decision::Go(0.0));
         // Someone coming head on: the grid's way around costs its whole turn,
         // the sighted way half of it.
         let head_on = [person(1, [0.0, 6.0], [0.0, -1.2])];
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(sighted), &head_on, &[], |_| None);
+        let d = pl.decide(
+            &p,
+            5_000_000,
+            0.0,
+            0.0,
+            false,
+            Some(sighted),
+            &head_on,
+            &[],
+            |_| None,
+        );
         assert_eq!(d, Decision::Go(sighted));
         // The same way with someone on it is judged like any other candidate.
         let on_it = [
@@ -716,11 +736,31 @@ mod tests {
             person(2, [1.3, 2.1], [0.0, 0.0]),
         ];
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(sighted), &on_it, &[], |_| None);
+        let d = pl.decide(
+            &p,
+            5_000_000,
+            0.0,
+            0.0,
+            false,
+            Some(sighted),
+            &on_it,
+            &[],
+            |_| None,
+        );
         assert_ne!(d, Decision::Go(sighted), "{d:?}");
         // A way beyond the bend is not a candidate.
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, Some(2.0), &head_on, &[], |_| None);
+        let d = pl.decide(
+            &p,
+            5_000_000,
+            0.0,
+            0.0,
+            false,
+            Some(2.0),
+            &head_on,
+            &[],
+            |_| None,
+        );
         assert_ne!(d, Decision::Go(2.0));
     }
 
@@ -752,7 +792,17 @@ mod tests {
         let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &clear, &[], |_| None);
         assert_eq!(d, Decision::Go(0.0));
         let mut pl = walking(&p);
-        let d = pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &crossing, &clear, |_| None);
+        let d = pl.decide(
+            &p,
+            5_000_000,
+            0.0,
+            0.0,
+            false,
+            None,
+            &crossing,
+            &clear,
+            |_| None,
+        );
         assert_ne!(
             d,
             Decision::Go(0.0),
@@ -765,7 +815,9 @@ mod tests {
         let p = params();
         let mut pl = walking(&p);
         let head_on = [person(1, [0.0, 6.0], [0.0, -1.2])];
-        match pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &head_on, &[], |_| None) {
+        match pl.decide(&p, 5_000_000, 0.0, 0.0, false, None, &head_on, &[], |_| {
+            None
+        }) {
             Decision::Go(th) => assert!(th.abs() > 0.2, "must turn off the goal: {th}"),
             d => panic!("expected a direction, got {d:?}"),
         }

@@ -625,7 +625,8 @@ pub fn run_closed_loop(a: &ClosedLoopArgs) -> Result<(), String> {
     // A folder of folds holds each run's f32 model; the board runs int8.
     let model = match &model_path {
         Some(p) => Some(crate::sim::closed_loop::Folds::load(p, "model.egm", |f| {
-            let m = crate::model::ModelFile::load(f).map_err(|e| format!("{}: {e}", f.display()))?;
+            let m =
+                crate::model::ModelFile::load(f).map_err(|e| format!("{}: {e}", f.display()))?;
             Ok(if p.is_dir() { m.quantized() } else { m })
         })?),
         None => None,

@@ -81,7 +81,11 @@ pub(super) fn fill(
 /// level camera sees it as a position the poses could reach. The sample
 /// builder uses it too, so training goals and the runtime's agree.
 pub(crate) fn goal_in(origin: &Isometry3<f64>, g: [f32; 2]) -> [f32; 2] {
-    let p = nalgebra::Point3::new(f64::from(g[0]), origin.translation.vector.y, f64::from(g[1]));
+    let p = nalgebra::Point3::new(
+        f64::from(g[0]),
+        origin.translation.vector.y,
+        f64::from(g[1]),
+    );
     let l = origin.inverse_transform_point(&p);
     [l.x as f32, l.z as f32]
 }
