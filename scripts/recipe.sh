@@ -45,36 +45,55 @@ if [ ! -f "$OUT/ethucy-all/all/manifest.toml" ]; then
     "$BIN" eth-ucy --data "$src" --out "$OUT/ethucy-all" --scenes all
 fi
 
-"$BIN" train --data "$OUT/synth" --run "$OUT/runs/pretrain" $ARCH \
-    --epochs ${PRE_EPOCHS:-40} --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1 --select
-for f in eth hotel zara1 zara2; do
-    "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/fold-$f" \
-        --init "$OUT/runs/pretrain/model.egm" $FINE --select
-done
-"$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
-    --run "$OUT/runs/ship" --init "$OUT/runs/pretrain/model.egm" $FINE
+# The stages, in order (STAGES="goal base later ship" puts the goal-aware
+# model first): `base` pretrains and trains the leave-one-scene-out folds,
+# `ship` the shipped model; `goal` and `later` are the goal-aware model's
+# (below).
+base() {
+    "$BIN" train --data "$OUT/synth" --run "$OUT/runs/pretrain" $ARCH \
+        --epochs ${PRE_EPOCHS:-40} --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1 --select
+    for f in eth hotel zara1 zara2; do
+        "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/fold-$f" \
+            --init "$OUT/runs/pretrain/model.egm" $FINE --select
+    done
+}
+ship() {
+    base
+    "$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
+        --run "$OUT/runs/ship" --init "$OUT/runs/pretrain/model.egm" $FINE
+}
 
 # The goal-aware model (issue 25, docs/model.md "The goal token"): the same
 # recipe with the navigation app's goal as a fourth stream (G). The
 # synthetic walkers' own goals in pretraining; a real track's end in the
 # folds and the ship run (`--goal-from app`); a fifth of the training
-# samples without a goal, so the model also forecasts without one. The
-# `later` folds read where the wearer is 9 s on instead (more than an app
-# knows) for the offline table only. GOAL=0 skips this stage.
-if [ "${GOAL:-1}" = 1 ]; then
-    GARCH="--modalities pose,semantics,goal --d-model 64 --ff 128 --enc-layers 2 --dec-layers 2"
-    GFINE="$GARCH --loss distance --mirror --epochs 4 --batch 256 --lr 3e-4 --lr-final 3e-5 --seed 1"
-    G="$OUT/runs/goal"
+# samples without a goal, so the model also forecasts without one. Its
+# folds and ship run are `runs/goal/`, a folder `closed-loop --model` reads.
+GARCH="--modalities pose,semantics,goal --d-model 64 --ff 128 --enc-layers 2 --dec-layers 2"
+GFINE="$GARCH --loss distance --mirror --epochs 4 --batch 256 --lr 3e-4 --lr-final 3e-5 --seed 1"
+G="$OUT/runs/goal"
+goal() {
     "$BIN" train --data "$OUT/synth" --run "$G/pretrain" $GARCH \
         --epochs ${PRE_EPOCHS:-40} --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1 --select
     for f in eth hotel zara1 zara2; do
         "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$G/fold-$f" \
             --init "$G/pretrain/model.egm" $GFINE --select
     done
+    "$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
+        --run "$G/ship" --init "$G/pretrain/model.egm" $GFINE
+}
+# The folds on where the wearer is 9 s on instead of the track's end (more
+# than an app knows): the offline table only.
+later() {
     for f in eth hotel zara1 zara2; do
         "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/later/fold-$f" \
             --init "$G/pretrain/model.egm" $GFINE --goal-from later --select
     done
-    "$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
-        --run "$G/ship" --init "$G/pretrain/model.egm" $GFINE
-fi
+}
+
+for stage in ${STAGES:-base goal later ship}; do
+    case $stage in
+        base | ship | goal | later) $stage ;;
+        *) echo "recipe.sh: unknown stage \`$stage' (base, goal, later, ship)" >&2; exit 2 ;;
+    esac
+done

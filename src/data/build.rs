@@ -16,7 +16,8 @@ use crate::frame::validate::Quality;
 use crate::frame::{Frame, KEYPOINTS, Scene, SceneMap, TrackState};
 use crate::geom::{self, wrap_pi};
 use crate::predict::{ModelInput, Pose7};
-use crate::window::{Window, WindowConfig, goal_in};
+use crate::window::build::goal_in;
+use crate::window::{Window, WindowConfig};
 
 use super::{
     Meta, Observation, Sample, SceneSeq, Snapshot, SnapshotPerson, Split, T_OBS, T_PRED, TICK_HZ,
@@ -133,15 +134,13 @@ pub struct SampleBuilder {
     pending: VecDeque<Pending>,
     /// Every tick's world position (x, z of the frame pose), for the goals.
     route: Vec<(u64, [f32; 2])>,
-    /// Samples made and not yet given their goals (`close`): index in the
-    /// caller's `out`, first observed pose, newest observed tick, and the
-    /// wearer's own goal where the source knows it.
+    /// Samples made and not yet given their goals (`close`).
     open: Vec<Open>,
     pub stats: BuildStats,
 }
 
-/// A sample waiting for its goals: index in `out`, first observed pose,
-/// newest observed tick, the wearer's own goal if known.
+/// A sample waiting for its goals: index in the caller's `out`, first
+/// observed pose, newest observed tick, the wearer's own goal if known.
 type Open = (usize, Isometry3<f64>, u64, Option<[f32; 2]>);
 
 /// `Sample::later` is the wearer's position this many ticks (9 s at 2 Hz)

@@ -38,8 +38,7 @@
 //! Everything is allocated in [`Window::new`] and `with_scene_encoders`;
 //! `push` copies into fixed buffers only.
 
-mod build;
-pub(crate) use build::goal_in;
+pub(crate) mod build;
 pub(crate) mod interp;
 
 use nalgebra::Isometry3;
