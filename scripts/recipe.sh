@@ -45,22 +45,25 @@ if [ ! -f "$OUT/ethucy-all/all/manifest.toml" ]; then
     "$BIN" eth-ucy --data "$src" --out "$OUT/ethucy-all" --scenes all
 fi
 
-# The stages, in order (STAGES="goal base later ship" puts the goal-aware
-# model first): `base` pretrains and trains the leave-one-scene-out folds,
-# `ship` the shipped model; `goal` and `later` are the goal-aware model's
-# (below).
-base() {
-    "$BIN" train --data "$OUT/synth" --run "$OUT/runs/pretrain" $ARCH \
+# The recipe's three steps, each a resumable run in RUNS/: `pretrain RUNS
+# ARCH`, `folds RUNS FINE [options]` (one per held-out scene, from
+# RUNS/pretrain) and `ship_run RUNS FINE` (every ETH/UCY file).
+pretrain() {
+    "$BIN" train --data "$OUT/synth" --run "$1/pretrain" $2 \
         --epochs ${PRE_EPOCHS:-40} --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1 --select
+}
+folds() {
+    local init=$1/pretrain/model.egm runs=$1 fine=$2
+    shift 2
+    [ "${1:-}" = --into ] && { runs=$2; shift 2; }
     for f in eth hotel zara1 zara2; do
-        "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/fold-$f" \
-            --init "$OUT/runs/pretrain/model.egm" $FINE --select
+        "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$runs/fold-$f" \
+            --init "$init" $fine "$@" --select
     done
 }
-ship() {
-    base
+ship_run() {
     "$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
-        --run "$OUT/runs/ship" --init "$OUT/runs/pretrain/model.egm" $FINE
+        --run "$1/ship" --init "$1/pretrain/model.egm" $2
 }
 
 # The goal-aware model (issue 25, docs/model.md "The goal token"): the same
@@ -71,25 +74,16 @@ ship() {
 # folds and ship run are `runs/goal/`, a folder `closed-loop --model` reads.
 GARCH="--modalities pose,semantics,goal --d-model 64 --ff 128 --enc-layers 2 --dec-layers 2"
 GFINE="$GARCH --loss distance --mirror --epochs 4 --batch 256 --lr 3e-4 --lr-final 3e-5 --seed 1"
-G="$OUT/runs/goal"
-goal() {
-    "$BIN" train --data "$OUT/synth" --run "$G/pretrain" $GARCH \
-        --epochs ${PRE_EPOCHS:-40} --batch 256 --lr 1e-3 --lr-final 1e-4 --seed 1 --select
-    for f in eth hotel zara1 zara2; do
-        "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$G/fold-$f" \
-            --init "$G/pretrain/model.egm" $GFINE --select
-    done
-    "$BIN" train --data "$OUT/ethucy-all/all" --data "$OUT/trajnet" --data "$OUT/synth:${SHIP_SYNTH:-1}" \
-        --run "$G/ship" --init "$G/pretrain/model.egm" $GFINE
-}
-# The folds on where the wearer is 9 s on instead of the track's end (more
-# than an app knows): the offline table only.
-later() {
-    for f in eth hotel zara1 zara2; do
-        "$BIN" train --data "$OUT/ethucy/$f" --data "$OUT/trajnet" --run "$OUT/runs/later/fold-$f" \
-            --init "$G/pretrain/model.egm" $GFINE --goal-from later --select
-    done
-}
+
+# The stages, in order (STAGES="goal base later ship" puts the goal-aware
+# model first): `base` the shipped model's pretraining and folds, `ship`
+# the shipped model; `goal` the goal-aware model's, and `later` its folds
+# on where the wearer is 9 s on instead of the track's end (more than an
+# app knows: the offline table only).
+base() { pretrain "$OUT/runs" "$ARCH"; folds "$OUT/runs" "$FINE"; }
+ship() { base; ship_run "$OUT/runs" "$FINE"; }
+goal() { pretrain "$OUT/runs/goal" "$GARCH"; folds "$OUT/runs/goal" "$GFINE"; ship_run "$OUT/runs/goal" "$GFINE"; }
+later() { folds "$OUT/runs/goal" "$GFINE" --into "$OUT/runs/later" --goal-from later; }
 
 for stage in ${STAGES:-base goal later ship}; do
     case $stage in
