@@ -699,69 +699,32 @@ mod tests {
     #[test]
     fn a_sighted_walkers_way_is_taken_where_clear_and_cheaper() {
         let p = params();
+        let decide = |sighted: f32, people: &[PersonForecast]| {
+            walking(&p).decide(
+                &p,
+                5_000_000,
+                0.0,
+                0.0,
+                false,
+                Some(sighted),
+                people,
+                &[],
+                |_| None,
+            )
+        };
         let sighted = 0.95; // radians right of the goal, off the 15° grid
         // Nobody about: straight at the goal is cheaper than any turn.
-        let mut pl = walking(&p);
-        let d = pl.decide(
-            &p,
-            5_000_000,
-            0.0,
-            0.0,
-            false,
-            Some(sighted),
-            &[],
-            &[],
-            |_| None,
-        );
-        assert_eq!(d, Decision::Go(0.0));
+        assert_eq!(decide(sighted, &[]), Decision::Go(0.0));
         // Someone coming head on: the grid's way around costs its whole turn,
         // the sighted way half of it.
         let head_on = [person(1, [0.0, 6.0], [0.0, -1.2])];
-        let mut pl = walking(&p);
-        let d = pl.decide(
-            &p,
-            5_000_000,
-            0.0,
-            0.0,
-            false,
-            Some(sighted),
-            &head_on,
-            &[],
-            |_| None,
-        );
-        assert_eq!(d, Decision::Go(sighted));
+        assert_eq!(decide(sighted, &head_on), Decision::Go(sighted));
         // The same way with someone on it is judged like any other candidate.
-        let on_it = [
-            person(1, [0.0, 6.0], [0.0, -1.2]),
-            person(2, [1.3, 2.1], [0.0, 0.0]),
-        ];
-        let mut pl = walking(&p);
-        let d = pl.decide(
-            &p,
-            5_000_000,
-            0.0,
-            0.0,
-            false,
-            Some(sighted),
-            &on_it,
-            &[],
-            |_| None,
-        );
+        let on_it = [head_on[0], person(2, [1.3, 2.1], [0.0, 0.0])];
+        let d = decide(sighted, &on_it);
         assert_ne!(d, Decision::Go(sighted), "{d:?}");
         // A way beyond the bend is not a candidate.
-        let mut pl = walking(&p);
-        let d = pl.decide(
-            &p,
-            5_000_000,
-            0.0,
-            0.0,
-            false,
-            Some(2.0),
-            &head_on,
-            &[],
-            |_| None,
-        );
-        assert_ne!(d, Decision::Go(2.0));
+        assert_ne!(decide(2.0, &head_on), Decision::Go(2.0));
     }
 
     #[test]
