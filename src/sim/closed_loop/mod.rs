@@ -534,14 +534,8 @@ impl Device {
             scene,
             ..
         } = predictor(g, model, cfg);
-        let mut window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(scene);
-        if use_goal {
-            window.set_goal(Some(goal));
-        }
+        let window = Window::new(&rt.window, MAX_CODE).with_scene_encoders(scene);
         let mut guide = Guide::with_camera(&rt.cues, &rt.camera).with_max_fps(rt.input.max_fps);
-        if use_goal {
-            guide = guide.with_goal(goal);
-        }
         if let Some(f) = people {
             guide = guide.with_forecast(f, union);
         }
@@ -549,8 +543,11 @@ impl Device {
         let (outputs, felt, coarse) = board(&rt, T0_US);
         let budget = Duration::from_secs(3600);
         let sink = Tee(seen.clone(), outputs);
+        let mut pipeline = Pipeline::new(window, p, guide, sink, budget, Deadline::Stage);
+        // The window and the guide both take the goal (`Pipeline::set_goal`).
+        pipeline.set_goal(use_goal.then_some(goal));
         let dev = Device {
-            pipeline: Pipeline::new(window, p, guide, sink, budget, Deadline::Stage),
+            pipeline,
             validator: Validator::new(&rt.camera, &rt.input).with_code_dim(MAX_CODE),
             seen,
             felt,
